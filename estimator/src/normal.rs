@@ -1,0 +1,280 @@
+//! The streaming normal-equation accumulator (SPEC §5; the paper's "row-by-row
+//! normalisation", eqs. 16-25).
+//!
+//! Each residual row `r` with Jacobian row `j` and weight `w` is folded into
+//! `N += w jᵀj`, `b += w jᵀr`, `Σ w r²`, so the state is `n(n+1)/2 + n + 2` numbers however
+//! many observations pass. Accumulators of disjoint batches add (`merge`), and the state is
+//! serde so a long run can checkpoint and resume.
+//!
+//! Sign convention: the residual is `r = model − measurement` and the Gauss-Newton step
+//! solves `N Δ = −b`.
+
+use faer::{Mat, Side};
+use serde::{Deserialize, Serialize};
+
+use crate::diagnostics::Diagnostics;
+use crate::error::{EstimationError, SingularNormals};
+use crate::params::Parameter;
+
+/// Dense symmetric normal equations of `n` parameters.
+///
+/// Only the upper triangle (row ≤ column) of `N` is updated while folding; `matrix()`
+/// returns the symmetric whole.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NormalEquations {
+    n: usize,
+    /// Row-major n×n; upper triangle valid.
+    ata: Vec<f64>,
+    atb: Vec<f64>,
+    rtr: f64,
+    /// Observations folded (an observation may give several rows).
+    observations: u64,
+    /// Residual rows folded.
+    rows: u64,
+}
+
+impl NormalEquations {
+    pub fn new(n: usize) -> Self {
+        Self {
+            n,
+            ata: vec![0.0; n * n],
+            atb: vec![0.0; n],
+            rtr: 0.0,
+            observations: 0,
+            rows: 0,
+        }
+    }
+
+    pub fn dim(&self) -> usize {
+        self.n
+    }
+
+    pub fn observations(&self) -> u64 {
+        self.observations
+    }
+
+    pub fn rows(&self) -> u64 {
+        self.rows
+    }
+
+    /// Σ w r² of the folded rows (twice the least-squares cost).
+    pub fn rtr(&self) -> f64 {
+        self.rtr
+    }
+
+    /// Σ w jᵀ r.
+    pub fn rhs(&self) -> &[f64] {
+        &self.atb
+    }
+
+    /// Fold one residual row: `j` has `n` entries.
+    #[inline]
+    pub fn add_row(&mut self, j: &[f64], r: f64, w: f64) {
+        let n = self.n;
+        debug_assert_eq!(j.len(), n);
+        for a in 0..n {
+            let wja = w * j[a];
+            if wja == 0.0 {
+                continue;
+            }
+            let row = &mut self.ata[a * n..a * n + n];
+            for b in a..n {
+                row[b] += wja * j[b];
+            }
+            self.atb[a] += wja * r;
+        }
+        self.rtr += w * r * r;
+        self.rows += 1;
+    }
+
+    /// Count one observation (call once per observation, after its rows).
+    #[inline]
+    pub fn count_observation(&mut self) {
+        self.observations += 1;
+    }
+
+    /// Add a symmetric block `n_add` (full, row-major, n×n), right-hand side and cost, as
+    /// produced by an elimination step (Schur complement) or a specialised accumulator.
+    pub fn add_dense(&mut self, n_add: &[f64], b_add: &[f64], rtr_add: f64) {
+        let n = self.n;
+        for a in 0..n {
+            for b in a..n {
+                self.ata[a * n + b] += n_add[a * n + b];
+            }
+            self.atb[a] += b_add[a];
+        }
+        self.rtr += rtr_add;
+    }
+
+    /// Add the counts of rows/observations folded elsewhere (used with `add_dense`).
+    pub fn add_counts(&mut self, observations: u64, rows: u64) {
+        self.observations += observations;
+        self.rows += rows;
+    }
+
+    /// Add a prior `info · (x − x_prior)²` on parameter `i`: a diagonal term and its rhs.
+    pub fn add_prior(&mut self, i: usize, info: f64, offset: f64) {
+        self.ata[i * self.n + i] += info;
+        self.atb[i] += info * offset;
+        self.rtr += info * offset * offset;
+    }
+
+    /// Add another accumulator over a disjoint batch.
+    pub fn merge(&mut self, other: &NormalEquations) -> Result<(), EstimationError> {
+        if other.n != self.n {
+            return Err(EstimationError::InvalidInput(format!(
+                "cannot merge normal equations of {} and {} parameters",
+                self.n, other.n
+            )));
+        }
+        for (a, b) in self.ata.iter_mut().zip(&other.ata) {
+            *a += b;
+        }
+        for (a, b) in self.atb.iter_mut().zip(&other.atb) {
+            *a += b;
+        }
+        self.rtr += other.rtr;
+        self.observations += other.observations;
+        self.rows += other.rows;
+        Ok(())
+    }
+
+    /// The symmetric normal matrix.
+    pub fn matrix(&self) -> nalgebra::DMatrix<f64> {
+        let n = self.n;
+        nalgebra::DMatrix::from_fn(n, n, |a, b| {
+            if a <= b {
+                self.ata[a * n + b]
+            } else {
+                self.ata[b * n + a]
+            }
+        })
+    }
+
+    /// Entry (a, b) of the symmetric matrix.
+    pub fn get(&self, a: usize, b: usize) -> f64 {
+        let (a, b) = if a <= b { (a, b) } else { (b, a) };
+        self.ata[a * self.n + b]
+    }
+
+    fn faer_matrix(&self, damping: f64, scales: &[f64]) -> Mat<f64> {
+        let n = self.n;
+        Mat::from_fn(n, n, |a, b| {
+            let v = self.get(a, b) * scales[a] * scales[b];
+            if a == b {
+                v * (1.0 + damping)
+            } else {
+                v
+            }
+        })
+    }
+
+    /// Jacobi scaling `1/sqrt(N_ii)` used for factorisation and the scaled condition number;
+    /// a zero diagonal keeps scale 1 so it shows up as a zero eigenvalue.
+    pub fn jacobi_scales(&self) -> Vec<f64> {
+        (0..self.n)
+            .map(|i| {
+                let d = self.get(i, i);
+                if d > 0.0 && d.is_finite() {
+                    1.0 / d.sqrt()
+                } else {
+                    1.0
+                }
+            })
+            .collect()
+    }
+
+    /// Solve `N x = rhs` by Cholesky of the Jacobi-scaled matrix. `damping` multiplies the
+    /// diagonal by `1 + damping` (Levenberg–Marquardt in Marquardt's scaled form; 0 for
+    /// Gauss-Newton). A matrix that is not numerically positive definite, or whose scaled
+    /// condition number exceeds `1e14`, is an error carrying diagnostics.
+    pub fn solve_rhs(
+        &self,
+        rhs: &[f64],
+        damping: f64,
+        params: &[Parameter],
+    ) -> Result<Vec<f64>, EstimationError> {
+        let n = self.n;
+        if rhs.len() != n {
+            return Err(EstimationError::InvalidInput(format!(
+                "right-hand side has {} entries for {} parameters",
+                rhs.len(),
+                n
+            )));
+        }
+        if n == 0 {
+            return Ok(vec![]);
+        }
+        let s = self.jacobi_scales();
+        let a = self.faer_matrix(damping, &s);
+        let singular = || {
+            EstimationError::Singular(Box::new(SingularNormals {
+                diagnostics: Diagnostics::from_normals(self, params, None),
+            }))
+        };
+        if !(0..n).all(|i| (0..n).all(|k| a[(i, k)].is_finite())) {
+            return Err(singular());
+        }
+        let llt = a.llt(Side::Lower).map_err(|_| singular())?;
+        // Cholesky succeeds on matrices that are positive definite only by rounding; check
+        // the pivots' spread so a rank-deficient problem is an error, not a huge number.
+        let l = llt.L();
+        let mut dmin = f64::INFINITY;
+        let mut dmax = 0.0f64;
+        for i in 0..n {
+            let d = l[(i, i)] * l[(i, i)];
+            dmin = dmin.min(d);
+            dmax = dmax.max(d);
+        }
+        if damping == 0.0 && (dmin <= 0.0 || dmax / dmin > 1e14) {
+            return Err(singular());
+        }
+        let mut b = Mat::from_fn(n, 1, |i, _| rhs[i] * s[i]);
+        use faer::linalg::solvers::Solve;
+        llt.solve_in_place(b.as_mut());
+        let x: Vec<f64> = (0..n).map(|i| b[(i, 0)] * s[i]).collect();
+        if x.iter().all(|v| v.is_finite()) {
+            Ok(x)
+        } else {
+            Err(singular())
+        }
+    }
+
+    /// The Gauss-Newton step `Δ = −N⁻¹ b` (optionally damped).
+    pub fn step(&self, damping: f64, params: &[Parameter]) -> Result<Vec<f64>, EstimationError> {
+        let neg: Vec<f64> = self.atb.iter().map(|v| -v).collect();
+        self.solve_rhs(&neg, damping, params)
+    }
+
+    /// `N⁻¹` (the unscaled formal covariance of a unit-weight problem), by Cholesky.
+    pub fn inverse(&self, params: &[Parameter]) -> Result<nalgebra::DMatrix<f64>, EstimationError> {
+        let n = self.n;
+        let mut inv = nalgebra::DMatrix::zeros(n, n);
+        let mut e = vec![0.0; n];
+        for k in 0..n {
+            e.iter_mut().for_each(|v| *v = 0.0);
+            e[k] = 1.0;
+            let col = self.solve_rhs(&e, 0.0, params)?;
+            for i in 0..n {
+                inv[(i, k)] = col[i];
+            }
+        }
+        Ok(inv)
+    }
+
+    /// The sub-system over `free` indices (rows and columns), e.g. to drop fixed parameters.
+    pub fn select(&self, free: &[usize]) -> NormalEquations {
+        let m = free.len();
+        let mut out = NormalEquations::new(m);
+        for (a, &ia) in free.iter().enumerate() {
+            for (b, &ib) in free.iter().enumerate().skip(a) {
+                out.ata[a * m + b] = self.get(ia, ib);
+            }
+            out.atb[a] = self.atb[ia];
+        }
+        out.rtr = self.rtr;
+        out.observations = self.observations;
+        out.rows = self.rows;
+        out
+    }
+}

@@ -1,0 +1,152 @@
+//! Schemes: an ordered list of solves over parameter masks (SPEC §1, §4). `stepwise` is
+//! `[external], [internal]` (optionally repeated), `joint` is `[all]`, `internal-only` and
+//! `external-only` are single stages. A scheme is data, not a code path.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::EstimationError;
+use crate::linearization::Linearization;
+use crate::params::Mask;
+use crate::solver::Solver;
+use crate::summary::SolveSummary;
+
+/// One solve: the parameters it frees, by name or group, and optionally its own solver.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Stage {
+    pub name: String,
+    pub free: Vec<String>,
+    #[serde(default)]
+    pub solver: Option<Box<dyn Solver>>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scheme {
+    pub name: String,
+    pub stages: Vec<Stage>,
+    /// How many times the whole list of stages runs (alternation rounds).
+    #[serde(default = "one")]
+    pub rounds: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+/// Summaries of every stage in order.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SchemeSummary {
+    pub scheme: String,
+    pub x: Vec<f64>,
+    pub stages: Vec<(String, SolveSummary)>,
+}
+
+impl SchemeSummary {
+    /// The first stage that failed, if any.
+    pub fn failure(&self) -> Option<&(String, SolveSummary)> {
+        self.stages.iter().find(|s| s.1.termination.is_failed())
+    }
+}
+
+impl Scheme {
+    fn stage(name: &str, free: &[&str]) -> Stage {
+        Stage {
+            name: name.into(),
+            free: free.iter().map(|s| s.to_string()).collect(),
+            solver: None,
+        }
+    }
+
+    /// External angles then internal model (the paper), repeated `rounds` times.
+    pub fn stepwise(rounds: usize) -> Self {
+        Self {
+            name: if rounds > 1 {
+                format!("stepwise-x{rounds}")
+            } else {
+                "stepwise".into()
+            },
+            stages: vec![
+                Self::stage("external", &["external"]),
+                Self::stage("internal", &["internal"]),
+            ],
+            rounds: rounds.max(1),
+        }
+    }
+
+    pub fn joint() -> Self {
+        Self {
+            name: "joint".into(),
+            stages: vec![Self::stage("joint", &["external", "internal"])],
+            rounds: 1,
+        }
+    }
+
+    pub fn internal_only() -> Self {
+        Self {
+            name: "internal-only".into(),
+            stages: vec![Self::stage("internal", &["internal"])],
+            rounds: 1,
+        }
+    }
+
+    pub fn external_only() -> Self {
+        Self {
+            name: "external-only".into(),
+            stages: vec![Self::stage("external", &["external"])],
+            rounds: 1,
+        }
+    }
+
+    /// By the names of SPEC §9's `--scheme`.
+    pub fn by_name(name: &str) -> Result<Self, EstimationError> {
+        match name {
+            "stepwise" => Ok(Self::stepwise(1)),
+            "joint" => Ok(Self::joint()),
+            "internal-only" => Ok(Self::internal_only()),
+            "external-only" => Ok(Self::external_only()),
+            other => Err(EstimationError::InvalidInput(format!(
+                "unknown scheme `{other}` (stepwise, joint, internal-only, external-only)"
+            ))),
+        }
+    }
+
+    /// Run every stage in order from `x0`. A stage that fails stops the scheme; its summary
+    /// (with the diagnostics that explain the failure) is the last one returned.
+    pub fn run(
+        &self,
+        lin: &mut dyn Linearization,
+        x0: &[f64],
+        default_solver: &dyn Solver,
+    ) -> Result<SchemeSummary, EstimationError> {
+        let mut x = x0.to_vec();
+        let mut stages = Vec::new();
+        for round in 0..self.rounds {
+            for stage in &self.stages {
+                let mask = Mask::from_selectors(lin.parameters(), &stage.free)?;
+                let solver: &dyn Solver = stage.solver.as_deref().unwrap_or(default_solver);
+                let s = solver.solve(lin, &x, &mask)?;
+                x = s.x.clone();
+                let failed = s.termination.is_failed();
+                let name = if self.rounds > 1 {
+                    format!("{}#{}", stage.name, round + 1)
+                } else {
+                    stage.name.clone()
+                };
+                stages.push((name, s));
+                if failed {
+                    return Ok(SchemeSummary {
+                        scheme: self.name.clone(),
+                        x,
+                        stages,
+                    });
+                }
+            }
+        }
+        Ok(SchemeSummary {
+            scheme: self.name.clone(),
+            x,
+            stages,
+        })
+    }
+}

@@ -1,0 +1,1 @@
+//! Fitting a polynomial to any other model. SKELETON.

@@ -1,0 +1,160 @@
+//! Camera models (SPEC §3): each maps a centroid `(s, l)` to the two tangents `(tx, ty)`
+//! of its line of sight `u ∝ (−tx, −ty, 1)` in the camera frame, and back.
+//!
+//! A model carries its detector and its parameter vector (internal units: px, mm, rad,
+//! dimensionless), exposes the Jacobian of the tangents with respect to its parameters
+//! (for the internal and joint solves) and to the pixel (for the Newton inverse), and is
+//! serde + typetag so configs and calibration files name it by kind (`"model": "strict"`).
+
+pub mod fit;
+pub mod pinhole;
+pub mod polynomial;
+pub mod strict;
+
+use nalgebra::{Matrix2, Vector2, Vector3};
+
+use crate::frames::Detector;
+use navcal_estimator::Parameter;
+
+
+pub use pinhole::Pinhole;
+pub use polynomial::PointingPolynomial;
+pub use strict::StrictCamera;
+
+/// Errors of camera models.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum ModelError {
+    #[error("direction {0:?} is not in front of the camera (z <= 0)")]
+    BehindCamera([f64; 3]),
+    #[error("inverse projection did not converge to 1e-9 px after {iterations} iterations (last correction {last_px:.3e} px) for direction {direction:?}")]
+    NoConvergence {
+        iterations: usize,
+        last_px: f64,
+        direction: [f64; 3],
+    },
+    #[error("parameter vector has {got} entries, model `{kind}` has {want}")]
+    ParameterCount {
+        kind: &'static str,
+        got: usize,
+        want: usize,
+    },
+    #[error("invalid model: {0}")]
+    Invalid(String),
+}
+
+/// Tolerance of every inverse projection (SPEC §3).
+pub const INVERSE_TOLERANCE_PX: f64 = 1e-9;
+
+/// A pixel → line-of-sight model.
+#[typetag::serde(tag = "model")]
+pub trait CameraModel: std::fmt::Debug + Send + Sync + CameraModelClone {
+    /// The kind name used in files (`pinhole`, `strict`, `polynomial`).
+    fn kind(&self) -> &'static str;
+
+    fn detector(&self) -> &Detector;
+
+    /// The parameter vector's names, units and scales (group `internal`).
+    fn parameters(&self) -> Vec<Parameter>;
+
+    /// Current parameter values in internal units, in the order of `parameters()`.
+    fn values(&self) -> Vec<f64>;
+
+    /// Replace the parameter values.
+    fn set_values(&mut self, values: &[f64]) -> Result<(), ModelError>;
+
+    /// Tangents `(tx, ty)` of pixel `(s, l)`.
+    fn tangents(&self, s: f64, l: f64) -> Vector2<f64>;
+
+    /// Tangents and their Jacobian with respect to the parameters, written row-major
+    /// (`2 × n_params`) into `jac`.
+    fn tangents_with_jacobian(&self, s: f64, l: f64, jac: &mut [f64]) -> Vector2<f64>;
+
+    /// `∂(tx, ty)/∂(s, l)`.
+    fn pixel_jacobian(&self, s: f64, l: f64) -> Matrix2<f64>;
+
+    /// Unit line of sight of pixel `(s, l)` in the camera frame.
+    fn line_of_sight(&self, s: f64, l: f64) -> Vector3<f64> {
+        let t = self.tangents(s, l);
+        Vector3::new(-t.x, -t.y, 1.0).normalize()
+    }
+
+    /// Pixel `(s, l)` of a camera-frame direction, by Newton iteration on the tangents
+    /// (models with a closed form override it). Fails, rather than returning a wrong pixel,
+    /// when it does not converge to [`INVERSE_TOLERANCE_PX`].
+    fn project(&self, u: &Vector3<f64>) -> Result<Vector2<f64>, ModelError> {
+        newton_project(self, u)
+    }
+
+    /// Focal length in pixels that best describes the model near the centre (used for
+    /// whitening and reports).
+    fn focal_px(&self) -> f64 {
+        let d = self.detector();
+        let (cx, cy) = d.uncentred(0.0, 0.0);
+        let j = self.pixel_jacobian(cx, cy);
+        1.0 / (0.5 * (j[(0, 0)].abs() + j[(1, 1)].abs()))
+    }
+}
+
+/// Newton inverse shared by models without a closed form.
+pub fn newton_project<M: CameraModel + ?Sized>(
+    model: &M,
+    u: &Vector3<f64>,
+) -> Result<Vector2<f64>, ModelError> {
+    if u.z <= 0.0 || !u.iter().all(|v| v.is_finite()) {
+        return Err(ModelError::BehindCamera([u.x, u.y, u.z]));
+    }
+    let target = Vector2::new(-u.x / u.z, -u.y / u.z);
+    let d = model.detector();
+    // Start from the pinhole guess with the model's own central scale.
+    let (cx, cy) = d.uncentred(0.0, 0.0);
+    let j0 = model.pixel_jacobian(cx, cy);
+    let t0 = model.tangents(cx, cy);
+    let mut p = Vector2::new(cx, cy)
+        + j0.try_inverse()
+            .ok_or_else(|| ModelError::Invalid("singular pixel Jacobian".into()))?
+            * (target - t0);
+    let mut last = f64::INFINITY;
+    for _ in 0..50 {
+        let t = model.tangents(p.x, p.y);
+        let j = model.pixel_jacobian(p.x, p.y);
+        let Some(ji) = j.try_inverse() else {
+            break;
+        };
+        let dp = ji * (target - t);
+        p += dp;
+        last = dp.norm();
+        if !last.is_finite() {
+            break;
+        }
+        if last < INVERSE_TOLERANCE_PX * 1e-3 {
+            return Ok(p);
+        }
+    }
+    // Accept when the last correction is below tolerance (rounding may stop it short of
+    // the stricter inner threshold).
+    if last < INVERSE_TOLERANCE_PX {
+        return Ok(p);
+    }
+    Err(ModelError::NoConvergence {
+        iterations: 50,
+        last_px: last,
+        direction: [u.x, u.y, u.z],
+    })
+}
+
+/// Object-safe cloning of boxed models.
+pub trait CameraModelClone {
+    fn clone_box(&self) -> Box<dyn CameraModel>;
+}
+
+impl<T: CameraModel + Clone + 'static> CameraModelClone for T {
+    fn clone_box(&self) -> Box<dyn CameraModel> {
+        Box::new(self.clone())
+    }
+}
+
+impl Clone for Box<dyn CameraModel> {
+    fn clone(&self) -> Self {
+        self.clone_box()
+    }
+}

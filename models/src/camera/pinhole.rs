@@ -1,0 +1,107 @@
+//! The pinhole ground model (SPEC §3.1, eq. 1/8): `tx = (x − x0)/F`, `ty = (y − y0)/F`,
+//! `F = f / pixel_pitch`. Parameters `x0_px, y0_px, focal_mm`.
+
+use nalgebra::{Matrix2, Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::{CameraModel, ModelError};
+use crate::frames::Detector;
+use navcal_estimator::Parameter;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pinhole {
+    pub detector: Detector,
+    pub focal_mm: f64,
+    pub x0_px: f64,
+    pub y0_px: f64,
+}
+
+impl Pinhole {
+    pub fn new(detector: Detector, focal_mm: f64, x0_px: f64, y0_px: f64) -> Self {
+        Self {
+            detector,
+            focal_mm,
+            x0_px,
+            y0_px,
+        }
+    }
+}
+
+#[typetag::serde(name = "pinhole")]
+impl CameraModel for Pinhole {
+    fn kind(&self) -> &'static str {
+        "pinhole"
+    }
+
+    fn detector(&self) -> &Detector {
+        &self.detector
+    }
+
+    fn parameters(&self) -> Vec<Parameter> {
+        vec![
+            Parameter::new("x0", "px", 1.0, "internal"),
+            Parameter::new("y0", "px", 1.0, "internal"),
+            Parameter::new("f", "mm", 1.0, "internal"),
+        ]
+    }
+
+    fn values(&self) -> Vec<f64> {
+        vec![self.x0_px, self.y0_px, self.focal_mm]
+    }
+
+    fn set_values(&mut self, v: &[f64]) -> Result<(), ModelError> {
+        if v.len() != 3 {
+            return Err(ModelError::ParameterCount {
+                kind: "pinhole",
+                got: v.len(),
+                want: 3,
+            });
+        }
+        self.x0_px = v[0];
+        self.y0_px = v[1];
+        self.focal_mm = v[2];
+        Ok(())
+    }
+
+    fn tangents(&self, s: f64, l: f64) -> Vector2<f64> {
+        let (x, y) = self.detector.centred(s, l);
+        let f = self.detector.focal_px(self.focal_mm);
+        Vector2::new((x - self.x0_px) / f, (y - self.y0_px) / f)
+    }
+
+    fn tangents_with_jacobian(&self, s: f64, l: f64, jac: &mut [f64]) -> Vector2<f64> {
+        let t = self.tangents(s, l);
+        let f = self.detector.focal_px(self.focal_mm);
+        // ∂t/∂f_mm = −t / f_mm.
+        jac[..6].copy_from_slice(&[
+            -1.0 / f,
+            0.0,
+            -t.x / self.focal_mm,
+            0.0,
+            -1.0 / f,
+            -t.y / self.focal_mm,
+        ]);
+        t
+    }
+
+    fn pixel_jacobian(&self, _s: f64, _l: f64) -> Matrix2<f64> {
+        let f = self.detector.focal_px(self.focal_mm);
+        Matrix2::new(1.0 / f, 0.0, 0.0, 1.0 / f)
+    }
+
+    fn project(&self, u: &Vector3<f64>) -> Result<Vector2<f64>, ModelError> {
+        if u.z <= 0.0 || !u.iter().all(|v| v.is_finite()) {
+            return Err(ModelError::BehindCamera([u.x, u.y, u.z]));
+        }
+        let f = self.detector.focal_px(self.focal_mm);
+        let x = self.x0_px - f * u.x / u.z;
+        let y = self.y0_px - f * u.y / u.z;
+        let (s, l) = self.detector.uncentred(x, y);
+        Ok(Vector2::new(s, l))
+    }
+
+    fn focal_px(&self) -> f64 {
+        self.detector.focal_px(self.focal_mm)
+    }
+}

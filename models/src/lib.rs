@@ -1,0 +1,11 @@
+//! navcal-models: frames (SPEC §2), camera models (SPEC §3) and the calibration problems
+//! (SPEC §4) that implement the estimator's traits.
+
+pub mod camera;
+pub mod frames;
+pub mod observation;
+
+
+pub use camera::{CameraModel, ModelError, Pinhole, PointingPolynomial, StrictCamera};
+pub use frames::{Attitude, Detector, Mounting};
+pub use observation::Observation;

@@ -1,0 +1,30 @@
+//! One identified star (SPEC §8): its image, the reported attitude, the centroid and the
+//! catalog direction (already propagated and corrected for aberration by the reader).
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::frames::Attitude;
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Observation {
+    /// Image identifier; rows of one image are contiguous and share the attitude.
+    pub image: u64,
+    /// Reported ADCS attitude.
+    pub attitude: Attitude,
+    /// Centroid sample (column), px.
+    pub s: f64,
+    /// Centroid line (row), px.
+    pub l: f64,
+    /// Inertial unit vector of the star.
+    pub star: Vector3<f64>,
+    /// Line in the source file (1-based, header is line 1), 0 when not from a file.
+    pub line: u64,
+}
+
+impl Observation {
+    /// Star direction in ADCS components, `A(q) v`.
+    pub fn star_adcs(&self) -> Vector3<f64> {
+        self.attitude.matrix() * self.star
+    }
+}
