@@ -1,1 +1,64 @@
-fn main() {}
+//! `navcal`: the command line. It parses, wires and prints; every piece of work lives in
+//! the library crates. SPEC §9 fixes `calibrate` and `los`; the rest is navcal's own.
+//! Errors go through one reporting layer (anyhow) that prints the whole cause chain as one
+//! paragraph on stderr and exits non-zero.
+
+mod calibrate;
+mod sim;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "navcal",
+    version,
+    about = "On-orbit geometric calibration of optical navigation cameras and star trackers",
+    long_about = "navcal estimates a camera's mounting angles (external) and its pixel-to-line-of-sight \
+mapping (internal) from identified stars, with streaming normal equations (constant memory), \
+and evaluates the result. See README.md and docs/."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Calibrate a camera from an observation file (SPEC §9).
+    Calibrate(calibrate::CalibrateArgs),
+    /// Print each pixel's unit line of sight from a calibration (SPEC §9).
+    Los(calibrate::LosArgs),
+    /// Simulate observations of a scenario (SPEC §7): obs.csv, check.csv, camera.toml, truth.json.
+    Simulate(sim::SimulateArgs),
+    /// Evaluate a calibration against a simulation's truth (SPEC §6).
+    Evaluate(sim::EvaluateArgs),
+    /// Simulate → calibrate → evaluate from one config file.
+    Run(sim::RunArgs),
+    /// Reproduce the paper's experiments E1, E2, E3 and write a report.
+    Experiment(sim::ExperimentArgs),
+}
+
+fn main() -> ExitCode {
+    // A panic is a bug; still, report it as one paragraph and a non-zero exit, no backtrace.
+    std::panic::set_hook(Box::new(|info| {
+        eprintln!("navcal: internal error (please report): {info}");
+    }));
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Calibrate(a) => calibrate::calibrate(a),
+        Command::Los(a) => calibrate::los(a),
+        Command::Simulate(a) => sim::simulate_cmd(a),
+        Command::Evaluate(a) => sim::evaluate_cmd(a),
+        Command::Run(a) => sim::run_cmd(a),
+        Command::Experiment(a) => sim::experiment_cmd(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("navcal: error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -58,7 +58,12 @@ impl Diagnostics {
     ) -> Self {
         let n = normals.dim();
         let names: Vec<String> = (0..n)
-            .map(|i| params.get(i).map(|p| p.name.clone()).unwrap_or_else(|| format!("p{i}")))
+            .map(|i| {
+                params
+                    .get(i)
+                    .map(|p| p.name.clone())
+                    .unwrap_or_else(|| format!("p{i}"))
+            })
             .collect();
         if n == 0 {
             return Self::empty(names);
@@ -82,9 +87,7 @@ impl Diagnostics {
         let cond_of = |v: &Vec<f64>| {
             let max = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
             let min = v.iter().cloned().fold(f64::INFINITY, f64::min);
-            if !(max.is_finite() && min.is_finite()) {
-                f64::INFINITY
-            } else if min <= 0.0 {
+            if !(max.is_finite() && min.is_finite()) || min <= 0.0 {
                 f64::INFINITY
             } else {
                 max / min
@@ -141,7 +144,11 @@ impl Diagnostics {
         for a in 0..n {
             for b in 0..n {
                 let d = std_dev[a] * std_dev[b];
-                corr[a * n + b] = if d > 0.0 { cov[a * n + b] / d } else { f64::NAN };
+                corr[a * n + b] = if d > 0.0 {
+                    cov[a * n + b] / d
+                } else {
+                    f64::NAN
+                };
             }
         }
         let mut pairs = Vec::new();

@@ -228,8 +228,8 @@ impl Schur {
         let nl = self.nl;
         for a in 0..nl {
             let wa = w * jl[a];
-            for b in 0..nl {
-                self.hll[a * nl + b] += wa * jl[b];
+            for (h, &jb) in self.hll[a * nl..a * nl + nl].iter_mut().zip(jl) {
+                *h += wa * jb;
             }
             self.bl[a] += wa * r;
             for (g, &jgv) in jg.iter().enumerate() {

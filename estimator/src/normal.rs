@@ -21,16 +21,73 @@ use crate::params::Parameter;
 /// Only the upper triangle (row ≤ column) of `N` is updated while folding; `matrix()`
 /// returns the symmetric whole.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "NormalState")]
 pub struct NormalEquations {
-    n: usize,
+    pub(crate) n: usize,
     /// Row-major n×n; upper triangle valid.
+    pub(crate) ata: Vec<f64>,
+    pub(crate) atb: Vec<f64>,
+    pub(crate) rtr: f64,
+    /// Observations folded (an observation may give several rows).
+    pub(crate) observations: u64,
+    /// Residual rows folded.
+    pub(crate) rows: u64,
+}
+
+/// [`NormalEquations::add_row`] for `N` parameters (`NN = N²`, separate because stable Rust
+/// cannot compute it from `N`): the loops unroll and every index is a constant.
+#[inline(always)]
+fn add_row_fixed<const N: usize, const NN: usize>(
+    ata: &mut [f64; NN],
+    atb: &mut [f64; N],
+    j: &[f64; N],
+    r: f64,
+    w: f64,
+) {
+    for a in 0..N {
+        let wja = w * j[a];
+        for b in a..N {
+            ata[a * N + b] += wja * j[b];
+        }
+        atb[a] += wja * r;
+    }
+}
+
+/// The serialised form, validated on load so that a damaged checkpoint is an error rather
+/// than a panic at the next fold.
+#[derive(Deserialize)]
+struct NormalState {
+    n: usize,
     ata: Vec<f64>,
     atb: Vec<f64>,
     rtr: f64,
-    /// Observations folded (an observation may give several rows).
     observations: u64,
-    /// Residual rows folded.
     rows: u64,
+}
+
+impl TryFrom<NormalState> for NormalEquations {
+    type Error = String;
+
+    fn try_from(s: NormalState) -> Result<Self, String> {
+        if s.ata.len() != s.n * s.n || s.atb.len() != s.n {
+            return Err(format!(
+                "normal equations of n = {} need {} matrix entries and {} rhs entries, found {} and {}",
+                s.n,
+                s.n * s.n,
+                s.n,
+                s.ata.len(),
+                s.atb.len()
+            ));
+        }
+        Ok(Self {
+            n: s.n,
+            ata: s.ata,
+            atb: s.atb,
+            rtr: s.rtr,
+            observations: s.observations,
+            rows: s.rows,
+        })
+    }
 }
 
 impl NormalEquations {
@@ -70,16 +127,41 @@ impl NormalEquations {
     /// Fold one residual row: `j` has `n` entries.
     #[inline]
     pub fn add_row(&mut self, j: &[f64], r: f64, w: f64) {
+        debug_assert_eq!(j.len(), self.n);
+        // Small problems (the external step has 3 parameters) are dominated by loop and
+        // bounds-check overhead in the general fold; sizes known at compile time unroll.
+        macro_rules! fixed {
+            ($n:literal, $nn:literal) => {
+                if let (Ok(ata), Ok(atb), Ok(j)) = (
+                    <&mut [f64; $nn]>::try_from(self.ata.as_mut_slice()),
+                    <&mut [f64; $n]>::try_from(self.atb.as_mut_slice()),
+                    <&[f64; $n]>::try_from(j),
+                ) {
+                    add_row_fixed::<$n, $nn>(ata, atb, j, r, w);
+                    self.rtr += w * r * r;
+                    self.rows += 1;
+                    return;
+                }
+            };
+        }
+        match self.n {
+            1 => fixed!(1, 1),
+            2 => fixed!(2, 4),
+            3 => fixed!(3, 9),
+            4 => fixed!(4, 16),
+            5 => fixed!(5, 25),
+            6 => fixed!(6, 36),
+            _ => {}
+        }
         let n = self.n;
-        debug_assert_eq!(j.len(), n);
         for a in 0..n {
             let wja = w * j[a];
             if wja == 0.0 {
                 continue;
             }
-            let row = &mut self.ata[a * n..a * n + n];
-            for b in a..n {
-                row[b] += wja * j[b];
+            let row = &mut self.ata[a * n + a..a * n + n];
+            for (dst, &jb) in row.iter_mut().zip(&j[a..]) {
+                *dst += wja * jb;
             }
             self.atb[a] += wja * r;
         }
@@ -161,8 +243,15 @@ impl NormalEquations {
         let n = self.n;
         Mat::from_fn(n, n, |a, b| {
             let v = self.get(a, b) * scales[a] * scales[b];
-            if a == b {
-                v * (1.0 + damping)
+            if a == b && damping != 0.0 {
+                // Marquardt: the scaled diagonal is 1, so this is N + λ diag N. A parameter
+                // the data do not see at this iterate (zero diagonal, scale 1) gets λ in its
+                // own units instead of λ·0, so LM can still step the others and move on.
+                if v > 0.0 {
+                    v * (1.0 + damping)
+                } else {
+                    v + damping
+                }
             } else {
                 v
             }
@@ -186,7 +275,8 @@ impl NormalEquations {
 
     /// Solve `N x = rhs` by Cholesky of the Jacobi-scaled matrix. `damping` multiplies the
     /// diagonal by `1 + damping` (Levenberg–Marquardt in Marquardt's scaled form; 0 for
-    /// Gauss-Newton). A matrix that is not numerically positive definite, or whose scaled
+    /// Gauss-Newton); a zero diagonal (a parameter with no effect at this iterate) gets
+    /// `damping` added instead. A matrix that is not numerically positive definite, or whose scaled
     /// condition number exceeds `1e14`, is an error carrying diagnostics.
     pub fn solve_rhs(
         &self,

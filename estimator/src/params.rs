@@ -72,10 +72,9 @@ impl Mask {
     pub fn from_names(params: &[Parameter], names: &[&str]) -> Result<Self, EstimationError> {
         let mut m = Self::none(params.len());
         for name in names {
-            let i = params
-                .iter()
-                .position(|p| p.name == *name)
-                .ok_or_else(|| EstimationError::InvalidInput(format!("unknown parameter `{name}`")))?;
+            let i = params.iter().position(|p| p.name == *name).ok_or_else(|| {
+                EstimationError::InvalidInput(format!("unknown parameter `{name}`"))
+            })?;
             m.free[i] = true;
         }
         Ok(m)
@@ -83,7 +82,10 @@ impl Mask {
 
     /// Free every parameter whose name or group is listed; a selector that matches
     /// nothing is an error (so a typo in a scheme never silently freezes a parameter).
-    pub fn from_selectors(params: &[Parameter], selectors: &[String]) -> Result<Self, EstimationError> {
+    pub fn from_selectors(
+        params: &[Parameter],
+        selectors: &[String],
+    ) -> Result<Self, EstimationError> {
         let mut m = Self::none(params.len());
         for sel in selectors {
             let mut hit = false;

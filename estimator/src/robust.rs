@@ -118,7 +118,8 @@ impl RobustState {
         self.rows = r.len();
         if self.estimating {
             let l = if r2 > 0.0 { r2.log10() } else { LOG_MIN };
-            let b = (((l - LOG_MIN) / (LOG_MAX - LOG_MIN)) * BINS as f64).clamp(0.0, (BINS - 1) as f64);
+            let b =
+                (((l - LOG_MIN) / (LOG_MAX - LOG_MIN)) * BINS as f64).clamp(0.0, (BINS - 1) as f64);
             self.hist[b as usize] += 1;
         }
         match self.sigma {

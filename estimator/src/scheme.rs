@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::EstimationError;
 use crate::linearization::Linearization;
 use crate::params::Mask;
-use crate::solver::Solver;
+use crate::solver::{Solver, SolverState};
 use crate::summary::SolveSummary;
 
 /// One solve: the parameters it frees, by name or group, and optionally its own solver.
@@ -32,6 +32,18 @@ pub struct Scheme {
 
 fn one() -> usize {
     1
+}
+
+/// Where a scheme run stands, for checkpoint and resume: the stages done, the one under way
+/// (its start vector and its solver's last saved state).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SchemeState {
+    pub completed: Vec<(String, SolveSummary)>,
+    /// Index of the stage under way, counting over rounds × stages.
+    pub stage: usize,
+    /// Parameter vector the stage under way started from.
+    pub stage_x0: Vec<f64>,
+    pub solver: Option<SolverState>,
 }
 
 /// Summaries of every stage in order.
@@ -119,28 +131,56 @@ impl Scheme {
         x0: &[f64],
         default_solver: &dyn Solver,
     ) -> Result<SchemeSummary, EstimationError> {
-        let mut x = x0.to_vec();
-        let mut stages = Vec::new();
-        for round in 0..self.rounds {
-            for stage in &self.stages {
-                let mask = Mask::from_selectors(lin.parameters(), &stage.free)?;
-                let solver: &dyn Solver = stage.solver.as_deref().unwrap_or(default_solver);
-                let s = solver.solve(lin, &x, &mask)?;
-                x = s.x.clone();
-                let failed = s.termination.is_failed();
-                let name = if self.rounds > 1 {
-                    format!("{}#{}", stage.name, round + 1)
-                } else {
-                    stage.name.clone()
-                };
-                stages.push((name, s));
-                if failed {
-                    return Ok(SchemeSummary {
-                        scheme: self.name.clone(),
-                        x,
-                        stages,
-                    });
-                }
+        self.run_resumable(lin, x0, default_solver, None, &mut |_| Ok(()))
+    }
+
+    /// [`Scheme::run`], resuming from `resume` and handing `save` the state after every
+    /// accepted iterate and every finished stage. Solvers are deterministic, so a resumed
+    /// run ends exactly where an uninterrupted one does.
+    pub fn run_resumable(
+        &self,
+        lin: &mut dyn Linearization,
+        x0: &[f64],
+        default_solver: &dyn Solver,
+        resume: Option<SchemeState>,
+        save: &mut dyn FnMut(&SchemeState) -> Result<(), EstimationError>,
+    ) -> Result<SchemeSummary, EstimationError> {
+        let (mut stages, first, mut x, mut solver_state) = match resume {
+            Some(st) => (st.completed, st.stage, st.stage_x0, st.solver),
+            None => (Vec::new(), 0, x0.to_vec(), None),
+        };
+        let total = self.rounds * self.stages.len();
+        for index in first..total {
+            let round = index / self.stages.len();
+            let stage = &self.stages[index % self.stages.len()];
+            let mask = Mask::from_selectors(lin.parameters(), &stage.free)?;
+            let solver: &dyn Solver = stage.solver.as_deref().unwrap_or(default_solver);
+            let stage_x0 = x.clone();
+            let done = stages.clone();
+            let s = solver.solve_resumable(lin, &x, &mask, solver_state.take(), &mut |st| {
+                save(&SchemeState {
+                    completed: done.clone(),
+                    stage: index,
+                    stage_x0: stage_x0.clone(),
+                    solver: Some(st.clone()),
+                })
+            })?;
+            x = s.x.clone();
+            let failed = s.termination.is_failed();
+            let name = if self.rounds > 1 {
+                format!("{}#{}", stage.name, round + 1)
+            } else {
+                stage.name.clone()
+            };
+            stages.push((name, s));
+            save(&SchemeState {
+                completed: stages.clone(),
+                stage: index + 1,
+                stage_x0: x.clone(),
+                solver: None,
+            })?;
+            if failed {
+                break;
             }
         }
         Ok(SchemeSummary {

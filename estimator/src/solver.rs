@@ -28,6 +28,33 @@ pub trait Solver: std::fmt::Debug + Send + Sync {
         x0: &[f64],
         mask: &Mask,
     ) -> Result<SolveSummary, EstimationError>;
+
+    /// [`Solver::solve`], resuming from a saved iterate and reporting each accepted one to
+    /// `save` (for checkpoints). Solvers without mid-solve resume restart the solve from
+    /// `x0`, which is just as deterministic, only slower.
+    fn solve_resumable(
+        &self,
+        lin: &mut dyn Linearization,
+        x0: &[f64],
+        mask: &Mask,
+        resume: Option<SolverState>,
+        save: &mut dyn FnMut(&SolverState) -> Result<(), EstimationError>,
+    ) -> Result<SolveSummary, EstimationError> {
+        let _ = (resume, save);
+        self.solve(lin, x0, mask)
+    }
+}
+
+/// A solver's state between two iterations: enough to continue exactly where it stopped.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SolverState {
+    /// Iterations completed.
+    pub iteration: usize,
+    pub passes: usize,
+    /// Iterate after `iteration` steps.
+    pub x: Vec<f64>,
+    pub initial_cost: f64,
+    pub history: Vec<IterationRecord>,
 }
 
 /// Free parameters of `params` under `mask`.
@@ -36,7 +63,11 @@ pub fn free_parameters(params: &[Parameter], free: &[usize]) -> Vec<Parameter> {
 }
 
 /// Check the input common to every solver.
-pub fn check_input(lin: &dyn Linearization, x0: &[f64], mask: &Mask) -> Result<(), EstimationError> {
+pub fn check_input(
+    lin: &dyn Linearization,
+    x0: &[f64],
+    mask: &Mask,
+) -> Result<(), EstimationError> {
     let n = lin.parameters().len();
     if x0.len() != n || mask.len() != n {
         return Err(EstimationError::InvalidInput(format!(
@@ -117,6 +148,10 @@ pub struct GaussNewton {
     pub max_iterations: usize,
     /// ε on the scaled step.
     pub step_tolerance: f64,
+    /// Also converged when the cost changes by less than this fraction between passes:
+    /// on an ill-conditioned problem rounding keeps the step from ever reaching ε while
+    /// the cost has long stopped moving.
+    pub cost_tolerance: f64,
 }
 
 impl Default for GaussNewton {
@@ -124,6 +159,7 @@ impl Default for GaussNewton {
         Self {
             max_iterations: 50,
             step_tolerance: 1e-9,
+            cost_tolerance: 1e-12,
         }
     }
 }
@@ -140,21 +176,40 @@ impl Solver for GaussNewton {
         x0: &[f64],
         mask: &Mask,
     ) -> Result<SolveSummary, EstimationError> {
+        self.solve_resumable(lin, x0, mask, None, &mut |_| Ok(()))
+    }
+
+    fn solve_resumable(
+        &self,
+        lin: &mut dyn Linearization,
+        x0: &[f64],
+        mask: &Mask,
+        resume: Option<SolverState>,
+        save: &mut dyn FnMut(&SolverState) -> Result<(), EstimationError>,
+    ) -> Result<SolveSummary, EstimationError> {
         check_input(lin, x0, mask)?;
         let free = mask.free_indices();
         let params = lin.parameters().to_vec();
         let fp = free_parameters(&params, &free);
-        let mut x = x0.to_vec();
-        let mut history = Vec::new();
-        let mut passes = 0;
-        let mut initial_cost = f64::NAN;
+        let (start_it, mut x, mut history, mut passes, mut initial_cost) = match resume {
+            Some(st) if st.x.len() == x0.len() => {
+                (st.iteration, st.x, st.history, st.passes, st.initial_cost)
+            }
+            Some(_) => {
+                return Err(EstimationError::InvalidInput(
+                    "checkpointed iterate has the wrong number of parameters".into(),
+                ))
+            }
+            None => (0, x0.to_vec(), Vec::new(), 0, f64::NAN),
+        };
         let mut last: Option<NormalEquations> = None;
         lin.accept(&x)?;
         let mut termination = Termination::IterationCap {
             iterations: self.max_iterations,
         };
-        let mut iterations = 0;
-        for it in 0..self.max_iterations {
+        let mut iterations = start_it;
+        let mut prev_cost = history.last().map(|h: &IterationRecord| h.cost);
+        for it in start_it..self.max_iterations {
             let n = lin.normals(&x, &free)?;
             passes += 1;
             if it == 0 {
@@ -173,6 +228,10 @@ impl Solver for GaussNewton {
                 last = Some(n);
                 break;
             }
+            let stalled = prev_cost
+                .map(|c| (c - n.rtr()).abs() <= self.cost_tolerance * c.abs())
+                .unwrap_or(false);
+            prev_cost = Some(n.rtr());
             let step = match n.step(0.0, &fp) {
                 Ok(s) => s,
                 Err(EstimationError::Singular(s)) => {
@@ -203,6 +262,22 @@ impl Solver for GaussNewton {
                 };
                 break;
             }
+            if stalled {
+                termination = Termination::Converged {
+                    reason: format!(
+                        "cost changed by less than {:.1e} of itself (scaled step {size:.3e})",
+                        self.cost_tolerance
+                    ),
+                };
+                break;
+            }
+            save(&SolverState {
+                iteration: iterations,
+                passes,
+                x: x.clone(),
+                initial_cost,
+                history: history.clone(),
+            })?;
         }
         Ok(summarise(
             self.name(),

@@ -4,6 +4,9 @@
 
 use crate::error::EstimationError;
 
+/// The visitor a pass hands each chunk to (what an [`FnSource`] closure receives).
+pub type Visit<'v, O> = &'v mut dyn FnMut(&[O]) -> Result<(), EstimationError>;
+
 /// A re-readable stream of observations.
 pub trait ObservationSource<O> {
     /// Visit every observation once, in order, in chunks of any size.

@@ -26,6 +26,18 @@ impl Termination {
     }
 }
 
+impl std::fmt::Display for Termination {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Termination::Converged { reason } => write!(f, "converged ({reason})"),
+            Termination::IterationCap { iterations } => {
+                write!(f, "stopped at the iteration cap ({iterations})")
+            }
+            Termination::Failed { reason } => write!(f, "failed: {reason}"),
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct IterationRecord {
     pub iteration: usize,

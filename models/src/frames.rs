@@ -211,7 +211,10 @@ impl Detector {
     /// The focal-plane grid of SPEC §7: every `step` px plus the last row and column.
     pub fn grid(&self, step: u32) -> Vec<(f64, f64)> {
         let axis = |n: u32| {
-            let mut v: Vec<f64> = (0..n).step_by(step.max(1) as usize).map(|i| i as f64).collect();
+            let mut v: Vec<f64> = (0..n)
+                .step_by(step.max(1) as usize)
+                .map(|i| i as f64)
+                .collect();
             if *v.last().unwrap() != (n - 1) as f64 {
                 v.push((n - 1) as f64);
             }

@@ -1,1 +1,78 @@
-//! Fitting a polynomial to any other model. SKELETON.
+//! Fitting a pointing polynomial (SPEC §3.3) to any other camera model by least squares
+//! over a detector grid (SPEC §7's focal-plane grid). This is how a pinhole or strict
+//! ground calibration becomes the polynomial's starting point for the internal step.
+//!
+//! The design matrix is built on the polynomial's scaled monomials (all in [−1, 1]) and
+//! solved by Householder QR, so the solve never squares the condition number as normal
+//! equations would.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::polynomial::{monomials_scaled, n_terms};
+use super::{CameraModel, ModelError, PointingPolynomial};
+
+/// Least-squares polynomial of total degree `degree` reproducing `model`'s tangents on the
+/// grid `model.detector().grid(grid_step_px)`.
+pub fn fit_polynomial(
+    model: &dyn CameraModel,
+    degree: u32,
+    grid_step_px: u32,
+) -> Result<PointingPolynomial, ModelError> {
+    let detector = *model.detector();
+    // Validates degree and detector before any work.
+    let template = PointingPolynomial::new(detector, degree)?;
+    if grid_step_px == 0 {
+        return Err(ModelError::Invalid(
+            "fit: grid step must be at least 1 px".into(),
+        ));
+    }
+    let grid = detector.grid(grid_step_px);
+    let n = n_terms(degree);
+    if grid.len() < n {
+        return Err(ModelError::Invalid(format!(
+            "fit: {} grid points cannot determine {n} terms per axis",
+            grid.len()
+        )));
+    }
+    let mut a = DMatrix::<f64>::zeros(grid.len(), n);
+    let mut b = DMatrix::<f64>::zeros(grid.len(), 2);
+    let mut m = [0.0; 21];
+    for (r, &(s, l)) in grid.iter().enumerate() {
+        let (u, v) = template.scaled(s, l);
+        monomials_scaled(degree, u, v, &mut m);
+        for (k, mk) in m[..n].iter().enumerate() {
+            a[(r, k)] = *mk;
+        }
+        let t = model.tangents(s, l);
+        if !(t.x.is_finite() && t.y.is_finite()) {
+            return Err(ModelError::Invalid(format!(
+                "fit: model `{}` gives non-finite tangents at pixel ({s}, {l})",
+                model.kind()
+            )));
+        }
+        b[(r, 0)] = t.x;
+        b[(r, 1)] = t.y;
+    }
+    let qr = a.qr();
+    let r = qr.r();
+    // A rank-deficient grid (e.g. a single row) shows as a vanishing diagonal of R; the
+    // monomials are O(1), so an absolute threshold relative to the largest is meaningful.
+    let rmax = (0..n).map(|k| r[(k, k)].abs()).fold(0.0, f64::max);
+    if (0..n).any(|k| r[(k, k)].abs() <= 1e-10 * rmax) {
+        return Err(ModelError::Invalid(format!(
+            "fit: the {}-point grid does not determine a degree-{degree} polynomial (rank deficient)",
+            grid.len()
+        )));
+    }
+    let mut qtb = b;
+    qr.q_tr_mul(&mut qtb);
+    let qtb = qtb.rows(0, n).into_owned();
+    let x = r
+        .solve_upper_triangular(&qtb)
+        .ok_or_else(|| ModelError::Invalid("fit: singular triangular factor".into()))?;
+    let col = |c: usize| -> Vec<f64> {
+        let v: DVector<f64> = x.column(c).into_owned();
+        v.iter().copied().collect()
+    };
+    PointingPolynomial::from_scaled(detector, degree, col(0), col(1))
+}

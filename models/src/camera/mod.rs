@@ -16,7 +16,7 @@ use nalgebra::{Matrix2, Vector2, Vector3};
 use crate::frames::Detector;
 use navcal_estimator::Parameter;
 
-
+pub use fit::fit_polynomial;
 pub use pinhole::Pinhole;
 pub use polynomial::PointingPolynomial;
 pub use strict::StrictCamera;
@@ -142,14 +142,19 @@ pub fn newton_project<M: CameraModel + ?Sized>(
     })
 }
 
-/// Object-safe cloning of boxed models.
+/// Object-safe cloning of boxed models, and downcasting for specialised paths.
 pub trait CameraModelClone {
     fn clone_box(&self) -> Box<dyn CameraModel>;
+    fn as_any(&self) -> &dyn std::any::Any;
 }
 
 impl<T: CameraModel + Clone + 'static> CameraModelClone for T {
     fn clone_box(&self) -> Box<dyn CameraModel> {
         Box::new(self.clone())
+    }
+
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
     }
 }
 

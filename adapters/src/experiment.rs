@@ -1,0 +1,566 @@
+//! Config-driven pipelines: `navcal run EXPERIMENT.toml` (simulate → calibrate → evaluate)
+//! and `navcal experiment paper` (the paper's experiments E1, E2, E3 of SPEC §7, plus
+//! navcal's attitude-aware variant), with the accuracy-versus-images curves of SPEC §6.
+//!
+//! Everything random comes from the scenario's seeds; the same config gives the same
+//! numbers on every machine.
+
+use std::time::Instant;
+
+use navcal_estimator::{GaussNewton, RobustLoss, Scheme, SliceSource, Solver};
+use navcal_models::camera::CameraModel;
+use navcal_models::frames::Mounting;
+use navcal_models::Observation;
+use serde::{Deserialize, Serialize};
+
+use crate::catalog::Catalog;
+use crate::evaluate::{
+    accuracy_image_counts, check_stars, focal_plane_map, AccuracyPoint, CheckStats, FocalPlaneMap,
+    MapStats,
+};
+use crate::pipeline::{
+    calibrate, starting_camera, CalibrateConfig, CalibrationRun, ModelChoice, PipelineError,
+};
+use crate::scenario::{MountingDeg, Scenario};
+use crate::simulate::{simulate, Simulation};
+
+/// Errors of an experiment.
+#[derive(Debug, thiserror::Error)]
+pub enum ExperimentError {
+    #[error("simulation failed")]
+    Simulation(#[from] crate::simulate::SimError),
+    #[error("calibration `{id}` failed")]
+    Calibration {
+        id: String,
+        #[source]
+        source: PipelineError,
+    },
+    #[error("evaluation failed: {0}")]
+    Evaluation(String),
+    #[error("config {path}: {message}")]
+    Config { path: String, message: String },
+}
+
+/// Where a calibration starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Start {
+    /// Ground (table 2 "initial") mounting and internal model.
+    Ground,
+    /// True mounting, ground internal model (E1: external known).
+    TrueExternal,
+}
+
+/// Calibration settings of a config file: scheme and solver are serde/typetag values.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationSpec {
+    #[serde(default = "default_scheme")]
+    pub scheme: Scheme,
+    #[serde(default = "default_model")]
+    pub model: ModelChoice,
+    #[serde(default = "default_solver")]
+    pub solver: Box<dyn Solver>,
+    #[serde(default)]
+    pub centroid_sigma_px: Option<f64>,
+    #[serde(default)]
+    pub attitude_sigma_arcsec: Option<f64>,
+    #[serde(default)]
+    pub robust: RobustLoss,
+    #[serde(default = "default_start")]
+    pub start: Start,
+}
+
+fn default_scheme() -> Scheme {
+    Scheme::stepwise(1)
+}
+fn default_model() -> ModelChoice {
+    ModelChoice::Polynomial { degree: 3 }
+}
+fn default_solver() -> Box<dyn Solver> {
+    Box::new(GaussNewton::default())
+}
+fn default_start() -> Start {
+    Start::Ground
+}
+
+impl CalibrationSpec {
+    /// The pipeline config (solver and scheme cloned through serde, as typetag allows).
+    pub fn config(&self) -> CalibrateConfig {
+        CalibrateConfig {
+            scheme: clone_serde(&self.scheme),
+            model: self.model,
+            solver: clone_serde(&self.solver),
+            centroid_sigma_px: self.centroid_sigma_px,
+            attitude_sigma_arcsec: self.attitude_sigma_arcsec,
+            robust: self.robust,
+        }
+    }
+}
+
+/// Deep copy of a serde value (typetag boxes are not `Clone`).
+pub fn clone_serde<T: Serialize + for<'de> Deserialize<'de>>(v: &T) -> T {
+    let j = serde_json::to_value(v).expect("config values serialise");
+    serde_json::from_value(j).expect("config values deserialise")
+}
+
+/// The `run EXPERIMENT.toml` file.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    #[serde(default)]
+    pub name: String,
+    #[serde(default)]
+    pub scenario: Scenario,
+    pub calibration: CalibrationSpec,
+    /// Compute the accuracy-versus-images curve.
+    #[serde(default = "yes")]
+    pub curve: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl RunConfig {
+    pub fn parse(text: &str, origin: &str) -> Result<Self, ExperimentError> {
+        toml::from_str(text).map_err(|e| ExperimentError::Config {
+            path: origin.into(),
+            message: e.to_string(),
+        })
+    }
+}
+
+/// Result of one calibration + evaluation.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Evaluated {
+    pub id: String,
+    pub title: String,
+    pub mounting_deg: [f64; 3],
+    pub true_mounting_deg: [f64; 3],
+    pub model: String,
+    /// Internal parameters (raw, paper convention for the polynomial).
+    pub internal_raw: Vec<(String, f64)>,
+    pub map: MapStats,
+    pub check: CheckStats,
+    pub curve: Vec<AccuracyPoint>,
+    /// Points of the curve that could not be computed, and why (too few stars...).
+    pub curve_skipped: Vec<(usize, String)>,
+    pub iterations: Vec<(String, usize)>,
+    pub scaled_condition: Vec<(String, f64)>,
+    pub seconds: f64,
+    #[serde(skip)]
+    pub focal_plane: Option<FocalPlaneMap>,
+}
+
+/// The observations of the first `n` images (rows of one image are contiguous).
+pub fn first_images(obs: &[Observation], n: usize) -> &[Observation] {
+    let mut seen = 0usize;
+    let mut last: Option<u64> = None;
+    for (i, o) in obs.iter().enumerate() {
+        if last != Some(o.image) {
+            if seen == n {
+                return &obs[..i];
+            }
+            seen += 1;
+            last = Some(o.image);
+        }
+    }
+    obs
+}
+
+/// Truth a calibration is judged against.
+pub struct Judge<'a> {
+    pub camera: &'a dyn CameraModel,
+    pub mounting: Mounting,
+    pub check: &'a [Observation],
+    pub ifov_rad: f64,
+}
+
+impl Judge<'_> {
+    pub fn evaluate(
+        &self,
+        run: &CalibrationRun,
+    ) -> Result<(FocalPlaneMap, CheckStats), ExperimentError> {
+        let map = focal_plane_map(
+            run.internal.as_ref(),
+            &run.mounting,
+            self.camera,
+            &self.mounting,
+            self.ifov_rad,
+            8,
+        )
+        .map_err(|e| ExperimentError::Evaluation(e.to_string()))?;
+        let check = check_stars(run.internal.as_ref(), &run.mounting, self.check)
+            .map_err(|e| ExperimentError::Evaluation(e.to_string()))?;
+        Ok((map, check))
+    }
+}
+
+/// Calibrate on all images and on the first 1, 2, 5, ... (the accuracy curve), evaluate
+/// each against `judge`.
+#[allow(clippy::too_many_arguments)]
+pub fn calibrate_and_evaluate(
+    id: &str,
+    title: &str,
+    obs: &[Observation],
+    mounting0: &Mounting,
+    camera0: &dyn CameraModel,
+    cfg: &CalibrateConfig,
+    judge: &Judge,
+    curve: bool,
+) -> Result<(Evaluated, CalibrationRun), ExperimentError> {
+    let t0 = Instant::now();
+    let run = calibrate(mounting0, camera0, SliceSource::new(obs), cfg).map_err(|source| {
+        ExperimentError::Calibration {
+            id: id.into(),
+            source,
+        }
+    })?;
+    let (map, check) = judge.evaluate(&run)?;
+    let images = obs.last().map(|o| o.image as usize + 1).unwrap_or(0);
+    let mut points = Vec::new();
+    let mut skipped = Vec::new();
+    if curve {
+        for n in accuracy_image_counts(images) {
+            let part = first_images(obs, n);
+            match calibrate(mounting0, camera0, SliceSource::new(part), cfg) {
+                Ok(r) => {
+                    let (m, c) = judge.evaluate(&r)?;
+                    points.push(AccuracyPoint::new(n, &m.stats, &c));
+                }
+                Err(e) => skipped.push((n, format!("{e}"))),
+            }
+        }
+    }
+    let internal_raw = raw_parameters(run.internal.as_ref());
+    let [p, r, y] = judge.mounting.degrees();
+    let ev = Evaluated {
+        id: id.into(),
+        title: title.into(),
+        mounting_deg: run.mounting.degrees(),
+        true_mounting_deg: [p, r, y],
+        model: run.internal.kind().into(),
+        internal_raw,
+        map: map.stats,
+        check,
+        curve: points,
+        curve_skipped: skipped,
+        iterations: run
+            .summary
+            .stages
+            .iter()
+            .map(|(n, s)| (n.clone(), s.iterations))
+            .collect(),
+        scaled_condition: run
+            .summary
+            .stages
+            .iter()
+            .map(|(n, s)| {
+                (
+                    n.clone(),
+                    s.diagnostics
+                        .as_ref()
+                        .map(|d| d.scaled_condition_number)
+                        .unwrap_or(f64::NAN),
+                )
+            })
+            .collect(),
+        seconds: t0.elapsed().as_secs_f64(),
+        focal_plane: Some(map),
+    };
+    Ok((ev, run))
+}
+
+/// Internal parameters in report units: the polynomial's raw (paper, table 3) coefficients
+/// `a0..`, `b0..`; other models their parameter vector.
+pub fn raw_parameters(model: &dyn CameraModel) -> Vec<(String, f64)> {
+    if let Some(p) = model
+        .as_any()
+        .downcast_ref::<navcal_models::camera::PointingPolynomial>()
+    {
+        let (ax, ay) = p.raw_coefficients();
+        let mut out: Vec<(String, f64)> = ax
+            .iter()
+            .enumerate()
+            .map(|(i, v)| (format!("a{i}"), *v))
+            .collect();
+        out.extend(ay.iter().enumerate().map(|(i, v)| (format!("b{i}"), *v)));
+        return out;
+    }
+    model
+        .parameters()
+        .iter()
+        .zip(model.values())
+        .map(|(p, v)| (p.name.clone(), v))
+        .collect()
+}
+
+/// Outcome of `run`.
+#[derive(Debug)]
+pub struct RunOutcome {
+    pub simulation: Simulation,
+    pub result: Evaluated,
+    pub run: CalibrationRun,
+}
+
+/// `navcal run`: simulate the scenario, calibrate as configured, evaluate.
+pub fn run_config(cfg: &RunConfig, catalog: &dyn Catalog) -> Result<RunOutcome, ExperimentError> {
+    let sim = simulate(&cfg.scenario, catalog)?;
+    let obs = sim.calibration_observations();
+    let check = sim.check_observations();
+    let ground = sim.truth.ground;
+    let truth_cam = sim.truth.true_camera.clone();
+    let true_m = sim.truth.true_mounting();
+    let mounting0 = match cfg.calibration.start {
+        Start::Ground => ground.mounting(),
+        Start::TrueExternal => true_m,
+    };
+    let cal = cfg.calibration.config();
+    let camera0 = starting_camera(ground.model().as_ref(), cal.model).map_err(|source| {
+        ExperimentError::Calibration {
+            id: cfg.name.clone(),
+            source,
+        }
+    })?;
+    let judge = Judge {
+        camera: &truth_cam,
+        mounting: true_m,
+        check: &check,
+        ifov_rad: ground.ifov_rad(),
+    };
+    let (result, run) = calibrate_and_evaluate(
+        &cfg.name,
+        &cfg.name,
+        &obs,
+        &mounting0,
+        camera0.as_ref(),
+        &cal,
+        &judge,
+        cfg.curve,
+    )?;
+    Ok(RunOutcome {
+        simulation: sim,
+        result,
+        run,
+    })
+}
+
+/// The `experiment paper` config (docs/experiments/paper.toml).
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaperConfig {
+    #[serde(default)]
+    pub scenario: Scenario,
+    /// E3: the new true mounting and the start (the paper's table 4).
+    pub e3_true_mounting: MountingDeg,
+    pub e3_start_mounting: MountingDeg,
+    /// E3 simulates new images with this seed.
+    pub e3_seed: u64,
+    /// Polynomial degree (the paper: 3).
+    #[serde(default = "three")]
+    pub degree: u32,
+    #[serde(default = "default_solver")]
+    pub solver: Box<dyn Solver>,
+    /// navcal's attitude-aware weighting, run beside the paper's unit weights.
+    pub navcal_centroid_sigma_px: f64,
+    pub navcal_attitude_sigma_arcsec: f64,
+}
+
+fn three() -> u32 {
+    3
+}
+
+impl PaperConfig {
+    /// The shipped config.
+    pub const DEFAULT_TOML: &'static str = include_str!("../../docs/experiments/paper.toml");
+
+    pub fn parse(text: &str, origin: &str) -> Result<Self, ExperimentError> {
+        toml::from_str(text).map_err(|e| ExperimentError::Config {
+            path: origin.into(),
+            message: e.to_string(),
+        })
+    }
+}
+
+/// What the paper reports, for the side-by-side table.
+pub mod paper_claims {
+    /// E1 max per-pixel error, arcsec.
+    pub const E1_MAX_ARCSEC: f64 = 0.2;
+    /// E2 max per-pixel error, arcsec.
+    pub const E2_MAX_ARCSEC: f64 = 0.3;
+    /// E2 external result (table 3), degrees.
+    pub const E2_EXTERNAL_DEG: [f64; 3] = [30.028841, 19.997071, 14.987725];
+    /// E3 result (table 4), degrees.
+    pub const E3_EXTERNAL_DEG: [f64; 3] = [30.030837, 19.995062, 14.988801];
+    /// Table 3 coefficients a0..a9, b0..b9 as printed (a6/a7 and b6/b7 swapped relative to
+    /// eq. 11, SPEC §7).
+    pub const TABLE3_A: [f64; 10] = [
+        2.4480767e-6,
+        1.0019344e-5,
+        -2.8177559e-10,
+        -7.6677322e-11,
+        1.8303567e-11,
+        -3.0324824e-11,
+        -5.9807857e-13,
+        -2.9989689e-15,
+        -5.7881757e-13,
+        2.1377457e-14,
+    ];
+    pub const TABLE3_B: [f64; 10] = [
+        -9.0377395e-7,
+        -1.2058016e-10,
+        1.0023755e-5,
+        9.8131873e-12,
+        -4.7674132e-11,
+        2.9503587e-11,
+        3.3012964e-14,
+        -6.2350349e-13,
+        1.1342395e-14,
+        -5.7303517e-13,
+    ];
+}
+
+/// Everything `experiment paper` computed.
+#[derive(Debug, Serialize, Deserialize)]
+pub struct PaperReport {
+    pub scenario: Scenario,
+    pub calibration_rows: usize,
+    pub calibration_images: usize,
+    pub stars_per_image: f64,
+    pub check_stars: usize,
+    pub experiments: Vec<Evaluated>,
+    pub seconds: f64,
+}
+
+/// Run E1, E2, E3 of SPEC §7 and navcal's attitude-aware E1/E2.
+pub fn run_paper(
+    cfg: &PaperConfig,
+    catalog: &dyn Catalog,
+    progress: &dyn Fn(&str),
+) -> Result<PaperReport, ExperimentError> {
+    let t0 = Instant::now();
+    progress("simulating calibration and check images");
+    let sim = simulate(&cfg.scenario, catalog)?;
+    let obs = sim.calibration_observations();
+    let check = sim.check_observations();
+    let ground = sim.truth.ground;
+    let truth_cam = sim.truth.true_camera.clone();
+    let true_m = sim.truth.true_mounting();
+    let model = ModelChoice::Polynomial { degree: cfg.degree };
+    let camera0 = starting_camera(ground.model().as_ref(), model).map_err(|source| {
+        ExperimentError::Calibration {
+            id: "start".into(),
+            source,
+        }
+    })?;
+    let judge = Judge {
+        camera: &truth_cam,
+        mounting: true_m,
+        check: &check,
+        ifov_rad: ground.ifov_rad(),
+    };
+    let paper_cfg = |scheme: Scheme| CalibrateConfig {
+        scheme,
+        model,
+        solver: clone_serde(&cfg.solver),
+        centroid_sigma_px: None,
+        attitude_sigma_arcsec: None,
+        robust: RobustLoss::None,
+    };
+    let navcal_cfg = |scheme: Scheme| CalibrateConfig {
+        scheme,
+        model,
+        solver: clone_serde(&cfg.solver),
+        centroid_sigma_px: Some(cfg.navcal_centroid_sigma_px),
+        attitude_sigma_arcsec: Some(cfg.navcal_attitude_sigma_arcsec),
+        robust: RobustLoss::None,
+    };
+    let mut experiments = Vec::new();
+
+    progress("E1: internal only (external angles known)");
+    let (e1, _) = calibrate_and_evaluate(
+        "E1",
+        "internal only, unit weights (the paper's method)",
+        &obs,
+        &true_m,
+        camera0.as_ref(),
+        &paper_cfg(Scheme::internal_only()),
+        &judge,
+        true,
+    )?;
+    experiments.push(e1);
+
+    progress("E2: stepwise from the initial values");
+    let (e2, e2_run) = calibrate_and_evaluate(
+        "E2",
+        "stepwise external then internal, unit weights (the paper's method)",
+        &obs,
+        &ground.mounting(),
+        camera0.as_ref(),
+        &paper_cfg(Scheme::stepwise(1)),
+        &judge,
+        true,
+    )?;
+    experiments.push(e2);
+
+    progress("E1/E2 with navcal's attitude-aware weighting");
+    let (e1n, _) = calibrate_and_evaluate(
+        "E1-navcal",
+        "internal only, per-image attitude error eliminated (navcal)",
+        &obs,
+        &true_m,
+        camera0.as_ref(),
+        &navcal_cfg(Scheme::internal_only()),
+        &judge,
+        true,
+    )?;
+    experiments.push(e1n);
+    let (e2n, _) = calibrate_and_evaluate(
+        "E2-navcal",
+        "stepwise, per-image attitude error eliminated (navcal)",
+        &obs,
+        &ground.mounting(),
+        camera0.as_ref(),
+        &navcal_cfg(Scheme::stepwise(1)),
+        &judge,
+        true,
+    )?;
+    experiments.push(e2n);
+
+    progress("E3: external recalibration with E2's internal model");
+    let mut s3 = cfg.scenario;
+    s3.seed = cfg.e3_seed;
+    s3.camera.mounting = cfg.e3_true_mounting;
+    let sim3 = simulate(&s3, catalog)?;
+    let obs3 = sim3.calibration_observations();
+    let check3 = sim3.check_observations();
+    let judge3 = Judge {
+        camera: &truth_cam,
+        mounting: sim3.truth.true_mounting(),
+        check: &check3,
+        ifov_rad: ground.ifov_rad(),
+    };
+    let (e3, _) = calibrate_and_evaluate(
+        "E3",
+        "external only, internal fixed at E2's result (the paper's experiment 2)",
+        &obs3,
+        &cfg.e3_start_mounting.mounting(),
+        e2_run.internal.as_ref(),
+        &paper_cfg(Scheme::external_only()),
+        &judge3,
+        true,
+    )?;
+    experiments.push(e3);
+
+    let images = obs.last().map(|o| o.image as usize + 1).unwrap_or(0);
+    Ok(PaperReport {
+        scenario: cfg.scenario,
+        calibration_rows: obs.len(),
+        calibration_images: images,
+        stars_per_image: obs.len() as f64 / images.max(1) as f64,
+        check_stars: check.len(),
+        experiments,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}

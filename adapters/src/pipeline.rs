@@ -1,0 +1,312 @@
+//! The calibration pipeline behind `navcal calibrate`, `run`, `experiment` and `compare`:
+//! choose the internal model to estimate, set the weights (SPEC §4 "Weights", §9), build
+//! the problem and its linearization, run the scheme, and turn the outcome into a
+//! [`Calibration`] (SPEC §8). One function, so every command calibrates the same way.
+
+use navcal_estimator::{
+    EstimationError, GaussNewton, LevenbergMarquardt, ObservationSource, RobustLoss, Scheme,
+    SchemeState, SchemeSummary, Solver,
+};
+use navcal_models::camera::{fit_polynomial, CameraModel, Pinhole, StrictCamera};
+use navcal_models::frames::Mounting;
+use navcal_models::problems::{AttitudeNuisance, CalibrationLinearization, CalibrationProblem};
+use navcal_models::Observation;
+use serde::{Deserialize, Serialize};
+
+use crate::calib_file::{
+    Calibration, CalibrationOptions, ExternalAngles, FlaggedRow, FormalEntry, FormalUncertainty,
+    InputInfo, StageReport, CALIBRATION_FORMAT, CALIBRATION_VERSION,
+};
+
+/// Errors of a calibration run.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    #[error("{0}")]
+    Config(String),
+    #[error(transparent)]
+    Estimation(#[from] EstimationError),
+    #[error("{stage} solve failed: {reason}")]
+    SolveFailed { stage: String, reason: String },
+    #[error(transparent)]
+    Model(#[from] navcal_models::ModelError),
+}
+
+/// The internal model to estimate (`--model`, `--degree`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum ModelChoice {
+    Polynomial { degree: u32 },
+    Strict,
+    Pinhole,
+}
+
+impl ModelChoice {
+    pub fn from_cli(model: &str, degree: u32) -> Result<Self, PipelineError> {
+        match model {
+            "polynomial" => Ok(Self::Polynomial { degree }),
+            "strict" => Ok(Self::Strict),
+            "pinhole" => Ok(Self::Pinhole),
+            other => Err(PipelineError::Config(format!(
+                "unknown model `{other}` (polynomial, strict, pinhole)"
+            ))),
+        }
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Polynomial { .. } => "polynomial",
+            Self::Strict => "strict",
+            Self::Pinhole => "pinhole",
+        }
+    }
+}
+
+/// Options of one calibration (SPEC §9 flags).
+#[derive(Debug)]
+pub struct CalibrateConfig {
+    pub scheme: Scheme,
+    pub model: ModelChoice,
+    pub solver: Box<dyn Solver>,
+    pub centroid_sigma_px: Option<f64>,
+    pub attitude_sigma_arcsec: Option<f64>,
+    pub robust: RobustLoss,
+}
+
+impl CalibrateConfig {
+    /// The paper's method: stepwise, cubic polynomial, Gauss-Newton, unit weights.
+    pub fn paper() -> Self {
+        Self {
+            scheme: Scheme::stepwise(1),
+            model: ModelChoice::Polynomial { degree: 3 },
+            solver: Box::new(GaussNewton::default()),
+            centroid_sigma_px: None,
+            attitude_sigma_arcsec: None,
+            robust: RobustLoss::None,
+        }
+    }
+
+    pub fn robust_name(&self) -> (&'static str, f64) {
+        match self.robust {
+            RobustLoss::None => ("none", 0.0),
+            RobustLoss::Huber { k } => ("huber", k),
+            RobustLoss::Cauchy { k } => ("cauchy", k),
+            RobustLoss::Clip { k } => ("clip", k),
+        }
+    }
+}
+
+/// A solver by the names of SPEC §9's `--solver`.
+pub fn solver_by_name(name: &str) -> Result<Box<dyn Solver>, PipelineError> {
+    match name {
+        "gauss-newton" => Ok(Box::new(GaussNewton::default())),
+        "lm" => Ok(Box::new(LevenbergMarquardt::default())),
+        "argmin-gauss-newton" => Ok(Box::new(navcal_estimator::ArgminGaussNewton::default())),
+        "argmin-lm" => Ok(Box::new(
+            navcal_estimator::ArgminLevenbergMarquardt::default(),
+        )),
+        other => Err(PipelineError::Config(format!(
+            "unknown solver `{other}` (gauss-newton, lm, argmin-gauss-newton, argmin-lm)"
+        ))),
+    }
+}
+
+/// The robust loss of `--robust`/`--robust-k`.
+pub fn robust_by_name(name: &str, k: f64) -> Result<RobustLoss, PipelineError> {
+    if !(k.is_finite() && k > 0.0) {
+        return Err(PipelineError::Config(format!(
+            "--robust-k must be > 0, got {k}"
+        )));
+    }
+    match name {
+        "none" => Ok(RobustLoss::None),
+        "huber" => Ok(RobustLoss::Huber { k }),
+        "cauchy" => Ok(RobustLoss::Cauchy { k }),
+        "clip" => Ok(RobustLoss::Clip { k }),
+        other => Err(PipelineError::Config(format!(
+            "unknown robust loss `{other}` (none, huber, cauchy, clip)"
+        ))),
+    }
+}
+
+/// The starting internal model of the kind asked for, from whatever model the camera file
+/// or an earlier calibration gives: a polynomial is fitted to a pinhole or strict model over
+/// the detector (that is how a ground calibration becomes the polynomial's start); a strict
+/// model starts from a pinhole's focal length and principal point.
+pub fn starting_camera(
+    start: &dyn CameraModel,
+    choice: ModelChoice,
+) -> Result<Box<dyn CameraModel>, PipelineError> {
+    let d = *start.detector();
+    match (choice, start.kind()) {
+        (ModelChoice::Polynomial { degree }, "polynomial") => {
+            let v = start.values();
+            let n = navcal_models::camera::polynomial::n_terms(degree);
+            if v.len() == 2 * n {
+                Ok(start.clone_box())
+            } else {
+                Ok(Box::new(fit_polynomial(start, degree, 8)?))
+            }
+        }
+        (ModelChoice::Polynomial { degree }, _) => Ok(Box::new(fit_polynomial(start, degree, 8)?)),
+        (ModelChoice::Strict, "strict") => Ok(start.clone_box()),
+        (ModelChoice::Strict, "pinhole") => {
+            let v = start.values();
+            Ok(Box::new(StrictCamera::new(d, v[2], v[0], v[1])))
+        }
+        (ModelChoice::Pinhole, "pinhole") => Ok(start.clone_box()),
+        (ModelChoice::Pinhole, "strict") => {
+            let v = start.values();
+            Ok(Box::new(Pinhole::new(d, v[2], v[0], v[1])))
+        }
+        (c, k) => Err(PipelineError::Config(format!(
+            "cannot start a {} model from a {k} model",
+            c.name()
+        ))),
+    }
+}
+
+/// The outcome of a calibration run.
+#[derive(Debug, Clone)]
+pub struct CalibrationRun {
+    pub mounting: Mounting,
+    pub internal: Box<dyn CameraModel>,
+    pub summary: SchemeSummary,
+}
+
+/// Run a calibration from `mounting0` and `camera0` (already of the kind to estimate) over a
+/// re-readable source of observations. A failed stage is an error carrying its diagnostics.
+pub fn calibrate<S: ObservationSource<Observation>>(
+    mounting0: &Mounting,
+    camera0: &dyn CameraModel,
+    source: S,
+    cfg: &CalibrateConfig,
+) -> Result<CalibrationRun, PipelineError> {
+    calibrate_resumable(mounting0, camera0, source, cfg, None, &mut |_| Ok(()))
+}
+
+/// [`calibrate`], resuming from a checkpointed scheme state and saving it as it goes.
+pub fn calibrate_resumable<S: ObservationSource<Observation>>(
+    mounting0: &Mounting,
+    camera0: &dyn CameraModel,
+    source: S,
+    cfg: &CalibrateConfig,
+    resume: Option<SchemeState>,
+    save: &mut dyn FnMut(&SchemeState) -> Result<(), EstimationError>,
+) -> Result<CalibrationRun, PipelineError> {
+    let f_px = camera0.focal_px();
+    let weighted = cfg.centroid_sigma_px.is_some() || cfg.attitude_sigma_arcsec.is_some();
+    // Residuals are in tangent units; a centroid σ in px maps to σ/F there. Unit weights
+    // (the paper) keep σ_t = 1. With an attitude prior but no centroid σ, the paper's
+    // centroid noise (0.3 px) sets the relative weight.
+    let sigma_t = if weighted {
+        cfg.centroid_sigma_px.unwrap_or(0.3) / f_px
+    } else {
+        1.0
+    };
+    if let Some(s) = cfg.centroid_sigma_px {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(PipelineError::Config(format!(
+                "--centroid-sigma-px must be > 0, got {s}"
+            )));
+        }
+    }
+    let problem = CalibrationProblem::new(camera0, sigma_t);
+    let local = match cfg.attitude_sigma_arcsec {
+        Some(s) if s.is_finite() && s > 0.0 => Some(AttitudeNuisance::new(s, sigma_t)),
+        Some(s) => {
+            return Err(PipelineError::Config(format!(
+                "--attitude-sigma-arcsec must be > 0, got {s}"
+            )))
+        }
+        None => None,
+    };
+    let mut lin = CalibrationLinearization::new(&problem, source).with_robust(cfg.robust);
+    if let Some(l) = &local {
+        lin = lin.with_local(l);
+    }
+    let x0 = CalibrationProblem::start(mounting0, camera0);
+    let summary = cfg
+        .scheme
+        .run_resumable(&mut lin, &x0, cfg.solver.as_ref(), resume, save)?;
+    if let Some((stage, s)) = summary.failure() {
+        let reason = match &s.termination {
+            navcal_estimator::Termination::Failed { reason } => reason.clone(),
+            other => format!("{other:?}"),
+        };
+        return Err(PipelineError::SolveFailed {
+            stage: stage.clone(),
+            reason,
+        });
+    }
+    let mounting = Mounting::from_array(&summary.x[..3]);
+    let mut internal = camera0.clone_box();
+    internal.set_values(&summary.x[3..])?;
+    Ok(CalibrationRun {
+        mounting,
+        internal,
+        summary,
+    })
+}
+
+/// The calibration file of a run.
+pub fn to_calibration(
+    run: &CalibrationRun,
+    cfg: &CalibrateConfig,
+    input: InputInfo,
+) -> Calibration {
+    let (robust, robust_k) = cfg.robust_name();
+    // Formal σ of each parameter from the last stage that freed it.
+    let params = CalibrationProblem::new(run.internal.as_ref(), 1.0).parameters_owned();
+    let mut formal: Vec<Option<FormalEntry>> = vec![None; params.len()];
+    for (_, s) in &run.summary.stages {
+        if let Some(d) = &s.diagnostics {
+            for (k, name) in d.parameters.iter().enumerate() {
+                if let Some(i) = params.iter().position(|p| &p.name == name) {
+                    let (unit, sd) = if params[i].group == "external" {
+                        ("deg".to_string(), d.std_dev[k].to_degrees())
+                    } else {
+                        (params[i].unit.clone(), d.std_dev[k])
+                    };
+                    formal[i] = Some(FormalEntry {
+                        name: name.clone(),
+                        unit,
+                        std_dev: sd,
+                    });
+                }
+            }
+        }
+    }
+    let flagged: Vec<FlaggedRow> = run
+        .summary
+        .stages
+        .last()
+        .map(|(_, s)| {
+            s.flagged
+                .iter()
+                .map(|&(line, weight)| FlaggedRow { line, weight })
+                .collect()
+        })
+        .unwrap_or_default();
+    Calibration {
+        format: CALIBRATION_FORMAT.into(),
+        version: CALIBRATION_VERSION,
+        external: ExternalAngles::from_mounting(&run.mounting),
+        internal: run.internal.clone(),
+        scheme: run.summary.scheme.clone(),
+        solver: serde_json::to_value(&cfg.solver).unwrap_or(serde_json::Value::Null),
+        model: cfg.model.name().into(),
+        options: CalibrationOptions {
+            centroid_sigma_px: cfg.centroid_sigma_px,
+            attitude_sigma_arcsec: cfg.attitude_sigma_arcsec,
+            robust: robust.into(),
+            robust_k,
+        },
+        input,
+        stages: StageReport::from_scheme(&run.summary),
+        flagged,
+        formal: Some(FormalUncertainty {
+            parameters: formal.into_iter().flatten().collect(),
+        }),
+        created_by: Calibration::creator(),
+    }
+}

@@ -1,0 +1,261 @@
+//! The line-of-sight query of SPEC §8/§9 (`navcal los`): read `PIXELS.csv` (header `s,l`,
+//! or `s,l,q0,q1,q2,q3` for the inertial frame; columns found by name, extra columns
+//! ignored), and write `s,l,x,y,z` — `s,l` echoed as given, the unit line of sight with 17
+//! significant digits (`{:.16e}`, enough to round-trip every double).
+//!
+//! The ADCS line of sight is `Mᵀ u_cam`, the inertial one `A(q)ᵀ Mᵀ u_cam` (eq. 13), from
+//! [`Calibration`]. Rows stream through one buffer: any number of pixels, constant memory.
+//! Bad input is a [`FileError`] with file, line and column; pixels beyond the physical
+//! detector area `[−0.5, W−0.5] × [−0.5, H−0.5]` are refused (the models are not defined
+//! there).
+
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::Path;
+use std::str::FromStr;
+
+use nalgebra::Vector3;
+use navcal_models::frames::Attitude;
+
+use crate::calib_file::Calibration;
+use crate::obs_csv::{
+    field_count, header_names, is_blank, parse_f64, trim, FileError, FileErrorKind, LineReader,
+    QUATERNION_NORM_TOLERANCE,
+};
+
+/// The frame of the answer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Frame {
+    /// ADCS (spacecraft body) frame; needs only `s,l`.
+    #[default]
+    Adcs,
+    /// Inertial frame; needs the attitude `q0..q3` of each row.
+    Inertial,
+}
+
+impl FromStr for Frame {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "adcs" => Ok(Frame::Adcs),
+            "inertial" => Ok(Frame::Inertial),
+            other => Err(format!(
+                "unknown frame {other:?}, expected \"adcs\" or \"inertial\""
+            )),
+        }
+    }
+}
+
+/// One query row.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PixelRow {
+    pub s: f64,
+    pub l: f64,
+    /// The attitude quaternion as written (scalar first), when the file has one.
+    pub q: Option<[f64; 4]>,
+    /// File line (header is line 1).
+    pub line: u64,
+}
+
+/// Errors of the query: bad input, or the output could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum LosError {
+    #[error(transparent)]
+    Input(#[from] FileError),
+    #[error("cannot write the line-of-sight output: {0}")]
+    Output(io::Error),
+}
+
+struct PixelLayout {
+    names: Vec<String>,
+    s: usize,
+    l: usize,
+    q: Option<[usize; 4]>,
+}
+
+impl PixelLayout {
+    fn from_header(path: &Path, names: Vec<String>, frame: Frame) -> Result<Self, FileError> {
+        let col = |n: &str| names.iter().position(|x| x == n);
+        let mut required = vec!["s", "l"];
+        let q_names = ["q0", "q1", "q2", "q3"];
+        let any_q = q_names.iter().any(|n| col(n).is_some());
+        if frame == Frame::Inertial || any_q {
+            required.extend(q_names);
+        }
+        let missing: Vec<String> = required
+            .iter()
+            .filter(|n| col(n).is_none())
+            .map(|n| n.to_string())
+            .collect();
+        if !missing.is_empty() {
+            let mut e = FileError::new(path, FileErrorKind::MissingColumns(missing)).at_line(1);
+            if frame == Frame::Inertial && !any_q {
+                e.kind = FileErrorKind::Invalid(
+                    "the inertial frame needs the attitude of every pixel: header `s,l,q0,q1,q2,q3`"
+                        .into(),
+                );
+            }
+            return Err(e);
+        }
+        for (i, n) in names.iter().enumerate() {
+            if !n.is_empty() && names[..i].contains(n) {
+                return Err(
+                    FileError::new(path, FileErrorKind::DuplicateColumn(n.clone()))
+                        .at_line(1)
+                        .at_column(i + 1, n.clone()),
+                );
+            }
+        }
+        Ok(Self {
+            s: col("s").unwrap(),
+            l: col("l").unwrap(),
+            q: any_q.then(|| q_names.map(|n| col(n).unwrap())),
+            names,
+        })
+    }
+}
+
+type PixelVisitor<'a, E> = dyn FnMut(&PixelRow, &[u8], &[u8]) -> Result<(), E> + 'a;
+
+/// Streams the rows of a pixels file; `on_row` gets each validated row and the raw bytes of
+/// its `s` and `l` fields (for echoing).
+fn for_each_pixel<E: From<FileError>>(
+    calib: &Calibration,
+    path: &Path,
+    frame: Frame,
+    on_row: &mut PixelVisitor<'_, E>,
+) -> Result<u64, E> {
+    let file = File::open(path).map_err(|e| FileError::io(path, e))?;
+    let mut reader = LineReader::new(file);
+    let header = match reader
+        .next_line()
+        .map_err(|k| FileError::new(path, k).at_line(1))?
+    {
+        Some(r) => header_names(reader.bytes_of(r)),
+        None => {
+            return Err(FileError::new(
+                path,
+                FileErrorKind::Invalid(
+                    "file is empty (the first line must be the header `s,l`)".into(),
+                ),
+            )
+            .into())
+        }
+    };
+    let layout = PixelLayout::from_header(path, header, frame)?;
+    let n = layout.names.len();
+    let d = *calib.internal.detector();
+    let (s_max, l_max) = (d.width as f64 - 0.5, d.height as f64 - 0.5);
+    let mut rows = 0u64;
+    loop {
+        let range = match reader.next_line() {
+            Ok(Some(r)) => r,
+            Ok(None) => break,
+            Err(k) => return Err(FileError::new(path, k).at_line(reader.line + 1).into()),
+        };
+        let line_no = reader.line;
+        let line = reader.bytes_of(range);
+        if is_blank(line) {
+            continue;
+        }
+        let fields: Vec<&[u8]> = line.split(|&b| b == b',').collect();
+        if fields.len() != n {
+            return Err(FileError::new(
+                path,
+                FileErrorKind::FieldCount {
+                    expected: n,
+                    got: field_count(line),
+                },
+            )
+            .at_line(line_no)
+            .into());
+        }
+        let at = |c: usize, k: FileErrorKind| {
+            FileError::new(path, k)
+                .at_line(line_no)
+                .at_column(c + 1, layout.names[c].clone())
+        };
+        let num = |c: usize| parse_f64(fields[c]).map_err(|k| at(c, k));
+        let s = num(layout.s)?;
+        let l = num(layout.l)?;
+        if !(s >= -0.5 && s <= s_max && l >= -0.5 && l <= l_max) {
+            let c = if s >= -0.5 && s <= s_max {
+                layout.l
+            } else {
+                layout.s
+            };
+            return Err(at(
+                c,
+                FileErrorKind::Invalid(format!(
+                    "pixel (s, l) = ({s}, {l}) is off the {} x {} detector ([-0.5, {s_max}] x [-0.5, {l_max}])",
+                    d.width, d.height
+                )),
+            )
+            .into());
+        }
+        let q = match layout.q {
+            Some(cols) => {
+                let q = [num(cols[0])?, num(cols[1])?, num(cols[2])?, num(cols[3])?];
+                let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+                if (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+                    return Err(at(cols[0], FileErrorKind::QuaternionNorm { norm }).into());
+                }
+                Some(q)
+            }
+            None => None,
+        };
+        let row = PixelRow {
+            s,
+            l,
+            q,
+            line: line_no,
+        };
+        on_row(&row, trim(fields[layout.s]), trim(fields[layout.l]))?;
+        rows += 1;
+    }
+    Ok(rows)
+}
+
+/// Every row of a pixels file (tests, tools).
+pub fn read_pixels(
+    calib: &Calibration,
+    path: impl AsRef<Path>,
+    frame: Frame,
+) -> Result<Vec<PixelRow>, FileError> {
+    let mut out = Vec::new();
+    for_each_pixel::<FileError>(calib, path.as_ref(), frame, &mut |r, _, _| {
+        out.push(*r);
+        Ok(())
+    })?;
+    Ok(out)
+}
+
+/// Line of sight of one query row in `frame`.
+pub fn line_of_sight(calib: &Calibration, row: &PixelRow, frame: Frame) -> Vector3<f64> {
+    match (frame, row.q) {
+        (Frame::Inertial, Some(q)) => calib.line_of_sight_inertial(row.s, row.l, &Attitude::new(q)),
+        _ => calib.line_of_sight_adcs(row.s, row.l),
+    }
+}
+
+/// Answers the query of `pixels_path` into `out` (header `s,l,x,y,z`); returns the number
+/// of rows written.
+pub fn run_los(
+    calib: &Calibration,
+    pixels_path: impl AsRef<Path>,
+    frame: Frame,
+    out: &mut impl Write,
+) -> Result<u64, LosError> {
+    let mut w = BufWriter::with_capacity(1 << 16, out);
+    w.write_all(b"s,l,x,y,z\n").map_err(LosError::Output)?;
+    let rows = for_each_pixel::<LosError>(calib, pixels_path.as_ref(), frame, &mut |row, s, l| {
+        let u = line_of_sight(calib, row, frame);
+        w.write_all(s)
+            .and_then(|_| w.write_all(b","))
+            .and_then(|_| w.write_all(l))
+            .and_then(|_| writeln!(w, ",{:.16e},{:.16e},{:.16e}", u.x, u.y, u.z))
+            .map_err(LosError::Output)
+    })?;
+    w.flush().map_err(LosError::Output)?;
+    Ok(rows)
+}

@@ -1,0 +1,290 @@
+//! The report folder of `experiment paper` and `run`: `report.md`, `results.json`, the
+//! focal-plane maps (the paper's figures 4 and 5) and accuracy-versus-images curves as SVG,
+//! and the table printed on the terminal (also kept in `docs/results.md`).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use crate::experiment::{paper_claims, Evaluated, PaperReport};
+use crate::plots::{plot_accuracy_curves, plot_focal_plane_map, AccuracyMetric};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error("writing {path}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Plot(#[from] crate::plots::PlotError),
+}
+
+fn write(path: &Path, text: &str) -> Result<(), ReportError> {
+    std::fs::write(path, text).map_err(|source| ReportError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+fn find<'a>(r: &'a PaperReport, id: &str) -> Option<&'a Evaluated> {
+    r.experiments.iter().find(|e| e.id == id)
+}
+
+/// Curve point for a given image count, formatted.
+fn curve_at(e: &Evaluated, n: usize) -> String {
+    e.curve
+        .iter()
+        .find(|p| p.images == n)
+        .map(|p| format!("{:.3}", p.map_max_arcsec))
+        .unwrap_or_else(|| "–".into())
+}
+
+/// The side-by-side table (markdown), navcal's numbers beside the paper's.
+pub fn paper_table(r: &PaperReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "Simulation: {} calibration images, {} stars ({:.2} per image), {} check stars; {:.1} s in all.\n",
+        r.calibration_images, r.calibration_rows, r.stars_per_image, r.check_stars, r.seconds
+    );
+    let _ = writeln!(s, "| run | what | pitch ° | roll ° | yaw ° | map max \" | map RMS \" | map mean \" | map max px | check mean \" (eq. 26) | check RMS \" | check max \" | paper's claim |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for e in &r.experiments {
+        let claim = match e.id.as_str() {
+            "E1" => format!("max < {}\"", paper_claims::E1_MAX_ARCSEC),
+            "E2" => {
+                let [p, q, y] = paper_claims::E2_EXTERNAL_DEG;
+                format!(
+                    "max {}\"; angles ({p}, {q}, {y})",
+                    paper_claims::E2_MAX_ARCSEC
+                )
+            }
+            "E3" => {
+                let [p, q, y] = paper_claims::E3_EXTERNAL_DEG;
+                format!("map like E2's; angles ({p}, {q}, {y})")
+            }
+            _ => "(not in the paper)".into(),
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.6} | {:.6} | {:.6} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} |",
+            e.id,
+            e.title,
+            e.mounting_deg[0],
+            e.mounting_deg[1],
+            e.mounting_deg[2],
+            e.map.max_arcsec,
+            e.map.rms_arcsec,
+            e.map.mean_arcsec,
+            e.map.max_px,
+            e.check.mean_arcsec,
+            e.check.rms_arcsec,
+            e.check.max_arcsec,
+            claim
+        );
+    }
+    let _ = writeln!(s, "\nAccuracy versus number of images (focal-plane max error, arcsec; – = too few stars for the free parameters):\n");
+    let counts: Vec<usize> = r
+        .experiments
+        .iter()
+        .flat_map(|e| {
+            e.curve
+                .iter()
+                .map(|p| p.images)
+                .chain(e.curve_skipped.iter().map(|k| k.0))
+        })
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    let _ = write!(s, "| run |");
+    for n in &counts {
+        let _ = write!(s, " {n} |");
+    }
+    let _ = writeln!(s);
+    let _ = write!(s, "|---|");
+    for _ in &counts {
+        let _ = write!(s, "---|");
+    }
+    let _ = writeln!(s);
+    for e in &r.experiments {
+        let _ = write!(s, "| {} |", e.id);
+        for &n in &counts {
+            let _ = write!(s, " {} |", curve_at(e, n));
+        }
+        let _ = writeln!(s);
+    }
+    s
+}
+
+/// Table 3 beside navcal's E2 coefficients (a6↔a7 and b6↔b7 swapped back, SPEC §7).
+pub fn table3(r: &PaperReport) -> String {
+    let mut s = String::new();
+    let Some(e2) = find(r, "E2") else {
+        return s;
+    };
+    if e2.internal_raw.len() != 20 {
+        return s;
+    }
+    let _ = writeln!(
+        s,
+        "| coefficient | navcal E2 | paper table 3 (a6↔a7, b6↔b7 swapped to eq. 11's order) |"
+    );
+    let _ = writeln!(s, "|---|---|---|");
+    let swap = |i: usize| match i {
+        6 => 7,
+        7 => 6,
+        i => i,
+    };
+    for i in 0..10 {
+        let _ = writeln!(
+            s,
+            "| a{i} | {:+.7e} | {:+.7e} |",
+            e2.internal_raw[i].1,
+            paper_claims::TABLE3_A[swap(i)]
+        );
+    }
+    for i in 0..10 {
+        let _ = writeln!(
+            s,
+            "| b{i} | {:+.7e} | {:+.7e} |",
+            e2.internal_raw[10 + i].1,
+            paper_claims::TABLE3_B[swap(i)]
+        );
+    }
+    s
+}
+
+const EXPLANATION: &str = r#"## Why navcal's numbers differ from the paper's
+
+* **The paper's 0.2" (E1) and 0.3" (E2) worst-pixel errors are not reachable by its own
+  method under its own noise model.** The attitude error (3" per axis) is drawn once per
+  image and is common to all ~5 stars of that image. Its average over N images, 3"/√N per
+  axis, is a floor that no estimator removes, and unit-weight least squares (the paper's
+  estimator) also lets it leak into the polynomial's low-order terms. A linearised
+  Cramér-Rao analysis of this geometry (SPEC §7) puts the best achievable focal-plane RMS
+  near 0.14" (worst pixel ≈ 0.24") and the unit-weight estimator near 0.24" RMS (worst
+  pixel ≈ 0.75"). The E1/E2 rows above are the paper's method implemented faithfully; their
+  worst-pixel errors land in that 0.6"–0.8" band, not at 0.2"–0.3". Nothing was tuned to
+  approach the paper's figures.
+* **The E2 external angles** do not match table 3's (30.028841, 19.997071, 14.987725): no
+  reading of table 2 with eq. 10 reproduces them (SPEC §7). The external step absorbs part
+  of the internal error, and how it splits a small rotation between the mounting and the
+  polynomial's constant and linear terms does not matter for the line of sight. Judge E2
+  by the focal-plane map.
+* **E3** keeps E2's internal model and re-estimates the mounting; its map looks like E2's
+  because the remaining error is E2's internal residual, as the paper says.
+* **The navcal rows** model the attitude error as one small rotation per image with a 3"
+  prior, eliminated image by image (Schur complement; memory stays constant). That is the
+  estimator the Cramér-Rao bound describes, and it is why those rows are better than the
+  paper's method on the same data.
+* **Units**: one pixel of this camera subtends 2.063" (21 µm / 2100 mm), not the "about
+  4 arcsec" the paper states; "px" columns divide arcseconds by that nominal IFOV.
+"#;
+
+/// Write `report.md`, `results.json` and the SVG pictures into `dir`; returns the files.
+pub fn write_paper_report(r: &PaperReport, dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
+    std::fs::create_dir_all(dir).map_err(|source| ReportError::Io {
+        path: dir.display().to_string(),
+        source,
+    })?;
+    let mut files = Vec::new();
+    let json =
+        serde_json::to_string_pretty(r).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+    let p = dir.join("results.json");
+    write(&p, &json)?;
+    files.push(p);
+
+    let mut pictures = Vec::new();
+    for e in &r.experiments {
+        if let Some(map) = &e.focal_plane {
+            let name = format!("map-{}.svg", e.id.to_lowercase());
+            let p = dir.join(&name);
+            plot_focal_plane_map(map, &format!("{}: {}", e.id, e.title), &p)?;
+            pictures.push((format!("Focal-plane error map, {}", e.id), name));
+            files.push(p);
+            let csv = dir.join(format!("map-{}.csv", e.id.to_lowercase()));
+            let mut text = String::from("s,l,error_arcsec,dx_arcsec,dy_arcsec\n");
+            let ns = map.samples.len();
+            for (k, v) in map.error_arcsec.iter().enumerate() {
+                let _ = writeln!(
+                    text,
+                    "{},{},{:.6e},{:.6e},{:.6e}",
+                    map.samples[k % ns],
+                    map.lines[k / ns],
+                    v,
+                    map.dx_arcsec[k],
+                    map.dy_arcsec[k]
+                );
+            }
+            write(&csv, &text)?;
+            files.push(csv);
+        }
+    }
+    let series: Vec<(String, Vec<crate::evaluate::AccuracyPoint>)> = r
+        .experiments
+        .iter()
+        .filter(|e| !e.curve.is_empty())
+        .map(|e| (e.id.clone(), e.curve.clone()))
+        .collect();
+    for (metric, name, title) in [
+        (
+            AccuracyMetric::MapMax,
+            "accuracy-map-max.svg",
+            "Focal-plane max error vs number of images",
+        ),
+        (
+            AccuracyMetric::MapRms,
+            "accuracy-map-rms.svg",
+            "Focal-plane RMS error vs number of images",
+        ),
+        (
+            AccuracyMetric::CheckMean,
+            "accuracy-check-mean.svg",
+            "Check-star mean error (eq. 26) vs number of images",
+        ),
+    ] {
+        let p = dir.join(name);
+        let refs = if metric == AccuracyMetric::MapMax {
+            vec![
+                (
+                    "paper E1 claim 0.2\"".to_string(),
+                    paper_claims::E1_MAX_ARCSEC,
+                ),
+                (
+                    "paper E2 claim 0.3\"".to_string(),
+                    paper_claims::E2_MAX_ARCSEC,
+                ),
+            ]
+        } else {
+            vec![]
+        };
+        plot_accuracy_curves(&series, metric, &refs, true, title, &p)?;
+        pictures.push((title.to_string(), name.to_string()));
+        files.push(p);
+    }
+
+    let mut md = String::new();
+    let _ = writeln!(md, "# navcal — the paper's experiments (SPEC §7)\n");
+    let _ = writeln!(
+        md,
+        "Generated by `navcal experiment paper`. Scenario seed {}, {} calibration images.\n",
+        r.scenario.seed, r.scenario.images
+    );
+    md.push_str(&paper_table(r));
+    md.push('\n');
+    md.push_str(EXPLANATION);
+    let t3 = table3(r);
+    if !t3.is_empty() {
+        let _ = writeln!(md, "\n## E2 coefficients beside table 3\n");
+        md.push_str(&t3);
+    }
+    let _ = writeln!(md, "\n## Pictures\n");
+    for (title, file) in &pictures {
+        let _ = writeln!(md, "### {title}\n\n![{title}]({file})\n");
+    }
+    let p = dir.join("report.md");
+    write(&p, &md)?;
+    files.push(p);
+    Ok(files)
+}

@@ -1,0 +1,212 @@
+//! `calibrate` and `los`, exactly as SPEC §9 fixes their flags.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+
+use navcal_adapters::calib_file::{Calibration, InputInfo};
+use navcal_adapters::camera_file::CameraFile;
+use navcal_adapters::checkpoint::{CheckpointDir, Fingerprint};
+use navcal_adapters::obs_csv::ObservationFile;
+use navcal_adapters::pipeline::{
+    self, robust_by_name, solver_by_name, starting_camera, CalibrateConfig, ModelChoice,
+};
+use navcal_adapters::pixels::{run_los, Frame};
+use navcal_estimator::Scheme;
+
+#[derive(Args, Debug)]
+#[command(after_help = "Examples:
+  navcal calibrate --camera camera.toml --obs obs.csv --out calib.json
+  navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --scheme joint --model strict --solver lm
+  navcal calibrate --camera camera.toml --obs obs2.csv --out calib2.json --scheme external-only --from calib.json
+  navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --attitude-sigma-arcsec 3 --centroid-sigma-px 0.3")]
+pub struct CalibrateArgs {
+    /// Camera description (TOML, SPEC §9): detector, initial external and internal parameters.
+    #[arg(long)]
+    pub camera: PathBuf,
+    /// Observations (CSV, SPEC §8).
+    #[arg(long)]
+    pub obs: PathBuf,
+    /// Calibration result to write (JSON).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// stepwise | joint | internal-only | external-only
+    #[arg(long, default_value = "stepwise")]
+    pub scheme: String,
+    /// polynomial | strict | pinhole
+    #[arg(long, default_value = "polynomial")]
+    pub model: String,
+    /// Total degree of the polynomial model (1-5).
+    #[arg(long, default_value_t = 3)]
+    pub degree: u32,
+    /// gauss-newton | lm (also argmin-gauss-newton | argmin-lm)
+    #[arg(long, default_value = "gauss-newton")]
+    pub solver: String,
+    /// Earlier calibration whose internal model and external angles are the starting point.
+    #[arg(long)]
+    pub from: Option<PathBuf>,
+    /// Centroid noise σ per axis, px (sets the weights).
+    #[arg(long)]
+    pub centroid_sigma_px: Option<f64>,
+    /// Attitude error σ per axis, arcsec: one nuisance rotation per image, eliminated image by image.
+    #[arg(long)]
+    pub attitude_sigma_arcsec: Option<f64>,
+    /// none | huber | cauchy | clip
+    #[arg(long, default_value = "none")]
+    pub robust: String,
+    /// Robust threshold in robust standard deviations.
+    #[arg(long, default_value_t = 5.0)]
+    pub robust_k: f64,
+    /// Directory to save the run's state in, and resume from.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+}
+
+pub fn calibrate(a: CalibrateArgs) -> Result<()> {
+    let camera = CameraFile::read(&a.camera)?;
+    let mut scheme = Scheme::by_name(&a.scheme)?;
+    scheme.name = a.scheme.clone();
+    let model = ModelChoice::from_cli(&a.model, a.degree)?;
+    if let ModelChoice::Polynomial { degree } = model {
+        if !(1..=5).contains(&degree) {
+            bail!("--degree must be 1 to 5, got {degree}");
+        }
+    }
+    let cfg = CalibrateConfig {
+        scheme,
+        model,
+        solver: solver_by_name(&a.solver)?,
+        centroid_sigma_px: a.centroid_sigma_px,
+        attitude_sigma_arcsec: a.attitude_sigma_arcsec,
+        robust: robust_by_name(&a.robust, a.robust_k)?,
+    };
+    let (mounting0, internal0) = match &a.from {
+        Some(p) => {
+            let c = Calibration::read(p)?;
+            if c.internal.detector() != &camera.detector {
+                bail!(
+                    "{}: its detector {:?} differs from the camera file's {:?}",
+                    p.display(),
+                    c.internal.detector(),
+                    camera.detector
+                );
+            }
+            (c.mounting(), c.internal)
+        }
+        None => (camera.mounting, camera.internal.clone()),
+    };
+    let start = starting_camera(internal0.as_ref(), cfg.model)
+        .context("building the starting internal model")?;
+    let mut file = ObservationFile::open(&a.obs, camera.detector)?;
+    let stats = file.scan()?;
+    let free = {
+        let n_int = start.values().len();
+        match a.scheme.as_str() {
+            "external-only" => 3,
+            "internal-only" => n_int,
+            _ => 3.max(n_int),
+        }
+    };
+    if (stats.rows as usize) * 2 < free + 1 {
+        bail!(
+            "{}: too few observations: {} rows give {} residuals for {} free parameters",
+            a.obs.display(),
+            stats.rows,
+            stats.rows * 2,
+            free
+        );
+    }
+    let run = match &a.checkpoint {
+        None => pipeline::calibrate(&mounting0, start.as_ref(), file, &cfg),
+        Some(dir) => {
+            let mut fp = Fingerprint::new();
+            fp.file(&a.obs)?;
+            fp.file(&a.camera)?;
+            if let Some(f) = &a.from {
+                fp.file(f)?;
+            }
+            fp.text(&format!(
+                "{}|{}|{}|{}|{:?}|{:?}|{}|{}",
+                a.scheme,
+                a.model,
+                a.degree,
+                a.solver,
+                a.centroid_sigma_px,
+                a.attitude_sigma_arcsec,
+                a.robust,
+                a.robust_k
+            ));
+            let (mut store, resume) = CheckpointDir::open(dir, fp.finish())?;
+            if resume.is_some() {
+                eprintln!("navcal: resuming from {}", dir.join("state.json").display());
+            }
+            pipeline::calibrate_resumable(
+                &mounting0,
+                start.as_ref(),
+                file,
+                &cfg,
+                resume,
+                &mut |st| store.save(st),
+            )
+        }
+    }
+    .with_context(|| format!("calibrating from {}", a.obs.display()))?;
+    let calib = pipeline::to_calibration(
+        &run,
+        &cfg,
+        InputInfo {
+            obs_file: a.obs.display().to_string(),
+            rows: stats.rows,
+            images: stats.images,
+        },
+    );
+    calib.write(&a.out)?;
+    for (name, s) in &run.summary.stages {
+        let cond = s
+            .diagnostics
+            .as_ref()
+            .map(|d| d.scaled_condition_number)
+            .unwrap_or(f64::NAN);
+        eprintln!(
+            "navcal: {name}: {:?} after {} iterations, residual rms {:.4e}, scaled condition {:.3e}",
+            s.termination, s.iterations, s.rms, cond
+        );
+    }
+    let [p, r, y] = run.mounting.degrees();
+    eprintln!("navcal: external angles pitch {p:.9}° roll {r:.9}° yaw {y:.9}°");
+    if !calib.flagged.is_empty() {
+        eprintln!(
+            "navcal: robust loss flagged {} of {} rows (listed in {})",
+            calib.flagged.len(),
+            stats.rows,
+            a.out.display()
+        );
+    }
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+#[command(after_help = "Examples:
+  navcal los --calib calib.json --pixels pixels.csv               # s,l -> ADCS frame
+  navcal los --calib calib.json --pixels pixq.csv --frame inertial  # s,l,q0,q1,q2,q3 -> inertial")]
+pub struct LosArgs {
+    /// Calibration result (JSON).
+    #[arg(long)]
+    pub calib: PathBuf,
+    /// Pixels (CSV with header `s,l` or `s,l,q0,q1,q2,q3`).
+    #[arg(long)]
+    pub pixels: PathBuf,
+    /// adcs | inertial
+    #[arg(long, default_value = "adcs")]
+    pub frame: String,
+}
+
+pub fn los(a: LosArgs) -> Result<()> {
+    let calib = Calibration::read(&a.calib)?;
+    let frame: Frame = a.frame.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let stdout = std::io::stdout();
+    let mut lock = stdout.lock();
+    run_los(&calib, &a.pixels, frame, &mut lock)?;
+    Ok(())
+}

@@ -1,0 +1,248 @@
+//! `simulate`, `evaluate`, `run` and `experiment`: the commands that reproduce the paper.
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+
+use navcal_adapters::calib_file::Calibration;
+use navcal_adapters::evaluate::{check_stars, focal_plane_map};
+use navcal_adapters::experiment::{run_config, run_paper, PaperConfig, RunConfig};
+use navcal_adapters::obs_csv::{read_all, write_observations};
+use navcal_adapters::report::{paper_table, write_paper_report};
+use navcal_adapters::scenario::Scenario;
+use navcal_adapters::simulate::{obs_rows, simulate, Truth};
+
+/// A spinner on a terminal, silence otherwise.
+pub struct Progress(Option<indicatif::ProgressBar>);
+
+impl Progress {
+    pub fn new() -> Self {
+        if std::io::stderr().is_terminal() {
+            let pb = indicatif::ProgressBar::new_spinner();
+            pb.enable_steady_tick(Duration::from_millis(120));
+            Self(Some(pb))
+        } else {
+            Self(None)
+        }
+    }
+
+    pub fn say(&self, msg: &str) {
+        if let Some(pb) = &self.0 {
+            pb.set_message(msg.to_string());
+        }
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        if let Some(pb) = &self.0 {
+            pb.finish_and_clear();
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+#[command(after_help = "Examples:
+  navcal simulate --out sim/                       # the paper's setup (SPEC §7)
+  navcal simulate docs/experiments/scenario-paper.toml --out sim/
+Writes sim/obs.csv (calibration observations), sim/check.csv (noise-free check images),
+sim/camera.toml (the ground camera to calibrate from), sim/truth.json and sim/scenario.toml.")]
+pub struct SimulateArgs {
+    /// Scenario (TOML); without it the paper's setup.
+    pub scenario: Option<PathBuf>,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+fn read_scenario(path: &Option<PathBuf>) -> Result<Scenario> {
+    Ok(match path {
+        Some(p) => Scenario::read(p)?,
+        None => Scenario::paper(),
+    })
+}
+
+pub fn simulate_cmd(a: SimulateArgs) -> Result<()> {
+    let scenario = read_scenario(&a.scenario)?;
+    let progress = Progress::new();
+    progress.say("building the synthetic catalog");
+    let catalog = scenario.catalog.build()?;
+    progress.say("simulating images");
+    let sim = simulate(&scenario, &catalog)?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    write_observations(a.out.join("obs.csv"), &obs_rows(&sim.calibration))?;
+    write_observations(a.out.join("check.csv"), &obs_rows(&sim.check))?;
+    sim.truth.write(&a.out.join("truth.json"))?;
+    sim.truth
+        .ground
+        .camera_file()
+        .write(a.out.join("camera.toml"))?;
+    scenario.write(&a.out.join("scenario.toml"))?;
+    drop(progress);
+    eprintln!(
+        "navcal: {} calibration rows in {} images, {} check rows, written to {}",
+        sim.calibration.len(),
+        scenario.images,
+        sim.check.len(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+#[command(after_help = "Example:
+  navcal evaluate --calib calib.json --truth sim/truth.json --check sim/check.csv")]
+pub struct EvaluateArgs {
+    /// Calibration result (JSON).
+    #[arg(long)]
+    pub calib: PathBuf,
+    /// Truth written by `simulate`.
+    #[arg(long)]
+    pub truth: PathBuf,
+    /// Noise-free check observations (CSV).
+    #[arg(long)]
+    pub check: PathBuf,
+    /// Also write the focal-plane map as CSV.
+    #[arg(long)]
+    pub map_csv: Option<PathBuf>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn evaluate_cmd(a: EvaluateArgs) -> Result<()> {
+    let calib = Calibration::read(&a.calib)?;
+    let truth = Truth::read(&a.truth)?;
+    let check = read_all(&a.check, truth.true_camera.detector)?;
+    let m = calib.mounting();
+    let map = focal_plane_map(
+        calib.internal.as_ref(),
+        &m,
+        &truth.true_camera,
+        &truth.true_mounting(),
+        truth.ground.ifov_rad(),
+        8,
+    )?;
+    let cs = check_stars(calib.internal.as_ref(), &m, &check)?;
+    if let Some(p) = &a.map_csv {
+        let f = std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?;
+        map.write_csv(f)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({ "map": map.stats, "check": cs }))?
+        );
+    } else {
+        println!("metric,mean,rms,max,unit");
+        println!(
+            "check_stars,{:.6},{:.6},{:.6},arcsec",
+            cs.mean_arcsec, cs.rms_arcsec, cs.max_arcsec
+        );
+        println!(
+            "focal_plane,{:.6},{:.6},{:.6},arcsec",
+            map.stats.mean_arcsec, map.stats.rms_arcsec, map.stats.max_arcsec
+        );
+        println!(
+            "focal_plane,{:.6},{:.6},{:.6},px",
+            map.stats.mean_px, map.stats.rms_px, map.stats.max_px
+        );
+    }
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+#[command(after_help = "Example:
+  navcal run docs/experiments/run-stepwise.toml --out out/run")]
+pub struct RunArgs {
+    /// Experiment config (TOML): [scenario] and [calibration] (scheme, model, solver by kind).
+    pub config: PathBuf,
+    /// Output directory for results.json and the map.
+    #[arg(long, default_value = "out/run")]
+    pub out: PathBuf,
+}
+
+pub fn run_cmd(a: RunArgs) -> Result<()> {
+    let text = std::fs::read_to_string(&a.config)
+        .with_context(|| format!("reading {}", a.config.display()))?;
+    let cfg = RunConfig::parse(&text, &a.config.display().to_string())?;
+    let progress = Progress::new();
+    progress.say("building the synthetic catalog");
+    let catalog = cfg.scenario.catalog.build()?;
+    progress.say("simulate → calibrate → evaluate");
+    let out = run_config(&cfg, &catalog)?;
+    drop(progress);
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let r = &out.result;
+    std::fs::write(a.out.join("results.json"), serde_json::to_string_pretty(r)?)
+        .with_context(|| format!("writing {}", a.out.join("results.json").display()))?;
+    if let Some(map) = &r.focal_plane {
+        navcal_adapters::plots::plot_focal_plane_map(map, &cfg.name, &a.out.join("map.svg"))?;
+    }
+    println!("| run | pitch ° | roll ° | yaw ° | map max \" | map RMS \" | check mean \" |");
+    println!("|---|---|---|---|---|---|---|");
+    println!(
+        "| {} | {:.6} | {:.6} | {:.6} | {:.3} | {:.3} | {:.3} |",
+        cfg.name,
+        r.mounting_deg[0],
+        r.mounting_deg[1],
+        r.mounting_deg[2],
+        r.map.max_arcsec,
+        r.map.rms_arcsec,
+        r.check.mean_arcsec
+    );
+    for p in &r.curve {
+        println!(
+            "images {:>5}: map max {:.3}\" rms {:.3}\"",
+            p.images, p.map_max_arcsec, p.map_rms_arcsec
+        );
+    }
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+#[command(after_help = "Example:
+  navcal experiment paper                  # E1, E2, E3 of SPEC §7, report in out/paper/
+  navcal experiment paper --out report/ --config docs/experiments/paper.toml")]
+pub struct ExperimentArgs {
+    /// Which experiment: `paper`.
+    pub name: String,
+    /// Config (TOML); default: the shipped docs/experiments/paper.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Report directory.
+    #[arg(long, default_value = "out/paper")]
+    pub out: PathBuf,
+}
+
+pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
+    if a.name != "paper" {
+        bail!("unknown experiment `{}` (available: paper)", a.name);
+    }
+    let cfg = match &a.config {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            PaperConfig::parse(&text, &p.display().to_string())?
+        }
+        None => PaperConfig::parse(PaperConfig::DEFAULT_TOML, "docs/experiments/paper.toml")?,
+    };
+    let progress = Progress::new();
+    progress.say("building the synthetic catalog (2.5 million stars)");
+    let catalog = cfg.scenario.catalog.build()?;
+    let report = run_paper(&cfg, &catalog, &|m| progress.say(m))?;
+    progress.say("writing the report");
+    let files = write_paper_report(&report, &a.out)?;
+    drop(progress);
+    println!("{}", paper_table(&report));
+    eprintln!(
+        "navcal: report written to {} ({} files)",
+        a.out.join("report.md").display(),
+        files.len()
+    );
+    Ok(())
+}

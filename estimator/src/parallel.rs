@@ -1,0 +1,219 @@
+//! Parallel folding of in-memory observations (SPEC §5: accumulators of disjoint batches
+//! add, so batches can be reduced on several threads).
+//!
+//! The slice is cut into contiguous parts, each part is folded into its own accumulator on
+//! a rayon pool of a configured size, and the accumulators are merged in part order. The
+//! cut depends only on the slice length and the part count (never on scheduling), so a
+//! run is bitwise reproducible for a given thread count.
+
+use rayon::prelude::*;
+
+use crate::error::EstimationError;
+use crate::linearization::{Linearization, StreamingLinearization};
+use crate::normal::NormalEquations;
+use crate::params::Parameter;
+use crate::problem::{Jacobian, LocalParameters};
+use crate::source::SliceSource;
+
+/// "These two neighbours belong to one group" (for [`split`]).
+pub type SameGroup<'f, O> = &'f dyn Fn(&O, &O) -> bool;
+
+/// Contiguous parts of `data`, about `parts` of them. When `same_group(a, b)` is given, a cut
+/// never falls between two neighbours of one group (so per-group elimination stays exact).
+pub fn split<'d, O>(
+    data: &'d [O],
+    parts: usize,
+    same_group: Option<SameGroup<'_, O>>,
+) -> Vec<&'d [O]> {
+    let parts = parts.max(1);
+    let len = data.len();
+    let mut out = Vec::with_capacity(parts);
+    let mut start = 0;
+    for p in 1..=parts {
+        let mut end = if p == parts { len } else { len * p / parts };
+        if let Some(same) = same_group {
+            while end > start && end < len && same(&data[end - 1], &data[end]) {
+                end += 1;
+            }
+        }
+        if end > start {
+            out.push(&data[start..end]);
+            start = end;
+        }
+    }
+    out
+}
+
+/// Fold each part on `pool` with `fold` (given the part's position and its observations),
+/// then merge the results in part order with `merge`. `None` when there are no parts.
+pub fn fold_parts<O, A, E, F, M>(
+    pool: &rayon::ThreadPool,
+    parts: &[&[O]],
+    fold: F,
+    mut merge: M,
+) -> Result<Option<A>, E>
+where
+    O: Sync,
+    A: Send,
+    E: Send,
+    F: Fn(usize, &[O]) -> Result<A, E> + Sync,
+    M: FnMut(&mut A, A) -> Result<(), E>,
+{
+    let results: Vec<Result<A, E>> = pool.install(|| {
+        parts
+            .par_iter()
+            .enumerate()
+            .map(|(i, p)| fold(i, p))
+            .collect()
+    });
+    let mut acc: Option<A> = None;
+    for r in results {
+        let a = r?;
+        match acc.as_mut() {
+            None => acc = Some(a),
+            Some(total) => merge(total, a)?,
+        }
+    }
+    Ok(acc)
+}
+
+/// A rayon pool of `threads` threads (0: rayon's default, one per core).
+pub fn thread_pool(threads: usize) -> Result<rayon::ThreadPool, EstimationError> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| {
+            EstimationError::InvalidInput(format!("cannot start a pool of {threads} threads: {e}"))
+        })
+}
+
+/// [`Linearization`] of a [`Jacobian`] problem over observations in memory, folded in
+/// parallel. With per-group local parameters, the cuts fall on group boundaries, so each
+/// part eliminates whole groups exactly as the sequential pass does.
+pub struct ParallelSliceLinearization<'a, P: Jacobian> {
+    problem: &'a P,
+    data: &'a [P::Obs],
+    local: Option<&'a dyn LocalParameters<P::Obs>>,
+    pool: rayon::ThreadPool,
+    parts: usize,
+}
+
+impl<'a, P: Jacobian> ParallelSliceLinearization<'a, P> {
+    /// `threads` worker threads (0: one per core); the data are cut into 4 parts per
+    /// thread so uneven parts still balance.
+    pub fn new(
+        problem: &'a P,
+        data: &'a [P::Obs],
+        threads: usize,
+    ) -> Result<Self, EstimationError> {
+        let pool = thread_pool(threads)?;
+        let parts = 4 * pool.current_num_threads();
+        Ok(Self {
+            problem,
+            data,
+            local: None,
+            pool,
+            parts,
+        })
+    }
+
+    /// Eliminate per-group nuisance parameters (Schur complement), as
+    /// [`StreamingLinearization::with_local`].
+    pub fn with_local(mut self, local: &'a dyn LocalParameters<P::Obs>) -> Self {
+        self.local = Some(local);
+        self
+    }
+
+    /// Override the number of parts the data are cut into (the result depends on it only
+    /// through rounding).
+    pub fn with_parts(mut self, parts: usize) -> Self {
+        self.parts = parts.max(1);
+        self
+    }
+
+    pub fn threads(&self) -> usize {
+        self.pool.current_num_threads()
+    }
+
+    fn fold(
+        &self,
+        x: &[f64],
+        free: &[usize],
+        cost_only: bool,
+    ) -> Result<NormalEquations, EstimationError> {
+        let local = self.local;
+        let same =
+            |a: &P::Obs, b: &P::Obs| local.map(|l| l.group(a) == l.group(b)).unwrap_or(false);
+        let parts = split(
+            self.data,
+            self.parts,
+            if local.is_some() { Some(&same) } else { None },
+        );
+        let problem = self.problem;
+        let offsets: Vec<u64> = parts
+            .iter()
+            .scan(0u64, |acc, p| {
+                let start = *acc;
+                *acc += p.len() as u64;
+                Some(start)
+            })
+            .collect();
+        let fold = |i: usize, part: &[P::Obs]| -> Result<NormalEquations, EstimationError> {
+            let mut lin = StreamingLinearization::new(problem, SliceSource::new(part));
+            if let Some(l) = local {
+                lin = lin.with_local(l);
+            }
+            let result = if cost_only {
+                lin.cost(x).map(|c| {
+                    let mut n = NormalEquations::new(0);
+                    n.rtr = c;
+                    n
+                })
+            } else {
+                lin.normals(x, free)
+            };
+            // Unlabelled observations are reported by position in the pass, which here
+            // starts at the part's offset.
+            result.map_err(|e| match e {
+                EstimationError::Evaluation { index, reason }
+                    if part
+                        .first()
+                        .map(|o| problem.label(o).is_none())
+                        .unwrap_or(false) =>
+                {
+                    EstimationError::Evaluation {
+                        index: index + offsets[i],
+                        reason,
+                    }
+                }
+                other => other,
+            })
+        };
+        let merged = fold_parts(&self.pool, &parts, fold, |a, b| a.merge(&b))?;
+        match merged {
+            Some(n) => Ok(n),
+            None => {
+                // No observations: the same empty answer a sequential pass gives (and its
+                // input checks).
+                StreamingLinearization::new(problem, SliceSource::new(self.data)).normals(x, free)
+            }
+        }
+    }
+}
+
+impl<P: Jacobian> Linearization for ParallelSliceLinearization<'_, P>
+where
+    P::Obs: Sync,
+{
+    fn parameters(&self) -> &[Parameter] {
+        self.problem.parameters()
+    }
+
+    fn normals(&mut self, x: &[f64], free: &[usize]) -> Result<NormalEquations, EstimationError> {
+        self.fold(x, free, false)
+    }
+
+    fn cost(&mut self, x: &[f64]) -> Result<f64, EstimationError> {
+        Ok(self.fold(x, &[], true)?.rtr())
+    }
+}

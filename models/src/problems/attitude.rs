@@ -1,0 +1,69 @@
+//! The per-image attitude error as a nuisance rotation (SPEC §4 "Weights", §9
+//! `--attitude-sigma-arcsec`). The reported attitude is `A_rep = exp(−[ε]×)·A_true`, so the
+//! true one is `A_true ≈ (I + [ε]×)·A_rep` and a star's camera direction is
+//! `u = M (I + [ε]×) w`, `w = A_rep v`, giving `∂u/∂ε = −M [w]×`.
+//!
+//! ε is common to the stars of one image and eliminated image by image (Schur complement in
+//! the estimator), with the prior `ε ~ N(0, σ_att² I)`. The prior is what separates ε from the
+//! mounting: a free rotation per image would absorb any mounting change (the same rotation in
+//! every image), leaving the mounting unobservable. With the prior, the mounting is the part
+//! of the rotation common to all images and ε the zero-mean scatter around it.
+
+use crate::frames::{skew, Mounting};
+use crate::observation::Observation;
+use navcal_estimator::{EvalError, LocalParameters};
+
+use super::N_EXTERNAL;
+
+pub struct AttitudeNuisance {
+    /// Prior σ per axis, rad.
+    pub sigma_rad: f64,
+    /// Tangent-space σ that whitens the residual rows (the problem's `sigma_t`).
+    pub sigma_t: f64,
+}
+
+impl AttitudeNuisance {
+    pub fn new(sigma_arcsec: f64, sigma_t: f64) -> Self {
+        Self {
+            sigma_rad: (sigma_arcsec / 3600.0).to_radians(),
+            sigma_t,
+        }
+    }
+}
+
+impl LocalParameters<Observation> for AttitudeNuisance {
+    fn n_local(&self) -> usize {
+        3
+    }
+
+    fn group(&self, obs: &Observation) -> u64 {
+        obs.image
+    }
+
+    fn local_jacobian(
+        &self,
+        x: &[f64],
+        obs: &Observation,
+        jl: &mut [f64],
+    ) -> Result<(), EvalError> {
+        let m = Mounting::from_array(&x[..N_EXTERNAL]).matrix();
+        let w = obs.star_adcs();
+        let u = m * w;
+        if u.z <= 1e-6 {
+            return Err(EvalError("star is not in front of the camera".into()));
+        }
+        let du = -(m * skew(&w)); // 3×3: column k = ∂u/∂ε_k
+        let iz = 1.0 / u.z;
+        let inv = 1.0 / self.sigma_t;
+        for k in 0..3 {
+            let d = du.column(k);
+            jl[k] = -(d.x - u.x * iz * d.z) * iz * inv;
+            jl[3 + k] = -(d.y - u.y * iz * d.z) * iz * inv;
+        }
+        Ok(())
+    }
+
+    fn prior_information(&self) -> Vec<f64> {
+        vec![1.0 / (self.sigma_rad * self.sigma_rad); 3]
+    }
+}

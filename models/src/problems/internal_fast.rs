@@ -1,0 +1,189 @@
+//! The linearization navcal's schemes run on: the general streaming path of the estimator,
+//! plus the specialised path of SPEC §4 for the internal polynomial step. With only the
+//! polynomial coefficients free (no nuisance, no robust loss) the problem is linear and its
+//! 20×20 normal matrix is block diagonal with two identical 10×10 blocks `Σ m mᵀ`: one pass
+//! accumulates that block and the two right-hand sides `c_k = Σ m r0_k` of the residuals at
+//! the coefficients `a0` in force during the pass, and every later request at the same
+//! external angles — at any coefficients `a = a0 + δ` — is answered without another pass:
+//! `N = diag(G, G)`, `b_k = G δ_k − c_k`, `Σr² = Σ_k (T_k − 2 δ_kᵀc_k + δ_kᵀ G δ_k)`.
+//! Accumulating residuals about `a0` rather than the raw tangents keeps `Σr²` accurate: the
+//! raw form cancels ~12 digits (tangents ~1e-3, residuals ~1e-9).
+
+use navcal_estimator::{
+    EstimationError, Linearization, LocalParameters, NormalEquations, ObservationSource, Parameter,
+    RobustLoss, SharedBlockNormals, StreamingLinearization,
+};
+
+use super::{predicted, CalibrationProblem, N_EXTERNAL};
+use crate::camera::PointingPolynomial;
+use crate::frames::Mounting;
+use crate::observation::Observation;
+
+/// Linearization of a [`CalibrationProblem`] over a stream of observations.
+pub struct CalibrationLinearization<'a, S: ObservationSource<Observation>> {
+    problem: &'a CalibrationProblem,
+    inner: StreamingLinearization<'a, CalibrationProblem, S>,
+    general_only: bool,
+    /// Shared block at the external angles it was accumulated for.
+    block: Option<([f64; 3], Vec<f64>, SharedBlockNormals)>,
+    /// Passes the specialised path made (for tests and reports).
+    fast_passes: usize,
+}
+
+impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
+    pub fn new(problem: &'a CalibrationProblem, source: S) -> Self {
+        let polynomial = problem.camera_kind() == "polynomial";
+        Self {
+            problem,
+            inner: StreamingLinearization::new(problem, source),
+            general_only: !polynomial,
+            block: None,
+            fast_passes: 0,
+        }
+    }
+
+    /// Eliminate a per-image nuisance (attitude error) image by image.
+    pub fn with_local(mut self, local: &'a dyn LocalParameters<Observation>) -> Self {
+        self.inner = self.inner.with_local(local);
+        self.general_only = true;
+        self
+    }
+
+    pub fn with_robust(mut self, loss: RobustLoss) -> Self {
+        if loss != RobustLoss::None {
+            self.general_only = true;
+        }
+        self.inner = self.inner.with_robust(loss);
+        self
+    }
+
+    /// Force the general path (to compare both in tests).
+    pub fn general_only(mut self) -> Self {
+        self.general_only = true;
+        self
+    }
+
+    /// Passes made by the specialised path.
+    pub fn fast_passes(&self) -> usize {
+        self.fast_passes
+    }
+
+    fn is_internal_only(&self, free: &[usize]) -> bool {
+        let np = self.problem.parameters_len();
+        free.len() == np - N_EXTERNAL && free.iter().enumerate().all(|(k, &i)| i == N_EXTERNAL + k)
+    }
+
+    /// The shared block at the angles of `x`, accumulating it if needed (one pass).
+    fn block_at(&mut self, x: &[f64]) -> Result<(&Vec<f64>, &SharedBlockNormals), EstimationError> {
+        let angles = [x[0], x[1], x[2]];
+        let fresh = !matches!(&self.block, Some((a, _, _)) if *a == angles);
+        if fresh {
+            let cam = self
+                .problem
+                .camera_at(x)
+                .map_err(|e| EstimationError::InvalidInput(e.0))?;
+            let poly: &PointingPolynomial =
+                cam.1.as_any().downcast_ref().ok_or_else(|| {
+                    EstimationError::InvalidInput("not a polynomial model".into())
+                })?;
+            let nt = poly.n_terms();
+            let mut acc = SharedBlockNormals::new(nt, 2);
+            let m = Mounting::from_array(&angles).matrix();
+            let w = 1.0 / (self.problem.sigma_t() * self.problem.sigma_t());
+            let mut mono = [0.0f64; 21];
+            let mut index = 0u64;
+            let problem = self.problem;
+            self.inner.source_mut().pass(&mut |chunk| {
+                for o in chunk {
+                    let u = m * o.star_adcs();
+                    let (px, py) = predicted(&u).map_err(|e| EstimationError::Evaluation {
+                        index: problem.label_of(o).unwrap_or(index),
+                        reason: e.0,
+                    })?;
+                    let mo = &mut mono[..nt];
+                    poly.monomials(o.s, o.l, mo);
+                    let (mut tx, mut ty) = (0.0, 0.0);
+                    for ((m, ax), ay) in mo.iter().zip(&poly.ax).zip(&poly.ay) {
+                        tx += ax * m;
+                        ty += ay * m;
+                    }
+                    acc.add(mo, &[px - tx, py - ty], w);
+                    index += 1;
+                }
+                Ok(())
+            })?;
+            self.fast_passes += 1;
+            self.block = Some((angles, x[N_EXTERNAL..].to_vec(), acc));
+        }
+        let (_, a0, acc) = self.block.as_ref().expect("just set");
+        Ok((a0, acc))
+    }
+
+    fn fast_normals(&mut self, x: &[f64]) -> Result<NormalEquations, EstimationError> {
+        let (a0, acc) = self.block_at(x)?;
+        let (a0, acc) = (a0.clone(), acc.clone());
+        let nt = acc.design_len();
+        let a: Vec<f64> = x[N_EXTERNAL..]
+            .iter()
+            .zip(&a0)
+            .map(|(a, b)| a - b)
+            .collect();
+        let n = 2 * nt;
+        let mut full = vec![0.0; n * n];
+        let mut b = vec![0.0; n];
+        let mut rtr = acc.rtr();
+        for k in 0..2 {
+            let ak = &a[k * nt..(k + 1) * nt];
+            let ck = acc.rhs(k);
+            let mut ga = vec![0.0; nt];
+            for i in 0..nt {
+                for j in 0..nt {
+                    let g = acc.get(i, j);
+                    full[(k * nt + i) * n + k * nt + j] = g;
+                    ga[i] += g * ak[j];
+                }
+            }
+            for i in 0..nt {
+                b[k * nt + i] = ga[i] - ck[i];
+                rtr += -2.0 * ak[i] * ck[i] + ak[i] * ga[i];
+            }
+        }
+        let mut ne = NormalEquations::new(n);
+        // Rounding can leave a tiny negative sum at an exact fit.
+        ne.add_dense(&full, &b, rtr.max(0.0));
+        ne.add_counts(acc.observations(), acc.rows());
+        Ok(ne)
+    }
+}
+
+impl<S: ObservationSource<Observation>> Linearization for CalibrationLinearization<'_, S> {
+    fn parameters(&self) -> &[Parameter] {
+        self.inner.parameters()
+    }
+
+    fn normals(&mut self, x: &[f64], free: &[usize]) -> Result<NormalEquations, EstimationError> {
+        if !self.general_only && self.is_internal_only(free) {
+            return self.fast_normals(x);
+        }
+        self.inner.normals(x, free)
+    }
+
+    fn cost(&mut self, x: &[f64]) -> Result<f64, EstimationError> {
+        if !self.general_only {
+            if let Some((angles, _, _)) = &self.block {
+                if *angles == [x[0], x[1], x[2]] {
+                    return Ok(self.fast_normals(x)?.rtr());
+                }
+            }
+        }
+        self.inner.cost(x)
+    }
+
+    fn accept(&mut self, x: &[f64]) -> Result<(), EstimationError> {
+        self.inner.accept(x)
+    }
+
+    fn flagged(&self) -> Vec<(u64, f64)> {
+        self.inner.flagged()
+    }
+}
