@@ -164,9 +164,10 @@ const EXPLANATION: &str = r#"## Why navcal's numbers differ from the paper's
   estimator) also lets it leak into the polynomial's low-order terms. A linearised
   Cramér-Rao analysis of this geometry (SPEC §7) puts the best achievable focal-plane RMS
   near 0.14" (worst pixel ≈ 0.24") and the unit-weight estimator near 0.24" RMS (worst
-  pixel ≈ 0.75"). The E1/E2 rows above are the paper's method implemented faithfully; their
-  worst-pixel errors land in that 0.6"–0.8" band, not at 0.2"–0.3". Nothing was tuned to
-  approach the paper's figures.
+  pixel ≈ 0.75"). The E1/E2 rows above are the paper's method implemented faithfully, on one
+  noise seed: their worst-pixel error is of that expected size (it scatters from seed to
+  seed: the worst of ~4000 grid pixels is a noisy statistic), not 0.2"–0.3". Nothing was
+  tuned to approach the paper's figures.
 * **The E2 external angles** do not match table 3's (30.028841, 19.997071, 14.987725): no
   reading of table 2 with eq. 10 reproduces them (SPEC §7). The external step absorbs part
   of the internal error, and how it splits a small rotation between the mounting and the

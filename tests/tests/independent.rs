@@ -6,6 +6,8 @@
 //! Gauss-Newton with a finite-difference Jacobian for the external step). The two must
 //! agree to 1e-6" on the focal-plane lines of sight.
 
+#![allow(clippy::needless_range_loop)] // index loops read like the matrix algebra they implement
+
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 use navcal_adapters::experiment::first_images;
