@@ -14,6 +14,7 @@ use navcal_models::Observation;
 use serde::{Deserialize, Serialize};
 
 use crate::catalog::Catalog;
+use crate::crb::{accuracy_bound, NoiseModel, DEFAULT_DRAWS};
 use crate::evaluate::{
     accuracy_image_counts, check_stars, focal_plane_map, AccuracyPoint, CheckStats, FocalPlaneMap,
     MapStats,
@@ -23,6 +24,7 @@ use crate::pipeline::{
 };
 use crate::scenario::{MountingDeg, Scenario};
 use crate::simulate::{simulate, Simulation};
+use crate::study::PredictionPoint;
 
 /// Errors of an experiment.
 #[derive(Debug, thiserror::Error)]
@@ -39,6 +41,8 @@ pub enum ExperimentError {
     Evaluation(String),
     #[error("config {path}: {message}")]
     Config { path: String, message: String },
+    #[error("accuracy bound failed")]
+    Bound(#[from] crate::crb::CrbError),
 }
 
 /// Where a calibration starts.
@@ -430,6 +434,10 @@ pub struct PaperReport {
     pub stars_per_image: f64,
     pub check_stars: usize,
     pub experiments: Vec<Evaluated>,
+    /// The Cramér-Rao bound of E1/E2's data and the unit-weight (paper) estimator's
+    /// predicted accuracy, per number of images (`crb`; issue 7).
+    #[serde(default)]
+    pub bound_curve: Vec<PredictionPoint>,
     pub seconds: f64,
 }
 
@@ -553,6 +561,30 @@ pub fn run_paper(
     )?;
     experiments.push(e3);
 
+    progress("Cramér-Rao bound and unit-weight prediction per number of images");
+    let noise = NoiseModel::from_scenario(&cfg.scenario);
+    let counts = accuracy_image_counts(cfg.scenario.images);
+    // Linearised at the truth with the simulated star positions; E1 and E2 share it (the
+    // stepwise estimator's bound is the internal one: see docs/accuracy.md §1).
+    let bound_curve = counts
+        .iter()
+        .map(|&n| {
+            let part = first_images(&obs, n);
+            let draws = if n == cfg.scenario.images {
+                DEFAULT_DRAWS
+            } else {
+                DEFAULT_DRAWS / 4
+            };
+            // Too few stars for the coefficients is a gap in the curve, as for the runs.
+            let b = accuracy_bound(part, &truth_cam, &true_m, &noise, cfg.degree, draws).ok();
+            PredictionPoint {
+                images: n,
+                bound: b.as_ref().map(|b| b.bound.stats),
+                unit_weight: b.as_ref().map(|b| b.unit_weight.stats),
+            }
+        })
+        .collect();
+
     let images = obs.last().map(|o| o.image as usize + 1).unwrap_or(0);
     Ok(PaperReport {
         scenario: cfg.scenario,
@@ -561,6 +593,7 @@ pub fn run_paper(
         stars_per_image: obs.len() as f64 / images.max(1) as f64,
         check_stars: check.len(),
         experiments,
+        bound_curve,
         seconds: t0.elapsed().as_secs_f64(),
     })
 }

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use crate::experiment::{paper_claims, Evaluated, PaperReport};
 use crate::plots::{plot_accuracy_curves, plot_focal_plane_map, AccuracyMetric};
+use crate::study::point_from_bound;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
@@ -113,6 +114,59 @@ pub fn paper_table(r: &PaperReport) -> String {
             let _ = write!(s, " {} |", curve_at(e, n));
         }
         let _ = writeln!(s);
+    }
+    s
+}
+
+/// E1/E2 (paper's unit weights and navcal's attitude-aware weighting) per number of images
+/// beside the Cramér-Rao bound and the unit-weight prediction of the same data (issue 7).
+pub fn bound_table(r: &PaperReport) -> String {
+    let mut s = String::new();
+    if r.bound_curve.is_empty() {
+        return s;
+    }
+    let at = |id: &str, n: usize| -> (String, String) {
+        find(r, id)
+            .and_then(|e| e.curve.iter().find(|p| p.images == n))
+            .map(|p| {
+                (
+                    format!("{:.3}", p.map_rms_arcsec),
+                    format!("{:.3}", p.map_max_arcsec),
+                )
+            })
+            .unwrap_or_else(|| ("–".into(), "–".into()))
+    };
+    let stat = |b: Option<crate::crb::BoundStats>| -> (String, String) {
+        b.map(|b| {
+            (
+                format!("{:.3}", b.expected_rms_arcsec),
+                format!("{:.3}", b.expected_max_arcsec),
+            )
+        })
+        .unwrap_or_else(|| ("–".into(), "–".into()))
+    };
+    let _ = writeln!(
+        s,
+        "Focal-plane map RMS and max error (arcsec) of this run's E2 (the paper's unit weights) and \
+         E2-navcal (per-image attitude error eliminated) beside the linearised Cramér-Rao bound \
+         of the same data and the unit-weight estimator's predicted accuracy (sandwich \
+         covariance), as expected values E[RMS], E[max] (`crb.rs`, docs/accuracy.md). One \
+         noise seed: a single run's map RMS scatters by about ±45 % around its expectation, \
+         so the ratio to the bound is established by `navcal study mc --seeds 50` \
+         (docs/accuracy.md §2), not by this table.\n"
+    );
+    let _ = writeln!(s, "| images | E2 RMS | E2 max | E2-navcal RMS | E2-navcal max | bound E[RMS] | bound E[max] | unit-weight E[RMS] | unit-weight E[max] |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    for p in &r.bound_curve {
+        let (a, b) = at("E2", p.images);
+        let (c, d) = at("E2-navcal", p.images);
+        let (e, f) = stat(p.bound);
+        let (g, h) = stat(p.unit_weight);
+        let _ = writeln!(
+            s,
+            "| {} | {a} | {b} | {c} | {d} | {e} | {f} | {g} | {h} |",
+            p.images
+        );
     }
     s
 }
@@ -228,6 +282,22 @@ pub fn write_paper_report(r: &PaperReport, dir: &Path) -> Result<Vec<PathBuf>, R
         .filter(|e| !e.curve.is_empty())
         .map(|e| (e.id.clone(), e.curve.clone()))
         .collect();
+    let predictions: Vec<(String, Vec<crate::evaluate::AccuracyPoint>)> = vec![
+        (
+            "Cramér-Rao bound, E[·]".into(),
+            r.bound_curve
+                .iter()
+                .filter_map(|p| p.bound.map(|b| point_from_bound(p.images, &b)))
+                .collect(),
+        ),
+        (
+            "unit-weight prediction, E[·]".into(),
+            r.bound_curve
+                .iter()
+                .filter_map(|p| p.unit_weight.map(|b| point_from_bound(p.images, &b)))
+                .collect(),
+        ),
+    ];
     for (metric, name, title) in [
         (
             AccuracyMetric::MapMax,
@@ -260,7 +330,11 @@ pub fn write_paper_report(r: &PaperReport, dir: &Path) -> Result<Vec<PathBuf>, R
         } else {
             vec![]
         };
-        plot_accuracy_curves(&series, metric, &refs, true, title, &p)?;
+        let mut all = series.clone();
+        if metric != AccuracyMetric::CheckMean {
+            all.extend(predictions.iter().filter(|p| !p.1.is_empty()).cloned());
+        }
+        plot_accuracy_curves(&all, metric, &refs, true, title, &p)?;
         pictures.push((title.to_string(), name.to_string()));
         files.push(p);
     }
@@ -274,6 +348,12 @@ pub fn write_paper_report(r: &PaperReport, dir: &Path) -> Result<Vec<PathBuf>, R
     );
     md.push_str(&paper_table(r));
     md.push('\n');
+    let bt = bound_table(r);
+    if !bt.is_empty() {
+        let _ = writeln!(md, "## Against the Cramér-Rao bound\n");
+        md.push_str(&bt);
+        md.push('\n');
+    }
     md.push_str(EXPLANATION);
     let t3 = table3(r);
     if !t3.is_empty() {

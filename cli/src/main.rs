@@ -4,7 +4,9 @@
 //! paragraph on stderr and exits non-zero.
 
 mod calibrate;
+mod compare;
 mod sim;
+mod study;
 
 use std::process::ExitCode;
 
@@ -38,6 +40,10 @@ enum Command {
     Run(sim::RunArgs),
     /// Reproduce the paper's experiments E1, E2, E3 and write a report.
     Experiment(sim::ExperimentArgs),
+    /// Joint versus stepwise: schemes × models × solvers over Monte Carlo runs, with diagnostics.
+    Compare(compare::CompareArgs),
+    /// Statistical studies: `mc` (E2 Monte Carlo against the Cramér-Rao bound), `robust` (misidentified stars).
+    Study(study::StudyArgs),
 }
 
 fn main() -> ExitCode {
@@ -53,6 +59,8 @@ fn main() -> ExitCode {
         Command::Evaluate(a) => sim::evaluate_cmd(a),
         Command::Run(a) => sim::run_cmd(a),
         Command::Experiment(a) => sim::experiment_cmd(a),
+        Command::Compare(a) => compare::compare_cmd(a),
+        Command::Study(a) => study::study_cmd(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

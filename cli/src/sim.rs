@@ -11,7 +11,7 @@ use navcal_adapters::calib_file::Calibration;
 use navcal_adapters::evaluate::{check_stars, focal_plane_map};
 use navcal_adapters::experiment::{run_config, run_paper, PaperConfig, RunConfig};
 use navcal_adapters::obs_csv::{read_all, write_observations};
-use navcal_adapters::report::{paper_table, write_paper_report};
+use navcal_adapters::report::{bound_table, paper_table, write_paper_report};
 use navcal_adapters::scenario::Scenario;
 use navcal_adapters::simulate::{obs_rows, simulate, Truth};
 
@@ -239,6 +239,7 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
     let files = write_paper_report(&report, &a.out)?;
     drop(progress);
     println!("{}", paper_table(&report));
+    println!("{}", bound_table(&report));
     eprintln!(
         "navcal: report written to {} ({} files)",
         a.out.join("report.md").display(),

@@ -26,6 +26,14 @@ pub enum RobustLoss {
 }
 
 impl RobustLoss {
+    /// The threshold K in robust standard deviations (infinite when there is no loss).
+    pub fn k(&self) -> f64 {
+        match *self {
+            RobustLoss::None => f64::INFINITY,
+            RobustLoss::Huber { k } | RobustLoss::Cauchy { k } | RobustLoss::Clip { k } => k,
+        }
+    }
+
     /// Weight of an observation at normalised residual `z`.
     pub fn weight(&self, z: f64) -> f64 {
         match *self {
@@ -125,8 +133,11 @@ impl RobustState {
         match self.sigma {
             None => 1.0,
             Some(s) => {
-                let w = self.loss.weight(r2.sqrt() / s);
-                if self.estimating && w < 1.0 {
+                let z = r2.sqrt() / s;
+                let w = self.loss.weight(z);
+                // Listed when beyond K robust σ (SPEC §9), not when down-weighted: Cauchy
+                // gives every row a weight below 1, and a list of every row says nothing.
+                if self.estimating && z > self.loss.k() {
                     self.flagged.push((label, w));
                 }
                 w
@@ -164,5 +175,68 @@ impl RobustState {
 
     pub fn flagged(&self) -> Vec<(u64, f64)> {
         self.flagged.clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two estimating passes over rows with a known scale: the first sets σ̂, the second
+    /// weights and lists. Rows are (label, residual).
+    fn run(loss: RobustLoss, rows: &[(u64, [f64; 2])]) -> (f64, Vec<(u64, f64)>) {
+        let mut st = RobustState::new(loss);
+        st.set_estimating(true);
+        for _ in 0..2 {
+            st.begin_pass();
+            for (label, r) in rows {
+                st.weight(*label, r);
+            }
+            st.end_pass();
+        }
+        (st.sigma().unwrap(), st.flagged())
+    }
+
+    fn rows() -> Vec<(u64, [f64; 2])> {
+        // 1000 rows with ‖r‖ spread over (0, 2], and three far outliers.
+        let mut v: Vec<(u64, [f64; 2])> =
+            (1..=1000).map(|i| (i, [i as f64 / 500.0, 0.0])).collect();
+        v.extend([
+            (2001, [50.0, 0.0]),
+            (2002, [0.0, -80.0]),
+            (2003, [30.0, 40.0]),
+        ]);
+        v
+    }
+
+    #[test]
+    fn every_loss_lists_exactly_the_rows_beyond_k() {
+        for loss in [
+            RobustLoss::Huber { k: 5.0 },
+            RobustLoss::Cauchy { k: 5.0 },
+            RobustLoss::Clip { k: 5.0 },
+        ] {
+            let (sigma, flagged) = run(loss, &rows());
+            // Median ‖r‖² of the 1003 rows is that of row 502: (502/500)², histogram-binned.
+            let expect = (502.0f64 / 500.0).powi(2) / (2.0 * std::f64::consts::LN_2);
+            // Bins are 0.05 decade wide, so the binned median is within ±6 % in ‖r‖².
+            approx::assert_relative_eq!(sigma * sigma, expect, max_relative = 0.07);
+            let labels: Vec<u64> = flagged.iter().map(|f| f.0).collect();
+            assert_eq!(labels, vec![2001, 2002, 2003], "{loss:?}");
+            for (_, w) in &flagged {
+                assert!(*w < loss.weight(5.0) + 1e-12, "{loss:?}: weight {w}");
+            }
+        }
+    }
+
+    #[test]
+    fn no_loss_lists_nothing_and_k_is_infinite() {
+        assert_eq!(RobustLoss::None.k(), f64::INFINITY);
+        let mut st = RobustState::new(RobustLoss::None);
+        st.set_estimating(true);
+        st.begin_pass();
+        assert_eq!(st.weight(1, &[1e9, 0.0]), 1.0);
+        st.end_pass();
+        assert!(st.flagged().is_empty());
     }
 }
