@@ -268,7 +268,7 @@ fn e2_attitude_aware_is_within_1p1_of_the_bound_over_50_seeds() {
     let bound = r.prediction.bound.stats.rms_arcsec;
     let ratio = navcal / bound;
     assert!(
-        ratio <= 1.1 && ratio >= 0.85,
+        (0.85..=1.1).contains(&ratio),
         "navcal {navcal:.4}\" against the bound {bound:.4}\": {ratio:.3}x"
     );
     assert!(

@@ -478,3 +478,81 @@ fn checkpoint_survives_sigkill_part_way() {
     assert_eq!(a.internal.values(), b.internal.values());
     assert_eq!(a.external, b.external);
 }
+
+/// `navcal compare` through the binary on a small matrix: the joint strict solve's
+/// condition number is ≥ 1e4 × the stepwise one's and table 1's pairs are named, in the
+/// markdown table it writes; a config with an unknown key is refused naming the file.
+#[test]
+fn compare_command_writes_the_table_and_names_table_one_pairs() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("small.toml");
+    std::fs::write(
+        &cfg,
+        r#"
+name = "small"
+runs = 1
+pairs = [["pitch", "x0"], ["roll", "y0"]]
+
+[scenario]
+seed = 11
+images = 120
+[scenario.check]
+images = 20
+
+[[matrix]]
+schemes = ["stepwise", "joint"]
+models = ["strict"]
+solvers = ["gauss-newton", "lm"]
+fix = ["phi", "omega", "kappa", "scale", "p1", "p2"]
+tag = "table-1 set"
+"#,
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    ok(&[
+        "compare",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let report: navcal_adapters::compare::CompareReport =
+        serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
+    let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
+    assert!(md.contains("pitch~x0") && md.contains("roll~y0"), "{md}");
+    let kappa = |label: &str| {
+        let c = report
+            .result(label)
+            .unwrap_or_else(|| panic!("{label} not in {md}"));
+        c.max_start_scaled_condition.max(c.max_scaled_condition)
+    };
+    // Where the joint solve starts (the ground values) against the stepwise solve of the
+    // same parameters anywhere.
+    let joint = report
+        .result("joint · strict · lm · table-1 set")
+        .unwrap()
+        .max_start_scaled_condition;
+    let step = kappa("stepwise · strict · gauss-newton · table-1 set");
+    assert!(joint >= 1e4 * step, "joint κ {joint:e}, stepwise {step:e}");
+    let (_, top) = &report
+        .result("joint · strict · lm · table-1 set")
+        .unwrap()
+        .start_top_correlations;
+    for (a, b) in [("pitch", "x0"), ("roll", "y0")] {
+        assert!(
+            top.iter().any(|c| c.a == a && c.b == b),
+            "{a}~{b} not among the most correlated pairs of the joint solve"
+        );
+    }
+
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "name = \"x\"\nruns = 1\nnot_a_key = 3\n").unwrap();
+    fails_with(
+        &[
+            "compare",
+            bad.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &["bad.toml", "not_a_key"],
+    );
+}
