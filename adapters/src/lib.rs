@@ -4,6 +4,7 @@
 //! driven pipelines (`calibrate`, `experiment paper`, `compare`, `study`), checkpoints,
 //! reports and plots. It wires `models` problems to `estimator` solvers; the CLI only calls it.
 pub mod aberration;
+pub mod bench;
 pub mod calib_file;
 pub mod camera_file;
 pub mod catalog;
@@ -12,6 +13,7 @@ pub mod compare;
 pub mod crb;
 pub mod evaluate;
 pub mod experiment;
+pub mod obs_arrow;
 pub mod obs_csv;
 pub mod pipeline;
 pub mod pixels;

@@ -20,6 +20,7 @@ use std::fmt;
 use std::fs::File;
 use std::io::{self, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use memchr::memchr;
 use nalgebra::Vector3;
@@ -595,6 +596,94 @@ impl ImageTracker {
     }
 }
 
+/// The field of a row a validation error blames (each format maps it to its column).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum RowField {
+    Image,
+    Q(usize),
+    S,
+    L,
+    Dec,
+}
+
+/// The checks of SPEC §8 on rows in file order, shared by every observation format.
+pub(crate) struct RowValidator {
+    tracker: ImageTracker,
+    detector: Detector,
+}
+
+impl RowValidator {
+    pub(crate) fn new(detector: Detector) -> Self {
+        Self {
+            tracker: ImageTracker::default(),
+            detector,
+        }
+    }
+
+    /// Whether a row of `image` would start an image beyond `limit`.
+    pub(crate) fn reached(&self, limit: Option<u64>, image: u64) -> bool {
+        limit.is_some_and(|limit| self.tracker.images >= limit && self.tracker.is_new_image(image))
+    }
+
+    /// Checks one row (numbers already finite) and builds its observation at `line`.
+    pub(crate) fn check(
+        &mut self,
+        row: &ObsRow,
+        line: u64,
+    ) -> Result<Observation, (FileErrorKind, RowField)> {
+        let d = self.detector;
+        let (w_max, h_max) = (d.width as f64 - 1.0, d.height as f64 - 1.0);
+        let norm = row.q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+            return Err((FileErrorKind::QuaternionNorm { norm }, RowField::Q(0)));
+        }
+        if !(row.dec_deg >= -90.0 && row.dec_deg <= 90.0) {
+            return Err((FileErrorKind::Declination(row.dec_deg), RowField::Dec));
+        }
+        let s_in = row.s >= 0.0 && row.s <= w_max;
+        if !(s_in && row.l >= 0.0 && row.l <= h_max) {
+            return Err((
+                FileErrorKind::OffDetector {
+                    s: row.s,
+                    l: row.l,
+                    width: d.width,
+                    height: d.height,
+                },
+                if s_in { RowField::L } else { RowField::S },
+            ));
+        }
+        let attitude = self
+            .tracker
+            .observe(row.image, row.q, line)
+            .map_err(|(k, comp)| (k, comp.map_or(RowField::Image, RowField::Q)))?;
+        Ok(Observation {
+            image: row.image,
+            attitude,
+            s: row.s,
+            l: row.l,
+            star: row.star_direction(),
+            line,
+        })
+    }
+
+    fn finish(mut self) -> PassTotals {
+        self.tracker.finish_current();
+        PassTotals {
+            rows: self.tracker.rows,
+            images: self.tracker.images,
+            min_rows: self.tracker.min_rows,
+            max_rows: self.tracker.max_rows,
+            bytes: 0,
+        }
+    }
+
+    /// Rows and images so far, with the per-image extremes.
+    pub(crate) fn totals(self) -> (u64, u64, u64, u64) {
+        let t = self.finish();
+        (t.rows, t.images, t.min_rows, t.max_rows)
+    }
+}
+
 // ---------------------------------------------------------------------------------------
 // The reader.
 
@@ -625,6 +714,8 @@ pub struct ObservationFile {
     image_limit: Option<u64>,
     layout: Layout,
     scanned: Option<ScanStats>,
+    /// The validated observations of the last [`ObservationFile::scan_and_spill`].
+    spill: Option<Arc<ObservationSpill>>,
 }
 
 struct PassTotals {
@@ -647,6 +738,7 @@ impl ObservationFile {
             image_limit: None,
             layout,
             scanned: None,
+            spill: None,
         })
     }
 
@@ -660,6 +752,7 @@ impl ObservationFile {
     pub fn with_image_limit(mut self, images: Option<u64>) -> Self {
         self.image_limit = images;
         self.scanned = None;
+        self.spill = None;
         self
     }
 
@@ -685,7 +778,32 @@ impl ObservationFile {
     /// than a silently different solve.
     pub fn scan(&mut self) -> Result<ScanStats, FileError> {
         self.scanned = None;
+        self.spill = None;
         let totals = self.drive(&|e| e, &mut |_, _| Ok(()), false)?;
+        self.finish_scan(totals)
+    }
+
+    /// [`ObservationFile::scan`], writing the validated observations once to a compact
+    /// binary scratch file in `dir` (the system temporary directory when `None`); every
+    /// later pass reads that file instead of parsing the CSV again. The scratch file is
+    /// unnamed and vanishes with the reader; memory stays constant in the number of rows.
+    pub fn scan_and_spill(&mut self, dir: Option<&Path>) -> Result<ScanStats, FileError> {
+        self.scanned = None;
+        self.spill = None;
+        let mut spill = ObservationSpill::create(dir)?;
+        let totals = self.drive(&|e| e, &mut |_, obs| spill.push(&obs), false)?;
+        spill.finish()?;
+        let stats = self.finish_scan(totals)?;
+        self.spill = Some(Arc::new(spill));
+        Ok(stats)
+    }
+
+    /// Whether later passes read a scratch file rather than the CSV.
+    pub fn is_spilled(&self) -> bool {
+        self.spill.is_some()
+    }
+
+    fn finish_scan(&mut self, totals: PassTotals) -> Result<ScanStats, FileError> {
         if totals.rows == 0 {
             return Err(FileError::new(&self.path, FileErrorKind::NoRows).at_line(1));
         }
@@ -710,6 +828,9 @@ impl ObservationFile {
         wrap: impl Fn(FileError) -> E,
         visit: &mut dyn FnMut(&[Observation]) -> Result<(), E>,
     ) -> Result<(), E> {
+        if let Some(spill) = &self.spill {
+            return spill.try_for_each_chunk(self.chunk_rows, &wrap, visit);
+        }
         let mut chunk: Vec<Observation> = Vec::with_capacity(self.chunk_rows);
         let n = self.chunk_rows;
         self.drive(
@@ -758,6 +879,16 @@ impl ObservationFile {
         Ok(out)
     }
 
+    /// Every row as written, streamed (with the carried `star_id` and `mag` columns):
+    /// how a converter reads a file too large to hold.
+    pub fn try_for_each_row(
+        &self,
+        f: &mut dyn FnMut(&ObsRow, &Observation) -> Result<(), FileError>,
+    ) -> Result<(), FileError> {
+        self.drive(&|e| e, &mut |row, obs| f(row, &obs), true)?;
+        Ok(())
+    }
+
     /// The pass shared by everything above: read, parse, validate, convert.
     fn drive<E>(
         &self,
@@ -784,9 +915,7 @@ impl ObservationFile {
             )
         }
         .map_err(wrap)?;
-        let mut tracker = ImageTracker::default();
-        let d = self.detector;
-        let (w_max, h_max) = (d.width as f64 - 1.0, d.height as f64 - 1.0);
+        let mut validator = RowValidator::new(self.detector);
         loop {
             let range = match reader.next_line() {
                 Ok(Some(r)) => r,
@@ -809,69 +938,38 @@ impl ObservationFile {
                 Some(c) => col_err(k, c),
                 None => wrap(FileError::new(path, k).at_line(line_no)),
             })?;
-            if let Some(limit) = self.image_limit {
-                if tracker.images >= limit && tracker.is_new_image(row.image) {
-                    break;
-                }
+            if validator.reached(self.image_limit, row.image) {
+                break;
             }
-            let norm = row.q.iter().map(|v| v * v).sum::<f64>().sqrt();
-            if (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
-                return Err(col_err(
-                    FileErrorKind::QuaternionNorm { norm },
-                    layout.q_col[0],
-                ));
-            }
-            if !(row.dec_deg >= -90.0 && row.dec_deg <= 90.0) {
-                return Err(col_err(
-                    FileErrorKind::Declination(row.dec_deg),
-                    layout.dec_col,
-                ));
-            }
-            let s_in = row.s >= 0.0 && row.s <= w_max;
-            if !(s_in && row.l >= 0.0 && row.l <= h_max) {
-                return Err(col_err(
-                    FileErrorKind::OffDetector {
-                        s: row.s,
-                        l: row.l,
-                        width: d.width,
-                        height: d.height,
+            let obs = validator.check(&row, line_no).map_err(|(k, field)| {
+                col_err(
+                    k,
+                    match field {
+                        RowField::Image => layout.image_col,
+                        RowField::Q(c) => layout.q_col[c],
+                        RowField::S => layout.s_col,
+                        RowField::L => layout.l_col,
+                        RowField::Dec => layout.dec_col,
                     },
-                    if s_in { layout.l_col } else { layout.s_col },
-                ));
-            }
-            let attitude = tracker
-                .observe(row.image, row.q, line_no)
-                .map_err(|(k, comp)| {
-                    col_err(k, comp.map_or(layout.image_col, |c| layout.q_col[c]))
-                })?;
-            let obs = Observation {
-                image: row.image,
-                attitude,
-                s: row.s,
-                l: row.l,
-                star: row.star_direction(),
-                line: line_no,
-            };
+                )
+            })?;
             on_row(&row, obs)?;
         }
-        tracker.finish_current();
+        let totals = validator.finish();
         if let Some(stats) = &self.scanned {
-            if stats.rows != tracker.rows {
+            if stats.rows != totals.rows {
                 return Err(wrap(FileError::new(
                     path,
                     FileErrorKind::Changed(format!(
                         "{} rows now, {} when scanned",
-                        tracker.rows, stats.rows
+                        totals.rows, stats.rows
                     )),
                 )));
             }
         }
         Ok(PassTotals {
-            rows: tracker.rows,
-            images: tracker.images,
-            min_rows: tracker.min_rows,
-            max_rows: tracker.max_rows,
             bytes: reader.bytes,
+            ..totals
         })
     }
 }
@@ -976,6 +1074,134 @@ impl ObservationSource<Observation> for ObservationFile {
 /// Reads and validates every observation of `path` (tests, small files).
 pub fn read_all(path: impl AsRef<Path>, detector: Detector) -> Result<Vec<Observation>, FileError> {
     ObservationFile::open(path, detector)?.read_all()
+}
+
+// ---------------------------------------------------------------------------------------
+// The binary scratch file.
+
+/// Bytes of one observation in a scratch file: image, attitude quaternion (normalised),
+/// s, l, star direction, file line — eleven little-endian 8-byte words.
+pub const SPILL_RECORD_BYTES: usize = 88;
+
+/// Validated observations spilled once to an unnamed scratch file, so the solver's later
+/// passes cost a sequential read and a copy instead of a parse (issue 6). The values are
+/// the exact `f64`s the parser produced, so a solve gives the bit-identical answer.
+#[derive(Debug)]
+pub struct ObservationSpill {
+    file: File,
+    /// Where errors point: the scratch file has no name of its own.
+    dir: PathBuf,
+    writer: Option<BufWriter<File>>,
+    rows: u64,
+}
+
+impl ObservationSpill {
+    /// An empty scratch file in `dir` (the system temporary directory when `None`).
+    pub fn create(dir: Option<&Path>) -> Result<Self, FileError> {
+        let dir = dir
+            .map(Path::to_path_buf)
+            .unwrap_or_else(std::env::temp_dir);
+        let file = tempfile::tempfile_in(&dir)
+            .map_err(|e| FileError::new(&dir, FileErrorKind::Write(e)))?;
+        let writer = file
+            .try_clone()
+            .map_err(|e| FileError::new(&dir, FileErrorKind::Write(e)))?;
+        Ok(Self {
+            file,
+            dir,
+            writer: Some(BufWriter::with_capacity(1 << 20, writer)),
+            rows: 0,
+        })
+    }
+
+    /// Appends one observation.
+    pub fn push(&mut self, o: &Observation) -> Result<(), FileError> {
+        let mut rec = [0u8; SPILL_RECORD_BYTES];
+        let words: [u64; 11] = [
+            o.image,
+            o.attitude.q[0].to_bits(),
+            o.attitude.q[1].to_bits(),
+            o.attitude.q[2].to_bits(),
+            o.attitude.q[3].to_bits(),
+            o.s.to_bits(),
+            o.l.to_bits(),
+            o.star.x.to_bits(),
+            o.star.y.to_bits(),
+            o.star.z.to_bits(),
+            o.line,
+        ];
+        for (dst, w) in rec.chunks_exact_mut(8).zip(words) {
+            dst.copy_from_slice(&w.to_le_bytes());
+        }
+        let w = self.writer.as_mut().ok_or_else(|| {
+            FileError::new(
+                &self.dir,
+                FileErrorKind::Invalid("scratch file already closed".into()),
+            )
+        })?;
+        w.write_all(&rec)
+            .map_err(|e| FileError::new(&self.dir, FileErrorKind::Write(e)))?;
+        self.rows += 1;
+        Ok(())
+    }
+
+    /// Flushes what was pushed; the file is then ready to be read.
+    pub fn finish(&mut self) -> Result<(), FileError> {
+        if let Some(w) = self.writer.take() {
+            w.into_inner()
+                .map_err(|e| FileError::new(&self.dir, FileErrorKind::Write(e.into_error())))?;
+        }
+        Ok(())
+    }
+
+    /// Observations in the file.
+    pub fn rows(&self) -> u64 {
+        self.rows
+    }
+
+    /// One pass in chunks of `chunk_rows`, through one fixed buffer.
+    pub fn try_for_each_chunk<E>(
+        &self,
+        chunk_rows: usize,
+        wrap: &dyn Fn(FileError) -> E,
+        visit: &mut dyn FnMut(&[Observation]) -> Result<(), E>,
+    ) -> Result<(), E> {
+        use std::os::unix::fs::FileExt;
+        let chunk_rows = chunk_rows.max(1);
+        let mut bytes = vec![0u8; chunk_rows * SPILL_RECORD_BYTES];
+        let mut chunk: Vec<Observation> = Vec::with_capacity(chunk_rows);
+        let mut done = 0u64;
+        while done < self.rows {
+            let n = (self.rows - done).min(chunk_rows as u64) as usize;
+            let buf = &mut bytes[..n * SPILL_RECORD_BYTES];
+            self.file
+                .read_exact_at(buf, done * SPILL_RECORD_BYTES as u64)
+                .map_err(|e| wrap(FileError::io(&self.dir, e)))?;
+            chunk.clear();
+            chunk.extend(buf.chunks_exact(SPILL_RECORD_BYTES).map(decode_record));
+            visit(&chunk)?;
+            done += n as u64;
+        }
+        Ok(())
+    }
+}
+
+#[inline]
+fn decode_record(rec: &[u8]) -> Observation {
+    let w = |k: usize| u64::from_le_bytes(rec[8 * k..8 * k + 8].try_into().expect("8 bytes"));
+    let f = |k: usize| f64::from_bits(w(k));
+    Observation {
+        image: w(0),
+        // Stored already normalised: rebuilding through `Attitude::new` would divide by a
+        // norm that rounds to 1 ± 1 ulp and could change the bits.
+        attitude: Attitude {
+            q: [f(1), f(2), f(3), f(4)],
+        },
+        s: f(5),
+        l: f(6),
+        star: Vector3::new(f(7), f(8), f(9)),
+        line: w(10),
+    }
 }
 
 // ---------------------------------------------------------------------------------------

@@ -3,13 +3,20 @@
 //! the problem and its linearization, run the scheme, and turn the outcome into a
 //! [`Calibration`] (SPEC §8). One function, so every command calibrates the same way.
 
+use std::cell::RefCell;
+use std::rc::Rc;
+
+use navcal_estimator::parallel::{fold_parts, split, thread_pool};
 use navcal_estimator::{
-    EstimationError, GaussNewton, LevenbergMarquardt, ObservationSource, RobustLoss, Scheme,
-    SchemeState, SchemeSummary, Solver,
+    EstimationError, GaussNewton, LevenbergMarquardt, Linearization, NormalEquations,
+    ObservationSource, Parameter, Problem, RobustLoss, Scheme, SchemeState, SchemeSummary,
+    SliceSource, Solver, StreamingLinearization,
 };
 use navcal_models::camera::{fit_polynomial, CameraModel, Pinhole, StrictCamera};
 use navcal_models::frames::Mounting;
-use navcal_models::problems::{AttitudeNuisance, CalibrationLinearization, CalibrationProblem};
+use navcal_models::problems::{
+    AttitudeNuisance, CalibrationLinearization, CalibrationProblem, N_EXTERNAL,
+};
 use navcal_models::Observation;
 use serde::{Deserialize, Serialize};
 
@@ -193,6 +200,36 @@ pub fn calibrate_resumable<S: ObservationSource<Observation>>(
     resume: Option<SchemeState>,
     save: &mut dyn FnMut(&SchemeState) -> Result<(), EstimationError>,
 ) -> Result<CalibrationRun, PipelineError> {
+    calibrate_resumable_threads(mounting0, camera0, source, cfg, 1, resume, save)
+}
+
+/// [`calibrate`] with each pass's fold spread over `threads` threads (0: one per core).
+/// One thread is exactly [`calibrate`]; more give the same answer up to the rounding of
+/// the merged per-thread sums (a given thread count is bitwise reproducible).
+pub fn calibrate_threads<S: ObservationSource<Observation>>(
+    mounting0: &Mounting,
+    camera0: &dyn CameraModel,
+    source: S,
+    cfg: &CalibrateConfig,
+    threads: usize,
+) -> Result<CalibrationRun, PipelineError> {
+    calibrate_resumable_threads(mounting0, camera0, source, cfg, threads, None, &mut |_| {
+        Ok(())
+    })
+}
+
+/// [`calibrate_resumable`] on `threads` threads (see [`calibrate_threads`]). The attitude
+/// nuisance and robust losses keep the sequential fold (their state spans chunks).
+#[allow(clippy::too_many_arguments)]
+pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
+    mounting0: &Mounting,
+    camera0: &dyn CameraModel,
+    source: S,
+    cfg: &CalibrateConfig,
+    threads: usize,
+    resume: Option<SchemeState>,
+    save: &mut dyn FnMut(&SchemeState) -> Result<(), EstimationError>,
+) -> Result<CalibrationRun, PipelineError> {
     let f_px = camera0.focal_px();
     let weighted = cfg.centroid_sigma_px.is_some() || cfg.attitude_sigma_arcsec.is_some();
     // Residuals are in tangent units; a centroid σ in px maps to σ/F there. Unit weights
@@ -220,14 +257,27 @@ pub fn calibrate_resumable<S: ObservationSource<Observation>>(
         }
         None => None,
     };
-    let mut lin = CalibrationLinearization::new(&problem, source).with_robust(cfg.robust);
-    if let Some(l) = &local {
-        lin = lin.with_local(l);
-    }
     let x0 = CalibrationProblem::start(mounting0, camera0);
-    let summary = cfg
-        .scheme
-        .run_resumable(&mut lin, &x0, cfg.solver.as_ref(), resume, save)?;
+    let pool = if threads == 1 || local.is_some() || cfg.robust != RobustLoss::None {
+        None
+    } else {
+        Some(thread_pool(threads)?).filter(|p| p.current_num_threads() > 1)
+    };
+    let summary = match pool {
+        None => {
+            let mut lin = CalibrationLinearization::new(&problem, source).with_robust(cfg.robust);
+            if let Some(l) = &local {
+                lin = lin.with_local(l);
+            }
+            cfg.scheme
+                .run_resumable(&mut lin, &x0, cfg.solver.as_ref(), resume, save)?
+        }
+        Some(pool) => {
+            let mut lin = ChunkParallelLinearization::new(&problem, source, pool);
+            cfg.scheme
+                .run_resumable(&mut lin, &x0, cfg.solver.as_ref(), resume, save)?
+        }
+    };
     if let Some((stage, s)) = summary.failure() {
         let reason = match &s.termination {
             navcal_estimator::Termination::Failed { reason } => reason.clone(),
@@ -246,6 +296,135 @@ pub fn calibrate_resumable<S: ObservationSource<Observation>>(
         internal,
         summary,
     })
+}
+
+/// A source shared between the specialised internal path and the parallel general path.
+struct SharedSource<S>(Rc<RefCell<S>>);
+
+impl<S: ObservationSource<Observation>> ObservationSource<Observation> for SharedSource<S> {
+    fn pass(
+        &mut self,
+        visit: &mut dyn FnMut(&[Observation]) -> Result<(), EstimationError>,
+    ) -> Result<(), EstimationError> {
+        self.0.borrow_mut().pass(visit)
+    }
+}
+
+/// [`CalibrationLinearization`] with the general passes (external and joint steps, cost
+/// evaluations) folded chunk by chunk on a thread pool: each chunk the source hands out is
+/// cut into one part per thread, each part folded into its own accumulator, and the parts
+/// merged in order (SPEC §5: accumulators of disjoint batches add). The source is still read
+/// once per pass, in order, so memory stays constant. The internal polynomial step keeps the
+/// one-pass shared-block path, which is cheaper than any parallel fold of the general one.
+struct ChunkParallelLinearization<'a, S: ObservationSource<Observation>> {
+    problem: &'a CalibrationProblem,
+    fast: CalibrationLinearization<'a, SharedSource<S>>,
+    source: Rc<RefCell<S>>,
+    pool: rayon::ThreadPool,
+    polynomial: bool,
+    /// The angles of the shared block the specialised path holds (it answers costs there).
+    block_angles: Option<[f64; 3]>,
+}
+
+impl<'a, S: ObservationSource<Observation>> ChunkParallelLinearization<'a, S> {
+    fn new(problem: &'a CalibrationProblem, source: S, pool: rayon::ThreadPool) -> Self {
+        let source = Rc::new(RefCell::new(source));
+        Self {
+            problem,
+            fast: CalibrationLinearization::new(problem, SharedSource(source.clone())),
+            source,
+            pool,
+            polynomial: problem.camera_kind() == "polynomial",
+            block_angles: None,
+        }
+    }
+
+    fn is_internal_only(&self, free: &[usize]) -> bool {
+        let np = self.problem.parameters_len();
+        free.len() == np - N_EXTERNAL && free.iter().enumerate().all(|(k, &i)| i == N_EXTERNAL + k)
+    }
+
+    fn fold(
+        &mut self,
+        x: &[f64],
+        free: &[usize],
+        cost_only: bool,
+    ) -> Result<NormalEquations, EstimationError> {
+        let problem = self.problem;
+        let pool = &self.pool;
+        let threads = pool.current_num_threads();
+        let mut total: Option<NormalEquations> = None;
+        let mut offset = 0u64;
+        self.source.borrow_mut().pass(&mut |chunk| {
+            let parts = split(chunk, threads, None);
+            let starts: Vec<u64> = parts
+                .iter()
+                .scan(offset, |acc, p| {
+                    let start = *acc;
+                    *acc += p.len() as u64;
+                    Some(start)
+                })
+                .collect();
+            let fold = |i: usize, part: &[Observation]| {
+                let mut lin = StreamingLinearization::new(problem, SliceSource::new(part));
+                let result = if cost_only {
+                    lin.cost(x).map(|c| {
+                        let mut n = NormalEquations::new(0);
+                        n.add_dense(&[], &[], c);
+                        n
+                    })
+                } else {
+                    lin.normals(x, free)
+                };
+                // Unlabelled observations are reported by position in the whole pass.
+                result.map_err(|e| match e {
+                    EstimationError::Evaluation { index, reason }
+                        if part.first().is_some_and(|o| problem.label(o).is_none()) =>
+                    {
+                        EstimationError::Evaluation {
+                            index: index + starts[i],
+                            reason,
+                        }
+                    }
+                    other => other,
+                })
+            };
+            offset += chunk.len() as u64;
+            if let Some(n) = fold_parts(pool, &parts, fold, |a, b| a.merge(&b))? {
+                match total.as_mut() {
+                    None => total = Some(n),
+                    Some(t) => t.merge(&n)?,
+                }
+            }
+            Ok(())
+        })?;
+        match total {
+            Some(n) => Ok(n),
+            // No observations: the sequential pass's empty answer and input checks.
+            None => StreamingLinearization::new(problem, SliceSource::new(&[])).normals(x, free),
+        }
+    }
+}
+
+impl<S: ObservationSource<Observation>> Linearization for ChunkParallelLinearization<'_, S> {
+    fn parameters(&self) -> &[Parameter] {
+        self.problem.parameters()
+    }
+
+    fn normals(&mut self, x: &[f64], free: &[usize]) -> Result<NormalEquations, EstimationError> {
+        if self.polynomial && self.is_internal_only(free) {
+            self.block_angles = Some([x[0], x[1], x[2]]);
+            return self.fast.normals(x, free);
+        }
+        self.fold(x, free, false)
+    }
+
+    fn cost(&mut self, x: &[f64]) -> Result<f64, EstimationError> {
+        if self.polynomial && self.block_angles == Some([x[0], x[1], x[2]]) {
+            return self.fast.cost(x);
+        }
+        Ok(self.fold(x, &[], true)?.rtr())
+    }
 }
 
 /// The calibration file of a run.

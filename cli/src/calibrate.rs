@@ -8,7 +8,7 @@ use clap::Args;
 use navcal_adapters::calib_file::{Calibration, InputInfo};
 use navcal_adapters::camera_file::CameraFile;
 use navcal_adapters::checkpoint::{CheckpointDir, Fingerprint};
-use navcal_adapters::obs_csv::ObservationFile;
+use navcal_adapters::obs_arrow::ObservationInput;
 use navcal_adapters::pipeline::{
     self, robust_by_name, solver_by_name, starting_camera, CalibrateConfig, ModelChoice,
 };
@@ -25,7 +25,8 @@ pub struct CalibrateArgs {
     /// Camera description (TOML, SPEC §9): detector, initial external and internal parameters.
     #[arg(long)]
     pub camera: PathBuf,
-    /// Observations (CSV, SPEC §8).
+    /// Observations (CSV, SPEC §8; or an Arrow IPC file with the same columns, recognised
+    /// by a .arrow extension or its magic bytes — see `navcal convert`).
     #[arg(long)]
     pub obs: PathBuf,
     /// Calibration result to write (JSON).
@@ -61,6 +62,18 @@ pub struct CalibrateArgs {
     /// Directory to save the run's state in, and resume from.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
+    /// Threads that fold each pass (0: one per core). 1 gives the sequential fold; more
+    /// agree with it to rounding (~1e-12 relative) and are reproducible for a given count.
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Re-read the observation file on every solver pass instead of spilling the validated
+    /// observations once to a binary scratch file (88 bytes a row, in $TMPDIR or
+    /// --scratch-dir). Either way memory stays constant in the number of rows.
+    #[arg(long)]
+    pub no_spill: bool,
+    /// Directory for the scratch file (default: the system temporary directory).
+    #[arg(long, value_name = "DIR")]
+    pub scratch_dir: Option<PathBuf>,
 }
 
 pub fn calibrate(a: CalibrateArgs) -> Result<()> {
@@ -98,8 +111,9 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     };
     let start = starting_camera(internal0.as_ref(), cfg.model)
         .context("building the starting internal model")?;
-    let mut file = ObservationFile::open(&a.obs, camera.detector)?;
-    let stats = file.scan()?;
+    let mut file = ObservationInput::open(&a.obs, camera.detector)?;
+    let stats = file.scan(!a.no_spill, a.scratch_dir.as_deref())?;
+    let threads = a.threads;
     let free = {
         let n_int = start.values().len();
         match a.scheme.as_str() {
@@ -118,7 +132,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
         );
     }
     let run = match &a.checkpoint {
-        None => pipeline::calibrate(&mounting0, start.as_ref(), file, &cfg),
+        None => pipeline::calibrate_threads(&mounting0, start.as_ref(), file, &cfg, threads),
         Some(dir) => {
             let mut fp = Fingerprint::new();
             fp.file(&a.obs)?;
@@ -137,15 +151,26 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
                 a.robust,
                 a.robust_k
             ));
+            // The thread count changes the rounding of the merged sums; a resumed run must
+            // use the one it started with to give the identical result.
+            let resolved = if threads == 0 {
+                rayon::current_num_threads()
+            } else {
+                threads
+            };
+            if resolved != 1 {
+                fp.text(&format!("threads={resolved}"));
+            }
             let (mut store, resume) = CheckpointDir::open(dir, fp.finish())?;
             if resume.is_some() {
                 eprintln!("navcal: resuming from {}", dir.join("state.json").display());
             }
-            pipeline::calibrate_resumable(
+            pipeline::calibrate_resumable_threads(
                 &mounting0,
                 start.as_ref(),
                 file,
                 &cfg,
+                threads,
                 resume,
                 &mut |st| store.save(st),
             )
@@ -208,5 +233,41 @@ pub fn los(a: LosArgs) -> Result<()> {
     let stdout = std::io::stdout();
     let mut lock = stdout.lock();
     run_los(&calib, &a.pixels, frame, &mut lock)?;
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+#[command(after_help = "Examples:
+  navcal convert obs.csv obs.arrow                        # streaming, constant memory
+  navcal convert obs.csv obs.arrow --camera camera.toml   # also check centroids against the detector
+  navcal calibrate --camera camera.toml --obs obs.arrow --out calib.json
+The Arrow IPC file has the CSV's columns (SPEC §8): image UInt64; q0..q3, s, l, ra_deg, dec_deg
+Float64; optional vx_kms, vy_kms, vz_kms Float64; carried star_id UInt64 and mag Float64.")]
+pub struct ConvertArgs {
+    /// Observation CSV (SPEC §8).
+    pub input: PathBuf,
+    /// Arrow IPC file to write.
+    pub output: PathBuf,
+    /// Camera description whose detector the centroids are checked against (default: no
+    /// detector bound; `calibrate` checks them when it reads the Arrow file).
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
+}
+
+pub fn convert(a: ConvertArgs) -> Result<()> {
+    let detector = match &a.camera {
+        Some(p) => CameraFile::read(p)?.detector,
+        None => navcal_models::frames::Detector {
+            width: u32::MAX,
+            height: u32::MAX,
+            pixel_pitch_mm: 1.0,
+        },
+    };
+    let rows = navcal_adapters::obs_arrow::convert_csv(&a.input, &a.output, detector)?;
+    eprintln!(
+        "navcal: wrote {rows} rows from {} to {}",
+        a.input.display(),
+        a.output.display()
+    );
     Ok(())
 }

@@ -3,6 +3,7 @@
 //! Errors go through one reporting layer (anyhow) that prints the whole cause chain as one
 //! paragraph on stderr and exits non-zero.
 
+mod bench;
 mod calibrate;
 mod compare;
 mod sim;
@@ -44,6 +45,10 @@ enum Command {
     Compare(compare::CompareArgs),
     /// Statistical studies: `mc` (E2 Monte Carlo against the Cramér-Rao bound), `robust` (misidentified stars).
     Study(study::StudyArgs),
+    /// Performance measurements (issue 6): fold throughput, end-to-end calibrate, peak memory, threads.
+    Bench(bench::BenchArgs),
+    /// Convert an observation CSV to the binary Arrow IPC format `calibrate` also reads.
+    Convert(calibrate::ConvertArgs),
 }
 
 fn main() -> ExitCode {
@@ -61,6 +66,8 @@ fn main() -> ExitCode {
         Command::Experiment(a) => sim::experiment_cmd(a),
         Command::Compare(a) => compare::compare_cmd(a),
         Command::Study(a) => study::study_cmd(a),
+        Command::Bench(a) => bench::bench_cmd(a),
+        Command::Convert(a) => calibrate::convert(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

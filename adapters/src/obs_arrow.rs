@@ -1,0 +1,717 @@
+//! The binary observation format (issue 6): an Apache Arrow IPC file with the columns of
+//! SPEC §8's CSV — `image` (UInt64), `q0..q3, s, l, ra_deg, dec_deg` (Float64), optionally
+//! `vx_kms, vy_kms, vz_kms` (Float64, all three or none) and the carried `star_id` (UInt64)
+//! and `mag` (Float64), which may be null. Other columns are ignored.
+//!
+//! [`ArrowObservationFile`] streams record batches on every pass (one batch in memory at a
+//! time, SPEC §5), or spills once to the scratch file of the CSV reader and applies exactly the CSV reader's checks, so a file converted from a
+//! CSV gives the identical observations and the identical calibration. Rows have no lines;
+//! row `r` (0-based, counting across batches) is reported as line `r + 2`, the line the same
+//! row has in the CSV it was converted from, so errors and robust-loss flags name the same
+//! row in both formats. Bad input (not Arrow, a truncated file, wrong column types, nulls or
+//! non-finite values in a required column, any of SPEC §8's row errors) is a [`FileError`]
+//! naming the file — never a panic.
+//!
+//! [`ObservationInput`] opens either format by name or content (the Arrow magic `ARROW1`),
+//! which is how `calibrate` accepts both.
+
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Read};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch, UInt64Array};
+use arrow_ipc::reader::FileReader;
+use arrow_ipc::writer::FileWriter;
+use arrow_schema::{DataType, Field, Schema};
+use navcal_estimator::{EstimationError, ObservationSource};
+use navcal_models::frames::Detector;
+use navcal_models::Observation;
+
+use crate::obs_csv::{
+    FileError, FileErrorKind, ObsRow, ObservationFile, ObservationSpill, OutputColumns, RowField,
+    RowValidator, ScanStats, DEFAULT_CHUNK_ROWS, REQUIRED_COLUMNS, VELOCITY_COLUMNS,
+};
+
+/// Rows per record batch the writer emits.
+pub const DEFAULT_BATCH_ROWS: usize = 16_384;
+
+/// The first bytes of an Arrow IPC file.
+pub const ARROW_MAGIC: &[u8; 6] = b"ARROW1";
+
+fn invalid(path: &Path, msg: impl Into<String>) -> FileError {
+    FileError::new(path, FileErrorKind::Invalid(msg.into()))
+}
+
+/// The schema of a file with `columns`.
+pub fn schema(columns: OutputColumns) -> Schema {
+    let mut fields = vec![Field::new("image", DataType::UInt64, false)];
+    for name in &REQUIRED_COLUMNS[1..] {
+        fields.push(Field::new(*name, DataType::Float64, false));
+    }
+    if columns.velocity {
+        for name in VELOCITY_COLUMNS {
+            fields.push(Field::new(name, DataType::Float64, false));
+        }
+    }
+    if columns.star_id {
+        fields.push(Field::new("star_id", DataType::UInt64, true));
+    }
+    if columns.mag {
+        fields.push(Field::new("mag", DataType::Float64, true));
+    }
+    Schema::new(fields)
+}
+
+// ---------------------------------------------------------------------------------------
+// The writer.
+
+/// Streams rows into an Arrow IPC file, one record batch per [`DEFAULT_BATCH_ROWS`].
+pub struct ArrowObservationWriter {
+    writer: FileWriter<BufWriter<File>>,
+    path: PathBuf,
+    schema: Arc<Schema>,
+    columns: OutputColumns,
+    batch_rows: usize,
+    image: Vec<u64>,
+    /// q0..q3, s, l, ra_deg, dec_deg, then vx, vy, vz when present.
+    floats: Vec<Vec<f64>>,
+    star_id: Vec<Option<u64>>,
+    mag: Vec<Option<f64>>,
+    rows: u64,
+}
+
+impl ArrowObservationWriter {
+    pub fn create(path: impl AsRef<Path>, columns: OutputColumns) -> Result<Self, FileError> {
+        let path = path.as_ref().to_path_buf();
+        let file =
+            File::create(&path).map_err(|e| FileError::new(&path, FileErrorKind::Write(e)))?;
+        let schema = Arc::new(schema(columns));
+        let writer = FileWriter::try_new(BufWriter::with_capacity(1 << 20, file), &schema)
+            .map_err(|e| invalid(&path, format!("cannot start an Arrow file: {e}")))?;
+        let nf = 8 + if columns.velocity { 3 } else { 0 };
+        Ok(Self {
+            writer,
+            path,
+            schema,
+            columns,
+            batch_rows: DEFAULT_BATCH_ROWS,
+            image: Vec::new(),
+            floats: vec![Vec::new(); nf],
+            star_id: Vec::new(),
+            mag: Vec::new(),
+            rows: 0,
+        })
+    }
+
+    /// Rows per record batch (at least 1).
+    pub fn with_batch_rows(mut self, rows: usize) -> Self {
+        self.batch_rows = rows.max(1);
+        self
+    }
+
+    /// Appends one row (the same checks as the CSV writer: finite values, velocity
+    /// present exactly when the file has the columns).
+    pub fn write_row(&mut self, row: &ObsRow) -> Result<(), FileError> {
+        let at = |msg: String| invalid(&self.path, msg).at_line(self.rows + 2);
+        let mut values = [
+            row.q[0],
+            row.q[1],
+            row.q[2],
+            row.q[3],
+            row.s,
+            row.l,
+            row.ra_deg,
+            row.dec_deg,
+            0.0,
+            0.0,
+            0.0,
+        ];
+        let n = match (self.columns.velocity, row.velocity_kms) {
+            (true, Some(v)) => {
+                values[8..].copy_from_slice(&v);
+                11
+            }
+            (false, None) => 8,
+            (true, None) => {
+                return Err(at(format!(
+                    "image {}: row has no velocity but the file has velocity columns",
+                    row.image
+                )))
+            }
+            (false, Some(_)) => {
+                return Err(at(format!(
+                    "image {}: row has a velocity but the file has no velocity columns",
+                    row.image
+                )))
+            }
+        };
+        let names = REQUIRED_COLUMNS[1..].iter().chain(VELOCITY_COLUMNS.iter());
+        if let Some((name, x)) = names.zip(&values[..n]).find(|(_, x)| !x.is_finite()) {
+            return Err(at(format!("column `{name}` is not finite ({x})")));
+        }
+        self.image.push(row.image);
+        for (col, x) in self.floats.iter_mut().zip(&values[..n]) {
+            col.push(*x);
+        }
+        if self.columns.star_id {
+            self.star_id.push(row.star_id);
+        }
+        if self.columns.mag {
+            self.mag.push(row.mag.filter(|m| m.is_finite()));
+        }
+        self.rows += 1;
+        if self.image.len() >= self.batch_rows {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<(), FileError> {
+        if self.image.is_empty() {
+            return Ok(());
+        }
+        let mut arrays: Vec<ArrayRef> =
+            vec![Arc::new(UInt64Array::from(std::mem::take(&mut self.image)))];
+        for col in &mut self.floats {
+            arrays.push(Arc::new(Float64Array::from(std::mem::take(col))));
+        }
+        if self.columns.star_id {
+            arrays.push(Arc::new(UInt64Array::from(std::mem::take(
+                &mut self.star_id,
+            ))));
+        }
+        if self.columns.mag {
+            arrays.push(Arc::new(Float64Array::from(std::mem::take(&mut self.mag))));
+        }
+        let batch = RecordBatch::try_new(self.schema.clone(), arrays)
+            .map_err(|e| invalid(&self.path, format!("cannot build a record batch: {e}")))?;
+        self.writer
+            .write(&batch)
+            .map_err(|e| invalid(&self.path, format!("cannot write: {e}")))
+    }
+
+    /// Writes the last batch and the footer; returns the rows written.
+    pub fn finish(mut self) -> Result<u64, FileError> {
+        self.flush()?;
+        self.writer
+            .finish()
+            .map_err(|e| invalid(&self.path, format!("cannot finish the Arrow file: {e}")))?;
+        let inner = self
+            .writer
+            .into_inner()
+            .map_err(|e| invalid(&self.path, format!("cannot finish the Arrow file: {e}")))?;
+        inner
+            .into_inner()
+            .map_err(|e| FileError::new(&self.path, FileErrorKind::Write(e.into_error())))?;
+        Ok(self.rows)
+    }
+}
+
+/// Writes `rows` to an Arrow file with the columns they need.
+pub fn write_observations(path: impl AsRef<Path>, rows: &[ObsRow]) -> Result<u64, FileError> {
+    let mut w = ArrowObservationWriter::create(path, OutputColumns::for_rows(rows))?;
+    for r in rows {
+        w.write_row(r)?;
+    }
+    w.finish()
+}
+
+/// Converts an observation CSV to an Arrow file, streaming (constant memory). Every row is
+/// validated as `calibrate` validates it, centroids against `detector`. Returns the rows.
+pub fn convert_csv(
+    csv: impl AsRef<Path>,
+    arrow: impl AsRef<Path>,
+    detector: Detector,
+) -> Result<u64, FileError> {
+    let csv = csv.as_ref();
+    let file = ObservationFile::open(csv, detector)?;
+    let columns = OutputColumns {
+        velocity: file.has_velocity(),
+        star_id: file_has_column(csv, "star_id")?,
+        mag: file_has_column(csv, "mag")?,
+    };
+    let mut w = ArrowObservationWriter::create(arrow, columns)?;
+    file.try_for_each_row(&mut |row, _| w.write_row(row))?;
+    w.finish()
+}
+
+fn file_has_column(csv: &Path, name: &str) -> Result<bool, FileError> {
+    let mut head = Vec::new();
+    File::open(csv)
+        .and_then(|f| f.take(1 << 20).read_to_end(&mut head))
+        .map_err(|e| FileError::io(csv, e))?;
+    let first = head.split(|&b| b == b'\n').next().unwrap_or(&[]);
+    Ok(first
+        .split(|&b| b == b',')
+        .any(|f| String::from_utf8_lossy(f).trim() == name))
+}
+
+// ---------------------------------------------------------------------------------------
+// The reader.
+
+/// Column positions of a file's schema.
+#[derive(Clone, Debug)]
+struct ArrowLayout {
+    names: Vec<String>,
+    image: usize,
+    /// q0..q3, s, l, ra_deg, dec_deg.
+    required: [usize; 8],
+    velocity: Option<[usize; 3]>,
+}
+
+impl ArrowLayout {
+    fn from_schema(path: &Path, schema: &Schema) -> Result<Self, FileError> {
+        let names: Vec<String> = schema.fields().iter().map(|f| f.name().clone()).collect();
+        let col = |name: &str| names.iter().position(|n| n == name);
+        let mut missing: Vec<String> = REQUIRED_COLUMNS
+            .iter()
+            .filter(|c| col(c).is_none())
+            .map(|c| c.to_string())
+            .collect();
+        let nv = VELOCITY_COLUMNS.iter().filter(|c| col(c).is_some()).count();
+        if nv != 0 && nv != 3 {
+            missing.extend(
+                VELOCITY_COLUMNS
+                    .iter()
+                    .filter(|c| col(c).is_none())
+                    .map(|c| c.to_string()),
+            );
+        }
+        if !missing.is_empty() {
+            return Err(FileError::new(path, FileErrorKind::MissingColumns(missing)));
+        }
+        let typed = |name: &str, want: DataType| -> Result<usize, FileError> {
+            let i = col(name).expect("checked above");
+            let got = schema.field(i).data_type();
+            if *got != want {
+                return Err(invalid(
+                    path,
+                    format!("column `{name}` has Arrow type {got}, expected {want}"),
+                )
+                .at_column(i + 1, name));
+            }
+            Ok(i)
+        };
+        let mut required = [0; 8];
+        for (slot, name) in required.iter_mut().zip(&REQUIRED_COLUMNS[1..]) {
+            *slot = typed(name, DataType::Float64)?;
+        }
+        let velocity = if nv == 3 {
+            Some([
+                typed("vx_kms", DataType::Float64)?,
+                typed("vy_kms", DataType::Float64)?,
+                typed("vz_kms", DataType::Float64)?,
+            ])
+        } else {
+            None
+        };
+        Ok(Self {
+            image: typed("image", DataType::UInt64)?,
+            required,
+            velocity,
+            names,
+        })
+    }
+}
+
+/// A streaming, validating reader of one Arrow observation file.
+#[derive(Clone, Debug)]
+pub struct ArrowObservationFile {
+    path: PathBuf,
+    detector: Detector,
+    chunk_rows: usize,
+    layout: ArrowLayout,
+    scanned: Option<ScanStats>,
+    spill: Option<Arc<ObservationSpill>>,
+}
+
+impl ArrowObservationFile {
+    /// Opens `path` and checks its schema; centroids are checked against `detector`.
+    pub fn open(path: impl AsRef<Path>, detector: Detector) -> Result<Self, FileError> {
+        let path = path.as_ref().to_path_buf();
+        let reader = open_reader(&path)?;
+        let layout = ArrowLayout::from_schema(&path, &reader.schema())?;
+        Ok(Self {
+            path,
+            detector,
+            chunk_rows: DEFAULT_CHUNK_ROWS,
+            layout,
+            scanned: None,
+            spill: None,
+        })
+    }
+
+    /// Most observations per chunk handed to the solver (batches are cut to it).
+    pub fn with_chunk_rows(mut self, rows: usize) -> Self {
+        self.chunk_rows = rows.max(1);
+        self
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn has_velocity(&self) -> bool {
+        self.layout.velocity.is_some()
+    }
+
+    /// Validates the whole file once and returns its statistics; later passes check that
+    /// they see the same number of rows.
+    pub fn scan(&mut self) -> Result<ScanStats, FileError> {
+        self.scanned = None;
+        self.spill = None;
+        let totals = self.drive(&|e| e, &mut |_, _| Ok(()))?;
+        self.finish_scan(totals)
+    }
+
+    /// [`ArrowObservationFile::scan`], spilling the validated observations once to a
+    /// binary scratch file that later passes read (as
+    /// [`ObservationFile::scan_and_spill`]): the per-row star directions and checks are
+    /// then computed once rather than on every solver pass.
+    pub fn scan_and_spill(&mut self, dir: Option<&Path>) -> Result<ScanStats, FileError> {
+        self.scanned = None;
+        self.spill = None;
+        let mut spill = ObservationSpill::create(dir)?;
+        let totals = self.drive(&|e| e, &mut |_, o| spill.push(&o))?;
+        spill.finish()?;
+        let stats = self.finish_scan(totals)?;
+        self.spill = Some(Arc::new(spill));
+        Ok(stats)
+    }
+
+    fn finish_scan(&mut self, totals: (u64, u64, u64, u64)) -> Result<ScanStats, FileError> {
+        let (rows, images, min_rows, max_rows) = totals;
+        if rows == 0 {
+            return Err(FileError::new(&self.path, FileErrorKind::NoRows));
+        }
+        let known = |n: &String| {
+            REQUIRED_COLUMNS.contains(&n.as_str()) || VELOCITY_COLUMNS.contains(&n.as_str())
+        };
+        let stats = ScanStats {
+            rows,
+            images,
+            min_rows_per_image: min_rows,
+            max_rows_per_image: max_rows,
+            mean_rows_per_image: rows as f64 / images.max(1) as f64,
+            has_velocity: self.has_velocity(),
+            columns: self.layout.names.clone(),
+            ignored_columns: self
+                .layout
+                .names
+                .iter()
+                .filter(|n| !known(n))
+                .cloned()
+                .collect(),
+            bytes: std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0),
+        };
+        self.scanned = Some(stats.clone());
+        Ok(stats)
+    }
+
+    /// Every observation in memory (tests, small files).
+    pub fn read_all(&self) -> Result<Vec<Observation>, FileError> {
+        let mut out = Vec::new();
+        self.drive(&|e| e, &mut |_, o| {
+            out.push(o);
+            Ok(())
+        })?;
+        Ok(out)
+    }
+
+    /// Every row as stored (tests, tools).
+    pub fn read_rows(&self) -> Result<Vec<ObsRow>, FileError> {
+        let mut out = Vec::new();
+        self.drive(&|e| e, &mut |r, _| {
+            out.push(*r);
+            Ok(())
+        })?;
+        Ok(out)
+    }
+
+    /// One pass in chunks of at most the chunk size.
+    pub fn try_for_each_chunk<E>(
+        &self,
+        wrap: impl Fn(FileError) -> E,
+        visit: &mut dyn FnMut(&[Observation]) -> Result<(), E>,
+    ) -> Result<(), E> {
+        if let Some(spill) = &self.spill {
+            return spill.try_for_each_chunk(self.chunk_rows, &wrap, visit);
+        }
+        let n = self.chunk_rows;
+        let mut chunk: Vec<Observation> = Vec::with_capacity(n);
+        self.drive(&wrap, &mut |_, o| {
+            chunk.push(o);
+            if chunk.len() == n {
+                visit(&chunk)?;
+                chunk.clear();
+            }
+            Ok(())
+        })?;
+        if !chunk.is_empty() {
+            visit(&chunk)?;
+        }
+        Ok(())
+    }
+
+    /// Read, validate, convert; returns (rows, images, min rows, max rows per image).
+    fn drive<E>(
+        &self,
+        wrap: &dyn Fn(FileError) -> E,
+        on_row: &mut dyn FnMut(&ObsRow, Observation) -> Result<(), E>,
+    ) -> Result<(u64, u64, u64, u64), E> {
+        let path = &self.path;
+        let reader = open_reader(path).map_err(wrap)?;
+        let layout = ArrowLayout::from_schema(path, &reader.schema()).map_err(wrap)?;
+        if layout.names != self.layout.names {
+            return Err(wrap(FileError::new(
+                path,
+                FileErrorKind::Changed("the schema differs".into()),
+            )));
+        }
+        let mut validator = RowValidator::new(self.detector);
+        let mut row_index = 0u64;
+        let star_id_col = layout.names.iter().position(|n| n == "star_id");
+        let mag_col = layout.names.iter().position(|n| n == "mag");
+        for batch in reader {
+            let batch = batch.map_err(|e| {
+                wrap(invalid(
+                    path,
+                    format!("cannot read record batch after row {row_index}: {e}"),
+                ))
+            })?;
+            let cols = BatchColumns::new(path, &layout, &batch, row_index, star_id_col, mag_col)
+                .map_err(wrap)?;
+            for i in 0..batch.num_rows() {
+                let line = row_index + 2;
+                let row = cols.row(i, line).map_err(wrap)?;
+                let obs = validator.check(&row, line).map_err(|(k, field)| {
+                    let c = match field {
+                        RowField::Image => layout.image,
+                        RowField::Q(k) => layout.required[k],
+                        RowField::S => layout.required[4],
+                        RowField::L => layout.required[5],
+                        RowField::Dec => layout.required[7],
+                    };
+                    wrap(
+                        FileError::new(path, k)
+                            .at_line(line)
+                            .at_column(c + 1, layout.names[c].clone()),
+                    )
+                })?;
+                on_row(&row, obs)?;
+                row_index += 1;
+            }
+        }
+        let totals = validator.totals();
+        if let Some(stats) = &self.scanned {
+            if stats.rows != totals.0 {
+                return Err(wrap(FileError::new(
+                    path,
+                    FileErrorKind::Changed(format!(
+                        "{} rows now, {} when scanned",
+                        totals.0, stats.rows
+                    )),
+                )));
+            }
+        }
+        Ok(totals)
+    }
+}
+
+fn open_reader(path: &Path) -> Result<FileReader<BufReader<File>>, FileError> {
+    let file = File::open(path).map_err(|e| FileError::io(path, e))?;
+    // The reader verifies the flatbuffer metadata; still, a crafted file must never take
+    // the process down, so a panic inside the decoder is turned into an error too.
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        FileReader::try_new(BufReader::with_capacity(1 << 20, file), None)
+    }));
+    match result {
+        Ok(Ok(r)) => Ok(r),
+        Ok(Err(e)) => Err(invalid(path, format!("not a valid Arrow IPC file: {e}"))),
+        Err(_) => Err(invalid(
+            path,
+            "not a valid Arrow IPC file (corrupt metadata)",
+        )),
+    }
+}
+
+/// The typed columns of one batch.
+struct BatchColumns<'b> {
+    path: &'b Path,
+    names: &'b [String],
+    image: (&'b UInt64Array, usize),
+    floats: Vec<(&'b Float64Array, usize)>,
+    star_id: Option<&'b UInt64Array>,
+    mag: Option<&'b Float64Array>,
+    has_velocity: bool,
+}
+
+impl<'b> BatchColumns<'b> {
+    fn new(
+        path: &'b Path,
+        layout: &'b ArrowLayout,
+        batch: &'b RecordBatch,
+        first_row: u64,
+        star_id: Option<usize>,
+        mag: Option<usize>,
+    ) -> Result<Self, FileError> {
+        let bad_type = |c: usize| {
+            invalid(
+                path,
+                format!(
+                    "record batch from row {first_row}: column has type {}",
+                    batch.column(c).data_type()
+                ),
+            )
+            .at_column(c + 1, layout.names[c].clone())
+        };
+        let f64_col = |c: usize| -> Result<(&'b Float64Array, usize), FileError> {
+            let a = batch
+                .column(c)
+                .as_any()
+                .downcast_ref::<Float64Array>()
+                .ok_or_else(|| bad_type(c))?;
+            Ok((a, c))
+        };
+        let image = batch
+            .column(layout.image)
+            .as_any()
+            .downcast_ref::<UInt64Array>()
+            .ok_or_else(|| bad_type(layout.image))?;
+        let mut floats = Vec::with_capacity(11);
+        for &c in &layout.required {
+            floats.push(f64_col(c)?);
+        }
+        if let Some(v) = layout.velocity {
+            for c in v {
+                floats.push(f64_col(c)?);
+            }
+        }
+        Ok(Self {
+            path,
+            names: &layout.names,
+            image: (image, layout.image),
+            floats,
+            star_id: star_id.and_then(|c| batch.column(c).as_any().downcast_ref::<UInt64Array>()),
+            mag: mag.and_then(|c| batch.column(c).as_any().downcast_ref::<Float64Array>()),
+            has_velocity: layout.velocity.is_some(),
+        })
+    }
+
+    fn err(&self, kind: FileErrorKind, line: u64, c: usize) -> FileError {
+        FileError::new(self.path, kind)
+            .at_line(line)
+            .at_column(c + 1, self.names[c].clone())
+    }
+
+    #[inline]
+    fn row(&self, i: usize, line: u64) -> Result<ObsRow, FileError> {
+        let (image, ic) = self.image;
+        if image.is_null(i) {
+            return Err(self.err(FileErrorKind::NotAnInteger("null".into()), line, ic));
+        }
+        let mut v = [0.0f64; 11];
+        for (slot, &(a, c)) in v.iter_mut().zip(&self.floats) {
+            if a.is_null(i) {
+                return Err(self.err(FileErrorKind::NotANumber(String::new()), line, c));
+            }
+            let x = a.value(i);
+            if !x.is_finite() {
+                return Err(self.err(FileErrorKind::NotFinite(x.to_string()), line, c));
+            }
+            *slot = x;
+        }
+        Ok(ObsRow {
+            image: image.value(i),
+            q: [v[0], v[1], v[2], v[3]],
+            s: v[4],
+            l: v[5],
+            ra_deg: v[6],
+            dec_deg: v[7],
+            velocity_kms: self.has_velocity.then(|| [v[8], v[9], v[10]]),
+            star_id: self.star_id.filter(|a| !a.is_null(i)).map(|a| a.value(i)),
+            mag: self.mag.filter(|a| !a.is_null(i)).map(|a| a.value(i)),
+        })
+    }
+}
+
+impl ObservationSource<Observation> for ArrowObservationFile {
+    fn pass(
+        &mut self,
+        visit: &mut dyn FnMut(&[Observation]) -> Result<(), EstimationError>,
+    ) -> Result<(), EstimationError> {
+        self.try_for_each_chunk(|e| EstimationError::Source(Box::new(e)), visit)
+    }
+}
+
+/// Reads and validates every observation of an Arrow file (tests, small files).
+pub fn read_all(path: impl AsRef<Path>, detector: Detector) -> Result<Vec<Observation>, FileError> {
+    ArrowObservationFile::open(path, detector)?.read_all()
+}
+
+// ---------------------------------------------------------------------------------------
+// Either format.
+
+/// Whether `path` is an Arrow file: by its `.arrow` / `.feather` / `.ipc` extension, else by
+/// its first bytes.
+pub fn is_arrow_file(path: &Path) -> bool {
+    let by_name = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "arrow" | "feather" | "ipc"));
+    by_name || {
+        let mut magic = [0u8; 6];
+        File::open(path)
+            .and_then(|mut f| f.read_exact(&mut magic))
+            .is_ok()
+            && &magic == ARROW_MAGIC
+    }
+}
+
+/// An observation file of either format, as `calibrate` reads it.
+#[derive(Clone, Debug)]
+pub enum ObservationInput {
+    Csv(ObservationFile),
+    Arrow(ArrowObservationFile),
+}
+
+impl ObservationInput {
+    /// Opens `path` as Arrow ([`is_arrow_file`]) or CSV.
+    pub fn open(path: impl AsRef<Path>, detector: Detector) -> Result<Self, FileError> {
+        let path = path.as_ref();
+        if is_arrow_file(path) {
+            Ok(Self::Arrow(ArrowObservationFile::open(path, detector)?))
+        } else {
+            Ok(Self::Csv(ObservationFile::open(path, detector)?))
+        }
+    }
+
+    /// Validates the file; with `spill`, the validated observations go once to a binary
+    /// scratch file in `spill_dir` that every later pass reads (see
+    /// [`ObservationFile::scan_and_spill`]); without, every pass re-reads the file.
+    pub fn scan(&mut self, spill: bool, spill_dir: Option<&Path>) -> Result<ScanStats, FileError> {
+        match self {
+            Self::Csv(f) if spill => f.scan_and_spill(spill_dir),
+            Self::Csv(f) => f.scan(),
+            Self::Arrow(f) if spill => f.scan_and_spill(spill_dir),
+            Self::Arrow(f) => f.scan(),
+        }
+    }
+
+    pub fn is_arrow(&self) -> bool {
+        matches!(self, Self::Arrow(_))
+    }
+}
+
+impl ObservationSource<Observation> for ObservationInput {
+    fn pass(
+        &mut self,
+        visit: &mut dyn FnMut(&[Observation]) -> Result<(), EstimationError>,
+    ) -> Result<(), EstimationError> {
+        match self {
+            Self::Csv(f) => f.pass(visit),
+            Self::Arrow(f) => f.pass(visit),
+        }
+    }
+}
