@@ -403,10 +403,16 @@ pub fn fold_rates(
             Ok(())
         })
     };
+    // The external step as `calibrate` runs it: the external fold of CalibrationLinearization.
+    let external = best_of(reps, n, thread_cpu_s, &mut |_| {
+        let mut lin = CalibrationLinearization::new(&problem, SliceSource::new(obs));
+        std::hint::black_box(lin.normals(&x0, &external_free)?);
+        Ok(())
+    })?;
     Ok(FoldRates {
         internal_kernel,
         internal,
-        external: general(&external_free)?,
+        external,
         joint: general(&joint_free)?,
     })
 }
@@ -443,7 +449,7 @@ pub fn thread_scaling(
         let mut rates = Vec::new();
         for t in [1, threads] {
             let pool = thread_pool(t)?;
-            let rate = if *name == "internal" {
+            let rate = if *name != "joint" {
                 let parts = split(obs, 4 * t, None);
                 best_of(reps, n, process_cpu_s, &mut |rep| {
                     let mut x = x0.clone();

@@ -14,8 +14,10 @@ use navcal_estimator::{
 };
 use navcal_models::camera::{fit_polynomial, CameraModel, Pinhole, StrictCamera};
 use navcal_models::frames::Mounting;
+use navcal_models::problems::external_fast::is_external_only;
 use navcal_models::problems::{
-    AttitudeNuisance, CalibrationLinearization, CalibrationProblem, N_EXTERNAL,
+    AttitudeNuisance, CalibrationLinearization, CalibrationProblem, ExternalFrame, ExternalSums,
+    N_EXTERNAL,
 };
 use navcal_models::Observation;
 use serde::{Deserialize, Serialize};
@@ -366,6 +368,17 @@ impl<'a, S: ObservationSource<Observation>> ChunkParallelLinearization<'a, S> {
                 })
                 .collect();
             let fold = |i: usize, part: &[Observation]| {
+                if cost_only || is_external_only(free) {
+                    // The external fold: mounting and derivatives once per pass.
+                    let frame = ExternalFrame::new(problem, x)?;
+                    let mut sums = ExternalSums::default();
+                    sums.add(problem, &frame, part, starts[i], !cost_only)?;
+                    return Ok(if cost_only {
+                        sums.cost_normals()
+                    } else {
+                        sums.normals()
+                    });
+                }
                 let mut lin = StreamingLinearization::new(problem, SliceSource::new(part));
                 let result = if cost_only {
                     lin.cost(x).map(|c| {

@@ -381,3 +381,83 @@ fn wahba_mounting_starts_gauss_newton_and_lands_near_its_optimum() {
     );
     eprintln!("Wahba vs Gauss-Newton optimum: {angle:.2e} arcsec");
 }
+
+/// The external fold (angles free, model fixed) against the general path: same normals,
+/// right-hand side and cost at a perturbed start, and the same external-only solve, for a
+/// polynomial and for the strict model; LM's cost passes go through it too.
+#[test]
+fn external_fast_path_equals_general_path() {
+    use navcal_estimator::LevenbergMarquardt;
+    use navcal_models::camera::fit_polynomial;
+    let truth_cam = navcal_models::StrictCamera::paper_truth();
+    let truth = true_mounting();
+    // Noisy centroids so the residuals at the optimum are not zero.
+    let mut obs = synthetic(&truth_cam, &truth, 120, 5, 9);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for o in &mut obs {
+        o.s += 0.3 * (rng.gen::<f64>() - 0.5);
+        o.l += 0.3 * (rng.gen::<f64>() - 0.5);
+    }
+    let ground = Pinhole::new(paper_detector(), 2100.0, 0.0, 0.0);
+    let poly = fit_polynomial(&ground, 3, 8).unwrap();
+    let cams: [&dyn CameraModel; 2] = [&poly, &truth_cam];
+    for cam in cams {
+        let problem = CalibrationProblem::new(cam, 0.7e-5);
+        let mut x0 = CalibrationProblem::start(&truth, cam);
+        x0[0] += 2e-4;
+        x0[1] -= 1e-4;
+        x0[2] += 3e-4;
+        let free = [0usize, 1, 2];
+        let mut fast = CalibrationLinearization::new(&problem, SliceSource::new(&obs));
+        let mut general =
+            CalibrationLinearization::new(&problem, SliceSource::new(&obs)).general_only();
+        let nf = fast.normals(&x0, &free).unwrap();
+        let ng = general.normals(&x0, &free).unwrap();
+        assert_eq!(fast.external_passes(), 1);
+        assert_eq!(general.external_passes(), 0);
+        assert_eq!(
+            (nf.observations(), nf.rows()),
+            (ng.observations(), ng.rows())
+        );
+        assert_relative_eq!(nf.rtr(), ng.rtr(), max_relative = 1e-12);
+        let scale = (0..3).map(|i| ng.get(i, i)).fold(0.0, f64::max);
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((nf.get(i, j) - ng.get(i, j)).abs() <= 1e-12 * scale);
+            }
+            let bs = ng.rhs().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!((nf.rhs()[i] - ng.rhs()[i]).abs() <= 1e-12 * bs);
+        }
+        assert_relative_eq!(
+            fast.cost(&x0).unwrap(),
+            general.cost(&x0).unwrap(),
+            max_relative = 1e-12
+        );
+        for solver in [
+            Box::new(GaussNewton::default()) as Box<dyn Solver>,
+            Box::new(LevenbergMarquardt::default()),
+        ] {
+            let mut fast = CalibrationLinearization::new(&problem, SliceSource::new(&obs));
+            let mut general =
+                CalibrationLinearization::new(&problem, SliceSource::new(&obs)).general_only();
+            let sf = Scheme::external_only()
+                .run(&mut fast, &x0, solver.as_ref())
+                .unwrap();
+            let sg = Scheme::external_only()
+                .run(&mut general, &x0, solver.as_ref())
+                .unwrap();
+            assert!(fast.external_passes() >= 2);
+            for k in 0..3 {
+                // Rounding fixes the weakly seen rotation about the boresight only to
+                // ~1e-11 rad (tests/tests/independent.rs); both paths land within 1e-10.
+                assert!(
+                    (sf.x[k] - sg.x[k]).abs() < 1e-10,
+                    "{} angle {k}: {:e} vs {:e}",
+                    cam.kind(),
+                    sf.x[k],
+                    sg.x[k]
+                );
+            }
+        }
+    }
+}

@@ -1,5 +1,6 @@
 //! The linearization navcal's schemes run on: the general streaming path of the estimator,
-//! plus the specialised path of SPEC §4 for the internal polynomial step. With only the
+//! plus two specialised paths — the external step's fold (`external_fast`) and, here, the
+//! internal polynomial step of SPEC §4. With only the
 //! polynomial coefficients free (no nuisance, no robust loss) the problem is linear and its
 //! 20×20 normal matrix is block diagonal with two identical 10×10 blocks `Σ m mᵀ`: one pass
 //! accumulates that block and the two right-hand sides `c_k = Σ m r0_k` of the residuals at
@@ -14,6 +15,7 @@ use navcal_estimator::{
     RobustLoss, SharedBlockNormals, StreamingLinearization,
 };
 
+use super::external_fast::{is_external_only, ExternalFrame, ExternalSums};
 use super::{predicted, CalibrationProblem, N_EXTERNAL};
 use crate::camera::PointingPolynomial;
 use crate::frames::Mounting;
@@ -24,10 +26,14 @@ pub struct CalibrationLinearization<'a, S: ObservationSource<Observation>> {
     problem: &'a CalibrationProblem,
     inner: StreamingLinearization<'a, CalibrationProblem, S>,
     general_only: bool,
+    /// The external fold applies (no nuisance, no robust loss, not forced general).
+    external_fast: bool,
     /// Shared block at the external angles it was accumulated for.
     block: Option<([f64; 3], Vec<f64>, SharedBlockNormals)>,
     /// Passes the specialised path made (for tests and reports).
     fast_passes: usize,
+    /// Passes made by the external fold.
+    external_passes: usize,
 }
 
 impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
@@ -37,8 +43,10 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
             problem,
             inner: StreamingLinearization::new(problem, source),
             general_only: !polynomial,
+            external_fast: true,
             block: None,
             fast_passes: 0,
+            external_passes: 0,
         }
     }
 
@@ -46,12 +54,14 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
     pub fn with_local(mut self, local: &'a dyn LocalParameters<Observation>) -> Self {
         self.inner = self.inner.with_local(local);
         self.general_only = true;
+        self.external_fast = false;
         self
     }
 
     pub fn with_robust(mut self, loss: RobustLoss) -> Self {
         if loss != RobustLoss::None {
             self.general_only = true;
+            self.external_fast = false;
         }
         self.inner = self.inner.with_robust(loss);
         self
@@ -60,12 +70,41 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
     /// Force the general path (to compare both in tests).
     pub fn general_only(mut self) -> Self {
         self.general_only = true;
+        self.external_fast = false;
         self
     }
 
-    /// Passes made by the specialised path.
+    /// One pass of the external fold at `x` (normals over the angles, or the cost only).
+    fn external_pass(
+        &mut self,
+        x: &[f64],
+        jacobian: bool,
+    ) -> Result<NormalEquations, EstimationError> {
+        let problem = self.problem;
+        let frame = ExternalFrame::new(problem, x)?;
+        let mut sums = ExternalSums::default();
+        let mut index = 0u64;
+        self.inner.source_mut().pass(&mut |chunk| {
+            sums.add(problem, &frame, chunk, index, jacobian)?;
+            index += chunk.len() as u64;
+            Ok(())
+        })?;
+        self.external_passes += 1;
+        Ok(if jacobian {
+            sums.normals()
+        } else {
+            sums.cost_normals()
+        })
+    }
+
+    /// Passes made by the specialised internal path.
     pub fn fast_passes(&self) -> usize {
         self.fast_passes
+    }
+
+    /// Passes made by the external fold.
+    pub fn external_passes(&self) -> usize {
+        self.external_passes
     }
 
     fn is_internal_only(&self, free: &[usize]) -> bool {
@@ -165,6 +204,9 @@ impl<S: ObservationSource<Observation>> Linearization for CalibrationLinearizati
         if !self.general_only && self.is_internal_only(free) {
             return self.fast_normals(x);
         }
+        if self.external_fast && is_external_only(free) {
+            return self.external_pass(x, true);
+        }
         self.inner.normals(x, free)
     }
 
@@ -175,6 +217,9 @@ impl<S: ObservationSource<Observation>> Linearization for CalibrationLinearizati
                     return Ok(self.fast_normals(x)?.rtr());
                 }
             }
+        }
+        if self.external_fast {
+            return Ok(self.external_pass(x, false)?.rtr());
         }
         self.inner.cost(x)
     }

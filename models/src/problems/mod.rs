@@ -9,8 +9,11 @@
 //! tangent-space noise σ_t when weights are given.
 
 pub mod attitude;
+pub mod external_fast;
 pub mod internal_fast;
 
+use std::cell::RefCell;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, RwLock};
 
 use nalgebra::{Matrix3, Vector3};
@@ -21,6 +24,7 @@ use crate::observation::Observation;
 use navcal_estimator::{EvalError, Jacobian, Parameter, Problem};
 
 pub use attitude::AttitudeNuisance;
+pub use external_fast::{ExternalFrame, ExternalSums};
 pub use internal_fast::CalibrationLinearization;
 
 /// Number of external parameters at the head of the vector.
@@ -36,6 +40,27 @@ pub struct CalibrationProblem {
     sigma_t: f64,
     /// The camera at the last `x` seen (per-observation evaluation must not rebuild it).
     cache: RwLock<CachedCamera>,
+    /// Identifies this problem in the per-thread evaluation cache.
+    id: u64,
+}
+
+static NEXT_PROBLEM_ID: AtomicU64 = AtomicU64::new(1);
+
+/// What one thread's per-observation evaluations reuse while `x` does not change: the camera
+/// at the internal part, the mounting and its derivatives at the angles. Per thread, not
+/// behind the shared lock: a read lock and an `Arc` clone per observation are atomic writes
+/// to one cache line, which two threads folding at once bounce between their cores.
+struct Evaluation {
+    problem: u64,
+    internal: Vec<f64>,
+    camera: Box<dyn CameraModel>,
+    angles: [f64; 3],
+    m: Matrix3<f64>,
+    d: [Matrix3<f64>; 3],
+}
+
+thread_local! {
+    static EVALUATION: RefCell<Option<Evaluation>> = const { RefCell::new(None) };
 }
 
 impl CalibrationProblem {
@@ -52,6 +77,7 @@ impl CalibrationProblem {
             params,
             sigma_t,
             cache: RwLock::new(Arc::new((values, camera.clone_box()))),
+            id: NEXT_PROBLEM_ID.fetch_add(1, Ordering::Relaxed),
         }
     }
 
@@ -106,6 +132,42 @@ impl CalibrationProblem {
         Ok(fresh)
     }
 
+    /// Run `f` with this thread's camera, mounting matrix and mounting derivatives at `x`,
+    /// building them only when `x` changed since this thread's last call.
+    fn with_evaluation<R>(
+        &self,
+        x: &[f64],
+        f: impl FnOnce(&dyn CameraModel, &Matrix3<f64>, &[Matrix3<f64>; 3]) -> R,
+    ) -> Result<R, EvalError> {
+        let internal = &x[N_EXTERNAL..];
+        let angles = [x[0], x[1], x[2]];
+        EVALUATION.with(|cell| {
+            let mut slot = cell.borrow_mut();
+            let camera_ok =
+                matches!(&*slot, Some(e) if e.problem == self.id && e.internal == internal);
+            if !camera_ok {
+                let cam = self.camera_at(x)?;
+                let mounting = Mounting::from_array(&angles);
+                *slot = Some(Evaluation {
+                    problem: self.id,
+                    internal: internal.to_vec(),
+                    camera: cam.1.clone_box(),
+                    angles,
+                    m: mounting.matrix(),
+                    d: mounting.derivatives(),
+                });
+            }
+            let e = slot.as_mut().expect("just set");
+            if e.angles != angles {
+                let mounting = Mounting::from_array(&angles);
+                e.angles = angles;
+                e.m = mounting.matrix();
+                e.d = mounting.derivatives();
+            }
+            Ok(f(e.camera.as_ref(), &e.m, &e.d))
+        })
+    }
+
     /// Camera-frame direction of an observation's star, and the ADCS direction `A v`.
     #[inline]
     fn star_camera(m: &Matrix3<f64>, obs: &Observation) -> (Vector3<f64>, Vector3<f64>) {
@@ -138,14 +200,14 @@ impl Problem for CalibrationProblem {
     }
 
     fn residuals(&self, x: &[f64], obs: &Observation, r: &mut [f64]) -> Result<(), EvalError> {
-        let cam = self.camera_at(x)?;
-        let m = Mounting::from_array(x).matrix();
-        let (u, _) = Self::star_camera(&m, obs);
-        let (px, py) = predicted(&u)?;
-        let t = cam.1.tangents(obs.s, obs.l);
-        r[0] = (px - t.x) / self.sigma_t;
-        r[1] = (py - t.y) / self.sigma_t;
-        Ok(())
+        self.with_evaluation(x, |cam, m, _| {
+            let (u, _) = Self::star_camera(m, obs);
+            let (px, py) = predicted(&u)?;
+            let t = cam.tangents(obs.s, obs.l);
+            r[0] = (px - t.x) / self.sigma_t;
+            r[1] = (py - t.y) / self.sigma_t;
+            Ok(())
+        })?
     }
 
     fn label(&self, obs: &Observation) -> Option<u64> {
@@ -163,30 +225,28 @@ impl Jacobian for CalibrationProblem {
     ) -> Result<(), EvalError> {
         let np = self.params.len();
         let ni = np - N_EXTERNAL;
-        let cam = self.camera_at(x)?;
-        let mounting = Mounting::from_array(x);
-        let m = mounting.matrix();
-        let (u, w) = Self::star_camera(&m, obs);
-        let (px, py) = predicted(&u)?;
-        // Internal part: −∂t/∂p, written straight into the Jacobian rows.
-        let mut jt = [0.0f64; 64];
-        let jt = &mut jt[..2 * ni];
-        let t = cam.1.tangents_with_jacobian(obs.s, obs.l, jt);
-        r[0] = (px - t.x) / self.sigma_t;
-        r[1] = (py - t.y) / self.sigma_t;
-        let inv = 1.0 / self.sigma_t;
-        // External part: ∂(−u1/u3)/∂θ = −(u1' u3 − u1 u3')/u3², u' = (∂M/∂θ) w.
-        let d = mounting.derivatives();
-        let iz = 1.0 / u.z;
-        for k in 0..N_EXTERNAL {
-            let du = d[k] * w;
-            jac[k] = -(du.x - u.x * iz * du.z) * iz * inv;
-            jac[np + k] = -(du.y - u.y * iz * du.z) * iz * inv;
-        }
-        for p in 0..ni {
-            jac[N_EXTERNAL + p] = -jt[p] * inv;
-            jac[np + N_EXTERNAL + p] = -jt[ni + p] * inv;
-        }
-        Ok(())
+        self.with_evaluation(x, |cam, m, d| {
+            let (u, w) = Self::star_camera(m, obs);
+            let (px, py) = predicted(&u)?;
+            // Internal part: −∂t/∂p, written straight into the Jacobian rows.
+            let mut jt = [0.0f64; 64];
+            let jt = &mut jt[..2 * ni];
+            let t = cam.tangents_with_jacobian(obs.s, obs.l, jt);
+            r[0] = (px - t.x) / self.sigma_t;
+            r[1] = (py - t.y) / self.sigma_t;
+            let inv = 1.0 / self.sigma_t;
+            // External part: ∂(−u1/u3)/∂θ = −(u1' u3 − u1 u3')/u3², u' = (∂M/∂θ) w.
+            let iz = 1.0 / u.z;
+            for k in 0..N_EXTERNAL {
+                let du = d[k] * w;
+                jac[k] = -(du.x - u.x * iz * du.z) * iz * inv;
+                jac[np + k] = -(du.y - u.y * iz * du.z) * iz * inv;
+            }
+            for p in 0..ni {
+                jac[N_EXTERNAL + p] = -jt[p] * inv;
+                jac[np + N_EXTERNAL + p] = -jt[ni + p] * inv;
+            }
+            Ok(())
+        })?
     }
 }

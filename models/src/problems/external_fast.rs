@@ -1,0 +1,176 @@
+//! The specialised fold of the external step (SPEC §4, the paper's eq. 14 and 16–21;
+//! SPEC §5): the three mounting angles free, the internal model fixed, no per-image nuisance
+//! and no robust reweighting. Per star the general path rebuilds the mounting matrix and its
+//! three derivatives from the angles (six `sin_cos`), evaluates the internal model's full
+//! parameter Jacobian and then keeps three of its columns. Here the mounting and its
+//! derivatives are computed once per pass, the attitude matrix once per run of stars with
+//! the same quaternion (one image), the internal model gives only its tangents, and the
+//! 3×3 normals are summed in registers. Residuals and Jacobian are those of
+//! [`CalibrationProblem`]'s `Jacobian` impl (same formulas; `(M A) v` instead of `M (A v)`),
+//! so the result equals the general fold to rounding (tested to 1e-12).
+//!
+//! The same fold answers cost-only passes at any parameter vector (Levenberg–Marquardt's
+//! trial points, the scheme's final cost): the residual does not need a Jacobian.
+
+use nalgebra::Matrix3;
+use navcal_estimator::{EstimationError, NormalEquations};
+
+use super::{predicted, CachedCamera, CalibrationProblem, N_EXTERNAL};
+use crate::camera::{CameraModel, PointingPolynomial};
+use crate::frames::Mounting;
+use crate::observation::Observation;
+
+/// What one pass of the external fold holds fixed: the mounting, its derivatives and the
+/// internal model at the pass's parameter vector.
+pub struct ExternalFrame {
+    m: Matrix3<f64>,
+    d: [Matrix3<f64>; 3],
+    sigma_t: f64,
+    camera: CachedCamera,
+}
+
+impl ExternalFrame {
+    pub fn new(problem: &CalibrationProblem, x: &[f64]) -> Result<Self, EstimationError> {
+        if x.len() != problem.parameters_len() {
+            return Err(EstimationError::InvalidInput(format!(
+                "parameter vector has {} entries, problem has {}",
+                x.len(),
+                problem.parameters_len()
+            )));
+        }
+        let mounting = Mounting::from_array(&x[..N_EXTERNAL]);
+        let camera = problem
+            .camera_at(x)
+            .map_err(|e| EstimationError::InvalidInput(e.0))?;
+        Ok(Self {
+            m: mounting.matrix(),
+            d: mounting.derivatives(),
+            sigma_t: problem.sigma_t(),
+            camera,
+        })
+    }
+}
+
+/// Running sums of the external step's normal equations: `N` (upper triangle of the 3×3),
+/// `b = Σ Jᵀr`, `Σ r²` and the count. Sums of disjoint batches add ([`ExternalSums::merge`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ExternalSums {
+    /// N00, N01, N02, N11, N12, N22.
+    n: [f64; 6],
+    b: [f64; 3],
+    rtr: f64,
+    observations: u64,
+}
+
+impl ExternalSums {
+    /// Fold a batch of observations; `first_index` is the position of `chunk[0]` in the
+    /// pass (an error names an unlabelled observation by it). Without `jacobian` only
+    /// `Σ r²` is summed.
+    pub fn add(
+        &mut self,
+        problem: &CalibrationProblem,
+        frame: &ExternalFrame,
+        chunk: &[Observation],
+        first_index: u64,
+        jacobian: bool,
+    ) -> Result<(), EstimationError> {
+        let cam = frame.camera.1.as_ref();
+        // The polynomial (the paper's model) by static dispatch, so its tangents inline.
+        let poly = cam.as_any().downcast_ref::<PointingPolynomial>();
+        let inv = 1.0 / frame.sigma_t;
+        let (m, d) = (&frame.m, &frame.d);
+        let [mut n00, mut n01, mut n02, mut n11, mut n12, mut n22] = self.n;
+        let [mut b0, mut b1, mut b2] = self.b;
+        let mut rtr = self.rtr;
+        // Stars of one image share the quaternion: per image, M·A(q) and (∂M/∂θ)·A(q), so a
+        // star costs four matrix-vector products.
+        let mut last_q = [f64::NAN; 4];
+        let mut ma = Matrix3::zeros();
+        let mut da = [Matrix3::zeros(); 3];
+        for (k, o) in chunk.iter().enumerate() {
+            if o.attitude.q != last_q {
+                let a = o.attitude.matrix();
+                ma = m * a;
+                for c in 0..3 {
+                    da[c] = d[c] * a;
+                }
+                last_q = o.attitude.q;
+            }
+            let u = ma * o.star;
+            let (px, py) = predicted(&u).map_err(|e| EstimationError::Evaluation {
+                index: problem.label_of(o).unwrap_or(first_index + k as u64),
+                reason: e.0,
+            })?;
+            let t = match poly {
+                Some(p) => p.tangents(o.s, o.l),
+                None => cam.tangents(o.s, o.l),
+            };
+            let r0 = (px - t.x) * inv;
+            let r1 = (py - t.y) * inv;
+            rtr += r0 * r0 + r1 * r1;
+            if jacobian {
+                // ∂(−u1/u3)/∂θ = −(u1' u3 − u1 u3')/u3², u' = (∂M/∂θ) A v: as the general path.
+                let iz = 1.0 / u.z;
+                let mut j0 = [0.0; 3];
+                let mut j1 = [0.0; 3];
+                for c in 0..3 {
+                    let du = da[c] * o.star;
+                    j0[c] = -(du.x - u.x * iz * du.z) * iz * inv;
+                    j1[c] = -(du.y - u.y * iz * du.z) * iz * inv;
+                }
+                n00 += j0[0] * j0[0] + j1[0] * j1[0];
+                n01 += j0[0] * j0[1] + j1[0] * j1[1];
+                n02 += j0[0] * j0[2] + j1[0] * j1[2];
+                n11 += j0[1] * j0[1] + j1[1] * j1[1];
+                n12 += j0[1] * j0[2] + j1[1] * j1[2];
+                n22 += j0[2] * j0[2] + j1[2] * j1[2];
+                b0 += j0[0] * r0 + j1[0] * r1;
+                b1 += j0[1] * r0 + j1[1] * r1;
+                b2 += j0[2] * r0 + j1[2] * r1;
+            }
+        }
+        self.n = [n00, n01, n02, n11, n12, n22];
+        self.b = [b0, b1, b2];
+        self.rtr = rtr;
+        self.observations += chunk.len() as u64;
+        Ok(())
+    }
+
+    pub fn merge(&mut self, other: &ExternalSums) {
+        for (a, b) in self.n.iter_mut().zip(&other.n) {
+            *a += b;
+        }
+        for (a, b) in self.b.iter_mut().zip(&other.b) {
+            *a += b;
+        }
+        self.rtr += other.rtr;
+        self.observations += other.observations;
+    }
+
+    pub fn rtr(&self) -> f64 {
+        self.rtr
+    }
+
+    /// The normal equations over the three angles (two rows per observation).
+    pub fn normals(&self) -> NormalEquations {
+        let [n00, n01, n02, n11, n12, n22] = self.n;
+        let full = [n00, n01, n02, n01, n11, n12, n02, n12, n22];
+        let mut ne = NormalEquations::new(N_EXTERNAL);
+        ne.add_dense(&full, &self.b, self.rtr);
+        ne.add_counts(self.observations, 2 * self.observations);
+        ne
+    }
+
+    /// `Σ r²` and the counts only, for a cost pass (no parameter free).
+    pub fn cost_normals(&self) -> NormalEquations {
+        let mut ne = NormalEquations::new(0);
+        ne.add_dense(&[], &[], self.rtr);
+        ne.add_counts(self.observations, 2 * self.observations);
+        ne
+    }
+}
+
+/// Whether `free` is exactly the external angles.
+pub fn is_external_only(free: &[usize]) -> bool {
+    free.len() == N_EXTERNAL && free.iter().enumerate().all(|(k, &i)| i == k)
+}
