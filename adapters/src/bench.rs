@@ -325,6 +325,7 @@ fn best_of(
     reps: usize,
     observations: u64,
     cpu: fn() -> f64,
+    by_wall: bool,
     f: &mut dyn FnMut(usize) -> Result<(), EstimationError>,
 ) -> Result<FoldRate, EstimationError> {
     let mut best = FoldRate {
@@ -336,7 +337,14 @@ fn best_of(
         let (c0, t0) = (cpu(), Instant::now());
         f(rep)?;
         let (c, w) = (cpu() - c0, t0.elapsed().as_secs_f64());
-        if c < best.cpu_s {
+        // Fold rates (one thread) keep the repetition with the least CPU time, which other
+        // load does not inflate; the wall-clock thread comparison keeps the fastest wall.
+        let better = if by_wall {
+            w < best.wall_s
+        } else {
+            c < best.cpu_s
+        };
+        if better {
             best.cpu_s = c.max(1e-9);
             best.wall_s = w.max(1e-9);
         }
@@ -379,7 +387,7 @@ pub fn fold_rates(
     for (o, d) in obs.iter().zip(design.chunks_exact_mut(nt)) {
         poly.monomials(o.s, o.l, d);
     }
-    let internal_kernel = best_of(reps, n, thread_cpu_s, &mut |_| {
+    let internal_kernel = best_of(reps, n, thread_cpu_s, false, &mut |_| {
         let mut acc = SharedBlockNormals::new(nt, 2);
         for (k, d) in design.chunks_exact(nt).enumerate() {
             let r = [1e-6 * (k & 7) as f64, -1e-6];
@@ -388,7 +396,7 @@ pub fn fold_rates(
         std::hint::black_box(acc.rtr());
         Ok(())
     })?;
-    let internal = best_of(reps, n, thread_cpu_s, &mut |rep| {
+    let internal = best_of(reps, n, thread_cpu_s, false, &mut |rep| {
         // New angles every repetition, so the specialised path really makes its pass.
         let mut x = x0.clone();
         x[0] += 1e-9 * rep as f64;
@@ -397,14 +405,14 @@ pub fn fold_rates(
         Ok(())
     })?;
     let general = |free: &[usize]| {
-        best_of(reps, n, thread_cpu_s, &mut |_| {
+        best_of(reps, n, thread_cpu_s, false, &mut |_| {
             let mut lin = StreamingLinearization::new(&problem, SliceSource::new(obs));
             std::hint::black_box(lin.normals(&x0, free)?);
             Ok(())
         })
     };
     // The external step as `calibrate` runs it: the external fold of CalibrationLinearization.
-    let external = best_of(reps, n, thread_cpu_s, &mut |_| {
+    let external = best_of(reps, n, thread_cpu_s, false, &mut |_| {
         let mut lin = CalibrationLinearization::new(&problem, SliceSource::new(obs));
         std::hint::black_box(lin.normals(&x0, &external_free)?);
         Ok(())
@@ -451,7 +459,7 @@ pub fn thread_scaling(
             let pool = thread_pool(t)?;
             let rate = if *name != "joint" {
                 let parts = split(obs, 4 * t, None);
-                best_of(reps, n, process_cpu_s, &mut |rep| {
+                best_of(reps, n, process_cpu_s, true, &mut |rep| {
                     let mut x = x0.clone();
                     x[0] += 1e-9 * rep as f64;
                     let fold = |_: usize, part: &[Observation]| {
@@ -465,7 +473,7 @@ pub fn thread_scaling(
                 })?
             } else {
                 let mut lin = ParallelSliceLinearization::new(&problem, obs, t)?;
-                best_of(reps, n, process_cpu_s, &mut |_| {
+                best_of(reps, n, process_cpu_s, true, &mut |_| {
                     std::hint::black_box(lin.normals(&x0, free)?);
                     Ok(())
                 })?

@@ -16,7 +16,7 @@ use nalgebra::Matrix3;
 use navcal_estimator::{EstimationError, NormalEquations};
 
 use super::{predicted, CachedCamera, CalibrationProblem, N_EXTERNAL};
-use crate::camera::{CameraModel, PointingPolynomial};
+use crate::camera::PointingPolynomial;
 use crate::frames::Mounting;
 use crate::observation::Observation;
 
@@ -75,8 +75,13 @@ impl ExternalSums {
         jacobian: bool,
     ) -> Result<(), EstimationError> {
         let cam = frame.camera.1.as_ref();
-        // The polynomial (the paper's model) by static dispatch, so its tangents inline.
-        let poly = cam.as_any().downcast_ref::<PointingPolynomial>();
+        // The paper's cubic evaluated inline (its coefficients and scaling hoisted out of the
+        // loop); any other model through the trait.
+        let cubic = cam
+            .as_any()
+            .downcast_ref::<PointingPolynomial>()
+            .filter(|p| p.degree == 3)
+            .map(Cubic::new);
         let inv = 1.0 / frame.sigma_t;
         let (m, d) = (&frame.m, &frame.d);
         let [mut n00, mut n01, mut n02, mut n11, mut n12, mut n22] = self.n;
@@ -101,8 +106,8 @@ impl ExternalSums {
                 index: problem.label_of(o).unwrap_or(first_index + k as u64),
                 reason: e.0,
             })?;
-            let t = match poly {
-                Some(p) => p.tangents(o.s, o.l),
+            let t = match &cubic {
+                Some(c) => c.tangents(o.s, o.l),
                 None => cam.tangents(o.s, o.l),
             };
             let r0 = (px - t.x) * inv;
@@ -173,4 +178,42 @@ impl ExternalSums {
 /// Whether `free` is exactly the external angles.
 pub fn is_external_only(free: &[usize]) -> bool {
     free.len() == N_EXTERNAL && free.iter().enumerate().all(|(k, &i)| i == k)
+}
+
+/// The cubic pointing polynomial of eq. 11 in its scaled coordinates, laid out for the
+/// inner loop: the same monomials and coefficients as [`PointingPolynomial::tangents`].
+struct Cubic {
+    /// Half sizes `(W−1)/2`, `(H−1)/2`: the centre offset and the scale (SPEC §2, §3.3).
+    h: (f64, f64),
+    ax: [f64; 10],
+    ay: [f64; 10],
+}
+
+impl Cubic {
+    fn new(p: &PointingPolynomial) -> Self {
+        let mut ax = [0.0; 10];
+        let mut ay = [0.0; 10];
+        ax.copy_from_slice(&p.ax[..10]);
+        ay.copy_from_slice(&p.ay[..10]);
+        Self {
+            h: p.detector.half_size(),
+            ax,
+            ay,
+        }
+    }
+
+    #[inline(always)]
+    fn tangents(&self, s: f64, l: f64) -> nalgebra::Vector2<f64> {
+        let u = (s - self.h.0) / self.h.0;
+        let v = (l - self.h.1) / self.h.1;
+        let (uu, vv, uv) = (u * u, v * v, u * v);
+        let m = [1.0, u, v, uv, uu, vv, uu * v, u * vv, uu * u, vv * v];
+        let mut tx = 0.0;
+        let mut ty = 0.0;
+        for ((m, ax), ay) in m.iter().zip(&self.ax).zip(&self.ay) {
+            tx += ax * m;
+            ty += ay * m;
+        }
+        nalgebra::Vector2::new(tx, ty)
+    }
 }

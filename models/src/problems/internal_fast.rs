@@ -132,9 +132,16 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
             let mut mono = [0.0f64; 21];
             let mut index = 0u64;
             let problem = self.problem;
+            // One M·A(q) per image: its stars share the quaternion.
+            let mut last_q = [f64::NAN; 4];
+            let mut ma = m;
             self.inner.source_mut().pass(&mut |chunk| {
                 for o in chunk {
-                    let u = m * o.star_adcs();
+                    if o.attitude.q != last_q {
+                        ma = m * o.attitude.matrix();
+                        last_q = o.attitude.q;
+                    }
+                    let u = ma * o.star;
                     let (px, py) = predicted(&u).map_err(|e| EstimationError::Evaluation {
                         index: problem.label_of(o).unwrap_or(index),
                         reason: e.0,
