@@ -264,20 +264,7 @@ impl ArrowLayout {
     fn from_schema(path: &Path, schema: &Schema) -> Result<Self, FileError> {
         let names: Vec<String> = schema.fields().iter().map(|f| f.name().clone()).collect();
         let col = |name: &str| names.iter().position(|n| n == name);
-        let mut missing: Vec<String> = REQUIRED_COLUMNS
-            .iter()
-            .filter(|c| col(c).is_none())
-            .map(|c| c.to_string())
-            .collect();
-        let nv = VELOCITY_COLUMNS.iter().filter(|c| col(c).is_some()).count();
-        if nv != 0 && nv != 3 {
-            missing.extend(
-                VELOCITY_COLUMNS
-                    .iter()
-                    .filter(|c| col(c).is_none())
-                    .map(|c| c.to_string()),
-            );
-        }
+        let missing = crate::obs_csv::missing_columns(&names);
         if !missing.is_empty() {
             return Err(FileError::new(path, FileErrorKind::MissingColumns(missing)));
         }
@@ -297,6 +284,7 @@ impl ArrowLayout {
         for (slot, name) in required.iter_mut().zip(&REQUIRED_COLUMNS[1..]) {
             *slot = typed(name, DataType::Float64)?;
         }
+        let nv = VELOCITY_COLUMNS.iter().filter(|c| col(c).is_some()).count();
         let velocity = if nv == 3 {
             Some([
                 typed("vx_kms", DataType::Float64)?,

@@ -342,6 +342,27 @@ enum Role {
     Ignored,
 }
 
+/// The SPEC §8 columns a header lacks: every required one, and the other velocity columns
+/// when only some of the three are present (shared by the CSV and Arrow readers).
+pub(crate) fn missing_columns(names: &[String]) -> Vec<String> {
+    let has = |name: &str| names.iter().any(|n| n == name);
+    let mut missing: Vec<String> = REQUIRED_COLUMNS
+        .iter()
+        .filter(|c| !has(c))
+        .map(|c| c.to_string())
+        .collect();
+    let nv = VELOCITY_COLUMNS.iter().filter(|c| has(c)).count();
+    if nv != 0 && nv != 3 {
+        missing.extend(
+            VELOCITY_COLUMNS
+                .iter()
+                .filter(|c| !has(c))
+                .map(|c| c.to_string()),
+        );
+    }
+    missing
+}
+
 #[derive(Clone, Debug)]
 struct Layout {
     names: Vec<String>,
@@ -380,24 +401,12 @@ impl Layout {
                 _ => Role::Ignored,
             });
         }
-        let col = |name: &str| names.iter().position(|n| n == name);
-        let mut missing: Vec<String> = REQUIRED_COLUMNS
-            .iter()
-            .filter(|c| col(c).is_none())
-            .map(|c| c.to_string())
-            .collect();
-        let nv = VELOCITY_COLUMNS.iter().filter(|c| col(c).is_some()).count();
-        if nv != 0 && nv != 3 {
-            missing.extend(
-                VELOCITY_COLUMNS
-                    .iter()
-                    .filter(|c| col(c).is_none())
-                    .map(|c| c.to_string()),
-            );
-        }
+        let missing = missing_columns(&names);
         if !missing.is_empty() {
             return Err((FileErrorKind::MissingColumns(missing), 0));
         }
+        let col = |name: &str| names.iter().position(|n| n == name);
+        let nv = VELOCITY_COLUMNS.iter().filter(|c| col(c).is_some()).count();
         let c = |name: &str| col(name).unwrap();
         Ok(Self {
             q_col: [c("q0"), c("q1"), c("q2"), c("q3")],
