@@ -326,6 +326,9 @@ struct ChunkParallelLinearization<'a, S: ObservationSource<Observation>> {
     polynomial: bool,
     /// The angles of the shared block the specialised path holds (it answers costs there).
     block_angles: Option<[f64; 3]>,
+    /// The last normals came from the external fold: costs do too, so a solver compares
+    /// values of one path (see `CalibrationLinearization::cost`).
+    external_stage: bool,
 }
 
 impl<'a, S: ObservationSource<Observation>> ChunkParallelLinearization<'a, S> {
@@ -338,6 +341,7 @@ impl<'a, S: ObservationSource<Observation>> ChunkParallelLinearization<'a, S> {
             pool,
             polynomial: problem.camera_kind() == "polynomial",
             block_angles: None,
+            external_stage: false,
         }
     }
 
@@ -353,6 +357,7 @@ impl<'a, S: ObservationSource<Observation>> ChunkParallelLinearization<'a, S> {
         cost_only: bool,
     ) -> Result<NormalEquations, EstimationError> {
         let problem = self.problem;
+        let external_stage = self.external_stage;
         let pool = &self.pool;
         let threads = pool.current_num_threads();
         let mut total: Option<NormalEquations> = None;
@@ -367,8 +372,13 @@ impl<'a, S: ObservationSource<Observation>> ChunkParallelLinearization<'a, S> {
                     Some(start)
                 })
                 .collect();
+            let external = if cost_only {
+                external_stage
+            } else {
+                is_external_only(free)
+            };
             let fold = |i: usize, part: &[Observation]| {
-                if cost_only || is_external_only(free) {
+                if external {
                     // The external fold: mounting and derivatives once per pass.
                     let frame = ExternalFrame::new(problem, x)?;
                     let mut sums = ExternalSums::default();
@@ -425,6 +435,7 @@ impl<S: ObservationSource<Observation>> Linearization for ChunkParallelLineariza
     }
 
     fn normals(&mut self, x: &[f64], free: &[usize]) -> Result<NormalEquations, EstimationError> {
+        self.external_stage = is_external_only(free);
         if self.polynomial && self.is_internal_only(free) {
             self.block_angles = Some([x[0], x[1], x[2]]);
             return self.fast.normals(x, free);

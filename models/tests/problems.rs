@@ -461,3 +461,35 @@ fn external_fast_path_equals_general_path() {
         }
     }
 }
+
+/// A solver compares `cost(x)` with the `rᵀr` of its normals: for every stage they must come
+/// from the same fold, bit for bit, or rounding (1e-14 relative) steers LM on
+/// ill-conditioned stages.
+#[test]
+fn cost_and_normals_agree_bit_for_bit_in_every_stage() {
+    use navcal_models::camera::fit_polynomial;
+    let truth_cam = navcal_models::StrictCamera::paper_truth();
+    let truth = true_mounting();
+    let mut obs = synthetic(&truth_cam, &truth, 60, 5, 4);
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    for o in &mut obs {
+        o.s += 0.3 * (rng.gen::<f64>() - 0.5);
+    }
+    let ground = Pinhole::new(paper_detector(), 2100.0, 0.0, 0.0);
+    let poly = fit_polynomial(&ground, 3, 8).unwrap();
+    let problem = CalibrationProblem::new(&poly, 1.0);
+    let mut x = CalibrationProblem::start(&truth, &poly);
+    x[0] += 1e-4;
+    let np = x.len();
+    let stages: [Vec<usize>; 2] = [(0..3).collect(), (0..np).collect()];
+    for free in &stages {
+        let mut lin = CalibrationLinearization::new(&problem, SliceSource::new(&obs));
+        let n = lin.normals(&x, free).unwrap();
+        assert_eq!(
+            lin.cost(&x).unwrap().to_bits(),
+            n.rtr().to_bits(),
+            "{} free",
+            free.len()
+        );
+    }
+}

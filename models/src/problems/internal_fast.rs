@@ -34,6 +34,8 @@ pub struct CalibrationLinearization<'a, S: ObservationSource<Observation>> {
     fast_passes: usize,
     /// Passes made by the external fold.
     external_passes: usize,
+    /// The last normals came from the external fold (costs then do too).
+    external_stage: bool,
 }
 
 impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
@@ -47,6 +49,7 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
             block: None,
             fast_passes: 0,
             external_passes: 0,
+            external_stage: false,
         }
     }
 
@@ -211,7 +214,8 @@ impl<S: ObservationSource<Observation>> Linearization for CalibrationLinearizati
         if !self.general_only && self.is_internal_only(free) {
             return self.fast_normals(x);
         }
-        if self.external_fast && is_external_only(free) {
+        self.external_stage = self.external_fast && is_external_only(free);
+        if self.external_stage {
             return self.external_pass(x, true);
         }
         self.inner.normals(x, free)
@@ -225,7 +229,9 @@ impl<S: ObservationSource<Observation>> Linearization for CalibrationLinearizati
                 }
             }
         }
-        if self.external_fast {
+        // A solver compares costs with the `rᵀr` of its normals: evaluate both on one path, or
+        // rounding differences (1e-14 relative) decide LM's steps on ill-conditioned stages.
+        if self.external_stage {
             return Ok(self.external_pass(x, false)?.rtr());
         }
         self.inner.cost(x)
