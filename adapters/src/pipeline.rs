@@ -3,22 +3,14 @@
 //! the problem and its linearization, run the scheme, and turn the outcome into a
 //! [`Calibration`] (SPEC §8). One function, so every command calibrates the same way.
 
-use std::cell::RefCell;
-use std::rc::Rc;
-
-use navcal_estimator::parallel::{fold_parts, split, thread_pool};
+use navcal_estimator::parallel::thread_pool;
 use navcal_estimator::{
-    EstimationError, GaussNewton, LevenbergMarquardt, Linearization, NormalEquations,
-    ObservationSource, Parameter, Problem, RobustLoss, Scheme, SchemeState, SchemeSummary,
-    SliceSource, Solver, StreamingLinearization,
+    EstimationError, GaussNewton, LevenbergMarquardt, ObservationSource, RobustLoss, Scheme,
+    SchemeState, SchemeSummary, Solver,
 };
 use navcal_models::camera::{fit_polynomial, CameraModel, Pinhole, StrictCamera};
 use navcal_models::frames::Mounting;
-use navcal_models::problems::external_fast::is_external_only;
-use navcal_models::problems::{
-    AttitudeNuisance, CalibrationLinearization, CalibrationProblem, ExternalFrame, ExternalSums,
-    N_EXTERNAL,
-};
+use navcal_models::problems::{AttitudeNuisance, CalibrationLinearization, CalibrationProblem};
 use navcal_models::Observation;
 use serde::{Deserialize, Serialize};
 
@@ -265,21 +257,16 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
     } else {
         Some(thread_pool(threads)?).filter(|p| p.current_num_threads() > 1)
     };
-    let summary = match pool {
-        None => {
-            let mut lin = CalibrationLinearization::new(&problem, source).with_robust(cfg.robust);
-            if let Some(l) = &local {
-                lin = lin.with_local(l);
-            }
-            cfg.scheme
-                .run_resumable(&mut lin, &x0, cfg.solver.as_ref(), resume, save)?
-        }
-        Some(pool) => {
-            let mut lin = ChunkParallelLinearization::new(&problem, source, pool);
-            cfg.scheme
-                .run_resumable(&mut lin, &x0, cfg.solver.as_ref(), resume, save)?
-        }
-    };
+    let mut lin = CalibrationLinearization::new(&problem, source).with_robust(cfg.robust);
+    if let Some(l) = &local {
+        lin = lin.with_local(l);
+    }
+    if let Some(pool) = pool {
+        lin = lin.with_pool(pool);
+    }
+    let summary = cfg
+        .scheme
+        .run_resumable(&mut lin, &x0, cfg.solver.as_ref(), resume, save)?;
     if let Some((stage, s)) = summary.failure() {
         let reason = match &s.termination {
             navcal_estimator::Termination::Failed { reason } => reason.clone(),
@@ -298,157 +285,6 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
         internal,
         summary,
     })
-}
-
-/// A source shared between the specialised internal path and the parallel general path.
-struct SharedSource<S>(Rc<RefCell<S>>);
-
-impl<S: ObservationSource<Observation>> ObservationSource<Observation> for SharedSource<S> {
-    fn pass(
-        &mut self,
-        visit: &mut dyn FnMut(&[Observation]) -> Result<(), EstimationError>,
-    ) -> Result<(), EstimationError> {
-        self.0.borrow_mut().pass(visit)
-    }
-}
-
-/// [`CalibrationLinearization`] with the general passes (external and joint steps, cost
-/// evaluations) folded chunk by chunk on a thread pool: each chunk the source hands out is
-/// cut into one part per thread, each part folded into its own accumulator, and the parts
-/// merged in order (SPEC §5: accumulators of disjoint batches add). The source is still read
-/// once per pass, in order, so memory stays constant. The internal polynomial step keeps the
-/// one-pass shared-block path, which is cheaper than any parallel fold of the general one.
-struct ChunkParallelLinearization<'a, S: ObservationSource<Observation>> {
-    problem: &'a CalibrationProblem,
-    fast: CalibrationLinearization<'a, SharedSource<S>>,
-    source: Rc<RefCell<S>>,
-    pool: rayon::ThreadPool,
-    polynomial: bool,
-    /// The angles of the shared block the specialised path holds (it answers costs there).
-    block_angles: Option<[f64; 3]>,
-    /// The last normals came from the external fold: costs do too, so a solver compares
-    /// values of one path (see `CalibrationLinearization::cost`).
-    external_stage: bool,
-}
-
-impl<'a, S: ObservationSource<Observation>> ChunkParallelLinearization<'a, S> {
-    fn new(problem: &'a CalibrationProblem, source: S, pool: rayon::ThreadPool) -> Self {
-        let source = Rc::new(RefCell::new(source));
-        Self {
-            problem,
-            fast: CalibrationLinearization::new(problem, SharedSource(source.clone())),
-            source,
-            pool,
-            polynomial: problem.camera_kind() == "polynomial",
-            block_angles: None,
-            external_stage: false,
-        }
-    }
-
-    fn is_internal_only(&self, free: &[usize]) -> bool {
-        let np = self.problem.parameters_len();
-        free.len() == np - N_EXTERNAL && free.iter().enumerate().all(|(k, &i)| i == N_EXTERNAL + k)
-    }
-
-    fn fold(
-        &mut self,
-        x: &[f64],
-        free: &[usize],
-        cost_only: bool,
-    ) -> Result<NormalEquations, EstimationError> {
-        let problem = self.problem;
-        let external_stage = self.external_stage;
-        let pool = &self.pool;
-        let threads = pool.current_num_threads();
-        let mut total: Option<NormalEquations> = None;
-        let mut offset = 0u64;
-        self.source.borrow_mut().pass(&mut |chunk| {
-            let parts = split(chunk, threads, None);
-            let starts: Vec<u64> = parts
-                .iter()
-                .scan(offset, |acc, p| {
-                    let start = *acc;
-                    *acc += p.len() as u64;
-                    Some(start)
-                })
-                .collect();
-            let external = if cost_only {
-                external_stage
-            } else {
-                is_external_only(free)
-            };
-            let fold = |i: usize, part: &[Observation]| {
-                if external {
-                    // The external fold: mounting and derivatives once per pass.
-                    let frame = ExternalFrame::new(problem, x)?;
-                    let mut sums = ExternalSums::default();
-                    sums.add(problem, &frame, part, starts[i], !cost_only)?;
-                    return Ok(if cost_only {
-                        sums.cost_normals()
-                    } else {
-                        sums.normals()
-                    });
-                }
-                let mut lin = StreamingLinearization::new(problem, SliceSource::new(part));
-                let result = if cost_only {
-                    lin.cost(x).map(|c| {
-                        let mut n = NormalEquations::new(0);
-                        n.add_dense(&[], &[], c);
-                        n
-                    })
-                } else {
-                    lin.normals(x, free)
-                };
-                // Unlabelled observations are reported by position in the whole pass.
-                result.map_err(|e| match e {
-                    EstimationError::Evaluation { index, reason }
-                        if part.first().is_some_and(|o| problem.label(o).is_none()) =>
-                    {
-                        EstimationError::Evaluation {
-                            index: index + starts[i],
-                            reason,
-                        }
-                    }
-                    other => other,
-                })
-            };
-            offset += chunk.len() as u64;
-            if let Some(n) = fold_parts(pool, &parts, fold, |a, b| a.merge(&b))? {
-                match total.as_mut() {
-                    None => total = Some(n),
-                    Some(t) => t.merge(&n)?,
-                }
-            }
-            Ok(())
-        })?;
-        match total {
-            Some(n) => Ok(n),
-            // No observations: the sequential pass's empty answer and input checks.
-            None => StreamingLinearization::new(problem, SliceSource::new(&[])).normals(x, free),
-        }
-    }
-}
-
-impl<S: ObservationSource<Observation>> Linearization for ChunkParallelLinearization<'_, S> {
-    fn parameters(&self) -> &[Parameter] {
-        self.problem.parameters()
-    }
-
-    fn normals(&mut self, x: &[f64], free: &[usize]) -> Result<NormalEquations, EstimationError> {
-        self.external_stage = is_external_only(free);
-        if self.polynomial && self.is_internal_only(free) {
-            self.block_angles = Some([x[0], x[1], x[2]]);
-            return self.fast.normals(x, free);
-        }
-        self.fold(x, free, false)
-    }
-
-    fn cost(&mut self, x: &[f64]) -> Result<f64, EstimationError> {
-        if self.polynomial && self.block_angles == Some([x[0], x[1], x[2]]) {
-            return self.fast.cost(x);
-        }
-        Ok(self.fold(x, &[], true)?.rtr())
-    }
 }
 
 /// The calibration file of a run.

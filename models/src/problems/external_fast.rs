@@ -16,6 +16,7 @@ use nalgebra::Matrix3;
 use navcal_estimator::{EstimationError, NormalEquations};
 
 use super::{predicted, CachedCamera, CalibrationProblem, N_EXTERNAL};
+use crate::camera::polynomial::monomials_scaled;
 use crate::camera::PointingPolynomial;
 use crate::frames::Mounting;
 use crate::observation::Observation;
@@ -52,7 +53,7 @@ impl ExternalFrame {
 }
 
 /// Running sums of the external step's normal equations: `N` (upper triangle of the 3×3),
-/// `b = Σ Jᵀr`, `Σ r²` and the count. Sums of disjoint batches add ([`ExternalSums::merge`]).
+/// `b = Σ Jᵀr`, `Σ r²` and the count, for one batch or a whole pass.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ExternalSums {
     /// N00, N01, N02, N11, N12, N22.
@@ -141,35 +142,24 @@ impl ExternalSums {
         Ok(())
     }
 
-    pub fn merge(&mut self, other: &ExternalSums) {
-        for (a, b) in self.n.iter_mut().zip(&other.n) {
-            *a += b;
-        }
-        for (a, b) in self.b.iter_mut().zip(&other.b) {
-            *a += b;
-        }
-        self.rtr += other.rtr;
-        self.observations += other.observations;
-    }
-
     pub fn rtr(&self) -> f64 {
         self.rtr
     }
 
-    /// The normal equations over the three angles (two rows per observation).
-    pub fn normals(&self) -> NormalEquations {
-        let [n00, n01, n02, n11, n12, n22] = self.n;
-        let full = [n00, n01, n02, n01, n11, n12, n02, n12, n22];
-        let mut ne = NormalEquations::new(N_EXTERNAL);
-        ne.add_dense(&full, &self.b, self.rtr);
-        ne.add_counts(self.observations, 2 * self.observations);
-        ne
-    }
-
-    /// `Σ r²` and the counts only, for a cost pass (no parameter free).
-    pub fn cost_normals(&self) -> NormalEquations {
-        let mut ne = NormalEquations::new(0);
-        ne.add_dense(&[], &[], self.rtr);
+    /// The normal equations over the three angles (two rows per observation), or with
+    /// `jacobian` false only `Σ r²` and the counts (a cost pass: no parameter free).
+    pub fn normals(&self, jacobian: bool) -> NormalEquations {
+        let mut ne = if jacobian {
+            let [n00, n01, n02, n11, n12, n22] = self.n;
+            let full = [n00, n01, n02, n01, n11, n12, n02, n12, n22];
+            let mut ne = NormalEquations::new(N_EXTERNAL);
+            ne.add_dense(&full, &self.b, self.rtr);
+            ne
+        } else {
+            let mut ne = NormalEquations::new(0);
+            ne.add_dense(&[], &[], self.rtr);
+            ne
+        };
         ne.add_counts(self.observations, 2 * self.observations);
         ne
     }
@@ -181,7 +171,8 @@ pub fn is_external_only(free: &[usize]) -> bool {
 }
 
 /// The cubic pointing polynomial of eq. 11 in its scaled coordinates, laid out for the
-/// inner loop: the same monomials and coefficients as [`PointingPolynomial::tangents`].
+/// inner loop: its coefficients in fixed-size arrays, the monomials of
+/// [`monomials_scaled`], the sums of [`PointingPolynomial::tangents`].
 struct Cubic {
     /// Half sizes `(W−1)/2`, `(H−1)/2`: the centre offset and the scale (SPEC §2, §3.3).
     h: (f64, f64),
@@ -206,8 +197,8 @@ impl Cubic {
     fn tangents(&self, s: f64, l: f64) -> nalgebra::Vector2<f64> {
         let u = (s - self.h.0) / self.h.0;
         let v = (l - self.h.1) / self.h.1;
-        let (uu, vv, uv) = (u * u, v * v, u * v);
-        let m = [1.0, u, v, uv, uu, vv, uu * v, u * vv, uu * u, vv * v];
+        let mut m = [0.0; 10];
+        monomials_scaled(3, u, v, &mut m);
         let mut tx = 0.0;
         let mut ty = 0.0;
         for ((m, ax), ay) in m.iter().zip(&self.ax).zip(&self.ay) {

@@ -10,9 +10,10 @@
 //! Accumulating residuals about `a0` rather than the raw tangents keeps `Σr²` accurate: the
 //! raw form cancels ~12 digits (tangents ~1e-3, residuals ~1e-9).
 
+use navcal_estimator::parallel::{fold_parts, split};
 use navcal_estimator::{
     EstimationError, Linearization, LocalParameters, NormalEquations, ObservationSource, Parameter,
-    RobustLoss, SharedBlockNormals, StreamingLinearization,
+    Problem, RobustLoss, SharedBlockNormals, SliceSource, StreamingLinearization,
 };
 
 use super::external_fast::{is_external_only, ExternalFrame, ExternalSums};
@@ -36,6 +37,8 @@ pub struct CalibrationLinearization<'a, S: ObservationSource<Observation>> {
     external_passes: usize,
     /// The last normals came from the external fold (costs then do too).
     external_stage: bool,
+    /// Fold the external and general passes chunk by chunk on this pool.
+    pool: Option<rayon::ThreadPool>,
 }
 
 impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
@@ -50,6 +53,7 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
             fast_passes: 0,
             external_passes: 0,
             external_stage: false,
+            pool: None,
         }
     }
 
@@ -77,27 +81,117 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
         self
     }
 
-    /// One pass of the external fold at `x` (normals over the angles, or the cost only).
-    fn external_pass(
+    /// Fold every pass except the internal polynomial step's (which is one pass of a cheap
+    /// kernel) on `pool`: each chunk the source hands out is cut into one part per thread,
+    /// each part folded into its own accumulator, and the parts merged in order (SPEC §5:
+    /// accumulators of disjoint batches add). The source is still read once per pass, in
+    /// order, so memory stays constant. Ignored with a nuisance or a robust loss, whose state
+    /// spans chunks. A given thread count is bitwise reproducible.
+    pub fn with_pool(mut self, pool: rayon::ThreadPool) -> Self {
+        self.pool = Some(pool);
+        self
+    }
+
+    /// One pass at `x` that is not the internal block's: the external fold when the last
+    /// normals were the external step's, the general fold otherwise; with the Jacobian over
+    /// `free`, or the cost only.
+    fn pass(
         &mut self,
         x: &[f64],
+        free: &[usize],
         jacobian: bool,
     ) -> Result<NormalEquations, EstimationError> {
         let problem = self.problem;
-        let frame = ExternalFrame::new(problem, x)?;
-        let mut sums = ExternalSums::default();
-        let mut index = 0u64;
+        let external = self.external_stage;
+        let frame = if external {
+            self.external_passes += 1;
+            Some(ExternalFrame::new(problem, x)?)
+        } else {
+            None
+        };
+        let pool = match &self.pool {
+            Some(pool) if self.external_fast => pool,
+            _ => {
+                return match frame {
+                    Some(frame) => {
+                        let mut sums = ExternalSums::default();
+                        let mut index = 0u64;
+                        self.inner.source_mut().pass(&mut |chunk| {
+                            sums.add(problem, &frame, chunk, index, jacobian)?;
+                            index += chunk.len() as u64;
+                            Ok(())
+                        })?;
+                        Ok(sums.normals(jacobian))
+                    }
+                    None if jacobian => self.inner.normals(x, free),
+                    None => {
+                        let mut n = NormalEquations::new(0);
+                        n.add_dense(&[], &[], self.inner.cost(x)?);
+                        Ok(n)
+                    }
+                };
+            }
+        };
+        // One part of a chunk; `first` is its position in the pass.
+        let fold = |part: &[Observation], first: u64| -> Result<NormalEquations, EstimationError> {
+            if let Some(frame) = &frame {
+                let mut sums = ExternalSums::default();
+                sums.add(problem, frame, part, first, jacobian)?;
+                return Ok(sums.normals(jacobian));
+            }
+            let mut lin = StreamingLinearization::new(problem, SliceSource::new(part));
+            let result = if jacobian {
+                lin.normals(x, free)
+            } else {
+                lin.cost(x).map(|c| {
+                    let mut n = NormalEquations::new(0);
+                    n.add_dense(&[], &[], c);
+                    n
+                })
+            };
+            // Unlabelled observations are reported by position in the whole pass.
+            result.map_err(|e| match e {
+                EstimationError::Evaluation { index, reason }
+                    if part.first().is_some_and(|o| problem.label(o).is_none()) =>
+                {
+                    EstimationError::Evaluation {
+                        index: index + first,
+                        reason,
+                    }
+                }
+                other => other,
+            })
+        };
+        let threads = pool.current_num_threads();
+        let mut total: Option<NormalEquations> = None;
+        let mut offset = 0u64;
         self.inner.source_mut().pass(&mut |chunk| {
-            sums.add(problem, &frame, chunk, index, jacobian)?;
-            index += chunk.len() as u64;
+            let parts = split(chunk, threads, None);
+            let starts: Vec<u64> = parts
+                .iter()
+                .scan(offset, |acc, p| {
+                    let start = *acc;
+                    *acc += p.len() as u64;
+                    Some(start)
+                })
+                .collect();
+            offset += chunk.len() as u64;
+            let merged = fold_parts(
+                pool,
+                &parts,
+                |i, part| fold(part, starts[i]),
+                |a, b| a.merge(&b),
+            )?;
+            if let Some(n) = merged {
+                match total.as_mut() {
+                    None => total = Some(n),
+                    Some(t) => t.merge(&n)?,
+                }
+            }
             Ok(())
         })?;
-        self.external_passes += 1;
-        Ok(if jacobian {
-            sums.normals()
-        } else {
-            sums.cost_normals()
-        })
+        // No observations: the empty fold's answer (right size, input checks).
+        total.map_or_else(|| fold(&[], 0), Ok)
     }
 
     /// Passes made by the specialised internal path.
@@ -211,14 +305,11 @@ impl<S: ObservationSource<Observation>> Linearization for CalibrationLinearizati
     }
 
     fn normals(&mut self, x: &[f64], free: &[usize]) -> Result<NormalEquations, EstimationError> {
+        self.external_stage = self.external_fast && is_external_only(free);
         if !self.general_only && self.is_internal_only(free) {
             return self.fast_normals(x);
         }
-        self.external_stage = self.external_fast && is_external_only(free);
-        if self.external_stage {
-            return self.external_pass(x, true);
-        }
-        self.inner.normals(x, free)
+        self.pass(x, free, true)
     }
 
     fn cost(&mut self, x: &[f64]) -> Result<f64, EstimationError> {
@@ -229,12 +320,10 @@ impl<S: ObservationSource<Observation>> Linearization for CalibrationLinearizati
                 }
             }
         }
-        // A solver compares costs with the `rᵀr` of its normals: evaluate both on one path, or
-        // rounding differences (1e-14 relative) decide LM's steps on ill-conditioned stages.
-        if self.external_stage {
-            return Ok(self.external_pass(x, false)?.rtr());
-        }
-        self.inner.cost(x)
+        // A solver compares costs with the `rᵀr` of its normals: `pass` evaluates both on one
+        // fold, or rounding differences (1e-14 relative) decide LM's steps on ill-conditioned
+        // stages.
+        Ok(self.pass(x, &[], false)?.rtr())
     }
 
     fn accept(&mut self, x: &[f64]) -> Result<(), EstimationError> {
