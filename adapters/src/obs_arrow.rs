@@ -461,7 +461,12 @@ impl ArrowObservationFile {
         let mut row_index = 0u64;
         let star_id_col = layout.names.iter().position(|n| n == "star_id");
         let mag_col = layout.names.iter().position(|n| n == "mag");
-        for batch in reader {
+        let mut reader = reader;
+        while let Some(batch) = decode(|| reader.next()).unwrap_or_else(|| {
+            Some(Err(arrow_schema::ArrowError::IpcError(
+                "corrupt record batch".into(),
+            )))
+        }) {
             let batch = batch.map_err(|e| {
                 wrap(invalid(
                     path,
@@ -507,17 +512,32 @@ impl ArrowObservationFile {
     }
 }
 
+thread_local! {
+    static DECODING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Whether this thread is inside the Arrow decoder, reading a file's bytes. arrow-ipc
+/// panics on some corrupt files (a buffer offset past the end, an unknown type) instead of
+/// returning an error; such a panic is caught and reported as a bad file, so a panic hook
+/// should stay quiet while this is true.
+pub fn decoding_file_bytes() -> bool {
+    DECODING.with(|d| d.get())
+}
+
+/// Run one call into the decoder, turning its panic into `None`.
+fn decode<T>(f: impl FnOnce() -> T) -> Option<T> {
+    DECODING.with(|d| d.set(true));
+    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    DECODING.with(|d| d.set(false));
+    r.ok()
+}
+
 fn open_reader(path: &Path) -> Result<FileReader<BufReader<File>>, FileError> {
     let file = File::open(path).map_err(|e| FileError::io(path, e))?;
-    // The reader verifies the flatbuffer metadata; still, a crafted file must never take
-    // the process down, so a panic inside the decoder is turned into an error too.
-    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        FileReader::try_new(BufReader::with_capacity(1 << 20, file), None)
-    }));
-    match result {
-        Ok(Ok(r)) => Ok(r),
-        Ok(Err(e)) => Err(invalid(path, format!("not a valid Arrow IPC file: {e}"))),
-        Err(_) => Err(invalid(
+    match decode(|| FileReader::try_new(BufReader::with_capacity(1 << 20, file), None)) {
+        Some(Ok(r)) => Ok(r),
+        Some(Err(e)) => Err(invalid(path, format!("not a valid Arrow IPC file: {e}"))),
+        None => Err(invalid(
             path,
             "not a valid Arrow IPC file (corrupt metadata)",
         )),

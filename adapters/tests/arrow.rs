@@ -290,3 +290,50 @@ fn writer_rejects_non_finite_values() {
         "{e}"
     );
 }
+
+/// arrow-ipc panics on some corrupt files instead of erroring (a buffer offset past the end,
+/// an unknown type id); the reader catches that inside the decoder. 400 seeded corruptions —
+/// truncations and bursts of random bytes — each end in Ok or in an error naming the file,
+/// and some of them do reach the decoder's panics (so the guard is exercised).
+#[test]
+fn randomly_corrupted_arrow_files_never_panic() {
+    use rand::{Rng, SeedableRng};
+    let dir = tempfile::tempdir().unwrap();
+    let synth = Synthetic::paper(5);
+    let good = dir.path().join("good.arrow");
+    let mut w = ArrowObservationWriter::create(&good, OutputColumns::default())
+        .unwrap()
+        .with_batch_rows(200);
+    synth.for_each_row(2_000, &mut |r| w.write_row(r)).unwrap();
+    w.finish().unwrap();
+    let bytes = std::fs::read(&good).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let p = dir.path().join("mangled.arrow");
+    let mut caught = 0;
+    // The default hook would print every caught panic; the guard is what is under test.
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    for t in 0..400 {
+        let mut b = bytes.clone();
+        if t % 3 == 0 {
+            b.truncate(rng.gen_range(8..bytes.len()));
+        } else {
+            for _ in 0..[1, 4, 16][t % 3] {
+                let i = rng.gen_range(0..b.len());
+                b[i] = rng.gen();
+            }
+        }
+        std::fs::write(&p, &b).unwrap();
+        let r = ArrowObservationFile::open(&p, paper_detector()).and_then(|f| f.read_all());
+        if let Err(e) = r {
+            let msg = e.to_string();
+            assert!(msg.contains("mangled.arrow"), "{msg}");
+            caught += usize::from(
+                msg.contains("corrupt metadata") || msg.contains("corrupt record batch"),
+            );
+        }
+    }
+    std::panic::set_hook(hook);
+    eprintln!("{caught} of 400 corruptions made the decoder panic");
+    assert!(caught > 0, "no corruption reached the decoder's panics");
+}

@@ -53,8 +53,12 @@ enum Command {
 
 fn main() -> ExitCode {
     // A panic is a bug; still, report it as one paragraph and a non-zero exit, no backtrace.
+    // A panic the Arrow reader catches inside its decoder is a corrupt file, reported as an
+    // error by the reader itself.
     std::panic::set_hook(Box::new(|info| {
-        eprintln!("navcal: internal error (please report): {info}");
+        if !navcal_adapters::obs_arrow::decoding_file_bytes() {
+            eprintln!("navcal: internal error (please report): {info}");
+        }
     }));
     let cli = Cli::parse();
     let result = match cli.command {

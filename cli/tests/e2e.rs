@@ -556,3 +556,69 @@ tag = "table-1 set"
         &["bad.toml", "not_a_key"],
     );
 }
+
+/// A corrupt Arrow file on which arrow-ipc's decoder panics (found by corrupting a real file
+/// with a fixed recipe until the reader reports a caught decoder panic) ends through the
+/// binary like any bad input: exit 1, one error naming the file, no "internal error" line.
+#[test]
+fn arrow_file_that_panics_the_decoder_is_a_clean_error() {
+    use navcal_adapters::obs_arrow::ArrowObservationFile;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().to_str().unwrap();
+    ok(&["bench", "--generate", d, "--rows", "2000"]);
+    let csv = dir.path().join("obs.csv");
+    let camera = dir.path().join("camera.toml");
+    let good = dir.path().join("obs.arrow");
+    ok(&[
+        "convert",
+        csv.to_str().unwrap(),
+        good.to_str().unwrap(),
+        "--camera",
+        camera.to_str().unwrap(),
+    ]);
+    let bytes = std::fs::read(&good).unwrap();
+    let bad = dir.path().join("mangled.arrow");
+    // Bursts of pseudo-random bytes (a fixed LCG), as in adapters/tests/arrow.rs.
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        state = state
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1);
+        state >> 33
+    };
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let mut found = false;
+    for _ in 0..2000 {
+        let mut b = bytes.clone();
+        for _ in 0..4 {
+            let i = next() as usize % b.len();
+            b[i] = next() as u8;
+        }
+        std::fs::write(&bad, &b).unwrap();
+        let detector = navcal_models::frames::paper_detector();
+        let r = ArrowObservationFile::open(&bad, detector).and_then(|f| f.read_all());
+        if let Err(e) = r {
+            let msg = e.to_string();
+            if msg.contains("corrupt metadata") || msg.contains("corrupt record batch") {
+                found = true;
+                break;
+            }
+        }
+    }
+    std::panic::set_hook(hook);
+    assert!(found, "no corruption made the decoder panic");
+    let out = dir.path().join("calib.json");
+    fails_with(
+        &[
+            "calibrate",
+            "--camera",
+            camera.to_str().unwrap(),
+            "--obs",
+            bad.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &["mangled.arrow", "corrupt"],
+    );
+}
