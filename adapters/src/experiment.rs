@@ -14,7 +14,7 @@ use navcal_models::Observation;
 use serde::{Deserialize, Serialize};
 
 use crate::catalog::Catalog;
-use crate::crb::{accuracy_bound, NoiseModel, DEFAULT_DRAWS};
+use crate::crb::{NoiseModel, DEFAULT_DRAWS};
 use crate::evaluate::{
     accuracy_image_counts, check_stars, focal_plane_map, AccuracyPoint, CheckStats, FocalPlaneMap,
     MapStats,
@@ -566,24 +566,16 @@ pub fn run_paper(
     let counts = accuracy_image_counts(cfg.scenario.images);
     // Linearised at the truth with the simulated star positions; E1 and E2 share it (the
     // stepwise estimator's bound is the internal one: see docs/accuracy.md §1).
-    let bound_curve = counts
-        .iter()
-        .map(|&n| {
-            let part = first_images(&obs, n);
-            let draws = if n == cfg.scenario.images {
-                DEFAULT_DRAWS
-            } else {
-                DEFAULT_DRAWS / 4
-            };
-            // Too few stars for the coefficients is a gap in the curve, as for the runs.
-            let b = accuracy_bound(part, &truth_cam, &true_m, &noise, cfg.degree, draws).ok();
-            PredictionPoint {
-                images: n,
-                bound: b.as_ref().map(|b| b.bound.stats),
-                unit_weight: b.as_ref().map(|b| b.unit_weight.stats),
-            }
-        })
-        .collect();
+    let bound_curve = crate::study::prediction_curve(
+        &obs,
+        &truth_cam,
+        &true_m,
+        &noise,
+        cfg.degree,
+        &counts,
+        DEFAULT_DRAWS,
+        None,
+    );
 
     let images = obs.last().map(|o| o.image as usize + 1).unwrap_or(0);
     Ok(PaperReport {

@@ -13,6 +13,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use navcal_estimator::{GaussNewton, RobustLoss, Scheme, SliceSource};
+use navcal_models::camera::CameraModel;
+use navcal_models::frames::Mounting;
 use navcal_models::Observation;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -236,6 +238,41 @@ pub struct PredictionPoint {
     pub unit_weight: Option<BoundStats>,
 }
 
+/// The bound and the unit-weight prediction for the first `n` images of `obs`, for each `n`
+/// of `counts` (`draws` parameter draws at the full count, a quarter of them elsewhere;
+/// `full` reuses a bound already computed at its count). Too few stars for the
+/// coefficients leaves a gap (`None`), as in the runs' curves.
+#[allow(clippy::too_many_arguments)]
+pub fn prediction_curve(
+    obs: &[Observation],
+    truth: &dyn CameraModel,
+    mounting: &Mounting,
+    noise: &NoiseModel,
+    degree: u32,
+    counts: &[usize],
+    draws: usize,
+    full: Option<(usize, &AccuracyBound)>,
+) -> Vec<PredictionPoint> {
+    let all = counts.iter().copied().max().unwrap_or(0);
+    counts
+        .par_iter()
+        .map(|&n| {
+            let b = match full {
+                Some((m, b)) if m == n => Some(b.clone()),
+                _ => {
+                    let d = if n == all { draws } else { draws / 4 };
+                    accuracy_bound(first_images(obs, n), truth, mounting, noise, degree, d).ok()
+                }
+            };
+            PredictionPoint {
+                images: n,
+                bound: b.as_ref().map(|b| b.bound.stats),
+                unit_weight: b.as_ref().map(|b| b.unit_weight.stats),
+            }
+        })
+        .collect()
+}
+
 /// Everything `study mc` computed.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct McReport {
@@ -398,26 +435,16 @@ pub fn monte_carlo(
     } else {
         Vec::new()
     };
-    let prediction_curve: Vec<PredictionPoint> = counts
-        .par_iter()
-        .map(|&n| {
-            if n == cfg.images {
-                return PredictionPoint {
-                    images: n,
-                    bound: Some(prediction.bound.stats),
-                    unit_weight: Some(prediction.unit_weight.stats),
-                };
-            }
-            let part = first_images(&obs0, n);
-            let b =
-                accuracy_bound(part, &truth_cam, &true_m, &noise, cfg.degree, cfg.draws / 4).ok();
-            PredictionPoint {
-                images: n,
-                bound: b.as_ref().map(|b| b.bound.stats),
-                unit_weight: b.as_ref().map(|b| b.unit_weight.stats),
-            }
-        })
-        .collect();
+    let prediction_curve = prediction_curve(
+        &obs0,
+        &truth_cam,
+        &true_m,
+        &noise,
+        cfg.degree,
+        &counts,
+        cfg.draws,
+        Some((cfg.images, &prediction)),
+    );
     let check0 = sim0.check_observations();
     let weighting = Weighting::AttitudeAware {
         centroid_sigma_px: cfg.centroid_sigma_px,
