@@ -92,20 +92,9 @@ pub struct StrictParams {
 }
 
 impl StrictParams {
-    /// Table 2, "true" (λ = 1).
+    /// Table 2, "true" (λ = 1): the values of [`StrictCamera::paper_truth`].
     pub fn paper_truth() -> Self {
-        Self {
-            focal_mm: 2095.0,
-            x0_px: -3.0,
-            y0_px: 2.0,
-            phi_deg: 9e-4,
-            omega_deg: -6e-4,
-            kappa_deg: 1e-3,
-            scale: 1.0,
-            k1: 6e-8,
-            p1: 5e-7,
-            p2: 6e-7,
-        }
+        Self::from_camera(&StrictCamera::paper_truth())
     }
 
     pub fn camera(&self, detector: Detector) -> StrictCamera {
