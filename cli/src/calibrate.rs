@@ -5,15 +5,16 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use navcal_adapters::calib_file::{Calibration, InputInfo};
-use navcal_adapters::camera_file::CameraFile;
-use navcal_adapters::checkpoint::{CheckpointDir, Fingerprint};
-use navcal_adapters::obs_arrow::ObservationInput;
-use navcal_adapters::pipeline::{
-    self, robust_by_name, solver_by_name, starting_camera, CalibrateConfig, ModelChoice,
-};
-use navcal_adapters::pixels::{run_los, Frame};
 use navcal_estimator::Scheme;
+use navcal_io::calib_file::{Calibration, InputInfo};
+use navcal_io::camera_file::CameraFile;
+use navcal_io::checkpoint::{CheckpointDir, Fingerprint};
+use navcal_io::observations::arrow::ObservationInput;
+use navcal_io::pixels::{run_los, Frame};
+use navcal_pipeline::{
+    self as pipeline, self, robust_by_name, solver_by_name, starting_camera, CalibrateConfig,
+    ModelChoice,
+};
 
 #[derive(Args, Debug)]
 #[command(after_help = "Examples:
@@ -263,7 +264,7 @@ pub fn convert(a: ConvertArgs) -> Result<()> {
             pixel_pitch_mm: 1.0,
         },
     };
-    let rows = navcal_adapters::obs_arrow::convert_csv(&a.input, &a.output, detector)?;
+    let rows = navcal_io::observations::arrow::convert_csv(&a.input, &a.output, detector)?;
     eprintln!(
         "navcal: wrote {rows} rows from {} to {}",
         a.input.display(),

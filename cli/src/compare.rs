@@ -1,14 +1,12 @@
 //! `compare`: joint versus stepwise over a matrix of schemes, models and solvers with Monte
-//! Carlo runs (SPEC §4 "Joint solve"); the work is `navcal_adapters::compare`.
+//! Carlo runs (SPEC §4 "Joint solve"); the work is `navcal_lab::compare`.
 
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
 
-use navcal_adapters::compare::{
-    compare_markdown, run_compare, write_compare_outputs, CompareConfig,
-};
+use navcal_lab::compare::{compare_markdown, run_compare, write_compare_outputs, CompareConfig};
 
 use crate::sim::Progress;
 

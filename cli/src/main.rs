@@ -56,7 +56,7 @@ fn main() -> ExitCode {
     // A panic the Arrow reader catches inside its decoder is a corrupt file, reported as an
     // error by the reader itself.
     std::panic::set_hook(Box::new(|info| {
-        if !navcal_adapters::obs_arrow::decoding_file_bytes() {
+        if !navcal_io::observations::arrow::decoding_file_bytes() {
             eprintln!("navcal: internal error (please report): {info}");
         }
     }));

@@ -7,13 +7,13 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use navcal_adapters::calib_file::Calibration;
-use navcal_adapters::evaluate::{check_stars, focal_plane_map};
-use navcal_adapters::experiment::{run_config, run_paper, PaperConfig, RunConfig};
-use navcal_adapters::obs_csv::{read_all, write_observations};
-use navcal_adapters::report::{bound_table, paper_table, write_paper_report};
-use navcal_adapters::scenario::Scenario;
-use navcal_adapters::simulate::{obs_rows, simulate, Truth};
+use navcal_io::calib_file::Calibration;
+use navcal_io::observations::csv::{read_all, write_observations};
+use navcal_lab::experiment::{run_config, run_paper, PaperConfig, RunConfig};
+use navcal_lab::report::{bound_table, paper_table, write_paper_report};
+use navcal_sim::evaluate::{check_stars, focal_plane_map};
+use navcal_sim::scenario::Scenario;
+use navcal_sim::simulate::{obs_rows, simulate, Truth};
 
 /// A spinner on a terminal, silence otherwise.
 pub struct Progress(Option<indicatif::ProgressBar>);
@@ -181,7 +181,7 @@ pub fn run_cmd(a: RunArgs) -> Result<()> {
     std::fs::write(a.out.join("results.json"), serde_json::to_string_pretty(r)?)
         .with_context(|| format!("writing {}", a.out.join("results.json").display()))?;
     if let Some(map) = &r.focal_plane {
-        navcal_adapters::plots::plot_focal_plane_map(map, &cfg.name, &a.out.join("map.svg"))?;
+        navcal_lab::plots::plot_focal_plane_map(map, &cfg.name, &a.out.join("map.svg"))?;
     }
     println!("| run | pitch ° | roll ° | yaw ° | map max \" | map RMS \" | check mean \" |");
     println!("|---|---|---|---|---|---|---|");

@@ -1,18 +1,18 @@
 //! `navcal study`: the statistical studies of issue 7 — `mc` (Monte Carlo of the paper's
 //! E2 setup against the Cramér-Rao bound) and `robust` (misidentified stars). The work is
-//! in `navcal_adapters::study`; this parses, runs and prints.
+//! in `navcal_lab::study`; this parses, runs and prints.
 
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 
-use navcal_adapters::pipeline::robust_by_name;
-use navcal_adapters::scenario::Scenario;
-use navcal_adapters::study::{
+use navcal_lab::study::{
     mc_markdown, monte_carlo, robust_markdown, robust_seeds, robust_seeds_markdown, robust_study,
     write_mc_report, write_robust_report, McConfig, RobustConfig, Weighting,
 };
+use navcal_pipeline::robust_by_name;
+use navcal_sim::scenario::Scenario;
 
 use crate::sim::Progress;
 

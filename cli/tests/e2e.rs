@@ -6,8 +6,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use navcal_adapters::calib_file::Calibration;
-use navcal_adapters::simulate::Truth;
+use navcal_io::calib_file::Calibration;
+use navcal_sim::simulate::Truth;
 
 fn navcal() -> Command {
     Command::new(env!("CARGO_BIN_EXE_navcal"))
@@ -515,7 +515,7 @@ tag = "table-1 set"
         "--out",
         out.to_str().unwrap(),
     ]);
-    let report: navcal_adapters::compare::CompareReport =
+    let report: navcal_lab::compare::CompareReport =
         serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
     let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
     assert!(md.contains("pitch~x0") && md.contains("roll~y0"), "{md}");
@@ -562,7 +562,7 @@ tag = "table-1 set"
 /// binary like any bad input: exit 1, one error naming the file, no "internal error" line.
 #[test]
 fn arrow_file_that_panics_the_decoder_is_a_clean_error() {
-    use navcal_adapters::obs_arrow::ArrowObservationFile;
+    use navcal_io::observations::arrow::ArrowObservationFile;
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path().to_str().unwrap();
     ok(&["bench", "--generate", d, "--rows", "2000"]);

@@ -1,6 +1,7 @@
 //! navcal-models: frames (SPEC §2), camera models (SPEC §3) and the calibration problems
 //! (SPEC §4) that implement the estimator's traits.
 
+pub mod aberration;
 pub mod camera;
 pub mod frames;
 pub mod observation;

@@ -6,15 +6,15 @@ use std::sync::Arc;
 
 use arrow_array::{ArrayRef, Float64Array, RecordBatch, UInt64Array};
 use arrow_schema::{DataType, Field, Schema};
-use navcal_adapters::bench::Synthetic;
-use navcal_adapters::calib_file::InputInfo;
-use navcal_adapters::obs_arrow::{
+use navcal_io::calib_file::InputInfo;
+use navcal_io::observations::arrow::{
     convert_csv, is_arrow_file, ArrowObservationFile, ArrowObservationWriter, ObservationInput,
 };
-use navcal_adapters::obs_csv::{ObsRow, ObservationFile, OutputColumns};
-use navcal_adapters::pipeline::{self, starting_camera, CalibrateConfig};
+use navcal_io::observations::csv::{ObsRow, ObservationFile, OutputColumns};
 use navcal_models::frames::paper_detector;
 use navcal_models::Observation;
+use navcal_pipeline::{self as pipeline, starting_camera, CalibrateConfig};
+use navcal_sim::generator::Synthetic;
 
 fn bits(o: &Observation) -> Vec<u64> {
     let mut v = vec![o.image, o.line, o.s.to_bits(), o.l.to_bits()];
@@ -52,7 +52,7 @@ fn csv_to_arrow_round_trip_is_bit_identical() {
             .unwrap();
         let csv = dir.path().join(format!("obs-{velocity}.csv"));
         let arrow = dir.path().join(format!("obs-{velocity}.arrow"));
-        navcal_adapters::obs_csv::write_observations(&csv, &rows).unwrap();
+        navcal_io::observations::csv::write_observations(&csv, &rows).unwrap();
         assert_eq!(convert_csv(&csv, &arrow, paper_detector()).unwrap(), 2_500);
         assert!(is_arrow_file(&arrow));
         assert!(!is_arrow_file(&csv));

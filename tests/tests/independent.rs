@@ -10,13 +10,13 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
-use navcal_adapters::experiment::first_images;
-use navcal_adapters::pipeline::{calibrate, starting_camera, CalibrateConfig, ModelChoice};
-use navcal_adapters::scenario::Scenario;
-use navcal_adapters::simulate::simulate;
 use navcal_estimator::{GaussNewton, Scheme, SliceSource};
+use navcal_lab::experiment::first_images;
 use navcal_models::camera::CameraModel;
 use navcal_models::Observation;
+use navcal_pipeline::{calibrate, starting_camera, CalibrateConfig, ModelChoice};
+use navcal_sim::scenario::Scenario;
+use navcal_sim::simulate::simulate;
 
 /// SPEC §2 eq. 9 written out.
 fn attitude(q: [f64; 4]) -> Matrix3<f64> {
@@ -173,7 +173,7 @@ fn map_diff_arcsec(
         .fold(0.0, f64::max)
 }
 
-fn paper_data(images: usize) -> (Vec<Observation>, navcal_adapters::simulate::Truth) {
+fn paper_data(images: usize) -> (Vec<Observation>, navcal_sim::simulate::Truth) {
     let mut sc = Scenario::paper();
     sc.images = images;
     sc.catalog.count = 600_000;

@@ -141,7 +141,7 @@ pub fn read_csv_from(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::catalog::{angular_separation, Catalog, MAS};
+    use crate::{angular_separation, Catalog, MAS};
     use navcal_models::frames::star_vector;
 
     fn read(text: &str) -> Result<IndexedCatalog, CatalogError> {

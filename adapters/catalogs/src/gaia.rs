@@ -229,7 +229,7 @@ pub fn write_gaia_bytes(stars: &[(i64, f64, f64, f32, f32, f32)]) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::catalog::{angular_separation, Catalog, MAS};
+    use crate::{angular_separation, Catalog, MAS};
     use navcal_models::frames::star_vector;
 
     fn sample() -> Vec<(i64, f64, f64, f32, f32, f32)> {

@@ -87,7 +87,7 @@ pub fn read_hip2_from(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::catalog::{angular_separation, Catalog, MAS};
+    use crate::{angular_separation, Catalog, MAS};
     use navcal_models::frames::star_vector;
 
     /// A `hip2.dat` record laid out byte for byte as the CDS ReadMe defines it; the fields

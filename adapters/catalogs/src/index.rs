@@ -512,7 +512,7 @@ impl Catalog for IndexedCatalog {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::catalog::{angular_separation, MAS};
+    use crate::{angular_separation, MAS};
     use navcal_models::frames::star_vector;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;

@@ -144,7 +144,7 @@ fn parse_record(rec: &FixedRecord) -> Result<CatalogRecord, CatalogError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::catalog::{angular_separation, Catalog, MAS};
+    use crate::{angular_separation, Catalog, MAS};
     use navcal_models::frames::star_vector;
 
     /// The fields of one test record; `None` leaves a field blank as the catalogue does.

@@ -15,7 +15,7 @@ use std::path::PathBuf;
 use std::sync::OnceLock;
 
 use nalgebra::Vector3;
-use navcal_adapters::catalog::{
+use navcal_catalogs::{
     angular_separation, load_catalog, read_gaia, read_gaia_with, read_hip2, Catalog, CatalogFormat,
     GaiaProperMotion, IndexedCatalog, MAS,
 };
@@ -90,8 +90,8 @@ fn gaia() -> Option<&'static IndexedCatalog> {
 /// The reference position propagated linearly from J2000 by `years`.
 fn reference(star: (f64, f64, f64, f64), years: f64) -> Vector3<f64> {
     let (ra, dec) = (star.0.to_radians(), star.1.to_radians());
-    let w = navcal_adapters::catalog::proper_motion_vector(ra, dec, star.2, star.3);
-    navcal_adapters::catalog::propagate(&star_vector(ra, dec), &w, years)
+    let w = navcal_catalogs::proper_motion_vector(ra, dec, star.2, star.3);
+    navcal_catalogs::propagate(&star_vector(ra, dec), &w, years)
 }
 
 fn sep_mas(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {

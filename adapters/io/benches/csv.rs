@@ -5,8 +5,8 @@
 //! `cargo bench -p navcal-adapters --bench csv` (set NAVCAL_BENCH_ROWS to change the size).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use navcal_adapters::obs_csv::{ObsRow, ObservationFile, ObservationWriter, OutputColumns};
 use navcal_estimator::ObservationSource;
+use navcal_io::observations::csv::{ObsRow, ObservationFile, ObservationWriter, OutputColumns};
 use navcal_models::frames::paper_detector;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

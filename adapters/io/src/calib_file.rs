@@ -24,7 +24,7 @@ use navcal_models::CameraModel;
 use serde::{Deserialize, Serialize};
 
 use crate::camera_file::exact_degrees;
-use crate::obs_csv::{FileError, FileErrorKind};
+use crate::error::{FileError, FileErrorKind};
 
 /// Value of the `format` field.
 pub const CALIBRATION_FORMAT: &str = "navcal-calibration";

@@ -17,7 +17,7 @@ use navcal_models::{CameraModel, Pinhole, StrictCamera};
 use serde::Deserialize;
 use toml::Spanned;
 
-use crate::obs_csv::{FileError, FileErrorKind};
+use crate::error::{FileError, FileErrorKind};
 
 /// A camera file, parsed: the detector, the (initial) mounting and the internal model.
 #[derive(Clone, Debug)]

@@ -18,9 +18,9 @@ use nalgebra::Vector3;
 use navcal_models::frames::Attitude;
 
 use crate::calib_file::Calibration;
-use crate::obs_csv::{
-    field_count, header_names, is_blank, parse_f64, trim, FileError, FileErrorKind, LineReader,
-    QUATERNION_NORM_TOLERANCE,
+use crate::error::{FileError, FileErrorKind};
+use crate::observations::csv::{
+    field_count, header_names, is_blank, parse_f64, trim, LineReader, QUATERNION_NORM_TOLERANCE,
 };
 
 /// The frame of the answer.

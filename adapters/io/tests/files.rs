@@ -7,19 +7,18 @@ use std::path::{Path, PathBuf};
 
 use approx::assert_relative_eq;
 use nalgebra::Vector3;
-use navcal_adapters::aberration::{aberration_angle, SPEED_OF_LIGHT_KMS};
-use navcal_adapters::calib_file::{
-    Calibration, CalibrationOptions, ExternalAngles, FlaggedRow, FormalEntry, FormalUncertainty,
-    InputInfo, StageReport, CALIBRATION_FORMAT, CALIBRATION_VERSION,
-};
-use navcal_adapters::camera_file::{exact_degrees, CameraFile};
-use navcal_adapters::obs_csv::{
-    read_all, write_observations, FileError, FileErrorKind, ObsRow, ObservationFile,
-};
-use navcal_adapters::pixels::{read_pixels, run_los, Frame, LosError};
 use navcal_estimator::{
     Diagnostics, EstimationError, IterationRecord, ObservationSource, SolveSummary, Termination,
 };
+use navcal_io::calib_file::{
+    Calibration, CalibrationOptions, ExternalAngles, FlaggedRow, FormalEntry, FormalUncertainty,
+    InputInfo, StageReport, CALIBRATION_FORMAT, CALIBRATION_VERSION,
+};
+use navcal_io::camera_file::{exact_degrees, CameraFile};
+use navcal_io::observations::csv::{read_all, write_observations, ObsRow, ObservationFile};
+use navcal_io::pixels::{read_pixels, run_los, Frame, LosError};
+use navcal_io::{FileError, FileErrorKind};
+use navcal_models::aberration::{aberration_angle, SPEED_OF_LIGHT_KMS};
 use navcal_models::frames::{paper_detector, star_vector, Attitude, Detector, Mounting};
 use navcal_models::{CameraModel, Observation, Pinhole, PointingPolynomial, StrictCamera};
 use rand::{Rng, SeedableRng};

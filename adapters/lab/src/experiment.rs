@@ -13,24 +13,24 @@ use navcal_models::frames::Mounting;
 use navcal_models::Observation;
 use serde::{Deserialize, Serialize};
 
-use crate::catalog::Catalog;
-use crate::crb::{NoiseModel, DEFAULT_DRAWS};
-use crate::evaluate::{
+use crate::study::PredictionPoint;
+use navcal_catalogs::Catalog;
+use navcal_pipeline::{
+    calibrate, starting_camera, CalibrateConfig, CalibrationRun, ModelChoice, PipelineError,
+};
+use navcal_sim::crb::{NoiseModel, DEFAULT_DRAWS};
+use navcal_sim::evaluate::{
     accuracy_image_counts, check_stars, focal_plane_map, AccuracyPoint, CheckStats, FocalPlaneMap,
     MapStats,
 };
-use crate::pipeline::{
-    calibrate, starting_camera, CalibrateConfig, CalibrationRun, ModelChoice, PipelineError,
-};
-use crate::scenario::{MountingDeg, Scenario};
-use crate::simulate::{simulate, Simulation};
-use crate::study::PredictionPoint;
+use navcal_sim::scenario::{MountingDeg, Scenario};
+use navcal_sim::simulate::{simulate, Simulation};
 
 /// Errors of an experiment.
 #[derive(Debug, thiserror::Error)]
 pub enum ExperimentError {
     #[error("simulation failed")]
-    Simulation(#[from] crate::simulate::SimError),
+    Simulation(#[from] navcal_sim::simulate::SimError),
     #[error("calibration `{id}` failed")]
     Calibration {
         id: String,
@@ -42,7 +42,7 @@ pub enum ExperimentError {
     #[error("config {path}: {message}")]
     Config { path: String, message: String },
     #[error("accuracy bound failed")]
-    Bound(#[from] crate::crb::CrbError),
+    Bound(#[from] navcal_sim::crb::CrbError),
 }
 
 /// Where a calibration starts.
@@ -377,7 +377,7 @@ fn three() -> u32 {
 
 impl PaperConfig {
     /// The shipped config.
-    pub const DEFAULT_TOML: &'static str = include_str!("../../docs/experiments/paper.toml");
+    pub const DEFAULT_TOML: &'static str = include_str!("../configs/paper.toml");
 
     pub fn parse(text: &str, origin: &str) -> Result<Self, ExperimentError> {
         toml::from_str(text).map_err(|e| ExperimentError::Config {

@@ -136,7 +136,7 @@ pub fn bound_table(r: &PaperReport) -> String {
             })
             .unwrap_or_else(|| ("–".into(), "–".into()))
     };
-    let stat = |b: Option<crate::crb::BoundStats>| -> (String, String) {
+    let stat = |b: Option<navcal_sim::crb::BoundStats>| -> (String, String) {
         b.map(|b| {
             (
                 format!("{:.3}", b.expected_rms_arcsec),
@@ -276,13 +276,13 @@ pub fn write_paper_report(r: &PaperReport, dir: &Path) -> Result<Vec<PathBuf>, R
             files.push(csv);
         }
     }
-    let series: Vec<(String, Vec<crate::evaluate::AccuracyPoint>)> = r
+    let series: Vec<(String, Vec<navcal_sim::evaluate::AccuracyPoint>)> = r
         .experiments
         .iter()
         .filter(|e| !e.curve.is_empty())
         .map(|e| (e.id.clone(), e.curve.clone()))
         .collect();
-    let predictions: Vec<(String, Vec<crate::evaluate::AccuracyPoint>)> = vec![
+    let predictions: Vec<(String, Vec<navcal_sim::evaluate::AccuracyPoint>)> = vec![
         (
             "Cramér-Rao bound, E[·]".into(),
             r.bound_curve

@@ -4,18 +4,25 @@
 
 use std::sync::OnceLock;
 
-use navcal_adapters::catalog::SyntheticCatalog;
-use navcal_adapters::compare::{
+use navcal_catalogs::SyntheticCatalog;
+use navcal_lab::compare::{
     compare_markdown, fmt_condition, fmt_correlation, run_compare, scheme_by_name,
     write_compare_outputs, CombinationResult, CompareConfig, CompareError, CompareReport,
 };
-use navcal_adapters::pipeline::ModelChoice;
-use navcal_adapters::scenario::Scenario;
 use navcal_models::frames::paper_detector;
 use navcal_models::problems::CalibrationProblem;
 use navcal_models::StrictCamera;
+use navcal_pipeline::ModelChoice;
+use navcal_sim::scenario::Scenario;
 
-const SHIPPED: &str = include_str!("../../docs/experiments/compare-paper.toml");
+/// The shipped comparison config, read where the README points (docs/experiments/).
+fn shipped() -> String {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../docs/experiments/compare-paper.toml"
+    );
+    std::fs::read_to_string(path).unwrap()
+}
 
 fn catalog() -> &'static SyntheticCatalog {
     static CAT: OnceLock<SyntheticCatalog> = OnceLock::new();
@@ -93,7 +100,7 @@ fn err_text(text: &str) -> String {
 
 #[test]
 fn shipped_config_parses_and_expands() {
-    let cfg = CompareConfig::parse(SHIPPED, "compare-paper.toml").unwrap();
+    let cfg = CompareConfig::parse(&shipped(), "compare-paper.toml").unwrap();
     assert_eq!(cfg.runs, 20);
     assert_eq!(cfg.scenario.images, 1000);
     let combos = cfg.combinations().unwrap();
@@ -354,13 +361,13 @@ fn report_files_are_written_and_read_back() {
 fn non_finite_numbers_round_trip_through_json() {
     #[derive(serde::Serialize, serde::Deserialize)]
     struct T {
-        #[serde(with = "navcal_adapters::compare::real")]
+        #[serde(with = "navcal_lab::compare::real")]
         a: f64,
-        #[serde(with = "navcal_adapters::compare::real")]
+        #[serde(with = "navcal_lab::compare::real")]
         b: Vec<f64>,
-        #[serde(with = "navcal_adapters::compare::real")]
+        #[serde(with = "navcal_lab::compare::real")]
         c: Option<[f64; 2]>,
-        #[serde(with = "navcal_adapters::compare::real")]
+        #[serde(with = "navcal_lab::compare::real")]
         d: Option<f64>,
     }
     let t = T {

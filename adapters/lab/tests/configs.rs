@@ -1,14 +1,18 @@
 //! The shipped experiment configs parse, and the README's `navcal run` example holds what it
 //! says it holds (a stepwise scheme, the cubic, attitude-aware weights, a robust loss).
 
-use navcal_adapters::experiment::{PaperConfig, RunConfig};
-use navcal_adapters::pipeline::ModelChoice;
 use navcal_estimator::RobustLoss;
+use navcal_lab::experiment::{PaperConfig, RunConfig};
+use navcal_pipeline::ModelChoice;
 
 #[test]
 fn run_stepwise_config_parses_to_what_the_readme_says() {
-    let text = include_str!("../../docs/experiments/run-stepwise.toml");
-    let cfg = RunConfig::parse(text, "docs/experiments/run-stepwise.toml").unwrap();
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../docs/experiments/run-stepwise.toml"
+    );
+    let text = std::fs::read_to_string(path).unwrap();
+    let cfg = RunConfig::parse(&text, "docs/experiments/run-stepwise.toml").unwrap();
     assert_eq!(cfg.scenario.images, 300);
     assert_eq!(cfg.scenario.seed, 7);
     let c = cfg.calibration.config();

@@ -7,19 +7,19 @@ use std::sync::OnceLock;
 
 use approx::assert_relative_eq;
 use nalgebra::DMatrix;
-use navcal_adapters::catalog::SyntheticCatalog;
-use navcal_adapters::crb::{
-    accuracy_bound, cramer_rao_covariance, fisher_information, los_jacobian, truth_polynomial,
-    unit_weight_covariance, BoundParameters, NoiseModel,
-};
-use navcal_adapters::scenario::Scenario;
-use navcal_adapters::simulate::simulate;
-use navcal_adapters::study::{monte_carlo, no_progress, McConfig};
+use navcal_catalogs::SyntheticCatalog;
 use navcal_estimator::{Jacobian, LocalParameters};
+use navcal_lab::study::{monte_carlo, no_progress, McConfig};
 use navcal_models::camera::{CameraModel, PointingPolynomial};
 use navcal_models::frames::Mounting;
 use navcal_models::problems::{AttitudeNuisance, CalibrationProblem};
 use navcal_models::Observation;
+use navcal_sim::crb::{
+    accuracy_bound, cramer_rao_covariance, fisher_information, los_jacobian, truth_polynomial,
+    unit_weight_covariance, BoundParameters, NoiseModel,
+};
+use navcal_sim::scenario::Scenario;
+use navcal_sim::simulate::simulate;
 
 fn catalog() -> &'static SyntheticCatalog {
     static C: OnceLock<SyntheticCatalog> = OnceLock::new();

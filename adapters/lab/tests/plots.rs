@@ -5,8 +5,8 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use navcal_adapters::evaluate::{AccuracyPoint, FocalPlaneMap, MapStats};
-use navcal_adapters::plots::*;
+use navcal_lab::plots::*;
+use navcal_sim::evaluate::{AccuracyPoint, FocalPlaneMap, MapStats};
 
 /// Attributes of every `<tag …>` element, in document order.
 fn elements(svg: &str, tag: &str) -> Vec<HashMap<String, String>> {

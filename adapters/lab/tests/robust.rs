@@ -11,12 +11,12 @@
 
 use std::sync::OnceLock;
 
-use navcal_adapters::catalog::SyntheticCatalog;
-use navcal_adapters::scenario::Scenario;
-use navcal_adapters::study::{
+use navcal_catalogs::SyntheticCatalog;
+use navcal_estimator::RobustLoss;
+use navcal_lab::study::{
     beyond_k, no_progress, robust_seeds, RobustConfig, RobustData, RobustSeedsReport,
 };
-use navcal_estimator::RobustLoss;
+use navcal_sim::scenario::Scenario;
 
 fn catalog() -> &'static SyntheticCatalog {
     static C: OnceLock<SyntheticCatalog> = OnceLock::new();

@@ -14,7 +14,7 @@ use navcal_models::problems::{AttitudeNuisance, CalibrationLinearization, Calibr
 use navcal_models::Observation;
 use serde::{Deserialize, Serialize};
 
-use crate::calib_file::{
+use navcal_io::calib_file::{
     Calibration, CalibrationOptions, ExternalAngles, FlaggedRow, FormalEntry, FormalUncertainty,
     InputInfo, StageReport, CALIBRATION_FORMAT, CALIBRATION_VERSION,
 };

@@ -12,9 +12,9 @@ use std::path::Path;
 use navcal_models::{Detector, Mounting, Pinhole, StrictCamera};
 use serde::{Deserialize, Serialize};
 
-use crate::aberration::SPEED_OF_LIGHT_KMS;
-use crate::camera_file::CameraFile;
-use crate::catalog::{CatalogError, SyntheticCatalog};
+use navcal_catalogs::{CatalogError, SyntheticCatalog};
+use navcal_io::camera_file::CameraFile;
+use navcal_models::aberration::SPEED_OF_LIGHT_KMS;
 
 /// Errors of reading, writing or validating a scenario.
 #[derive(Debug, thiserror::Error)]

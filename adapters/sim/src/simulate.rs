@@ -25,10 +25,10 @@ use rand_distr::StandardNormal;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::aberration::aberrate;
-use crate::catalog::{Catalog, CatalogStar};
-use crate::obs_csv::ObsRow;
 use crate::scenario::{GroundCamera, MountingDeg, Scenario, ScenarioError};
+use navcal_catalogs::{Catalog, CatalogStar};
+use navcal_io::observations::csv::ObsRow;
+use navcal_models::aberration::aberrate;
 
 const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 
@@ -114,7 +114,7 @@ impl SimRow {
     }
 }
 
-/// File rows for [`crate::obs_csv::write_observations`].
+/// File rows for [`navcal_io::observations::csv::write_observations`].
 pub fn obs_rows(rows: &[SimRow]) -> Vec<ObsRow> {
     rows.iter().map(SimRow::obs_row).collect()
 }

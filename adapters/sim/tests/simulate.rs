@@ -6,18 +6,18 @@ use approx::assert_relative_eq;
 use std::collections::HashMap;
 
 use nalgebra::Vector3;
-use navcal_adapters::catalog::{Catalog, SyntheticCatalog};
-use navcal_adapters::evaluate::{
+use navcal_catalogs::{Catalog, SyntheticCatalog};
+use navcal_io::observations::csv::{read_all, write_observations};
+use navcal_models::frames::{exp_so3, paper_detector};
+use navcal_models::{Attitude, CameraModel, Mounting, Pinhole, StrictCamera};
+use navcal_sim::evaluate::{
     accuracy_image_counts, angle_between, check_star_errors, check_stars, focal_plane_map,
     nominal_ifov_rad, write_accuracy_csv, AccuracyPoint, ARCSEC_PER_RAD,
 };
-use navcal_adapters::obs_csv::{read_all, write_observations};
-use navcal_adapters::scenario::{GroundInternal, Scenario, ScenarioError};
-use navcal_adapters::simulate::{
+use navcal_sim::scenario::{GroundInternal, Scenario, ScenarioError};
+use navcal_sim::simulate::{
     obs_rows, sequence_attitudes, simulate, to_observations, SimRow, Simulation, Truth,
 };
-use navcal_models::frames::{exp_so3, paper_detector};
-use navcal_models::{Attitude, CameraModel, Mounting, Pinhole, StrictCamera};
 
 const ARCSEC: f64 = 1.0 / ARCSEC_PER_RAD;
 
@@ -398,7 +398,7 @@ fn aberrated_files_carry_velocity_and_reproject_with_the_apparent_direction() {
     let sim = simulate(&s, catalog()).unwrap();
     let t = &sim.truth;
     let speed =
-        (25.0f64 * 25.0 + 144.0 + 64.0).sqrt() / navcal_adapters::aberration::SPEED_OF_LIGHT_KMS;
+        (25.0f64 * 25.0 + 144.0 + 64.0).sqrt() / navcal_models::aberration::SPEED_OF_LIGHT_KMS;
     let mut max_shift: f64 = 0.0;
     for r in &sim.calibration {
         assert_eq!(r.velocity_kms, Some([25.0, -12.0, 8.0]));
@@ -476,7 +476,7 @@ fn truth_round_trips_through_json() {
     // The ground camera is a SPEC §9 camera file.
     let cam = dir.path().join("camera.toml");
     back.ground.camera_file().write(&cam).unwrap();
-    let file = navcal_adapters::camera_file::read_camera(&cam).unwrap();
+    let file = navcal_io::camera_file::read_camera(&cam).unwrap();
     assert_eq!(file.mounting, back.ground.mounting());
     assert_eq!(file.internal.kind(), "pinhole");
 }

@@ -1,7 +1,9 @@
 //! `navcal bench`: the measurements of issue 6 (recorded in docs/benchmarks.md) on data it
 //! generates (seeded), printed as markdown tables `| measure | value | unit | note |`; and
 //! `--generate DIR` to write a seeded data set (obs.csv, camera.toml) for outside tools such
-//! as docs/bench/peer.py. The measurement code lives in `navcal_adapters::bench`.
+//! as docs/bench/peer.py. The measurement code lives in `crate::bench::harness`.
+
+mod harness;
 
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
@@ -9,11 +11,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, bail, Context, Result};
 use clap::Args;
 
-use navcal_adapters::bench::{
+use crate::bench::harness::{
     csv_parse_rate, fold_rates, load_average, run_child, run_child_capturing, solve_in_memory,
-    thread_scaling, ChildUsage, DataSet, FoldRate, Synthetic,
+    thread_scaling, ChildUsage, DataSet, FoldRate,
 };
-use navcal_adapters::calib_file::Calibration;
+use navcal_io::calib_file::Calibration;
+use navcal_sim::generator::Synthetic;
 
 #[derive(Args, Debug)]
 #[command(after_help = "Examples:
@@ -337,7 +340,7 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
 
     if let Some(peer) = &a.peer {
         let e2e_wall = first_wall.unwrap_or(f64::NAN);
-        let in_memory = navcal_adapters::obs_csv::read_all(&set.csv, synth.detector)?;
+        let in_memory = navcal_io::observations::csv::read_all(&set.csv, synth.detector)?;
         let (solve_cpu, solve_wall) = solve_in_memory(&synth, &in_memory)?;
         drop(in_memory);
         let out = std::process::Command::new(&a.python)

@@ -28,9 +28,10 @@ use navcal_estimator::{EstimationError, ObservationSource};
 use navcal_models::frames::Detector;
 use navcal_models::Observation;
 
-use crate::obs_csv::{
-    FileError, FileErrorKind, ObsRow, ObservationFile, ObservationSpill, OutputColumns, RowField,
-    RowValidator, ScanStats, DEFAULT_CHUNK_ROWS, REQUIRED_COLUMNS, VELOCITY_COLUMNS,
+use crate::error::{FileError, FileErrorKind};
+use crate::observations::csv::{
+    ObsRow, ObservationFile, ObservationSpill, OutputColumns, RowField, RowValidator, ScanStats,
+    DEFAULT_CHUNK_ROWS, REQUIRED_COLUMNS, VELOCITY_COLUMNS,
 };
 
 /// Rows per record batch the writer emits.
@@ -264,7 +265,7 @@ impl ArrowLayout {
     fn from_schema(path: &Path, schema: &Schema) -> Result<Self, FileError> {
         let names: Vec<String> = schema.fields().iter().map(|f| f.name().clone()).collect();
         let col = |name: &str| names.iter().position(|n| n == name);
-        let missing = crate::obs_csv::missing_columns(&names);
+        let missing = crate::observations::csv::missing_columns(&names);
         if !missing.is_empty() {
             return Err(FileError::new(path, FileErrorKind::MissingColumns(missing)));
         }

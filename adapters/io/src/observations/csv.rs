@@ -28,7 +28,9 @@ use navcal_estimator::{EstimationError, ObservationSource};
 use navcal_models::frames::{star_vector, Attitude, Detector};
 use navcal_models::Observation;
 
-use crate::aberration::aberrate;
+use navcal_models::aberration::aberrate;
+
+use crate::error::{FileError, FileErrorKind};
 
 /// Rows per chunk handed to the solver.
 pub const DEFAULT_CHUNK_ROWS: usize = 8192;
@@ -48,127 +50,7 @@ pub const REQUIRED_COLUMNS: [&str; 9] = [
 pub const VELOCITY_COLUMNS: [&str; 3] = ["vx_kms", "vy_kms", "vz_kms"];
 
 const READ_BUFFER: usize = 1 << 20;
-const MAX_LINE: usize = 1 << 26;
-
-// ---------------------------------------------------------------------------------------
-// Errors shared by every file format of this crate.
-
-/// What went wrong in a file.
-#[derive(Debug, thiserror::Error)]
-pub enum FileErrorKind {
-    #[error("cannot read: {0}")]
-    Io(io::Error),
-    #[error("cannot write: {0}")]
-    Write(io::Error),
-    #[error("file is empty (the first line must be the header `{}`)", REQUIRED_COLUMNS.join(","))]
-    Empty,
-    #[error("missing required column{} {} (the first line must be the header, e.g. `{}`)",
-        if .0.len() == 1 { "" } else { "s" },
-        .0.iter().map(|c| format!("`{c}`")).collect::<Vec<_>>().join(", "),
-        REQUIRED_COLUMNS.join(","))]
-    MissingColumns(Vec<String>),
-    #[error("column `{0}` appears twice in the header")]
-    DuplicateColumn(String),
-    #[error("expected {expected} fields (as in the header), found {got}")]
-    FieldCount { expected: usize, got: usize },
-    #[error("{}", if .0.is_empty() { "empty field, expected a number".to_string() } else { format!("not a number: {:?}", .0) })]
-    NotANumber(String),
-    #[error("not a non-negative integer: {0:?}")]
-    NotAnInteger(String),
-    #[error("not a finite number: {0:?} (NaN and infinity are not allowed)")]
-    NotFinite(String),
-    #[error("quaternion norm {norm:.9} differs from 1 by more than {QUATERNION_NORM_TOLERANCE:e}")]
-    QuaternionNorm { norm: f64 },
-    #[error("centroid (s, l) = ({s}, {l}) is off the {width} x {height} detector ([0, {}] x [0, {}])",
-        *.width as f64 - 1.0, *.height as f64 - 1.0)]
-    OffDetector {
-        s: f64,
-        l: f64,
-        width: u32,
-        height: u32,
-    },
-    #[error("declination {0} deg is outside [-90, 90]")]
-    Declination(f64),
-    #[error(
-        "image {image} reappears after rows of other images (rows of one image must be contiguous)"
-    )]
-    NonContiguousImage { image: u64 },
-    #[error("image {image}: quaternion differs from the one on line {first_line} (rows of one image share its attitude)")]
-    AttitudeMismatch { image: u64, first_line: u64 },
-    #[error("no observation rows after the header")]
-    NoRows,
-    #[error("line longer than {MAX_LINE} bytes")]
-    LineTooLong,
-    #[error("file changed since it was scanned: {0}")]
-    Changed(String),
-    #[error("{0}")]
-    Syntax(String),
-    #[error("{0}")]
-    Invalid(String),
-}
-
-/// An error in a file, with where it happened.
-///
-/// Displays as `obs.csv:12:6 (column `s`): not a number: "abc"`.
-#[derive(Debug, thiserror::Error)]
-#[error("{}: {kind}", location(path, *line, *column, column_name.as_deref()))]
-pub struct FileError {
-    pub path: PathBuf,
-    /// 1-based line (the header of a CSV file is line 1).
-    pub line: Option<u64>,
-    /// 1-based column: the field number of a CSV row, the character of a TOML/JSON line.
-    pub column: Option<usize>,
-    /// Name of the CSV column or the TOML/JSON key, when known.
-    pub column_name: Option<String>,
-    pub kind: FileErrorKind,
-}
-
-fn location(path: &Path, line: Option<u64>, column: Option<usize>, name: Option<&str>) -> String {
-    let mut s = path.display().to_string();
-    if let Some(l) = line {
-        s.push_str(&format!(":{l}"));
-        if let Some(c) = column {
-            s.push_str(&format!(":{c}"));
-        }
-    }
-    if let Some(n) = name {
-        s.push_str(&format!(" (column `{n}`)"));
-    }
-    s
-}
-
-impl FileError {
-    pub fn new(path: impl Into<PathBuf>, kind: FileErrorKind) -> Self {
-        Self {
-            path: path.into(),
-            line: None,
-            column: None,
-            column_name: None,
-            kind,
-        }
-    }
-
-    pub fn at_line(mut self, line: u64) -> Self {
-        self.line = Some(line);
-        self
-    }
-
-    pub fn at_column(mut self, column: usize, name: impl Into<String>) -> Self {
-        self.column = Some(column);
-        self.column_name = Some(name.into());
-        self
-    }
-
-    pub fn at_position(mut self, line: u64, column: usize) -> Self {
-        self.line = Some(line);
-        self.column = Some(column);
-        self
-    }
-
-    pub(crate) fn io(path: &Path, e: io::Error) -> Self {
-        Self::new(path, FileErrorKind::Io(e))
-    }
-}
+pub(crate) const MAX_LINE: usize = 1 << 26;
 
 // ---------------------------------------------------------------------------------------
 // Byte-level line and field handling, shared with the PIXELS.csv reader.

@@ -32,13 +32,13 @@ use navcal_models::problems::{CalibrationLinearization, CalibrationProblem};
 use navcal_models::Observation;
 use serde::{Deserialize, Serialize};
 
-use crate::catalog::Catalog;
-use crate::evaluate::{CheckStats, MapStats, ARCSEC_PER_RAD};
 use crate::experiment::Judge;
-use crate::pipeline::{solver_by_name, starting_camera, CalibrationRun, ModelChoice};
 use crate::plots::{plot_bars, plot_matrix_heatmap, PlotError};
-use crate::scenario::Scenario;
-use crate::simulate::{simulate, SimError};
+use navcal_catalogs::Catalog;
+use navcal_pipeline::{solver_by_name, starting_camera, CalibrationRun, ModelChoice};
+use navcal_sim::evaluate::{CheckStats, MapStats, ARCSEC_PER_RAD};
+use navcal_sim::scenario::Scenario;
+use navcal_sim::simulate::{simulate, SimError};
 
 /// Errors of a comparison (a failing combination is not one: it is a row of the report).
 #[derive(Debug, thiserror::Error)]

@@ -25,7 +25,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use crate::evaluate::{AccuracyPoint, FocalPlaneMap};
+use navcal_sim::evaluate::{AccuracyPoint, FocalPlaneMap};
 
 /// Number of colour steps drawn in a colour bar (one `<rect>` each).
 pub const COLOUR_BAR_STEPS: usize = 64;

@@ -1,6 +1,6 @@
 //! Statistical studies behind issue 7 (`navcal study`): the Monte Carlo of the paper's E2
 //! setup (SPEC §7) comparing navcal's attitude-aware weighting with the paper's unit
-//! weights against the Cramér-Rao bound and the unit-weight prediction of [`crate::crb`],
+//! weights against the Cramér-Rao bound and the unit-weight prediction of [`navcal_sim::crb`],
 //! with the accuracy-versus-images curves of SPEC §6; and the robust-estimation study
 //! (misidentified stars, SPEC §9 `--robust`).
 //!
@@ -19,16 +19,16 @@ use navcal_models::Observation;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::catalog::Catalog;
-use crate::crb::{accuracy_bound, AccuracyBound, BoundStats, CrbError, NoiseModel};
-use crate::evaluate::{
+use crate::experiment::first_images;
+use crate::plots::{plot_accuracy_curves, AccuracyMetric, PlotError};
+use navcal_catalogs::Catalog;
+use navcal_pipeline::{calibrate, starting_camera, CalibrateConfig, ModelChoice, PipelineError};
+use navcal_sim::crb::{accuracy_bound, AccuracyBound, BoundStats, CrbError, NoiseModel};
+use navcal_sim::evaluate::{
     accuracy_image_counts, check_stars, focal_plane_map, AccuracyPoint, CheckStats, MapStats,
 };
-use crate::experiment::first_images;
-use crate::pipeline::{calibrate, starting_camera, CalibrateConfig, ModelChoice, PipelineError};
-use crate::plots::{plot_accuracy_curves, AccuracyMetric, PlotError};
-use crate::scenario::Scenario;
-use crate::simulate::{simulate, SimError, Simulation};
+use navcal_sim::scenario::Scenario;
+use navcal_sim::simulate::{simulate, SimError, Simulation};
 
 /// Errors of a study.
 #[derive(Debug, thiserror::Error)]
@@ -109,7 +109,7 @@ fn run_e2(
     obs: &[Observation],
     check: &[Observation],
     cfg: &CalibrateConfig,
-) -> Result<(MapStats, CheckStats, crate::pipeline::CalibrationRun), PipelineError> {
+) -> Result<(MapStats, CheckStats, navcal_pipeline::CalibrationRun), PipelineError> {
     let ground = &sim.truth.ground;
     let camera0 = starting_camera(ground.model().as_ref(), cfg.model)?;
     let run = calibrate(
@@ -163,7 +163,7 @@ impl McConfig {
             centroid_sigma_px: scenario.noise.centroid_sigma_px,
             attitude_sigma_arcsec: scenario.noise.attitude_sigma_arcsec,
             curve: true,
-            draws: crate::crb::DEFAULT_DRAWS,
+            draws: navcal_sim::crb::DEFAULT_DRAWS,
         }
     }
 }

@@ -1,0 +1,13 @@
+//! navcal-lab: the config-driven experiments around a calibration — `run` and `experiment
+//! paper`, the Monte Carlo and robust studies, `compare`, the paper report and the plots,
+//! with the statistics over seeds and runs written once (`stats`).
+//!
+//! The top room: it may depend on every library crate (`navcal-pipeline`, `navcal-sim`,
+//! `navcal-io`, `navcal-catalogs`, `navcal-models`, `navcal-estimator`); only the CLI and
+//! the test crate depend on it.
+
+pub mod compare;
+pub mod experiment;
+pub mod plots;
+pub mod report;
+pub mod study;
