@@ -11,7 +11,7 @@
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 use navcal_estimator::{GaussNewton, Scheme, SliceSource};
-use navcal_lab::experiment::first_images;
+use navcal_lab::judge::first_images;
 use navcal_models::camera::CameraModel;
 use navcal_models::Observation;
 use navcal_pipeline::{calibrate, starting_camera, CalibrateConfig, ModelChoice};

@@ -13,15 +13,15 @@ use navcal_models::frames::Mounting;
 use navcal_models::Observation;
 use serde::{Deserialize, Serialize};
 
-use crate::study::PredictionPoint;
+use crate::judge::{first_images, EvaluationError, Judge};
+use crate::prediction::PredictionPoint;
 use navcal_catalogs::Catalog;
 use navcal_pipeline::{
     calibrate, starting_camera, CalibrateConfig, CalibrationRun, ModelChoice, PipelineError,
 };
 use navcal_sim::crb::{NoiseModel, DEFAULT_DRAWS};
 use navcal_sim::evaluate::{
-    accuracy_image_counts, check_stars, focal_plane_map, AccuracyPoint, CheckStats, FocalPlaneMap,
-    MapStats,
+    accuracy_image_counts, AccuracyPoint, CheckStats, FocalPlaneMap, MapStats,
 };
 use navcal_sim::scenario::{MountingDeg, Scenario};
 use navcal_sim::simulate::{simulate, Simulation};
@@ -43,6 +43,12 @@ pub enum ExperimentError {
     Config { path: String, message: String },
     #[error("accuracy bound failed")]
     Bound(#[from] navcal_sim::crb::CrbError),
+}
+
+impl From<EvaluationError> for ExperimentError {
+    fn from(e: EvaluationError) -> Self {
+        Self::Evaluation(e.0)
+    }
 }
 
 /// Where a calibration starts.
@@ -155,50 +161,6 @@ pub struct Evaluated {
     pub seconds: f64,
     #[serde(skip)]
     pub focal_plane: Option<FocalPlaneMap>,
-}
-
-/// The observations of the first `n` images (rows of one image are contiguous).
-pub fn first_images(obs: &[Observation], n: usize) -> &[Observation] {
-    let mut seen = 0usize;
-    let mut last: Option<u64> = None;
-    for (i, o) in obs.iter().enumerate() {
-        if last != Some(o.image) {
-            if seen == n {
-                return &obs[..i];
-            }
-            seen += 1;
-            last = Some(o.image);
-        }
-    }
-    obs
-}
-
-/// Truth a calibration is judged against.
-pub struct Judge<'a> {
-    pub camera: &'a dyn CameraModel,
-    pub mounting: Mounting,
-    pub check: &'a [Observation],
-    pub ifov_rad: f64,
-}
-
-impl Judge<'_> {
-    pub fn evaluate(
-        &self,
-        run: &CalibrationRun,
-    ) -> Result<(FocalPlaneMap, CheckStats), ExperimentError> {
-        let map = focal_plane_map(
-            run.internal.as_ref(),
-            &run.mounting,
-            self.camera,
-            &self.mounting,
-            self.ifov_rad,
-            8,
-        )
-        .map_err(|e| ExperimentError::Evaluation(e.to_string()))?;
-        let check = check_stars(run.internal.as_ref(), &run.mounting, self.check)
-            .map_err(|e| ExperimentError::Evaluation(e.to_string()))?;
-        Ok((map, check))
-    }
 }
 
 /// Calibrate on all images and on the first 1, 2, 5, ... (the accuracy curve), evaluate
@@ -566,7 +528,7 @@ pub fn run_paper(
     let counts = accuracy_image_counts(cfg.scenario.images);
     // Linearised at the truth with the simulated star positions; E1 and E2 share it (the
     // stepwise estimator's bound is the internal one: see docs/accuracy.md §1).
-    let bound_curve = crate::study::prediction_curve(
+    let bound_curve = crate::prediction::prediction_curve(
         &obs,
         &truth_cam,
         &true_m,

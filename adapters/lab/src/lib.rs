@@ -8,6 +8,9 @@
 
 pub mod compare;
 pub mod experiment;
+pub mod judge;
 pub mod plots;
+pub mod prediction;
 pub mod report;
+pub mod stats;
 pub mod study;

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use crate::experiment::{paper_claims, Evaluated, PaperReport};
 use crate::plots::{plot_accuracy_curves, plot_focal_plane_map, AccuracyMetric};
-use crate::study::point_from_bound;
+use crate::prediction::point_from_bound;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {

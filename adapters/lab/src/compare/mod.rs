@@ -32,8 +32,9 @@ use navcal_models::problems::{CalibrationLinearization, CalibrationProblem};
 use navcal_models::Observation;
 use serde::{Deserialize, Serialize};
 
-use crate::experiment::Judge;
+use crate::judge::Judge;
 use crate::plots::{plot_bars, plot_matrix_heatmap, PlotError};
+use crate::stats::{max_nan, mean, median, sample_sd};
 use navcal_catalogs::Catalog;
 use navcal_pipeline::{solver_by_name, starting_camera, CalibrationRun, ModelChoice};
 use navcal_sim::evaluate::{CheckStats, MapStats, ARCSEC_PER_RAD};
@@ -960,45 +961,6 @@ fn tracked_values(
 /// Truth of a tracked parameter, when it is a parameter of the true model.
 fn truth_of(name: &str, sim_truth: &[(String, f64)]) -> Option<f64> {
     sim_truth.iter().find(|(n, _)| n == name).map(|(_, v)| *v)
-}
-
-/// Largest value, NaN only when every value is NaN (or there is none).
-fn max_nan(v: impl IntoIterator<Item = f64>) -> f64 {
-    v.into_iter()
-        .fold(f64::NAN, |a, b| if a.is_nan() || b > a { b } else { a })
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.retain(|x| !x.is_nan());
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
-fn mean(v: impl IntoIterator<Item = f64>) -> f64 {
-    let (s, n) = v
-        .into_iter()
-        .fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
-    if n == 0 {
-        f64::NAN
-    } else {
-        s / n as f64
-    }
-}
-
-fn sample_sd(v: &[f64]) -> f64 {
-    if v.len() < 2 {
-        return f64::NAN;
-    }
-    let m = mean(v.iter().copied());
-    (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
 }
 
 /// Run the comparison. `progress` hears what is being done.

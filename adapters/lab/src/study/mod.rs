@@ -13,14 +13,14 @@ use std::path::Path;
 use std::time::Instant;
 
 use navcal_estimator::{GaussNewton, RobustLoss, Scheme, SliceSource};
-use navcal_models::camera::CameraModel;
-use navcal_models::frames::Mounting;
 use navcal_models::Observation;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::experiment::first_images;
+use crate::judge::first_images;
 use crate::plots::{plot_accuracy_curves, AccuracyMetric, PlotError};
+use crate::prediction::{point_from_bound, prediction_curve, PredictionPoint};
+use crate::stats::SeedStats;
 use navcal_catalogs::Catalog;
 use navcal_pipeline::{calibrate, starting_camera, CalibrateConfig, ModelChoice, PipelineError};
 use navcal_sim::crb::{accuracy_bound, AccuracyBound, BoundStats, CrbError, NoiseModel};
@@ -168,43 +168,6 @@ impl McConfig {
     }
 }
 
-/// Summary over seeds of one statistic.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SeedStats {
-    pub n: usize,
-    pub mean: f64,
-    /// Quadratic mean `sqrt(mean(v²))`.
-    pub quadratic_mean: f64,
-    pub std_dev: f64,
-    /// Standard error of the mean.
-    pub std_error: f64,
-    pub min: f64,
-    pub max: f64,
-}
-
-impl SeedStats {
-    pub fn of(v: &[f64]) -> Self {
-        let n = v.len();
-        let nf = n.max(1) as f64;
-        let mean = v.iter().sum::<f64>() / nf;
-        let qm = (v.iter().map(|x| x * x).sum::<f64>() / nf).sqrt();
-        let var = if n > 1 {
-            v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n as f64 - 1.0)
-        } else {
-            0.0
-        };
-        Self {
-            n,
-            mean,
-            quadratic_mean: qm,
-            std_dev: var.sqrt(),
-            std_error: (var / nf).sqrt(),
-            min: v.iter().cloned().fold(f64::INFINITY, f64::min),
-            max: v.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
-        }
-    }
-}
-
 /// One point of a mean accuracy curve.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct McCurvePoint {
@@ -228,49 +191,6 @@ pub struct EstimatorStudy {
     pub map_max: SeedStats,
     pub map_mean: SeedStats,
     pub curve: Vec<McCurvePoint>,
-}
-
-/// The predicted (bound / sandwich) curve.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct PredictionPoint {
-    pub images: usize,
-    pub bound: Option<BoundStats>,
-    pub unit_weight: Option<BoundStats>,
-}
-
-/// The bound and the unit-weight prediction for the first `n` images of `obs`, for each `n`
-/// of `counts` (`draws` parameter draws at the full count, a quarter of them elsewhere;
-/// `full` reuses a bound already computed at its count). Too few stars for the
-/// coefficients leaves a gap (`None`), as in the runs' curves.
-#[allow(clippy::too_many_arguments)]
-pub fn prediction_curve(
-    obs: &[Observation],
-    truth: &dyn CameraModel,
-    mounting: &Mounting,
-    noise: &NoiseModel,
-    degree: u32,
-    counts: &[usize],
-    draws: usize,
-    full: Option<(usize, &AccuracyBound)>,
-) -> Vec<PredictionPoint> {
-    let all = counts.iter().copied().max().unwrap_or(0);
-    counts
-        .par_iter()
-        .map(|&n| {
-            let b = match full {
-                Some((m, b)) if m == n => Some(b.clone()),
-                _ => {
-                    let d = if n == all { draws } else { draws / 4 };
-                    accuracy_bound(first_images(obs, n), truth, mounting, noise, degree, d).ok()
-                }
-            };
-            PredictionPoint {
-                images: n,
-                bound: b.as_ref().map(|b| b.bound.stats),
-                unit_weight: b.as_ref().map(|b| b.unit_weight.stats),
-            }
-        })
-        .collect()
 }
 
 /// Everything `study mc` computed.
@@ -506,19 +426,6 @@ pub fn monte_carlo(
         seconds: t0.elapsed().as_secs_f64(),
         threads: rayon::current_num_threads(),
     })
-}
-
-pub(crate) fn point_from_bound(n: usize, b: &BoundStats) -> AccuracyPoint {
-    AccuracyPoint {
-        images: n,
-        map_max_arcsec: b.expected_max_arcsec,
-        // The Monte Carlo curves are means over seeds, so the prediction is E[RMS].
-        map_rms_arcsec: b.expected_rms_arcsec,
-        map_mean_arcsec: b.expected_mean_arcsec,
-        check_mean_arcsec: f64::NAN,
-        check_rms_arcsec: f64::NAN,
-        check_max_arcsec: f64::NAN,
-    }
 }
 
 /// The curves of a report as plot series: both estimators (means over seeds) and both
