@@ -2,11 +2,10 @@
 //! attitude-aware weighting against the paper's unit weights, each against the Cramér-Rao
 //! bound and the unit-weight prediction, with its report and plots.
 
-use super::{run_e2, StudyError, Weighting};
-use crate::judge::first_images;
-use crate::plots::{plot_accuracy_curves, AccuracyMetric};
-use crate::prediction::{point_from_bound, prediction_curve, PredictionPoint};
-use crate::stats::SeedStats;
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
 use navcal_catalogs::Catalog;
 use navcal_estimator::RobustLoss;
 use navcal_sim::crb::{accuracy_bound, AccuracyBound, BoundStats, NoiseModel};
@@ -15,9 +14,12 @@ use navcal_sim::scenario::Scenario;
 use navcal_sim::simulate::simulate;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::fmt::Write as _;
-use std::path::Path;
-use std::time::Instant;
+
+use super::{run_e2, StudyError, Weighting};
+use crate::judge::first_images;
+use crate::plots::{plot_accuracy_curves, AccuracyMetric};
+use crate::prediction::{point_from_bound, prediction_curve, PredictionPoint};
+use crate::stats::SeedStats;
 
 /// Settings of the Monte Carlo study.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -1,8 +1,10 @@
 //! `navcal study robust`: calibrations on data with misidentified stars (SPEC §9
 //! `--robust`) under each robust loss, one seed or many, with their reports.
 
-use super::{run_e2, StudyError, Weighting};
-use crate::stats::SeedStats;
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
 use navcal_catalogs::Catalog;
 use navcal_estimator::RobustLoss;
 use navcal_models::Observation;
@@ -11,9 +13,9 @@ use navcal_sim::scenario::Scenario;
 use navcal_sim::simulate::simulate;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::fmt::Write as _;
-use std::path::Path;
-use std::time::Instant;
+
+use super::{run_e2, StudyError, Weighting};
+use crate::stats::SeedStats;
 
 /// Settings of the robust study.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
