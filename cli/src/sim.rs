@@ -8,7 +8,8 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use navcal_io::calib_file::Calibration;
-use navcal_io::observations::csv::{read_all, write_observations};
+use navcal_io::observations::csv::read_all;
+use navcal_io::observations::writer::write_observations;
 use navcal_lab::experiment::{run_config, run_paper, PaperConfig, RunConfig};
 use navcal_lab::report::{bound_table, paper_table, write_paper_report};
 use navcal_sim::evaluate::{check_stars, focal_plane_map};

@@ -10,7 +10,9 @@ use navcal_io::calib_file::InputInfo;
 use navcal_io::observations::arrow::{
     convert_csv, is_arrow_file, ArrowObservationFile, ArrowObservationWriter, ObservationInput,
 };
-use navcal_io::observations::csv::{ObsRow, ObservationFile, OutputColumns};
+use navcal_io::observations::csv::ObservationFile;
+use navcal_io::observations::row::ObsRow;
+use navcal_io::observations::writer::OutputColumns;
 use navcal_models::frames::paper_detector;
 use navcal_models::Observation;
 use navcal_pipeline::{self as pipeline, starting_camera, CalibrateConfig};
@@ -52,7 +54,7 @@ fn csv_to_arrow_round_trip_is_bit_identical() {
             .unwrap();
         let csv = dir.path().join(format!("obs-{velocity}.csv"));
         let arrow = dir.path().join(format!("obs-{velocity}.arrow"));
-        navcal_io::observations::csv::write_observations(&csv, &rows).unwrap();
+        navcal_io::observations::writer::write_observations(&csv, &rows).unwrap();
         assert_eq!(convert_csv(&csv, &arrow, paper_detector()).unwrap(), 2_500);
         assert!(is_arrow_file(&arrow));
         assert!(!is_arrow_file(&csv));

@@ -6,7 +6,9 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use navcal_estimator::ObservationSource;
-use navcal_io::observations::csv::{ObsRow, ObservationFile, ObservationWriter, OutputColumns};
+use navcal_io::observations::csv::ObservationFile;
+use navcal_io::observations::row::ObsRow;
+use navcal_io::observations::writer::{ObservationWriter, OutputColumns};
 use navcal_models::frames::paper_detector;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

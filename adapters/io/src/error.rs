@@ -4,7 +4,9 @@
 use std::io;
 use std::path::{Path, PathBuf};
 
-use crate::observations::csv::{MAX_LINE, QUATERNION_NORM_TOLERANCE, REQUIRED_COLUMNS};
+use crate::fields::MAX_LINE;
+use crate::observations::csv::REQUIRED_COLUMNS;
+use crate::observations::validate::QUATERNION_NORM_TOLERANCE;
 
 /// What went wrong in a file.
 #[derive(Debug, thiserror::Error)]

@@ -9,6 +9,7 @@ pub mod calib_file;
 pub mod camera_file;
 pub mod checkpoint;
 pub mod error;
+mod fields;
 pub mod observations;
 pub mod pixels;
 

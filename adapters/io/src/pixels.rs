@@ -19,9 +19,8 @@ use navcal_models::frames::Attitude;
 
 use crate::calib_file::Calibration;
 use crate::error::{FileError, FileErrorKind};
-use crate::observations::csv::{
-    field_count, header_names, is_blank, parse_f64, trim, LineReader, QUATERNION_NORM_TOLERANCE,
-};
+use crate::fields::{field_count, header_names, is_blank, parse_f64, trim, LineReader};
+use crate::observations::validate::QUATERNION_NORM_TOLERANCE;
 
 /// The frame of the answer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]

@@ -15,7 +15,9 @@ use navcal_io::calib_file::{
     InputInfo, StageReport, CALIBRATION_FORMAT, CALIBRATION_VERSION,
 };
 use navcal_io::camera_file::{exact_degrees, CameraFile};
-use navcal_io::observations::csv::{read_all, write_observations, ObsRow, ObservationFile};
+use navcal_io::observations::csv::{read_all, ObservationFile};
+use navcal_io::observations::row::ObsRow;
+use navcal_io::observations::writer::write_observations;
 use navcal_io::pixels::{read_pixels, run_los, Frame, LosError};
 use navcal_io::{FileError, FileErrorKind};
 use navcal_models::aberration::{aberration_angle, SPEED_OF_LIGHT_KMS};

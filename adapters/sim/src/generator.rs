@@ -18,7 +18,8 @@ use rand_distr::StandardNormal;
 
 use crate::scenario::{GroundCamera, MountingDeg, StrictParams};
 use navcal_io::camera_file::CameraFile;
-use navcal_io::observations::csv::{ObsRow, ObservationWriter, OutputColumns};
+use navcal_io::observations::row::ObsRow;
+use navcal_io::observations::writer::{ObservationWriter, OutputColumns};
 use navcal_io::FileError;
 
 /// Centroid noise of the generated rows, px per axis (the paper's).

@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::scenario::{GroundCamera, MountingDeg, Scenario, ScenarioError};
 use navcal_catalogs::{Catalog, CatalogStar};
-use navcal_io::observations::csv::ObsRow;
+use navcal_io::observations::row::ObsRow;
 use navcal_models::aberration::aberrate;
 
 const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
@@ -114,7 +114,7 @@ impl SimRow {
     }
 }
 
-/// File rows for [`navcal_io::observations::csv::write_observations`].
+/// File rows for [`navcal_io::observations::writer::write_observations`].
 pub fn obs_rows(rows: &[SimRow]) -> Vec<ObsRow> {
     rows.iter().map(SimRow::obs_row).collect()
 }

@@ -7,7 +7,8 @@ use std::collections::HashMap;
 
 use nalgebra::Vector3;
 use navcal_catalogs::{Catalog, SyntheticCatalog};
-use navcal_io::observations::csv::{read_all, write_observations};
+use navcal_io::observations::csv::read_all;
+use navcal_io::observations::writer::write_observations;
 use navcal_models::frames::{exp_so3, paper_detector};
 use navcal_models::{Attitude, CameraModel, Mounting, Pinhole, StrictCamera};
 use navcal_sim::evaluate::{

@@ -30,9 +30,12 @@ use navcal_models::Observation;
 
 use crate::error::{FileError, FileErrorKind};
 use crate::observations::csv::{
-    ObsRow, ObservationFile, ObservationSpill, OutputColumns, RowField, RowValidator, ScanStats,
-    DEFAULT_CHUNK_ROWS, REQUIRED_COLUMNS, VELOCITY_COLUMNS,
+    ObservationFile, ScanStats, DEFAULT_CHUNK_ROWS, REQUIRED_COLUMNS, VELOCITY_COLUMNS,
 };
+use crate::observations::row::ObsRow;
+use crate::observations::spill::ObservationSpill;
+use crate::observations::validate::{RowField, RowValidator};
+use crate::observations::writer::OutputColumns;
 
 /// Rows per record batch the writer emits.
 pub const DEFAULT_BATCH_ROWS: usize = 16_384;

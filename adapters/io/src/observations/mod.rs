@@ -1,5 +1,10 @@
-//! Observation files (SPEC §8): the CSV reader, writer, validation and spill file
-//! (`csv`), and the Arrow IPC reader and writer (`arrow`) that reuse the CSV's validation.
+//! Observation files (SPEC §8): the row type (`row`), the validation every reader applies
+//! (`validate`), the CSV reader (`csv`) and writer (`writer`), the Arrow IPC reader and
+//! writer (`arrow`), and the spill file of validated observations (`spill`).
 
 pub mod arrow;
 pub mod csv;
+pub mod row;
+pub mod spill;
+pub mod validate;
+pub mod writer;
