@@ -10,6 +10,7 @@ pub mod camera_file;
 pub mod checkpoint;
 pub mod error;
 mod fields;
+pub mod nonfinite;
 pub mod observations;
 pub mod pixels;
 
