@@ -1,4 +1,4 @@
-//! The Arrow observation format (adapters::obs_arrow): CSV → Arrow → rows and observations
+//! The Arrow observation format (navcal_io::observations::arrow): CSV → Arrow → rows and observations
 //! identical bit for bit, the same calibration JSON from either file, and bad Arrow input
 //! reported as an error naming the file (never a panic).
 

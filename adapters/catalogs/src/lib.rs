@@ -9,6 +9,9 @@
 //! motions, a query propagates every star linearly in its tangent plane from the catalog
 //! epoch to the query epoch (`propagate`): parallax and radial velocity are ignored, which is
 //! below a milliarcsecond over decades for all but a handful of the nearest stars.
+//!
+//! navcal-catalogs may depend on `navcal-models` (frames) only: no files of `navcal-io`,
+//! nothing of the simulation or the pipeline.
 
 mod csv;
 mod fixed;

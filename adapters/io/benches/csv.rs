@@ -2,7 +2,7 @@
 //! pass over a generated 10⁶-row file of full-precision values (as the simulator writes
 //! them), reported in bytes/s and rows/s.
 //!
-//! `cargo bench -p navcal-adapters --bench csv` (set NAVCAL_BENCH_ROWS to change the size).
+//! `cargo bench -p navcal-io --bench csv` (set NAVCAL_BENCH_ROWS to change the size).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use navcal_estimator::ObservationSource;

@@ -1,4 +1,4 @@
-//! The Cramér-Rao bound of the focal-plane map and the unit-weight sandwich (adapters::crb):
+//! The Cramér-Rao bound of the focal-plane map and the unit-weight sandwich (navcal_sim::crb):
 //! the line-of-sight Jacobian against central differences, the streamed Schur-eliminated
 //! information and sandwich against dense generalised least squares, the limiting cases,
 //! the paper-scale numbers of SPEC §7, and both predictions against a Monte Carlo.

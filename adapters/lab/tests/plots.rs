@@ -1,4 +1,4 @@
-//! SVG figures (adapters::plots): each writes a well-formed SVG holding its title, the
+//! SVG figures (navcal_lab::plots): each writes a well-formed SVG holding its title, the
 //! expected number of data elements at the expected places, survives NaN input, and
 //! reports an unwritable path by name.
 

@@ -2,6 +2,10 @@
 //! choose the internal model to estimate, set the weights (SPEC §4 "Weights", §9), build
 //! the problem and its linearization, run the scheme, and turn the outcome into a
 //! [`Calibration`] (SPEC §8). One function, so every command calibrates the same way.
+//!
+//! navcal-pipeline may depend on `navcal-estimator`, `navcal-models` and `navcal-io` (the
+//! calibration JSON it produces); never on the simulation or the lab, so a flight ground
+//! segment can link the service without them.
 
 use navcal_estimator::parallel::thread_pool;
 use navcal_estimator::{
