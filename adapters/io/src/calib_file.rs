@@ -1,0 +1,250 @@
+//! The calibration result JSON of SPEC §8: external angles (degrees, at top level so an
+//! outside tool finds them without knowing navcal), the internal model tagged with its
+//! kind (`"model": "pinhole" | "strict" | "polynomial"`, typetag) so it reads back into the
+//! right model, the scheme and solver used, the options, the input, every stage's solve
+//! summary with its diagnostics, the robust-loss flags by file line, and the formal
+//! standard deviations.
+//!
+//! JSON has no NaN or infinity, but diagnostics legitimately contain them (the condition
+//! number of a singular matrix is ∞). Every non-finite float is written as the string
+//! `"NaN"`, `"Infinity"` or `"-Infinity"` and read back to the same value (`null` reads as
+//! NaN), by a serializer/deserializer adapter around serde_json ([`nonfinite`]), so the
+//! file is always valid JSON. Floats are written shortest-round-trip and parsed with
+//! serde_json's `float_roundtrip`, so a read gives bit-identical values.
+//!
+//! It also answers the line-of-sight query of SPEC §8 (eq. 13): `u_cam` from the internal
+//! model, `Mᵀ u_cam` in the ADCS frame, `A(q)ᵀ Mᵀ u_cam` in the inertial frame.
+
+use std::path::Path;
+
+use nalgebra::Vector3;
+use navcal_estimator::{SchemeSummary, SolveSummary};
+use navcal_models::frames::{Attitude, Mounting};
+use navcal_models::CameraModel;
+use serde::{Deserialize, Serialize};
+
+use crate::camera_file::exact_degrees;
+use crate::error::{FileError, FileErrorKind};
+use crate::nonfinite;
+
+/// Value of the `format` field.
+pub const CALIBRATION_FORMAT: &str = "navcal-calibration";
+
+/// Current `version`; files of a later version are refused.
+pub const CALIBRATION_VERSION: u32 = 1;
+
+/// Mounting angles in degrees, `M = Ry(pitch)·Rx(roll)·Rz(yaw)ᵀ` (SPEC §2).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ExternalAngles {
+    pub pitch_deg: f64,
+    pub roll_deg: f64,
+    pub yaw_deg: f64,
+}
+
+impl ExternalAngles {
+    /// Degrees chosen so that [`ExternalAngles::mounting`] gives back exactly `m`.
+    pub fn from_mounting(m: &Mounting) -> Self {
+        Self {
+            pitch_deg: exact_degrees(m.pitch),
+            roll_deg: exact_degrees(m.roll),
+            yaw_deg: exact_degrees(m.yaw),
+        }
+    }
+
+    pub fn mounting(&self) -> Mounting {
+        Mounting::from_degrees(self.pitch_deg, self.roll_deg, self.yaw_deg)
+    }
+}
+
+/// The weighting and robustness options of the run (SPEC §9 flags).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationOptions {
+    pub centroid_sigma_px: Option<f64>,
+    pub attitude_sigma_arcsec: Option<f64>,
+    /// `none`, `huber`, `cauchy` or `clip`.
+    pub robust: String,
+    pub robust_k: f64,
+}
+
+/// Which observations were used.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InputInfo {
+    pub obs_file: String,
+    pub rows: u64,
+    pub images: u64,
+}
+
+/// One stage of the scheme (`external`, `internal`, `joint`, ...) and how its solve went.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StageReport {
+    pub stage: String,
+    pub summary: SolveSummary,
+}
+
+impl StageReport {
+    pub fn new(stage: impl Into<String>, summary: SolveSummary) -> Self {
+        Self {
+            stage: stage.into(),
+            summary,
+        }
+    }
+
+    /// The reports of every stage of a scheme run, in order.
+    pub fn from_scheme(summary: &SchemeSummary) -> Vec<Self> {
+        summary
+            .stages
+            .iter()
+            .map(|(name, s)| Self::new(name.clone(), s.clone()))
+            .collect()
+    }
+}
+
+/// An observation a robust loss down-weighted (weight in (0, 1)) or rejected (weight 0).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FlaggedRow {
+    /// Line in the observation file (header is line 1).
+    pub line: u64,
+    pub weight: f64,
+}
+
+/// Formal standard deviation of one estimated parameter, in file units.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FormalEntry {
+    pub name: String,
+    /// `deg`, `px`, `mm`, `1`, `px^-2`, ...
+    pub unit: String,
+    pub std_dev: f64,
+}
+
+/// Formal standard deviations of the final parameters (SPEC §4: formal covariance).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FormalUncertainty {
+    pub parameters: Vec<FormalEntry>,
+}
+
+/// A calibration result.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Calibration {
+    /// Always [`CALIBRATION_FORMAT`].
+    pub format: String,
+    pub version: u32,
+    pub external: ExternalAngles,
+    /// The calibrated internal model, tagged by kind.
+    pub internal: Box<dyn CameraModel>,
+    /// `stepwise`, `joint`, `internal-only`, `external-only`.
+    pub scheme: String,
+    /// The solver configuration as typetag serialised it.
+    pub solver: serde_json::Value,
+    /// `polynomial`, `strict` or `pinhole` (the `--model` asked for).
+    pub model: String,
+    pub options: CalibrationOptions,
+    pub input: InputInfo,
+    pub stages: Vec<StageReport>,
+    #[serde(default)]
+    pub flagged: Vec<FlaggedRow>,
+    #[serde(default)]
+    pub formal: Option<FormalUncertainty>,
+    pub created_by: String,
+}
+
+impl Calibration {
+    /// `navcal <version>`, for `created_by`.
+    pub fn creator() -> String {
+        format!("navcal {}", env!("CARGO_PKG_VERSION"))
+    }
+
+    /// The mounting in radians.
+    pub fn mounting(&self) -> Mounting {
+        self.external.mounting()
+    }
+
+    /// Unit line of sight of pixel `(s, l)` in the ADCS frame: `Mᵀ u_cam`.
+    pub fn line_of_sight_adcs(&self, s: f64, l: f64) -> Vector3<f64> {
+        self.mounting().matrix().transpose() * self.internal.line_of_sight(s, l)
+    }
+
+    /// Unit line of sight of pixel `(s, l)` in the inertial frame for the reported attitude
+    /// `attitude`: `A(q)ᵀ Mᵀ u_cam` (eq. 13).
+    pub fn line_of_sight_inertial(&self, s: f64, l: f64, attitude: &Attitude) -> Vector3<f64> {
+        attitude.matrix().transpose() * self.line_of_sight_adcs(s, l)
+    }
+
+    /// Reads a calibration file.
+    pub fn read(path: impl AsRef<Path>) -> Result<Self, FileError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| FileError::io(path, e))?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses calibration JSON `text`; `origin` names it in errors.
+    pub fn parse(text: &str, origin: impl AsRef<Path>) -> Result<Self, FileError> {
+        let origin = origin.as_ref();
+        let json_error = |e: serde_json::Error| {
+            let kind = match e.classify() {
+                serde_json::error::Category::Data => FileErrorKind::Invalid(json_message(&e)),
+                _ => FileErrorKind::Syntax(json_message(&e)),
+            };
+            let err = FileError::new(origin, kind);
+            if e.line() > 0 {
+                err.at_position(e.line() as u64, e.column())
+            } else {
+                err
+            }
+        };
+        let mut de = serde_json::Deserializer::from_str(text);
+        let calib = Calibration::deserialize(nonfinite::De(&mut de)).map_err(json_error)?;
+        de.end().map_err(json_error)?;
+        let invalid = |m: String| FileError::new(origin, FileErrorKind::Invalid(m));
+        if calib.format != CALIBRATION_FORMAT {
+            return Err(invalid(format!(
+                "`format` is {:?}, expected {CALIBRATION_FORMAT:?}: not a navcal calibration",
+                calib.format
+            )));
+        }
+        if calib.version == 0 || calib.version > CALIBRATION_VERSION {
+            return Err(invalid(format!(
+                "calibration version {} is not supported (this navcal reads version {CALIBRATION_VERSION})",
+                calib.version
+            )));
+        }
+        let e = calib.external;
+        if ![e.pitch_deg, e.roll_deg, e.yaw_deg]
+            .iter()
+            .all(|v| v.is_finite())
+        {
+            return Err(invalid(format!("external angles are not finite: {e:?}")));
+        }
+        if let Some(bad) = calib.internal.values().iter().find(|v| !v.is_finite()) {
+            return Err(invalid(format!(
+                "internal {} model has a non-finite parameter ({bad})",
+                calib.internal.kind()
+            )));
+        }
+        Ok(calib)
+    }
+
+    /// The JSON text (pretty-printed, always valid JSON).
+    pub fn to_json_string(&self) -> Result<String, FileError> {
+        serde_json::to_string_pretty(&nonfinite::Ser(self))
+            .map_err(|e| FileError::new("<calibration>", FileErrorKind::Invalid(e.to_string())))
+    }
+
+    /// Writes the calibration file.
+    pub fn write(&self, path: impl AsRef<Path>) -> Result<(), FileError> {
+        let path = path.as_ref();
+        let mut text = serde_json::to_string_pretty(&nonfinite::Ser(self))
+            .map_err(|e| FileError::new(path, FileErrorKind::Invalid(e.to_string())))?;
+        text.push('\n');
+        std::fs::write(path, text).map_err(|e| FileError::new(path, FileErrorKind::Write(e)))
+    }
+}
+
+/// serde_json's message without its trailing " at line L column C" (the location is in
+/// the [`FileError`]).
+fn json_message(e: &serde_json::Error) -> String {
+    let s = e.to_string();
+    match s.rfind(" at line ") {
+        Some(p) if e.line() > 0 => s[..p].to_string(),
+        _ => s,
+    }
+}

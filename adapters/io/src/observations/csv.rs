@@ -1,0 +1,531 @@
+//! The observation CSV of SPEC §8 (`image,q0,q1,q2,q3,s,l,ra_deg,dec_deg`, header required,
+//! optional `vx_kms,vy_kms,vz_kms` for stellar aberration, optional carried columns such as
+//! `star_id, mag, t`): a streaming reader that is an [`ObservationSource`], a validating
+//! [`ObservationFile::scan`], and the writer the simulator uses.
+//!
+//! The reader never holds the file as parsed observations: every pass re-reads it through a
+//! fixed buffer and hands out chunks of [`DEFAULT_CHUNK_ROWS`] observations, so memory is
+//! constant in the number of rows (SPEC §5). Parsing is byte-level (memchr for separators,
+//! Eisel–Lemire float parsing) because a year of telemetry is hundreds of millions of rows
+//! (issue 6: ≥ 300 MB/s on one core).
+//!
+//! Every bad input is a [`FileError`] naming the file, the 1-based line (the header is
+//! line 1) and the 1-based column with its name — never a panic and never a silently wrong
+//! row.
+//! `scan()` runs the same validation once over the whole file so that the solver's later
+//! passes cannot fail half-way (and a file changed between passes is detected).
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use memchr::memchr;
+use navcal_estimator::{EstimationError, ObservationSource};
+use navcal_models::frames::Detector;
+use navcal_models::Observation;
+
+use crate::error::{FileError, FileErrorKind};
+use crate::fields::{field_count, header_names, is_blank, parse_f64, parse_u64, LineReader};
+use crate::observations::row::ObsRow;
+use crate::observations::spill::ObservationSpill;
+use crate::observations::validate::{PassTotals, RowField, RowValidator};
+
+/// Rows per chunk handed to the solver.
+pub const DEFAULT_CHUNK_ROWS: usize = 8192;
+
+/// The required columns, in the order the writer emits them.
+pub const REQUIRED_COLUMNS: [&str; 9] = [
+    "image", "q0", "q1", "q2", "q3", "s", "l", "ra_deg", "dec_deg",
+];
+
+/// The optional velocity columns (all three or none).
+pub const VELOCITY_COLUMNS: [&str; 3] = ["vx_kms", "vy_kms", "vz_kms"];
+
+// ---------------------------------------------------------------------------------------
+// Column layout.
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Role {
+    Image,
+    Q(usize),
+    S,
+    L,
+    Ra,
+    Dec,
+    V(usize),
+    StarId,
+    Mag,
+    Ignored,
+}
+
+/// The SPEC §8 columns a header lacks: every required one, and the other velocity columns
+/// when only some of the three are present (shared by the CSV and Arrow readers).
+pub(crate) fn missing_columns(names: &[String]) -> Vec<String> {
+    let has = |name: &str| names.iter().any(|n| n == name);
+    let mut missing: Vec<String> = REQUIRED_COLUMNS
+        .iter()
+        .filter(|c| !has(c))
+        .map(|c| c.to_string())
+        .collect();
+    let nv = VELOCITY_COLUMNS.iter().filter(|c| has(c)).count();
+    if nv != 0 && nv != 3 {
+        missing.extend(
+            VELOCITY_COLUMNS
+                .iter()
+                .filter(|c| !has(c))
+                .map(|c| c.to_string()),
+        );
+    }
+    missing
+}
+
+#[derive(Clone, Debug)]
+struct Layout {
+    names: Vec<String>,
+    roles: Vec<Role>,
+    /// 0-based field index of each quaternion component, s, l, dec.
+    q_col: [usize; 4],
+    s_col: usize,
+    l_col: usize,
+    dec_col: usize,
+    image_col: usize,
+    has_velocity: bool,
+}
+
+impl Layout {
+    fn from_header(names: Vec<String>, carry_extras: bool) -> Result<Self, (FileErrorKind, usize)> {
+        let mut roles = Vec::with_capacity(names.len());
+        for (i, n) in names.iter().enumerate() {
+            if names[..i].contains(n) && !n.is_empty() {
+                return Err((FileErrorKind::DuplicateColumn(n.clone()), i));
+            }
+            roles.push(match n.as_str() {
+                "image" => Role::Image,
+                "q0" => Role::Q(0),
+                "q1" => Role::Q(1),
+                "q2" => Role::Q(2),
+                "q3" => Role::Q(3),
+                "s" => Role::S,
+                "l" => Role::L,
+                "ra_deg" => Role::Ra,
+                "dec_deg" => Role::Dec,
+                "vx_kms" => Role::V(0),
+                "vy_kms" => Role::V(1),
+                "vz_kms" => Role::V(2),
+                "star_id" if carry_extras => Role::StarId,
+                "mag" if carry_extras => Role::Mag,
+                _ => Role::Ignored,
+            });
+        }
+        let missing = missing_columns(&names);
+        if !missing.is_empty() {
+            return Err((FileErrorKind::MissingColumns(missing), 0));
+        }
+        let col = |name: &str| names.iter().position(|n| n == name);
+        let nv = VELOCITY_COLUMNS.iter().filter(|c| col(c).is_some()).count();
+        let c = |name: &str| col(name).unwrap();
+        Ok(Self {
+            q_col: [c("q0"), c("q1"), c("q2"), c("q3")],
+            s_col: c("s"),
+            l_col: c("l"),
+            dec_col: c("dec_deg"),
+            image_col: c("image"),
+            has_velocity: nv == 3,
+            roles,
+            names,
+        })
+    }
+
+    fn ignored(&self) -> Vec<String> {
+        self.names
+            .iter()
+            .zip(&self.roles)
+            .filter(|(_, r)| matches!(r, Role::Ignored | Role::StarId | Role::Mag))
+            .map(|(n, _)| n.clone())
+            .collect()
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// The reader.
+
+/// Summary of a validated observation file.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ScanStats {
+    pub rows: u64,
+    pub images: u64,
+    pub min_rows_per_image: u64,
+    pub max_rows_per_image: u64,
+    pub mean_rows_per_image: f64,
+    /// Whether the velocity columns are present (aberration is corrected).
+    pub has_velocity: bool,
+    /// Header names in file order.
+    pub columns: Vec<String>,
+    /// Columns carried but not used by the solve (`star_id`, `mag`, `t`, others).
+    pub ignored_columns: Vec<String>,
+    /// Bytes read.
+    pub bytes: u64,
+}
+
+/// A streaming, validating reader of one observation file.
+#[derive(Clone, Debug)]
+pub struct ObservationFile {
+    path: PathBuf,
+    detector: Detector,
+    chunk_rows: usize,
+    image_limit: Option<u64>,
+    layout: Layout,
+    scanned: Option<ScanStats>,
+    /// The validated observations of the last [`ObservationFile::scan_and_spill`].
+    spill: Option<Arc<ObservationSpill>>,
+}
+
+impl ObservationFile {
+    /// Opens `path` and checks its header; centroids are checked against `detector`.
+    pub fn open(path: impl AsRef<Path>, detector: Detector) -> Result<Self, FileError> {
+        let path = path.as_ref().to_path_buf();
+        let layout = read_layout(&path, false)?;
+        Ok(Self {
+            path,
+            detector,
+            chunk_rows: DEFAULT_CHUNK_ROWS,
+            image_limit: None,
+            layout,
+            scanned: None,
+            spill: None,
+        })
+    }
+
+    /// Rows per chunk handed to the solver (at least 1).
+    pub fn with_chunk_rows(mut self, rows: usize) -> Self {
+        self.chunk_rows = rows.max(1);
+        self
+    }
+
+    /// Use only the first `images` images of the file (accuracy versus number of images).
+    pub fn with_image_limit(mut self, images: Option<u64>) -> Self {
+        self.image_limit = images;
+        self.scanned = None;
+        self.spill = None;
+        self
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn detector(&self) -> &Detector {
+        &self.detector
+    }
+
+    pub fn has_velocity(&self) -> bool {
+        self.layout.has_velocity
+    }
+
+    /// The statistics of the last successful [`ObservationFile::scan`].
+    pub fn stats(&self) -> Option<&ScanStats> {
+        self.scanned.as_ref()
+    }
+
+    /// Validates the whole file once and returns its statistics. Later passes check that
+    /// they see the same number of rows, so a file changed in between is an error rather
+    /// than a silently different solve.
+    pub fn scan(&mut self) -> Result<ScanStats, FileError> {
+        self.scanned = None;
+        self.spill = None;
+        let totals = self.drive(&|e| e, &mut |_, _| Ok(()), false)?;
+        self.finish_scan(totals)
+    }
+
+    /// [`ObservationFile::scan`], writing the validated observations once to a compact
+    /// binary scratch file in `dir` (the system temporary directory when `None`); every
+    /// later pass reads that file instead of parsing the CSV again. The scratch file is
+    /// unnamed and vanishes with the reader; memory stays constant in the number of rows.
+    pub fn scan_and_spill(&mut self, dir: Option<&Path>) -> Result<ScanStats, FileError> {
+        self.scanned = None;
+        self.spill = None;
+        let mut spill = ObservationSpill::create(dir)?;
+        let totals = self.drive(&|e| e, &mut |_, obs| spill.push(&obs), false)?;
+        spill.finish()?;
+        let stats = self.finish_scan(totals)?;
+        self.spill = Some(Arc::new(spill));
+        Ok(stats)
+    }
+
+    /// Whether later passes read a scratch file rather than the CSV.
+    pub fn is_spilled(&self) -> bool {
+        self.spill.is_some()
+    }
+
+    fn finish_scan(&mut self, totals: PassTotals) -> Result<ScanStats, FileError> {
+        if totals.rows == 0 {
+            return Err(FileError::new(&self.path, FileErrorKind::NoRows).at_line(1));
+        }
+        let stats = ScanStats {
+            rows: totals.rows,
+            images: totals.images,
+            min_rows_per_image: totals.min_rows,
+            max_rows_per_image: totals.max_rows,
+            mean_rows_per_image: totals.rows as f64 / totals.images.max(1) as f64,
+            has_velocity: self.layout.has_velocity,
+            columns: self.layout.names.clone(),
+            ignored_columns: self.layout.ignored(),
+            bytes: totals.bytes,
+        };
+        self.scanned = Some(stats.clone());
+        Ok(stats)
+    }
+
+    /// One pass in chunks; `visit` errors pass through unchanged, file errors become `E`.
+    pub fn try_for_each_chunk<E>(
+        &self,
+        wrap: impl Fn(FileError) -> E,
+        visit: &mut dyn FnMut(&[Observation]) -> Result<(), E>,
+    ) -> Result<(), E> {
+        if let Some(spill) = &self.spill {
+            return spill.try_for_each_chunk(self.chunk_rows, &wrap, visit);
+        }
+        let mut chunk: Vec<Observation> = Vec::with_capacity(self.chunk_rows);
+        let n = self.chunk_rows;
+        self.drive(
+            &wrap,
+            &mut |_, obs| {
+                chunk.push(obs);
+                if chunk.len() == n {
+                    visit(&chunk)?;
+                    chunk.clear();
+                }
+                Ok(())
+            },
+            false,
+        )?;
+        if !chunk.is_empty() {
+            visit(&chunk)?;
+        }
+        Ok(())
+    }
+
+    /// Every observation of the file in memory (tests, small files).
+    pub fn read_all(&self) -> Result<Vec<Observation>, FileError> {
+        let mut out = Vec::new();
+        self.drive(
+            &|e| e,
+            &mut |_, obs| {
+                out.push(obs);
+                Ok(())
+            },
+            false,
+        )?;
+        Ok(out)
+    }
+
+    /// Every row as written, with the carried `star_id` and `mag` columns (tests, tools).
+    pub fn read_rows(&self) -> Result<Vec<ObsRow>, FileError> {
+        let mut out = Vec::new();
+        self.drive(
+            &|e| e,
+            &mut |row, _| {
+                out.push(*row);
+                Ok(())
+            },
+            true,
+        )?;
+        Ok(out)
+    }
+
+    /// Every row as written, streamed (with the carried `star_id` and `mag` columns):
+    /// how a converter reads a file too large to hold.
+    pub fn try_for_each_row(
+        &self,
+        f: &mut dyn FnMut(&ObsRow, &Observation) -> Result<(), FileError>,
+    ) -> Result<(), FileError> {
+        self.drive(&|e| e, &mut |row, obs| f(row, &obs), true)?;
+        Ok(())
+    }
+
+    /// The pass shared by everything above: read, parse, validate, convert.
+    fn drive<E>(
+        &self,
+        wrap: &dyn Fn(FileError) -> E,
+        on_row: &mut dyn FnMut(&ObsRow, Observation) -> Result<(), E>,
+        carry_extras: bool,
+    ) -> Result<PassTotals, E> {
+        let path = &self.path;
+        let file = File::open(path).map_err(|e| wrap(FileError::io(path, e)))?;
+        let mut reader = LineReader::new(file);
+        let at = |line: u64| move |k: FileErrorKind| wrap(FileError::new(path, k).at_line(line));
+        let header = match reader.next_line().map_err(at(1))? {
+            Some(r) => header_names(reader.bytes_of(r)),
+            None => return Err(wrap(FileError::new(path, FileErrorKind::Empty))),
+        };
+        let layout = if carry_extras {
+            Layout::from_header(header, true).map_err(|(k, c)| header_error(path, k, c))
+        } else if header == self.layout.names {
+            Ok(self.layout.clone())
+        } else {
+            Err(
+                FileError::new(path, FileErrorKind::Changed("the header differs".into()))
+                    .at_line(1),
+            )
+        }
+        .map_err(wrap)?;
+        let mut validator = RowValidator::new(self.detector);
+        loop {
+            let range = match reader.next_line() {
+                Ok(Some(r)) => r,
+                Ok(None) => break,
+                Err(k) => return Err(at(reader.line + 1)(k)),
+            };
+            let line_no = reader.line;
+            let line = reader.bytes_of(range);
+            if is_blank(line) {
+                continue;
+            }
+            let col_err = |k: FileErrorKind, c: usize| {
+                wrap(
+                    FileError::new(path, k)
+                        .at_line(line_no)
+                        .at_column(c + 1, layout.names[c].clone()),
+                )
+            };
+            let row = parse_row(&layout, line).map_err(|(k, c)| match c {
+                Some(c) => col_err(k, c),
+                None => wrap(FileError::new(path, k).at_line(line_no)),
+            })?;
+            if validator.reached(self.image_limit, row.image) {
+                break;
+            }
+            let obs = validator.check(&row, line_no).map_err(|(k, field)| {
+                col_err(
+                    k,
+                    match field {
+                        RowField::Image => layout.image_col,
+                        RowField::Q(c) => layout.q_col[c],
+                        RowField::S => layout.s_col,
+                        RowField::L => layout.l_col,
+                        RowField::Dec => layout.dec_col,
+                    },
+                )
+            })?;
+            on_row(&row, obs)?;
+        }
+        let totals = validator.finish();
+        if let Some(stats) = &self.scanned {
+            if stats.rows != totals.rows {
+                return Err(wrap(FileError::new(
+                    path,
+                    FileErrorKind::Changed(format!(
+                        "{} rows now, {} when scanned",
+                        totals.rows, stats.rows
+                    )),
+                )));
+            }
+        }
+        Ok(PassTotals {
+            bytes: reader.bytes,
+            ..totals
+        })
+    }
+}
+
+fn header_error(path: &Path, kind: FileErrorKind, col: usize) -> FileError {
+    let e = FileError::new(path, kind).at_line(1);
+    match &e.kind {
+        FileErrorKind::DuplicateColumn(n) => {
+            let n = n.clone();
+            e.at_column(col + 1, n)
+        }
+        _ => e,
+    }
+}
+
+fn read_layout(path: &Path, carry_extras: bool) -> Result<Layout, FileError> {
+    let file = File::open(path).map_err(|e| FileError::io(path, e))?;
+    let mut reader = LineReader::new(file);
+    let header = match reader
+        .next_line()
+        .map_err(|k| FileError::new(path, k).at_line(1))?
+    {
+        Some(r) => header_names(reader.bytes_of(r)),
+        None => return Err(FileError::new(path, FileErrorKind::Empty)),
+    };
+    if header.len() == 1 && header[0].is_empty() {
+        return Err(FileError::new(path, FileErrorKind::Empty).at_line(1));
+    }
+    Layout::from_header(header, carry_extras).map_err(|(k, c)| header_error(path, k, c))
+}
+
+/// Splits and parses one data line; the error names the 0-based field when there is one.
+#[inline]
+fn parse_row(layout: &Layout, line: &[u8]) -> Result<ObsRow, (FileErrorKind, Option<usize>)> {
+    let n = layout.roles.len();
+    let mut row = ObsRow {
+        image: 0,
+        q: [0.0; 4],
+        s: 0.0,
+        l: 0.0,
+        ra_deg: 0.0,
+        dec_deg: 0.0,
+        velocity_kms: None,
+        star_id: None,
+        mag: None,
+    };
+    let mut v = [0.0; 3];
+    let mut rest = line;
+    for (i, role) in layout.roles.iter().enumerate() {
+        let field = match memchr(b',', rest) {
+            Some(p) => {
+                let f = &rest[..p];
+                rest = &rest[p + 1..];
+                if i + 1 == n {
+                    let got = n + field_count(rest);
+                    return Err((FileErrorKind::FieldCount { expected: n, got }, None));
+                }
+                f
+            }
+            None => {
+                if i + 1 < n {
+                    return Err((
+                        FileErrorKind::FieldCount {
+                            expected: n,
+                            got: i + 1,
+                        },
+                        None,
+                    ));
+                }
+                rest
+            }
+        };
+        let num = |f: &[u8]| parse_f64(f).map_err(|k| (k, Some(i)));
+        match *role {
+            Role::Image => row.image = parse_u64(field).map_err(|k| (k, Some(i)))?,
+            Role::Q(k) => row.q[k] = num(field)?,
+            Role::S => row.s = num(field)?,
+            Role::L => row.l = num(field)?,
+            Role::Ra => row.ra_deg = num(field)?,
+            Role::Dec => row.dec_deg = num(field)?,
+            Role::V(k) => v[k] = num(field)?,
+            Role::StarId => row.star_id = parse_u64(field).ok(),
+            Role::Mag => row.mag = parse_f64(field).ok(),
+            Role::Ignored => {}
+        }
+    }
+    if layout.has_velocity {
+        row.velocity_kms = Some(v);
+    }
+    Ok(row)
+}
+
+impl ObservationSource<Observation> for ObservationFile {
+    fn pass(
+        &mut self,
+        visit: &mut dyn FnMut(&[Observation]) -> Result<(), EstimationError>,
+    ) -> Result<(), EstimationError> {
+        self.try_for_each_chunk(|e| EstimationError::Source(Box::new(e)), visit)
+    }
+}
+
+/// Reads and validates every observation of `path` (tests, small files).
+pub fn read_all(path: impl AsRef<Path>, detector: Detector) -> Result<Vec<Observation>, FileError> {
+    ObservationFile::open(path, detector)?.read_all()
+}

@@ -1,0 +1,10 @@
+//! Observation files (SPEC §8): the row type (`row`), the validation every reader applies
+//! (`validate`), the CSV reader (`csv`) and writer (`writer`), the Arrow IPC reader and
+//! writer (`arrow`), and the spill file of validated observations (`spill`).
+
+pub mod arrow;
+pub mod csv;
+pub mod row;
+pub mod spill;
+pub mod validate;
+pub mod writer;
