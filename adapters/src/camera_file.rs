@@ -1,19 +1,23 @@
 //! The camera description TOML of SPEC §9: `[detector]` (width, height, pixel_pitch_mm),
 //! `[external]` (initial mounting angles pitch_deg, roll_deg, yaw_deg) and `[internal]`
-//! (`model = "pinhole"` with focal_mm, x0_px, y0_px, or `model = "strict"` with all of
-//! focal_mm, x0_px, y0_px, phi_deg, omega_deg, kappa_deg, scale, k1, p1, p2).
+//! (`model = NAME` and the model's own fields: `pinhole` has focal_mm, x0_px, y0_px;
+//! `strict` adds phi_deg, omega_deg, kappa_deg, scale, k1, p1, p2). `[internal]` is read
+//! through the model's own serde form and validation (`navcal_models::camera::registry`),
+//! so any registered model with a camera-file form is accepted under its own keys.
 //!
 //! Unknown, missing and misplaced keys are errors, so a typo never passes silently; every
 //! error names the file and the line:column of the offending key or value (from toml's
-//! spans). Numbers are checked for physical sanity (sizes, pitch, focal length, scale > 0,
-//! everything finite). The writer prints shortest round-trip floats and chooses each
+//! spans). Numbers are checked for physical sanity (sizes, pitch here; the internal
+//! model's values by the model). The writer prints shortest round-trip floats and chooses each
 //! angle's decimal degrees so that reading it back gives the identical radians.
 
+use std::collections::BTreeMap;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
+use navcal_models::camera::registry::{self, Field, FieldError};
 use navcal_models::frames::{Detector, Mounting};
-use navcal_models::{CameraModel, Pinhole, StrictCamera};
+use navcal_models::CameraModel;
 use serde::Deserialize;
 use toml::Spanned;
 
@@ -25,7 +29,7 @@ pub struct CameraFile {
     pub detector: Detector,
     /// Mounting angles in radians.
     pub mounting: Mounting,
-    /// `Pinhole` or `StrictCamera`, built on `detector`.
+    /// A model with a camera-file form (pinhole, strict), built on `detector`.
     pub internal: Box<dyn CameraModel>,
 }
 
@@ -53,52 +57,16 @@ struct ExternalToml {
     yaw_deg: Spanned<f64>,
 }
 
-/// Every key either model may have; which are required depends on `model`. Kept flat (not
-/// a tagged enum) so toml reports unknown keys at their own position.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct InternalToml {
-    model: Spanned<String>,
-    focal_mm: Option<Spanned<f64>>,
-    x0_px: Option<Spanned<f64>>,
-    y0_px: Option<Spanned<f64>>,
-    phi_deg: Option<Spanned<f64>>,
-    omega_deg: Option<Spanned<f64>>,
-    kappa_deg: Option<Spanned<f64>>,
-    scale: Option<Spanned<f64>>,
-    k1: Option<Spanned<f64>>,
-    p1: Option<Spanned<f64>>,
-    p2: Option<Spanned<f64>>,
-}
+/// `model` and the model's own keys, with their positions.
+type InternalToml = BTreeMap<Spanned<String>, Spanned<toml::Value>>;
 
-const PINHOLE_KEYS: [&str; 3] = ["focal_mm", "x0_px", "y0_px"];
-const STRICT_KEYS: [&str; 10] = [
-    "focal_mm",
-    "x0_px",
-    "y0_px",
-    "phi_deg",
-    "omega_deg",
-    "kappa_deg",
-    "scale",
-    "k1",
-    "p1",
-    "p2",
-];
-
-impl InternalToml {
-    fn entries(&self) -> [(&'static str, &Option<Spanned<f64>>); 10] {
-        [
-            ("focal_mm", &self.focal_mm),
-            ("x0_px", &self.x0_px),
-            ("y0_px", &self.y0_px),
-            ("phi_deg", &self.phi_deg),
-            ("omega_deg", &self.omega_deg),
-            ("kappa_deg", &self.kappa_deg),
-            ("scale", &self.scale),
-            ("k1", &self.k1),
-            ("p1", &self.p1),
-            ("p2", &self.p2),
-        ]
+fn field(v: &toml::Value) -> Field {
+    match v {
+        toml::Value::Float(x) => Field::Number(*x),
+        toml::Value::Integer(i) => Field::Integer(*i),
+        toml::Value::String(s) => Field::Text(s.clone()),
+        toml::Value::Boolean(b) => Field::Bool(*b),
+        other => Field::Json(serde_json::to_value(other).unwrap_or_default()),
     }
 }
 
@@ -151,6 +119,100 @@ impl Ctx<'_> {
         }
     }
 
+    /// The `[internal]` table as the model it names, through the model's serde form; each
+    /// error is placed at the key or value it concerns.
+    fn internal(
+        &self,
+        table: Spanned<InternalToml>,
+        detector: Detector,
+    ) -> Result<Box<dyn CameraModel>, FileError> {
+        let span = table.span();
+        let mut entries: Vec<_> = table.into_inner().into_iter().collect();
+        entries.sort_by_key(|(k, _)| k.span().start);
+        let kinds = registry::file_kind_names();
+        let Some(i) = entries.iter().position(|(k, _)| k.get_ref() == "model") else {
+            return Err(self.invalid(
+                span,
+                format!("[internal] needs key `model` (one of {kinds})"),
+            ));
+        };
+        let (_, model) = entries.remove(i);
+        let Some(name) = model.get_ref().as_str().map(str::to_string) else {
+            return Err(self.invalid(
+                model.span(),
+                format!("`model` must be a string, one of {kinds}"),
+            ));
+        };
+        let value_span = |key: &str| {
+            entries
+                .iter()
+                .find(|(k, _)| k.get_ref() == key)
+                .map(|(k, v)| (k.span(), v.span()))
+        };
+        let fields = entries
+            .iter()
+            .map(|(k, v)| (k.get_ref().clone(), field(v.get_ref())))
+            .collect();
+        let own_keys = || {
+            registry::kind(&name)
+                .map_or(Vec::new(), |k| k.fields())
+                .join(", ")
+        };
+        registry::from_fields(&name, detector, fields).map_err(|e| match e {
+            FieldError::UnknownKind { .. } => self.invalid(
+                model.span(),
+                format!("unknown internal model {name:?}, expected one of {kinds}"),
+            ),
+            FieldError::NoFileForm(_) => self.invalid(
+                model.span(),
+                format!("model {name:?} has no camera-file form (those that have: {kinds})"),
+            ),
+            FieldError::UnknownField { field, expected } => {
+                let (key_span, val_span) =
+                    value_span(&field).unwrap_or((span.clone(), span.clone()));
+                let elsewhere = registry::kinds()
+                    .iter()
+                    .any(|k| k.camera_file && k.fields().contains(&field.as_str()));
+                if elsewhere {
+                    self.invalid(
+                        val_span,
+                        format!(
+                            "key `{field}` is not a parameter of model {name:?} (it has {})",
+                            expected.join(", ")
+                        ),
+                    )
+                } else {
+                    let keys: Vec<String> = std::iter::once("model")
+                        .chain(expected)
+                        .map(|k| format!("`{k}`"))
+                        .collect();
+                    self.err(
+                        key_span,
+                        FileErrorKind::Syntax(format!(
+                            "unknown field `{field}`, expected one of {}",
+                            keys.join(", ")
+                        )),
+                    )
+                }
+            }
+            FieldError::MissingField(key) => self.invalid(
+                span.clone(),
+                format!(
+                    "[internal] model {name:?} needs key `{key}` (all of {})",
+                    own_keys()
+                ),
+            ),
+            // The model names the offending key in backquotes.
+            FieldError::Invalid(msg) => {
+                let at = entries
+                    .iter()
+                    .find(|(k, _)| msg.contains(&format!("`{}`", k.get_ref())))
+                    .map_or(span.clone(), |(_, v)| v.span());
+                self.invalid(at, msg)
+            }
+        })
+    }
+
     fn size(&self, key: &str, v: &Spanned<i64>) -> Result<u32, FileError> {
         let x = *v.get_ref();
         match u32::try_from(x) {
@@ -199,66 +261,7 @@ impl CameraFile {
             ctx.finite("yaw_deg", &e.yaw_deg)?,
         );
 
-        let internal_span = raw.internal.span();
-        let i = raw.internal.get_ref();
-        let model = i.model.get_ref().as_str();
-        let keys: &[&str] = match model {
-            "pinhole" => &PINHOLE_KEYS,
-            "strict" => &STRICT_KEYS,
-            other => {
-                return Err(ctx.invalid(
-                    i.model.span(),
-                    format!("unknown internal model {other:?}, expected \"pinhole\" or \"strict\""),
-                ))
-            }
-        };
-        for (key, value) in i.entries() {
-            match (keys.contains(&key), value) {
-                (false, Some(v)) => {
-                    return Err(ctx.invalid(
-                        v.span(),
-                        format!(
-                            "key `{key}` is not a parameter of model {model:?} (it has {})",
-                            keys.join(", ")
-                        ),
-                    ))
-                }
-                (true, None) => {
-                    return Err(ctx.invalid(
-                        internal_span.clone(),
-                        format!(
-                            "[internal] model {model:?} needs key `{key}` (all of {})",
-                            keys.join(", ")
-                        ),
-                    ))
-                }
-                _ => {}
-            }
-        }
-        // Every key of `keys` is present now.
-        fn get(v: &Option<Spanned<f64>>) -> &Spanned<f64> {
-            v.as_ref().expect("checked above")
-        }
-        let focal_mm = ctx.positive("focal_mm", get(&i.focal_mm))?;
-        let x0_px = ctx.finite("x0_px", get(&i.x0_px))?;
-        let y0_px = ctx.finite("y0_px", get(&i.y0_px))?;
-        let internal: Box<dyn CameraModel> = if model == "pinhole" {
-            Box::new(Pinhole::new(detector, focal_mm, x0_px, y0_px))
-        } else {
-            Box::new(StrictCamera {
-                detector,
-                focal_mm,
-                x0_px,
-                y0_px,
-                phi_deg: ctx.finite("phi_deg", get(&i.phi_deg))?,
-                omega_deg: ctx.finite("omega_deg", get(&i.omega_deg))?,
-                kappa_deg: ctx.finite("kappa_deg", get(&i.kappa_deg))?,
-                scale: ctx.positive("scale", get(&i.scale))?,
-                k1: ctx.finite("k1", get(&i.k1))?,
-                p1: ctx.finite("p1", get(&i.p1))?,
-                p2: ctx.finite("p2", get(&i.p2))?,
-            })
-        };
+        let internal = ctx.internal(raw.internal, detector)?;
         Ok(Self {
             detector,
             mounting,
@@ -266,8 +269,8 @@ impl CameraFile {
         })
     }
 
-    /// The TOML text of this camera. Only pinhole and strict internal models have a camera
-    /// file form (SPEC §9).
+    /// The TOML text of this camera. Only models registered with a camera-file form
+    /// (pinhole, strict) can be written (SPEC §9).
     pub fn to_toml_string(&self) -> Result<String, FileError> {
         self.render()
             .map_err(|m| FileError::new(PathBuf::from("<camera>"), FileErrorKind::Invalid(m)))
@@ -291,19 +294,8 @@ impl CameraFile {
             ));
         }
         let kind = self.internal.kind();
-        let keys: &[&str] = match kind {
-            "pinhole" => &PINHOLE_KEYS,
-            "strict" => &STRICT_KEYS,
-            other => {
-                return Err(format!(
-                    "a camera file cannot hold a {other:?} internal model (only pinhole or strict)"
-                ))
-            }
-        };
-        // The models serialise their fields in file units under the same names as the
-        // camera file's keys, so read them from there instead of knowing each model's
-        // parameter order.
-        let value = serde_json::to_value(&*self.internal).map_err(|e| e.to_string())?;
+        // The model's own fields in file units, as the reader takes them.
+        let fields = registry::to_fields(&*self.internal).map_err(|e| e.to_string())?;
         let mut buf = ryu::Buffer::new();
         let mut num = |key: &str, x: f64| -> Result<String, String> {
             if x.is_finite() {
@@ -323,11 +315,7 @@ impl CameraFile {
         out += &num("roll_deg", r)?;
         out += &num("yaw_deg", y)?;
         out += &format!("\n[internal]\nmodel = \"{kind}\"\n");
-        for key in keys {
-            let x = value
-                .get(key)
-                .and_then(|v| v.as_f64())
-                .ok_or_else(|| format!("the {kind} model has no number `{key}`"))?;
+        for (key, x) in fields {
             out += &num(key, x)?;
         }
         Ok(out)

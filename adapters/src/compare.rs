@@ -227,42 +227,23 @@ pub fn scheme_by_name(name: &str) -> Result<Scheme, String> {
     })
 }
 
-/// A model by the names of the config.
+/// A model by the names of the config (`NAME`, or `NAME-N` for kinds with a degree).
 pub fn model_by_name(name: &str) -> Result<ModelChoice, String> {
-    match name {
-        "strict" => Ok(ModelChoice::Strict),
-        "pinhole" => Ok(ModelChoice::Pinhole),
-        _ => match name.strip_prefix("polynomial-").map(str::parse::<u32>) {
-            Some(Ok(d)) if (1..=5).contains(&d) => Ok(ModelChoice::Polynomial { degree: d }),
-            Some(_) => Err(format!("model `{name}`: polynomial degree must be 1..=5")),
-            None => Err(format!(
-                "unknown model `{name}` (strict, pinhole, polynomial-N)"
-            )),
-        },
-    }
+    ModelChoice::parse(name).map_err(|e| format!("model `{name}`: {e}"))
 }
 
-/// Parameter names a model's calibration problem has.
-fn model_parameter_names(model: ModelChoice, detector: navcal_models::Detector) -> Vec<String> {
-    let cam: Box<dyn CameraModel> = match model {
-        ModelChoice::Strict => Box::new(navcal_models::StrictCamera::new(detector, 1.0, 0.0, 0.0)),
-        ModelChoice::Pinhole => Box::new(navcal_models::Pinhole::new(detector, 1.0, 0.0, 0.0)),
-        ModelChoice::Polynomial { degree } => {
-            let n = navcal_models::camera::polynomial::n_terms(degree);
-            let mut v: Vec<String> = (0..n).map(|k| format!("ax{k}")).collect();
-            v.extend((0..n).map(|k| format!("ay{k}")));
-            return ["pitch", "roll", "yaw"]
-                .iter()
-                .map(|s| s.to_string())
-                .chain(v)
-                .collect();
-        }
-    };
-    CalibrationProblem::new(cam.as_ref(), 1.0)
+/// Parameter names a model's calibration problem has: those of the model started from the
+/// scenario's ground camera, as a run starts it.
+fn model_parameter_names(
+    model: ModelChoice,
+    ground: &dyn CameraModel,
+) -> Result<Vec<String>, String> {
+    let cam = starting_camera(ground, model).map_err(|e| format!("model `{model}`: {e}"))?;
+    Ok(CalibrationProblem::new(cam.as_ref(), 1.0)
         .parameters_owned()
         .into_iter()
         .map(|p| p.name)
-        .collect()
+        .collect())
 }
 
 impl CompareConfig {
@@ -293,7 +274,7 @@ impl CompareConfig {
         if self.matrix.is_empty() {
             return Err("`matrix` lists no combination".into());
         }
-        let detector = self.scenario.camera.detector;
+        let ground = self.scenario.ground_camera().model();
         let mut out: Vec<Combination> = Vec::new();
         let mut seen = BTreeSet::new();
         for (i, e) in self.matrix.iter().enumerate() {
@@ -317,8 +298,9 @@ impl CompareConfig {
                 .map_err(at)?;
             let names: Vec<Vec<String>> = models
                 .iter()
-                .map(|(_, c)| model_parameter_names(*c, detector))
-                .collect();
+                .map(|(_, c)| model_parameter_names(*c, ground.as_ref()))
+                .collect::<Result<_, _>>()
+                .map_err(at)?;
             for (key, list) in [("fix", &e.fix), ("free", &e.free)] {
                 for f in list {
                     if !names.iter().any(|n| n.contains(f)) {
@@ -1021,7 +1003,7 @@ pub fn run_compare(
     let heat_label = cfg.heatmap.clone().or_else(|| {
         combos
             .iter()
-            .find(|c| c.scheme == "joint" && c.model == ModelChoice::Strict)
+            .find(|c| c.scheme == "joint" && c.model.name() == "strict")
             .map(|c| c.label.clone())
     });
     for run in 0..cfg.runs {
@@ -1233,14 +1215,10 @@ fn summarise(comb: &Combination, runs: &[RunRecord], truth: &[(String, f64)]) ->
                     .filter_map(|t| t.formal_sd)
                     .map(|s| s * k),
             );
-            // The true model is strict: its parameters are the truth of a strict or
-            // pinhole fit's parameters of the same name (x0, f...), not of a polynomial's.
-            let has_truth = external || !matches!(comb.model, ModelChoice::Polynomial { .. });
-            let mean_error = if has_truth {
-                truth_of(&tv.name, truth).map(|t| mean(values.iter().copied()) - t * k)
-            } else {
-                None
-            };
+            // The true model is strict: its parameters are the truth of any fit's parameters
+            // of the same name (x0, f...); a polynomial's (ax0...) have none.
+            let mean_error =
+                truth_of(&tv.name, truth).map(|t| mean(values.iter().copied()) - t * k);
             scatter.push(Scatter {
                 name: tv.name.clone(),
                 unit: if external {

@@ -79,7 +79,7 @@ fn default_scheme() -> Scheme {
     Scheme::stepwise(1)
 }
 fn default_model() -> ModelChoice {
-    ModelChoice::Polynomial { degree: 3 }
+    ModelChoice::polynomial(3)
 }
 fn default_solver() -> Box<dyn Solver> {
     Box::new(GaussNewton::default())
@@ -455,7 +455,7 @@ pub fn run_paper(
     let ground = sim.truth.ground;
     let truth_cam = sim.truth.true_camera.clone();
     let true_m = sim.truth.true_mounting();
-    let model = ModelChoice::Polynomial { degree: cfg.degree };
+    let model = ModelChoice::polynomial(cfg.degree);
     let camera0 = starting_camera(ground.model().as_ref(), model).map_err(|source| {
         ExperimentError::Calibration {
             id: "start".into(),

@@ -8,11 +8,10 @@ use navcal_estimator::{
     EstimationError, GaussNewton, LevenbergMarquardt, ObservationSource, RobustLoss, Scheme,
     SchemeState, SchemeSummary, Solver,
 };
-use navcal_models::camera::{fit_polynomial, CameraModel, Pinhole, StrictCamera};
+use navcal_models::camera::CameraModel;
 use navcal_models::frames::Mounting;
 use navcal_models::problems::{AttitudeNuisance, CalibrationLinearization, CalibrationProblem};
 use navcal_models::Observation;
-use serde::{Deserialize, Serialize};
 
 use crate::calib_file::{
     Calibration, CalibrationOptions, ExternalAngles, FlaggedRow, FormalEntry, FormalUncertainty,
@@ -32,35 +31,8 @@ pub enum PipelineError {
     Model(#[from] navcal_models::ModelError),
 }
 
-/// The internal model to estimate (`--model`, `--degree`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case")]
-pub enum ModelChoice {
-    Polynomial { degree: u32 },
-    Strict,
-    Pinhole,
-}
-
-impl ModelChoice {
-    pub fn from_cli(model: &str, degree: u32) -> Result<Self, PipelineError> {
-        match model {
-            "polynomial" => Ok(Self::Polynomial { degree }),
-            "strict" => Ok(Self::Strict),
-            "pinhole" => Ok(Self::Pinhole),
-            other => Err(PipelineError::Config(format!(
-                "unknown model `{other}` (polynomial, strict, pinhole)"
-            ))),
-        }
-    }
-
-    pub fn name(&self) -> &'static str {
-        match self {
-            Self::Polynomial { .. } => "polynomial",
-            Self::Strict => "strict",
-            Self::Pinhole => "pinhole",
-        }
-    }
-}
+/// The internal model to estimate (`--model`, `--degree`): data over the models' registry.
+pub use navcal_models::camera::ModelChoice;
 
 /// Options of one calibration (SPEC §9 flags).
 #[derive(Debug)]
@@ -78,7 +50,7 @@ impl CalibrateConfig {
     pub fn paper() -> Self {
         Self {
             scheme: Scheme::stepwise(1),
-            model: ModelChoice::Polynomial { degree: 3 },
+            model: ModelChoice::polynomial(3),
             solver: Box::new(GaussNewton::default()),
             centroid_sigma_px: None,
             attitude_sigma_arcsec: None,
@@ -130,40 +102,12 @@ pub fn robust_by_name(name: &str, k: f64) -> Result<RobustLoss, PipelineError> {
 }
 
 /// The starting internal model of the kind asked for, from whatever model the camera file
-/// or an earlier calibration gives: a polynomial is fitted to a pinhole or strict model over
-/// the detector (that is how a ground calibration becomes the polynomial's start); a strict
-/// model starts from a pinhole's focal length and principal point.
+/// or an earlier calibration gives, by the kind's own rule ([`navcal_models::ModelKind::start`]).
 pub fn starting_camera(
     start: &dyn CameraModel,
     choice: ModelChoice,
 ) -> Result<Box<dyn CameraModel>, PipelineError> {
-    let d = *start.detector();
-    match (choice, start.kind()) {
-        (ModelChoice::Polynomial { degree }, "polynomial") => {
-            let v = start.values();
-            let n = navcal_models::camera::polynomial::n_terms(degree);
-            if v.len() == 2 * n {
-                Ok(start.clone_box())
-            } else {
-                Ok(Box::new(fit_polynomial(start, degree, 8)?))
-            }
-        }
-        (ModelChoice::Polynomial { degree }, _) => Ok(Box::new(fit_polynomial(start, degree, 8)?)),
-        (ModelChoice::Strict, "strict") => Ok(start.clone_box()),
-        (ModelChoice::Strict, "pinhole") => {
-            let v = start.values();
-            Ok(Box::new(StrictCamera::new(d, v[2], v[0], v[1])))
-        }
-        (ModelChoice::Pinhole, "pinhole") => Ok(start.clone_box()),
-        (ModelChoice::Pinhole, "strict") => {
-            let v = start.values();
-            Ok(Box::new(Pinhole::new(d, v[2], v[0], v[1])))
-        }
-        (c, k) => Err(PipelineError::Config(format!(
-            "cannot start a {} model from a {k} model",
-            c.name()
-        ))),
-    }
+    Ok(choice.start(start)?)
 }
 
 /// The outcome of a calibration run.

@@ -86,7 +86,7 @@ impl Weighting {
         };
         CalibrateConfig {
             scheme: Scheme::stepwise(1),
-            model: ModelChoice::Polynomial { degree },
+            model: ModelChoice::polynomial(degree),
             solver: Box::new(GaussNewton::default()),
             centroid_sigma_px: c,
             attitude_sigma_arcsec: a,

@@ -14,6 +14,7 @@ use navcal_adapters::pipeline::{
 };
 use navcal_adapters::pixels::{run_los, Frame};
 use navcal_estimator::Scheme;
+use navcal_models::camera::registry;
 
 #[derive(Args, Debug)]
 #[command(after_help = "Examples:
@@ -35,11 +36,9 @@ pub struct CalibrateArgs {
     /// stepwise | joint | internal-only | external-only
     #[arg(long, default_value = "stepwise")]
     pub scheme: String,
-    /// polynomial | strict | pinhole
-    #[arg(long, default_value = "polynomial")]
+    #[arg(long, default_value = "polynomial", help = model_help(), value_parser = model_name)]
     pub model: String,
-    /// Total degree of the polynomial model (1-5).
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, help = degree_help())]
     pub degree: u32,
     /// gauss-newton | lm (also argmin-gauss-newton | argmin-lm)
     #[arg(long, default_value = "gauss-newton")]
@@ -76,16 +75,43 @@ pub struct CalibrateArgs {
     pub scratch_dir: Option<PathBuf>,
 }
 
+/// `--model`'s help: the registered camera model kinds.
+fn model_help() -> String {
+    let kinds: Vec<String> = registry::kinds()
+        .iter()
+        .map(|k| format!("{} ({})", k.name, k.about))
+        .collect();
+    format!("Camera model to estimate: {}", kinds.join("; "))
+}
+
+/// `--degree`'s help: the kinds that take a degree and their ranges.
+fn degree_help() -> String {
+    let ranges: Vec<String> = registry::kinds()
+        .iter()
+        .filter_map(|k| {
+            let r = k.degrees.as_ref()?;
+            Some(format!("{} {}-{}", k.name, r.start(), r.end()))
+        })
+        .collect();
+    format!(
+        "Total degree, for models that take one ({}); ignored by the others",
+        ranges.join(", ")
+    )
+}
+
+/// `--model`'s parser: a registered kind name.
+fn model_name(s: &str) -> Result<String, String> {
+    registry::kind(s)
+        .map(|k| k.name.to_string())
+        .map_err(|e| e.to_string())
+}
+
 pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     let camera = CameraFile::read(&a.camera)?;
     let mut scheme = Scheme::by_name(&a.scheme)?;
     scheme.name = a.scheme.clone();
-    let model = ModelChoice::from_cli(&a.model, a.degree)?;
-    if let ModelChoice::Polynomial { degree } = model {
-        if !(1..=5).contains(&degree) {
-            bail!("--degree must be 1 to 5, got {degree}");
-        }
-    }
+    let model = ModelChoice::from_cli(&a.model, a.degree)
+        .map_err(|e| anyhow::anyhow!("--model {} --degree {}: {e}", a.model, a.degree))?;
     let cfg = CalibrateConfig {
         scheme,
         model,

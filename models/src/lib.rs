@@ -6,7 +6,9 @@ pub mod frames;
 pub mod observation;
 pub mod problems;
 
-pub use camera::{CameraModel, ModelError, Pinhole, PointingPolynomial, StrictCamera};
+pub use camera::{
+    CameraModel, ModelChoice, ModelError, ModelKind, Pinhole, PointingPolynomial, StrictCamera,
+};
 pub use frames::{Attitude, Detector, Mounting};
 pub use observation::Observation;
 pub use problems::{AttitudeNuisance, CalibrationLinearization, CalibrationProblem};

@@ -187,11 +187,7 @@ fn paper_data(images: usize) -> (Vec<Observation>, navcal_adapters::simulate::Tr
 fn internal_only_equals_an_independent_dense_solve() {
     let (obs, truth) = paper_data(400);
     let obs = first_images(&obs, 400);
-    let cam0 = starting_camera(
-        truth.ground.model().as_ref(),
-        ModelChoice::Polynomial { degree: 3 },
-    )
-    .unwrap();
+    let cam0 = starting_camera(truth.ground.model().as_ref(), ModelChoice::polynomial(3)).unwrap();
     let true_m = truth.true_mounting();
     let mut cfg = CalibrateConfig::paper();
     cfg.scheme = Scheme::internal_only();
@@ -216,11 +212,7 @@ fn internal_only_equals_an_independent_dense_solve() {
 #[test]
 fn stepwise_equals_an_independent_dense_solve() {
     let (obs, truth) = paper_data(300);
-    let cam0 = starting_camera(
-        truth.ground.model().as_ref(),
-        ModelChoice::Polynomial { degree: 3 },
-    )
-    .unwrap();
+    let cam0 = starting_camera(truth.ground.model().as_ref(), ModelChoice::polynomial(3)).unwrap();
     let m0 = truth.ground.mounting();
     // The paper's ε (1e-9 on the scaled step) leaves the external angles ~1e-6" short of
     // the optimum, since Gauss-Newton converges only linearly on a problem with residuals;

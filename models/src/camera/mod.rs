@@ -5,10 +5,13 @@
 //! dimensionless), exposes the Jacobian of the tangents with respect to its parameters
 //! (for the internal and joint solves) and to the pixel (for the Newton inverse), and is
 //! serde + typetag so configs and calibration files name it by kind (`"model": "strict"`).
+//! Every kind also registers a [`registry::ModelKind`] (name, degrees, camera-file form,
+//! starting-model rule), which is all the rest of navcal knows about it.
 
 pub mod fit;
 pub mod pinhole;
 pub mod polynomial;
+pub mod registry;
 pub mod strict;
 
 use nalgebra::{Matrix2, Vector2, Vector3};
@@ -19,6 +22,7 @@ use navcal_estimator::Parameter;
 pub use fit::fit_polynomial;
 pub use pinhole::Pinhole;
 pub use polynomial::PointingPolynomial;
+pub use registry::{ModelChoice, ModelKind};
 pub use strict::StrictCamera;
 
 /// Errors of camera models.
@@ -40,6 +44,52 @@ pub enum ModelError {
     },
     #[error("invalid model: {0}")]
     Invalid(String),
+    #[error("unknown camera model `{name}` (registered: {known})")]
+    UnknownKind { name: String, known: String },
+    #[error("model `{kind}` needs a degree in {range}{}", got.map_or(String::new(), |d| format!(", got {d}")))]
+    Degree {
+        kind: &'static str,
+        got: Option<u32>,
+        range: String,
+    },
+    #[error("cannot start a {to} model from a {from} model")]
+    NoConversion {
+        to: &'static str,
+        from: &'static str,
+    },
+}
+
+/// Validation helpers of the models' fields, so every model words a bad value the same way
+/// and names the field (the camera file reader locates the error by that name).
+pub(crate) fn check_finite(kind: &str, key: &str, x: f64) -> Result<f64, ModelError> {
+    if x.is_finite() {
+        Ok(x)
+    } else {
+        Err(ModelError::Invalid(format!(
+            "{kind}: `{key}` must be a finite number, got {x}"
+        )))
+    }
+}
+
+pub(crate) fn check_positive(kind: &str, key: &str, x: f64) -> Result<f64, ModelError> {
+    if check_finite(kind, key, x)? > 0.0 {
+        Ok(x)
+    } else {
+        Err(ModelError::Invalid(format!(
+            "{kind}: `{key}` must be > 0, got {x}"
+        )))
+    }
+}
+
+/// A detector a model can be evaluated on: non-empty, positive finite pitch.
+pub(crate) fn check_detector(kind: &str, d: &Detector) -> Result<(), ModelError> {
+    if d.width == 0 || d.height == 0 {
+        return Err(ModelError::Invalid(format!(
+            "{kind}: detector {}x{} is empty",
+            d.width, d.height
+        )));
+    }
+    check_positive(kind, "pixel_pitch_mm", d.pixel_pitch_mm).map(|_| ())
 }
 
 /// Tolerance of every inverse projection (SPEC §3).

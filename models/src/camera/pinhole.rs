@@ -4,17 +4,65 @@
 use nalgebra::{Matrix2, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::{CameraModel, ModelError};
+use super::registry::{focal_and_principal_point, no_conversion, ModelKind};
+use super::{check_detector, check_finite, check_positive, CameraModel, ModelError};
 use crate::frames::Detector;
 use navcal_estimator::Parameter;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "PinholeFile")]
 pub struct Pinhole {
     pub detector: Detector,
     pub focal_mm: f64,
     pub x0_px: f64,
     pub y0_px: f64,
+}
+
+/// What a file holds; validated into a [`Pinhole`] (positive focal length, finite
+/// principal point, a usable detector).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PinholeFile {
+    detector: Detector,
+    focal_mm: f64,
+    x0_px: f64,
+    y0_px: f64,
+}
+
+impl TryFrom<PinholeFile> for Pinhole {
+    type Error = ModelError;
+
+    fn try_from(f: PinholeFile) -> Result<Self, ModelError> {
+        check_detector("pinhole", &f.detector)?;
+        Ok(Pinhole::new(
+            f.detector,
+            check_positive("pinhole", "focal_mm", f.focal_mm)?,
+            check_finite("pinhole", "x0_px", f.x0_px)?,
+            check_finite("pinhole", "y0_px", f.y0_px)?,
+        ))
+    }
+}
+
+crate::register_camera_model!(ModelKind {
+    name: "pinhole",
+    about: "pinhole (principal point and focal length)",
+    degrees: None,
+    camera_file: true,
+    start: start_pinhole,
+});
+
+/// A pinhole is kept, or taken from any model with `f`, `x0`, `y0` (a strict model's
+/// rotation, scale and distortion dropped).
+fn start_pinhole(
+    from: &dyn CameraModel,
+    _degree: Option<u32>,
+) -> Result<Box<dyn CameraModel>, ModelError> {
+    if from.kind() == "pinhole" {
+        return Ok(from.clone_box());
+    }
+    let (f, x0, y0) =
+        focal_and_principal_point(from).ok_or_else(|| no_conversion("pinhole", from))?;
+    Ok(Box::new(Pinhole::new(*from.detector(), f, x0, y0)))
 }
 
 impl Pinhole {

@@ -16,12 +16,16 @@
 use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
+use super::registry::ModelKind;
 use super::{CameraModel, ModelError};
 use crate::frames::Detector;
 use navcal_estimator::Parameter;
 
 /// Highest supported total degree.
 pub const MAX_DEGREE: u32 = 5;
+
+/// The supported total degrees (`--degree`, `polynomial-N`).
+pub const DEGREES: std::ops::RangeInclusive<u32> = 1..=MAX_DEGREE;
 
 /// Exponents `(i, j)` of `x^i y^j` in term order, for the highest degree; degree `d` uses
 /// the first [`n_terms`]`(d)` entries.
@@ -68,12 +72,14 @@ pub fn exponents(degree: u32) -> Vec<(u32, u32)> {
 }
 
 fn check_degree(degree: u32) -> Result<(), ModelError> {
-    if (1..=MAX_DEGREE).contains(&degree) {
+    if DEGREES.contains(&degree) {
         Ok(())
     } else {
-        Err(ModelError::Invalid(format!(
-            "polynomial degree {degree} is not supported (1..={MAX_DEGREE})"
-        )))
+        Err(ModelError::Degree {
+            kind: "polynomial",
+            got: Some(degree),
+            range: format!("{}..={}", DEGREES.start(), DEGREES.end()),
+        })
     }
 }
 
@@ -259,6 +265,31 @@ fn raw_to_scaled_factors(d: &Detector, degree: u32) -> Vec<f64> {
         .iter()
         .map(|&(i, j)| hx.powi(i as i32) * hy.powi(j as i32))
         .collect()
+}
+
+crate::register_camera_model!(ModelKind {
+    name: "polynomial",
+    about: "pointing-angle polynomial of total degree N (--degree N, `polynomial-N` in configs)",
+    degrees: Some(DEGREES),
+    camera_file: false,
+    start: start_polynomial,
+});
+
+/// A polynomial of the same degree is kept; any other model is fitted over the detector
+/// (8 px grid), which is how a ground calibration becomes the polynomial's start.
+fn start_polynomial(
+    from: &dyn CameraModel,
+    degree: Option<u32>,
+) -> Result<Box<dyn CameraModel>, ModelError> {
+    let degree = degree.ok_or(ModelError::Degree {
+        kind: "polynomial",
+        got: None,
+        range: format!("{}..={}", DEGREES.start(), DEGREES.end()),
+    })?;
+    if from.kind() == "polynomial" && from.values().len() == 2 * n_terms(degree) {
+        return Ok(from.clone_box());
+    }
+    Ok(Box::new(super::fit_polynomial(from, degree, 8)?))
 }
 
 #[typetag::serde(name = "polynomial")]

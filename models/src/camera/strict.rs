@@ -9,7 +9,8 @@
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::{CameraModel, ModelError};
+use super::registry::{focal_and_principal_point, no_conversion, ModelKind};
+use super::{check_detector, check_finite, check_positive, CameraModel, ModelError};
 use crate::frames::{paper_detector, rx, ry, rz, Detector};
 use navcal_estimator::Parameter;
 
@@ -130,47 +131,21 @@ impl StrictCamera {
     /// Checks that the model can be evaluated: finite values, positive focal length,
     /// pixel pitch and scale, a non-empty detector.
     pub fn validate(&self) -> Result<(), ModelError> {
-        let d = &self.detector;
-        if d.width == 0 || d.height == 0 {
-            return Err(ModelError::Invalid(format!(
-                "strict: detector {}x{} is empty",
-                d.width, d.height
-            )));
-        }
-        if !(d.pixel_pitch_mm.is_finite() && d.pixel_pitch_mm > 0.0) {
-            return Err(ModelError::Invalid(format!(
-                "strict: pixel_pitch_mm = {} must be finite and > 0",
-                d.pixel_pitch_mm
-            )));
-        }
-        if !(self.focal_mm.is_finite() && self.focal_mm > 0.0) {
-            return Err(ModelError::Invalid(format!(
-                "strict: focal_mm = {} must be finite and > 0",
-                self.focal_mm
-            )));
-        }
-        if !(self.scale.is_finite() && self.scale > 0.0) {
-            return Err(ModelError::Invalid(format!(
-                "strict: scale = {} must be finite and > 0",
-                self.scale
-            )));
-        }
+        check_detector("strict", &self.detector)?;
+        check_positive("strict", "focal_mm", self.focal_mm)?;
         let named = [
             ("x0_px", self.x0_px),
             ("y0_px", self.y0_px),
             ("phi_deg", self.phi_deg),
             ("omega_deg", self.omega_deg),
             ("kappa_deg", self.kappa_deg),
-            ("k1", self.k1),
-            ("p1", self.p1),
-            ("p2", self.p2),
         ];
         for (name, v) in named {
-            if !v.is_finite() {
-                return Err(ModelError::Invalid(format!(
-                    "strict: {name} = {v} is not finite"
-                )));
-            }
+            check_finite("strict", name, v)?;
+        }
+        check_positive("strict", "scale", self.scale)?;
+        for (name, v) in [("k1", self.k1), ("p1", self.p1), ("p2", self.p2)] {
+            check_finite("strict", name, v)?;
         }
         Ok(())
     }
@@ -229,6 +204,27 @@ impl StrictCamera {
         let w = -e.t.z;
         Vector2::new((dd.x + e.tan.x * dt.z) / w, (dd.y + e.tan.y * dt.z) / w)
     }
+}
+
+crate::register_camera_model!(ModelKind {
+    name: "strict",
+    about: "strict physical model (principal point, focal length, detector rotation, scale, distortion)",
+    degrees: None,
+    camera_file: true,
+    start: start_strict,
+});
+
+/// A strict model is kept, or started distortion-free from any model with `f`, `x0`, `y0`.
+fn start_strict(
+    from: &dyn CameraModel,
+    _degree: Option<u32>,
+) -> Result<Box<dyn CameraModel>, ModelError> {
+    if from.kind() == "strict" {
+        return Ok(from.clone_box());
+    }
+    let (f, x0, y0) =
+        focal_and_principal_point(from).ok_or_else(|| no_conversion("strict", from))?;
+    Ok(Box::new(StrictCamera::new(*from.detector(), f, x0, y0)))
 }
 
 #[typetag::serde(name = "strict")]
