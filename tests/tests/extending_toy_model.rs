@@ -57,7 +57,12 @@ fn the_camera_file_reads_and_writes_the_toy_model() {
     assert_eq!(cam.internal.kind(), "radial-pinhole");
     assert_eq!(cam.internal.values(), vec![0.5, -0.25, 2100.0, 6e-8]);
     let text = cam.to_toml_string().unwrap();
-    assert!(text.contains("model = \"radial-pinhole\"\nfocal_mm = 2100\nx0_px = 0.5\ny0_px = -0.25\nk1 = 0.00000006\n"), "{text}");
+    assert!(
+        text.ends_with(
+            "[internal]\nmodel = \"radial-pinhole\"\nfocal_mm = 2100.0\nx0_px = 0.5\ny0_px = -0.25\nk1 = 6e-8\n"
+        ),
+        "{text}"
+    );
     let back = CameraFile::parse(&text, "camera.toml").unwrap();
     assert_eq!(back.internal.values(), cam.internal.values());
     // Its keys are checked like a built-in model's.
