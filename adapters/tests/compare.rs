@@ -100,7 +100,7 @@ fn shipped_config_parses_and_expands() {
     // 5 + 3 + 1 + 4 + 4 + 2 + 1 + 4 entries of the file's matrix.
     assert_eq!(combos.len(), 24);
     assert_eq!(combos[0].label, "stepwise · polynomial-3 · gauss-newton");
-    assert_eq!(combos[0].model, ModelChoice::Polynomial { degree: 3 });
+    assert_eq!(combos[0].model, ModelChoice::polynomial(3));
     let labels: std::collections::BTreeSet<_> = combos.iter().map(|c| &c.label).collect();
     assert_eq!(labels.len(), combos.len(), "labels are unique");
     assert!(combos
@@ -165,7 +165,7 @@ fn schemes_by_name_and_fixed_parameters() {
     let params = CalibrationProblem::new(&strict, 1.0).parameters_owned();
     let joint = combos
         .iter()
-        .find(|c| c.scheme == "joint" && c.model == ModelChoice::Strict)
+        .find(|c| c.scheme == "joint" && c.model.name() == "strict")
         .unwrap();
     assert_eq!(joint.fixed, vec!["scale".to_string()]);
     let s = joint.scheme(&params).unwrap();
@@ -175,7 +175,7 @@ fn schemes_by_name_and_fixed_parameters() {
     // The pinhole has no `scale`: nothing is fixed for it.
     let pin = combos
         .iter()
-        .find(|c| c.model == ModelChoice::Pinhole && c.scheme == "stepwise")
+        .find(|c| c.model.name() == "pinhole" && c.scheme == "stepwise")
         .unwrap();
     assert!(pin.fixed.is_empty());
     assert_eq!(pin.label, "stepwise · pinhole · lm");

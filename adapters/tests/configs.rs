@@ -15,7 +15,7 @@ fn run_stepwise_config_parses_to_what_the_readme_says() {
     assert_eq!(c.scheme.name, "stepwise");
     let stages: Vec<&str> = c.scheme.stages.iter().map(|s| s.name.as_str()).collect();
     assert_eq!(stages, ["external", "internal"]);
-    assert_eq!(c.model, ModelChoice::Polynomial { degree: 3 });
+    assert_eq!(c.model, ModelChoice::polynomial(3));
     assert_eq!(c.attitude_sigma_arcsec, Some(3.0));
     assert_eq!(c.robust, RobustLoss::Cauchy { k: 5.0 });
     assert_eq!(c.solver.name(), "gauss-newton");
