@@ -440,7 +440,7 @@ fn polynomial_terms_and_degrees() {
     for bad in [0, 6] {
         assert!(matches!(
             PointingPolynomial::new(paper_detector(), bad),
-            Err(ModelError::Invalid(_))
+            Err(ModelError::Degree { got: Some(b), .. }) if b == bad
         ));
         assert!(PointingPolynomial::from_raw(paper_detector(), bad, &[], &[]).is_err());
         assert!(fit_polynomial(&paper_pinhole(), bad, 8).is_err());

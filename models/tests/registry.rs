@@ -163,13 +163,13 @@ fn degrees_outside_the_range_name_the_range() {
         let e = ModelChoice::new("polynomial", Some(d)).unwrap_err();
         assert_eq!(
             e.to_string(),
-            format!("model `polynomial` needs a degree in 1..=5, got {d}")
+            format!("model `polynomial`: degree {d} is outside 1..=5")
         );
         assert!(ModelChoice::parse(&format!("polynomial-{d}")).is_err());
         assert!(ModelChoice::from_cli("polynomial", d).is_err());
     }
     let e = ModelChoice::new("polynomial", None).unwrap_err();
-    assert_eq!(e.to_string(), "model `polynomial` needs a degree in 1..=5");
+    assert_eq!(e.to_string(), "model `polynomial`: needs a degree in 1..=5");
     assert!(ModelChoice::parse("polynomial-x").is_err());
     let e = ModelChoice::new("strict", Some(3)).unwrap_err();
     assert!(e.to_string().contains("takes no degree"), "{e}");

@@ -46,7 +46,7 @@ pub enum ModelError {
     Invalid(String),
     #[error("unknown camera model `{name}` (registered: {known})")]
     UnknownKind { name: String, known: String },
-    #[error("model `{kind}` needs a degree in {range}{}", got.map_or(String::new(), |d| format!(", got {d}")))]
+    #[error("model `{kind}`: {}", got.map_or(format!("needs a degree in {range}"), |d| format!("degree {d} is outside {range}")))]
     Degree {
         kind: &'static str,
         got: Option<u32>,
