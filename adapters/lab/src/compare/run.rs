@@ -12,7 +12,7 @@ use navcal_models::camera::CameraModel;
 use navcal_models::frames::Mounting;
 use navcal_models::problems::{CalibrationLinearization, CalibrationProblem};
 use navcal_models::Observation;
-use navcal_pipeline::{solver_by_name, starting_camera, CalibrationRun, ModelChoice};
+use navcal_pipeline::{solver_by_name, starting_camera, CalibrationRun};
 use navcal_sim::evaluate::ARCSEC_PER_RAD;
 use navcal_sim::simulate::simulate;
 
@@ -304,7 +304,7 @@ pub fn run_compare(
     let heat_label = cfg.heatmap.clone().or_else(|| {
         combos
             .iter()
-            .find(|c| c.scheme == "joint" && c.model == ModelChoice::Strict)
+            .find(|c| c.scheme == "joint" && c.model.name() == "strict")
             .map(|c| c.label.clone())
     });
     for run in 0..cfg.runs {
@@ -516,14 +516,10 @@ fn summarise(comb: &Combination, runs: &[RunRecord], truth: &[(String, f64)]) ->
                     .filter_map(|t| t.formal_sd)
                     .map(|s| s * k),
             );
-            // The true model is strict: its parameters are the truth of a strict or
-            // pinhole fit's parameters of the same name (x0, f...), not of a polynomial's.
-            let has_truth = external || !matches!(comb.model, ModelChoice::Polynomial { .. });
-            let mean_error = if has_truth {
-                truth_of(&tv.name, truth).map(|t| mean(values.iter().copied()) - t * k)
-            } else {
-                None
-            };
+            // The true model is strict: its parameters are the truth of any fit's parameters
+            // of the same name (x0, f...); a polynomial's (ax0...) have none.
+            let mean_error =
+                truth_of(&tv.name, truth).map(|t| mean(values.iter().copied()) - t * k);
             scatter.push(Scatter {
                 name: tv.name.clone(),
                 unit: if external {
