@@ -41,7 +41,8 @@
 
 use nalgebra::{DMatrix, DVector, SymmetricEigen, Vector3};
 use navcal_estimator::{
-    EstimationError, Jacobian, Linearization, LocalParameters, SliceSource, StreamingLinearization,
+    EstimationError, Evaluator, Linearization, LocalParameters, Problem, SliceSource,
+    StreamingLinearization,
 };
 use navcal_models::camera::{fit_polynomial, CameraModel, PointingPolynomial};
 use navcal_models::frames::Mounting;
@@ -286,6 +287,10 @@ pub fn unit_weight_covariance(
     let mut jl = [0.0; 6];
     let mut jf = DVector::<f64>::zeros(nf);
     let mut group: Option<u64> = None;
+    let mut evaluator = problem.prepare(&x).map_err(|e| CrbError::Evaluation {
+        index: 0,
+        reason: e.0,
+    })?;
     let flush = |k: &mut DMatrix<f64>, kkt: &mut DMatrix<f64>| {
         *kkt += &*k * k.transpose();
         k.fill(0.0);
@@ -296,7 +301,7 @@ pub fn unit_weight_covariance(
             group = Some(o.image);
         }
         let fail = |e: navcal_estimator::EvalError| CrbError::Evaluation { index, reason: e.0 };
-        problem.jacobian(&x, o, &mut r, &mut jac).map_err(fail)?;
+        evaluator.jacobian(o, &mut r, &mut jac).map_err(fail)?;
         local.local_jacobian(&x, o, &mut jl).map_err(fail)?;
         for row in 0..2 {
             for (a, &c) in free.iter().enumerate() {

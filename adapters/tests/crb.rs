@@ -15,7 +15,7 @@ use navcal_adapters::crb::{
 use navcal_adapters::scenario::Scenario;
 use navcal_adapters::simulate::simulate;
 use navcal_adapters::study::{monte_carlo, no_progress, McConfig};
-use navcal_estimator::{Jacobian, LocalParameters};
+use navcal_estimator::{LocalParameters, Problem};
 use navcal_models::camera::{CameraModel, PointingPolynomial};
 use navcal_models::frames::Mounting;
 use navcal_models::problems::{AttitudeNuisance, CalibrationProblem};

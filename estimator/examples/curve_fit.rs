@@ -5,21 +5,22 @@
 //! `cargo run -p navcal-estimator --example curve_fit`
 
 use navcal_estimator::{
-    EvalError, FnSource, Jacobian, Parameter, Problem, Scheme, Solver, StreamingLinearization,
+    EvalError, Evaluator, FnSource, Parameter, Problem, Scheme, Solver, StreamingLinearization,
     Visit,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-/// The problem: parameter names, units, scales and groups, and per-observation residuals
-/// (`model − measurement`) with their Jacobian.
+/// The problem: parameter names, units, scales and groups; prepared at `x` once per pass,
+/// it gives per-observation residuals (`model − measurement`) with their Jacobian.
 struct Decay {
     params: Vec<Parameter>,
 }
 
 impl Problem for Decay {
     type Obs = (f64, f64); // (t, y)
+    type Evaluator<'a> = DecayAt;
 
     fn parameters(&self) -> &[Parameter] {
         &self.params
@@ -29,23 +30,38 @@ impl Problem for Decay {
         1
     }
 
-    fn residuals(&self, x: &[f64], &(t, y): &(f64, f64), r: &mut [f64]) -> Result<(), EvalError> {
-        r[0] = x[0] * (-x[1] * t).exp() + x[2] - y;
-        Ok(())
+    /// Once per pass: whatever depends on `x` only (here just the three values).
+    fn prepare(&self, x: &[f64]) -> Result<DecayAt, EvalError> {
+        Ok(DecayAt {
+            a: x[0],
+            k: x[1],
+            c: x[2],
+        })
     }
 }
 
-impl Jacobian for Decay {
+/// The problem at one parameter vector.
+struct DecayAt {
+    a: f64,
+    k: f64,
+    c: f64,
+}
+
+impl Evaluator<(f64, f64)> for DecayAt {
+    fn residuals(&mut self, &(t, y): &(f64, f64), r: &mut [f64]) -> Result<(), EvalError> {
+        r[0] = self.a * (-self.k * t).exp() + self.c - y;
+        Ok(())
+    }
+
     fn jacobian(
-        &self,
-        x: &[f64],
+        &mut self,
         &(t, y): &(f64, f64),
         r: &mut [f64],
         jac: &mut [f64],
     ) -> Result<(), EvalError> {
-        let e = (-x[1] * t).exp();
-        r[0] = x[0] * e + x[2] - y;
-        jac.copy_from_slice(&[e, -x[0] * t * e, 1.0]);
+        let e = (-self.k * t).exp();
+        r[0] = self.a * e + self.c - y;
+        jac.copy_from_slice(&[e, -self.a * t * e, 1.0]);
         Ok(())
     }
 }

@@ -14,12 +14,11 @@
 //! (all coefficients of output 0, then of output 1, ...), and
 //! [`SharedBlockNormals::to_normal_equations`] gives exactly what the general path folds.
 
-use faer::{Mat, Side};
 use serde::{Deserialize, Serialize};
 
 use crate::diagnostics::Diagnostics;
 use crate::error::{EstimationError, SingularNormals};
-use crate::normal::NormalEquations;
+use crate::normal::{scaled_cholesky_solve, NormalEquations};
 use crate::params::Parameter;
 
 /// Σ w m mᵀ (one block), K right-hand sides, Σ w r² and counts.
@@ -409,58 +408,19 @@ impl SharedBlockNormals {
     }
 
     /// The Gauss-Newton step `Δ = −N⁻¹ b` of every output (concatenated, output-major), by
-    /// one Cholesky of the Jacobi-scaled block. `params` names the `K·m` parameters for the
-    /// diagnostics of a singular block. Same singularity rule as
-    /// [`NormalEquations::solve_rhs`] (scaled pivot spread above `1e14`).
+    /// one Cholesky of the Jacobi-scaled block (the factorisation and rank rule of
+    /// [`NormalEquations::solve_rhs`]). `params` names the `K·m` parameters for the
+    /// diagnostics of a singular block.
     pub fn step(&self, params: &[Parameter]) -> Result<Vec<f64>, EstimationError> {
         let (m, k) = (self.m, self.k);
         if m == 0 || k == 0 {
             return Ok(vec![]);
         }
-        let singular = || {
+        let x = scaled_cholesky_solve(m, |i, j| self.get(i, j), 0.0, k, |i, o| -self.rhs(o)[i]);
+        x.ok_or_else(|| {
             EstimationError::Singular(Box::new(SingularNormals {
                 diagnostics: Diagnostics::from_normals(&self.to_normal_equations(), params, None),
             }))
-        };
-        let s: Vec<f64> = (0..m)
-            .map(|i| {
-                let d = self.get(i, i);
-                if d > 0.0 && d.is_finite() {
-                    1.0 / d.sqrt()
-                } else {
-                    1.0
-                }
-            })
-            .collect();
-        let a = Mat::from_fn(m, m, |i, j| self.get(i, j) * s[i] * s[j]);
-        if !(0..m).all(|i| (0..m).all(|j| a[(i, j)].is_finite())) {
-            return Err(singular());
-        }
-        let llt = a.llt(Side::Lower).map_err(|_| singular())?;
-        let l = llt.L();
-        let mut dmin = f64::INFINITY;
-        let mut dmax = 0.0f64;
-        for i in 0..m {
-            let d = l[(i, i)] * l[(i, i)];
-            dmin = dmin.min(d);
-            dmax = dmax.max(d);
-        }
-        if dmin <= 0.0 || dmax / dmin > 1e14 {
-            return Err(singular());
-        }
-        let mut b = Mat::from_fn(m, k, |i, o| -self.rhs(o)[i] * s[i]);
-        use faer::linalg::solvers::Solve;
-        llt.solve_in_place(b.as_mut());
-        let mut x = vec![0.0; m * k];
-        for o in 0..k {
-            for i in 0..m {
-                x[o * m + i] = b[(i, o)] * s[i];
-            }
-        }
-        if x.iter().all(|v| v.is_finite()) {
-            Ok(x)
-        } else {
-            Err(singular())
-        }
+        })
     }
 }

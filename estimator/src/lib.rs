@@ -34,7 +34,7 @@ pub use lm::LevenbergMarquardt;
 pub use normal::NormalEquations;
 pub use parallel::ParallelSliceLinearization;
 pub use params::{Mask, Parameter};
-pub use problem::{EvalError, Jacobian, LocalParameters, Problem};
+pub use problem::{EvalError, Evaluator, Jacobian, LocalParameters, Problem};
 pub use robust::RobustLoss;
 pub use scheme::{Scheme, SchemeState, SchemeSummary, Stage};
 pub use solver::{GaussNewton, Solver, SolverState};

@@ -1,4 +1,4 @@
-//! Linearization: couples a [`Jacobian`] problem with an [`ObservationSource`] and folds one
+//! Linearization: couples a [`Problem`] with an [`ObservationSource`] and folds one
 //! pass of residual rows into [`NormalEquations`] over the free parameters. This is the only
 //! thing a solver sees, so solvers stay independent of observation types (and object-safe,
 //! which lets typetag pick them from config).
@@ -10,7 +10,7 @@
 use crate::error::EstimationError;
 use crate::normal::NormalEquations;
 use crate::params::Parameter;
-use crate::problem::{Jacobian, LocalParameters};
+use crate::problem::{Evaluator, LocalParameters, Problem};
 use crate::robust::{RobustLoss, RobustState};
 use crate::source::ObservationSource;
 
@@ -40,21 +40,35 @@ pub trait Linearization {
 }
 
 /// The general streaming linearization.
-pub struct StreamingLinearization<'a, P: Jacobian, S> {
+///
+/// Each pass prepares the problem's evaluator at `x` once (at its first observation, so a
+/// failed preparation is reported against it) and evaluates every observation with it.
+pub struct StreamingLinearization<'a, P: Problem, S> {
     problem: &'a P,
     source: S,
     local: Option<&'a dyn LocalParameters<P::Obs>>,
     robust: RobustState,
+    /// Position of the source's first observation in the whole pass (unlabelled
+    /// observations are reported by position; a part of a parallel fold starts inside).
+    first_index: u64,
 }
 
-impl<'a, P: Jacobian, S: ObservationSource<P::Obs>> StreamingLinearization<'a, P, S> {
+impl<'a, P: Problem, S: ObservationSource<P::Obs>> StreamingLinearization<'a, P, S> {
     pub fn new(problem: &'a P, source: S) -> Self {
         Self {
             problem,
             source,
             local: None,
             robust: RobustState::new(RobustLoss::None),
+            first_index: 0,
         }
+    }
+
+    /// Number unlabelled observations from `first` on (the source is part of a larger pass
+    /// that starts `first` observations earlier).
+    pub fn starting_at(mut self, first: u64) -> Self {
+        self.first_index = first;
+        self
     }
 
     /// Eliminate per-group nuisance parameters (Schur complement).
@@ -99,7 +113,8 @@ impl<'a, P: Jacobian, S: ObservationSource<P::Obs>> StreamingLinearization<'a, P
         let mut jf = vec![0.0; nf];
         let mut jl = vec![0.0; nr * nl];
         let mut group = Schur::new(nf, nl, &prior);
-        let mut index: u64 = 0;
+        let mut index: u64 = self.first_index;
+        let mut evaluator: Option<P::Evaluator<'a>> = None;
         let robust = &mut self.robust;
         robust.begin_pass();
         self.source.pass(&mut |chunk| {
@@ -108,10 +123,14 @@ impl<'a, P: Jacobian, S: ObservationSource<P::Obs>> StreamingLinearization<'a, P
                     index: problem.label(obs).unwrap_or(index),
                     reason: e.0,
                 };
+                let eval = match evaluator.as_mut() {
+                    Some(e) => e,
+                    None => evaluator.insert(problem.prepare(x).map_err(fail)?),
+                };
                 if want_jacobian && nf > 0 {
-                    problem.jacobian(x, obs, &mut r, &mut jac).map_err(fail)?;
+                    eval.jacobian(obs, &mut r, &mut jac).map_err(fail)?;
                 } else {
-                    problem.residuals(x, obs, &mut r).map_err(fail)?;
+                    eval.residuals(obs, &mut r).map_err(fail)?;
                 }
                 let label = problem.label(obs).unwrap_or(index);
                 let w = robust.weight(label, &r);
@@ -147,7 +166,7 @@ impl<'a, P: Jacobian, S: ObservationSource<P::Obs>> StreamingLinearization<'a, P
     }
 }
 
-impl<P: Jacobian, S: ObservationSource<P::Obs>> Linearization for StreamingLinearization<'_, P, S> {
+impl<P: Problem, S: ObservationSource<P::Obs>> Linearization for StreamingLinearization<'_, P, S> {
     fn parameters(&self) -> &[Parameter] {
         self.problem.parameters()
     }

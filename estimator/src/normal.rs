@@ -239,38 +239,10 @@ impl NormalEquations {
         self.ata[a * self.n + b]
     }
 
-    fn faer_matrix(&self, damping: f64, scales: &[f64]) -> Mat<f64> {
-        let n = self.n;
-        Mat::from_fn(n, n, |a, b| {
-            let v = self.get(a, b) * scales[a] * scales[b];
-            if a == b && damping != 0.0 {
-                // Marquardt: the scaled diagonal is 1, so this is N + λ diag N. A parameter
-                // the data do not see at this iterate (zero diagonal, scale 1) gets λ in its
-                // own units instead of λ·0, so LM can still step the others and move on.
-                if v > 0.0 {
-                    v * (1.0 + damping)
-                } else {
-                    v + damping
-                }
-            } else {
-                v
-            }
-        })
-    }
-
     /// Jacobi scaling `1/sqrt(N_ii)` used for factorisation and the scaled condition number;
     /// a zero diagonal keeps scale 1 so it shows up as a zero eigenvalue.
     pub fn jacobi_scales(&self) -> Vec<f64> {
-        (0..self.n)
-            .map(|i| {
-                let d = self.get(i, i);
-                if d > 0.0 && d.is_finite() {
-                    1.0 / d.sqrt()
-                } else {
-                    1.0
-                }
-            })
-            .collect()
+        jacobi_scales(self.n, |i| self.get(i, i))
     }
 
     /// Solve `N x = rhs` by Cholesky of the Jacobi-scaled matrix. `damping` multiplies the
@@ -295,39 +267,13 @@ impl NormalEquations {
         if n == 0 {
             return Ok(vec![]);
         }
-        let s = self.jacobi_scales();
-        let a = self.faer_matrix(damping, &s);
-        let singular = || {
-            EstimationError::Singular(Box::new(SingularNormals {
-                diagnostics: Diagnostics::from_normals(self, params, None),
-            }))
-        };
-        if !(0..n).all(|i| (0..n).all(|k| a[(i, k)].is_finite())) {
-            return Err(singular());
-        }
-        let llt = a.llt(Side::Lower).map_err(|_| singular())?;
-        // Cholesky succeeds on matrices that are positive definite only by rounding; check
-        // the pivots' spread so a rank-deficient problem is an error, not a huge number.
-        let l = llt.L();
-        let mut dmin = f64::INFINITY;
-        let mut dmax = 0.0f64;
-        for i in 0..n {
-            let d = l[(i, i)] * l[(i, i)];
-            dmin = dmin.min(d);
-            dmax = dmax.max(d);
-        }
-        if damping == 0.0 && (dmin <= 0.0 || dmax / dmin > 1e14) {
-            return Err(singular());
-        }
-        let mut b = Mat::from_fn(n, 1, |i, _| rhs[i] * s[i]);
-        use faer::linalg::solvers::Solve;
-        llt.solve_in_place(b.as_mut());
-        let x: Vec<f64> = (0..n).map(|i| b[(i, 0)] * s[i]).collect();
-        if x.iter().all(|v| v.is_finite()) {
-            Ok(x)
-        } else {
-            Err(singular())
-        }
+        scaled_cholesky_solve(n, |a, b| self.get(a, b), damping, 1, |i, _| rhs[i]).ok_or_else(
+            || {
+                EstimationError::Singular(Box::new(SingularNormals {
+                    diagnostics: Diagnostics::from_normals(self, params, None),
+                }))
+            },
+        )
     }
 
     /// The Gauss-Newton step `Δ = −N⁻¹ b` (optionally damped).
@@ -351,20 +297,78 @@ impl NormalEquations {
         }
         Ok(inv)
     }
+}
 
-    /// The sub-system over `free` indices (rows and columns), e.g. to drop fixed parameters.
-    pub fn select(&self, free: &[usize]) -> NormalEquations {
-        let m = free.len();
-        let mut out = NormalEquations::new(m);
-        for (a, &ia) in free.iter().enumerate() {
-            for (b, &ib) in free.iter().enumerate().skip(a) {
-                out.ata[a * m + b] = self.get(ia, ib);
+/// Jacobi scaling `1/sqrt(d_i)` of a symmetric matrix with diagonal `diag`; a zero (or
+/// non-finite) diagonal keeps scale 1 so it shows up as a zero eigenvalue.
+pub(crate) fn jacobi_scales(n: usize, diag: impl Fn(usize) -> f64) -> Vec<f64> {
+    (0..n)
+        .map(|i| {
+            let d = diag(i);
+            if d > 0.0 && d.is_finite() {
+                1.0 / d.sqrt()
+            } else {
+                1.0
             }
-            out.atb[a] = self.atb[ia];
+        })
+        .collect()
+}
+
+/// Solve `A X = B` for the symmetric `n × n` matrix `a(i, j)` and the `cols` right-hand
+/// sides `b(i, col)`, by Cholesky of the Jacobi-scaled matrix; `X` column-major. The one
+/// factorisation and rank rule of every accumulator ([`NormalEquations`] and
+/// [`crate::block::SharedBlockNormals`]).
+///
+/// `damping` multiplies the scaled diagonal (1) by `1 + damping` (Marquardt); a zero
+/// diagonal gets `damping` added instead, so a parameter the data do not see at this iterate
+/// can still be stepped. `None` when the matrix is not finite, not numerically positive
+/// definite, or (undamped) its scaled pivots spread by more than `1e14`, or the solution is
+/// not finite.
+pub(crate) fn scaled_cholesky_solve(
+    n: usize,
+    a: impl Fn(usize, usize) -> f64,
+    damping: f64,
+    cols: usize,
+    b: impl Fn(usize, usize) -> f64,
+) -> Option<Vec<f64>> {
+    let s = jacobi_scales(n, |i| a(i, i));
+    let m = Mat::from_fn(n, n, |i, j| {
+        let v = a(i, j) * s[i] * s[j];
+        if i == j && damping != 0.0 {
+            if v > 0.0 {
+                v * (1.0 + damping)
+            } else {
+                v + damping
+            }
+        } else {
+            v
         }
-        out.rtr = self.rtr;
-        out.observations = self.observations;
-        out.rows = self.rows;
-        out
+    });
+    if !(0..n).all(|i| (0..n).all(|k| m[(i, k)].is_finite())) {
+        return None;
     }
+    let llt = m.llt(Side::Lower).ok()?;
+    // Cholesky succeeds on matrices that are positive definite only by rounding; check
+    // the pivots' spread so a rank-deficient problem is an error, not a huge number.
+    let l = llt.L();
+    let mut dmin = f64::INFINITY;
+    let mut dmax = 0.0f64;
+    for i in 0..n {
+        let d = l[(i, i)] * l[(i, i)];
+        dmin = dmin.min(d);
+        dmax = dmax.max(d);
+    }
+    if damping == 0.0 && (dmin <= 0.0 || dmax / dmin > 1e14) {
+        return None;
+    }
+    let mut rhs = Mat::from_fn(n, cols, |i, c| b(i, c) * s[i]);
+    use faer::linalg::solvers::Solve;
+    llt.solve_in_place(rhs.as_mut());
+    let mut x = vec![0.0; n * cols];
+    for c in 0..cols {
+        for i in 0..n {
+            x[c * n + i] = rhs[(i, c)] * s[i];
+        }
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
 }

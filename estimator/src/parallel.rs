@@ -12,7 +12,7 @@ use crate::error::EstimationError;
 use crate::linearization::{Linearization, StreamingLinearization};
 use crate::normal::NormalEquations;
 use crate::params::Parameter;
-use crate::problem::{Jacobian, LocalParameters};
+use crate::problem::{LocalParameters, Problem};
 use crate::source::SliceSource;
 
 /// "These two neighbours belong to one group" (for [`split`]).
@@ -77,6 +77,43 @@ where
     Ok(acc)
 }
 
+/// The parallel fold of normal equations over one slice: `data` is cut into about `parts`
+/// contiguous parts ([`split`]; never between two members of one group when `same_group` is
+/// given), each part is folded by `fold(part, first)` on `pool`, where `first` is the
+/// position of the part's first observation in the whole pass (`first_index` is that of
+/// `data[0]`), and the results are merged in part order. `None` when `data` is empty.
+///
+/// Every parallel pass of the workspace is this function: [`ParallelSliceLinearization`]
+/// over a slice in memory, and linearizations that fold each chunk of a streamed source.
+pub fn fold_slice<O, F>(
+    pool: &rayon::ThreadPool,
+    data: &[O],
+    parts: usize,
+    same_group: Option<SameGroup<'_, O>>,
+    first_index: u64,
+    fold: F,
+) -> Result<Option<NormalEquations>, EstimationError>
+where
+    O: Sync,
+    F: Fn(&[O], u64) -> Result<NormalEquations, EstimationError> + Sync,
+{
+    let parts = split(data, parts, same_group);
+    let starts: Vec<u64> = parts
+        .iter()
+        .scan(first_index, |acc, p| {
+            let start = *acc;
+            *acc += p.len() as u64;
+            Some(start)
+        })
+        .collect();
+    fold_parts(
+        pool,
+        &parts,
+        |i, part| fold(part, starts[i]),
+        |a, b| a.merge(&b),
+    )
+}
+
 /// A rayon pool of `threads` threads (0: rayon's default, one per core).
 pub fn thread_pool(threads: usize) -> Result<rayon::ThreadPool, EstimationError> {
     rayon::ThreadPoolBuilder::new()
@@ -87,10 +124,10 @@ pub fn thread_pool(threads: usize) -> Result<rayon::ThreadPool, EstimationError>
         })
 }
 
-/// [`Linearization`] of a [`Jacobian`] problem over observations in memory, folded in
+/// [`Linearization`] of a [`Problem`] over observations in memory, folded in
 /// parallel. With per-group local parameters, the cuts fall on group boundaries, so each
 /// part eliminates whole groups exactly as the sequential pass does.
-pub struct ParallelSliceLinearization<'a, P: Jacobian> {
+pub struct ParallelSliceLinearization<'a, P: Problem> {
     problem: &'a P,
     data: &'a [P::Obs],
     local: Option<&'a dyn LocalParameters<P::Obs>>,
@@ -98,7 +135,7 @@ pub struct ParallelSliceLinearization<'a, P: Jacobian> {
     parts: usize,
 }
 
-impl<'a, P: Jacobian> ParallelSliceLinearization<'a, P> {
+impl<'a, P: Problem> ParallelSliceLinearization<'a, P> {
     /// `threads` worker threads (0: one per core); the data are cut into 4 parts per
     /// thread so uneven parts still balance.
     pub fn new(
@@ -144,26 +181,16 @@ impl<'a, P: Jacobian> ParallelSliceLinearization<'a, P> {
         let local = self.local;
         let same =
             |a: &P::Obs, b: &P::Obs| local.map(|l| l.group(a) == l.group(b)).unwrap_or(false);
-        let parts = split(
-            self.data,
-            self.parts,
-            if local.is_some() { Some(&same) } else { None },
-        );
         let problem = self.problem;
-        let offsets: Vec<u64> = parts
-            .iter()
-            .scan(0u64, |acc, p| {
-                let start = *acc;
-                *acc += p.len() as u64;
-                Some(start)
-            })
-            .collect();
-        let fold = |i: usize, part: &[P::Obs]| -> Result<NormalEquations, EstimationError> {
-            let mut lin = StreamingLinearization::new(problem, SliceSource::new(part));
+        // One streaming fold per part: each prepares its own evaluator, so the threads share
+        // nothing while folding.
+        let fold = |part: &[P::Obs], first: u64| -> Result<NormalEquations, EstimationError> {
+            let mut lin =
+                StreamingLinearization::new(problem, SliceSource::new(part)).starting_at(first);
             if let Some(l) = local {
                 lin = lin.with_local(l);
             }
-            let result = if cost_only {
+            if cost_only {
                 lin.cost(x).map(|c| {
                     let mut n = NormalEquations::new(0);
                     n.rtr = c;
@@ -171,25 +198,16 @@ impl<'a, P: Jacobian> ParallelSliceLinearization<'a, P> {
                 })
             } else {
                 lin.normals(x, free)
-            };
-            // Unlabelled observations are reported by position in the pass, which here
-            // starts at the part's offset.
-            result.map_err(|e| match e {
-                EstimationError::Evaluation { index, reason }
-                    if part
-                        .first()
-                        .map(|o| problem.label(o).is_none())
-                        .unwrap_or(false) =>
-                {
-                    EstimationError::Evaluation {
-                        index: index + offsets[i],
-                        reason,
-                    }
-                }
-                other => other,
-            })
+            }
         };
-        let merged = fold_parts(&self.pool, &parts, fold, |a, b| a.merge(&b))?;
+        let merged = fold_slice(
+            &self.pool,
+            self.data,
+            self.parts,
+            if local.is_some() { Some(&same) } else { None },
+            0,
+            fold,
+        )?;
         match merged {
             Some(n) => Ok(n),
             None => {
@@ -201,7 +219,7 @@ impl<'a, P: Jacobian> ParallelSliceLinearization<'a, P> {
     }
 }
 
-impl<P: Jacobian> Linearization for ParallelSliceLinearization<'_, P>
+impl<P: Problem> Linearization for ParallelSliceLinearization<'_, P>
 where
     P::Obs: Sync,
 {

@@ -4,7 +4,7 @@
 #![allow(dead_code)]
 
 use nalgebra::{Matrix3, Vector3};
-use navcal_estimator::{EvalError, Jacobian, LocalParameters, Parameter, Problem};
+use navcal_estimator::{EvalError, Evaluator, Jacobian, LocalParameters, Parameter, Problem};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -49,6 +49,45 @@ pub fn check_jacobian<P: Jacobian>(p: &P, x: &[f64], data: &[P::Obs], tol: f64) 
     }
 }
 
+/// The test problems have no per-pass state: their evaluator is the problem and `x`, and
+/// each problem writes its residuals as an override of `Problem::residuals` (which the
+/// evaluator calls, so a problem using `At` must override it) and its Jacobian in
+/// [`Pointwise`].
+pub struct At<'a, P> {
+    problem: &'a P,
+    x: Vec<f64>,
+}
+
+impl<'a, P> At<'a, P> {
+    pub fn new(problem: &'a P, x: &[f64]) -> Self {
+        Self {
+            problem,
+            x: x.to_vec(),
+        }
+    }
+}
+
+/// The Jacobian of a stateless test problem at `x`.
+pub trait Pointwise: Problem {
+    fn jacobian_at(
+        &self,
+        x: &[f64],
+        obs: &Self::Obs,
+        r: &mut [f64],
+        jac: &mut [f64],
+    ) -> Result<(), EvalError>;
+}
+
+impl<P: Pointwise> Evaluator<P::Obs> for At<'_, P> {
+    fn residuals(&mut self, obs: &P::Obs, r: &mut [f64]) -> Result<(), EvalError> {
+        self.problem.residuals(&self.x, obs, r)
+    }
+
+    fn jacobian(&mut self, obs: &P::Obs, r: &mut [f64], jac: &mut [f64]) -> Result<(), EvalError> {
+        self.problem.jacobian_at(&self.x, obs, r, jac)
+    }
+}
+
 // ---------------------------------------------------------------------------------------
 
 /// y = a·exp(−k t) + c.
@@ -86,6 +125,11 @@ impl DecayFit {
 
 impl Problem for DecayFit {
     type Obs = (f64, f64);
+    type Evaluator<'a> = At<'a, Self>;
+
+    fn prepare(&self, x: &[f64]) -> Result<At<'_, Self>, EvalError> {
+        Ok(At::new(self, x))
+    }
 
     fn parameters(&self) -> &[Parameter] {
         &self.params
@@ -101,8 +145,8 @@ impl Problem for DecayFit {
     }
 }
 
-impl Jacobian for DecayFit {
-    fn jacobian(
+impl Pointwise for DecayFit {
+    fn jacobian_at(
         &self,
         x: &[f64],
         obs: &(f64, f64),
@@ -207,6 +251,11 @@ impl RotationFit {
 
 impl Problem for RotationFit {
     type Obs = ([f64; 3], [f64; 3]);
+    type Evaluator<'a> = At<'a, Self>;
+
+    fn prepare(&self, x: &[f64]) -> Result<At<'_, Self>, EvalError> {
+        Ok(At::new(self, x))
+    }
 
     fn parameters(&self) -> &[Parameter] {
         &self.params
@@ -223,8 +272,8 @@ impl Problem for RotationFit {
     }
 }
 
-impl Jacobian for RotationFit {
-    fn jacobian(
+impl Pointwise for RotationFit {
+    fn jacobian_at(
         &self,
         x: &[f64],
         obs: &Self::Obs,
@@ -265,6 +314,11 @@ impl DegenerateLine {
 
 impl Problem for DegenerateLine {
     type Obs = (f64, f64);
+    type Evaluator<'a> = At<'a, Self>;
+
+    fn prepare(&self, x: &[f64]) -> Result<At<'_, Self>, EvalError> {
+        Ok(At::new(self, x))
+    }
 
     fn parameters(&self) -> &[Parameter] {
         &self.params
@@ -280,8 +334,8 @@ impl Problem for DegenerateLine {
     }
 }
 
-impl Jacobian for DegenerateLine {
-    fn jacobian(
+impl Pointwise for DegenerateLine {
+    fn jacobian_at(
         &self,
         x: &[f64],
         obs: &(f64, f64),
@@ -357,6 +411,11 @@ impl GroupedDecay {
 
 impl Problem for GroupedDecay {
     type Obs = GroupedObs;
+    type Evaluator<'a> = At<'a, Self>;
+
+    fn prepare(&self, x: &[f64]) -> Result<At<'_, Self>, EvalError> {
+        Ok(At::new(self, x))
+    }
 
     fn parameters(&self) -> &[Parameter] {
         &self.params
@@ -372,8 +431,8 @@ impl Problem for GroupedDecay {
     }
 }
 
-impl Jacobian for GroupedDecay {
-    fn jacobian(
+impl Pointwise for GroupedDecay {
+    fn jacobian_at(
         &self,
         x: &[f64],
         o: &GroupedObs,
@@ -428,6 +487,11 @@ impl GroupedExplicit {
 
 impl Problem for GroupedExplicit {
     type Obs = GroupedObs;
+    type Evaluator<'a> = At<'a, Self>;
+
+    fn prepare(&self, x: &[f64]) -> Result<At<'_, Self>, EvalError> {
+        Ok(At::new(self, x))
+    }
 
     fn parameters(&self) -> &[Parameter] {
         &self.params
@@ -445,8 +509,8 @@ impl Problem for GroupedExplicit {
     }
 }
 
-impl Jacobian for GroupedExplicit {
-    fn jacobian(
+impl Pointwise for GroupedExplicit {
+    fn jacobian_at(
         &self,
         x: &[f64],
         o: &GroupedObs,

@@ -36,7 +36,7 @@ pub fn fit_polynomial(
     }
     let mut a = DMatrix::<f64>::zeros(grid.len(), n);
     let mut b = DMatrix::<f64>::zeros(grid.len(), 2);
-    let mut m = [0.0; 21];
+    let mut m = vec![0.0; n];
     for (r, &(s, l)) in grid.iter().enumerate() {
         let (u, v) = template.scaled(s, l);
         monomials_scaled(degree, u, v, &mut m);

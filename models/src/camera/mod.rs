@@ -85,6 +85,14 @@ pub trait CameraModel: std::fmt::Debug + Send + Sync + CameraModelClone {
         newton_project(self, u)
     }
 
+    /// The model's linear structure, when its tangents are linear in its parameters
+    /// through one design row both axes share ([`LinearDesign`]). A model that gives it
+    /// gets the one-pass internal step (the shared-block fold); `None` (the default) keeps
+    /// the general fold.
+    fn linear_design(&self) -> Option<&dyn LinearDesign> {
+        None
+    }
+
     /// Focal length in pixels that best describes the model near the centre (used for
     /// whitening and reports).
     fn focal_px(&self) -> f64 {
@@ -93,6 +101,18 @@ pub trait CameraModel: std::fmt::Debug + Send + Sync + CameraModelClone {
         let j = self.pixel_jacobian(cx, cy);
         1.0 / (0.5 * (j[(0, 0)].abs() + j[(1, 1)].abs()))
     }
+}
+
+/// A camera model linear in its parameters with one design row shared by both axes:
+/// `tx = Σ_i a_i m_i(s, l)`, `ty = Σ_i b_i m_i(s, l)`, its parameter vector `[a | b]` (each
+/// of [`LinearDesign::design_len`] entries). The internal step of such a model is linear
+/// and block diagonal (SPEC §4), which the internal fold exploits.
+pub trait LinearDesign {
+    /// Entries of the design row (parameters per axis).
+    fn design_len(&self) -> usize;
+
+    /// The design row `m(s, l)` into `row[..design_len()]`.
+    fn design_row(&self, s: f64, l: f64, row: &mut [f64]);
 }
 
 /// Newton inverse shared by models without a closed form.

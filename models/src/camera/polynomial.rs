@@ -16,7 +16,7 @@
 use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
-use super::{CameraModel, ModelError};
+use super::{CameraModel, LinearDesign, ModelError};
 use crate::frames::Detector;
 use navcal_estimator::Parameter;
 
@@ -261,6 +261,16 @@ fn raw_to_scaled_factors(d: &Detector, degree: u32) -> Vec<f64> {
         .collect()
 }
 
+impl LinearDesign for PointingPolynomial {
+    fn design_len(&self) -> usize {
+        self.n_terms()
+    }
+
+    fn design_row(&self, s: f64, l: f64, row: &mut [f64]) {
+        self.monomials(s, l, row);
+    }
+}
+
 #[typetag::serde(name = "polynomial")]
 impl CameraModel for PointingPolynomial {
     fn kind(&self) -> &'static str {
@@ -308,7 +318,7 @@ impl CameraModel for PointingPolynomial {
     }
 
     fn tangents(&self, s: f64, l: f64) -> Vector2<f64> {
-        let mut m = [0.0; 21];
+        let mut m = [0.0; n_terms(MAX_DEGREE)];
         let n = self.n_terms();
         self.monomials(s, l, &mut m);
         let dot = |c: &[f64]| c.iter().zip(&m[..n]).map(|(a, b)| a * b).sum::<f64>();
@@ -325,6 +335,10 @@ impl CameraModel for PointingPolynomial {
         let m = &row_x[..n];
         let dot = |c: &[f64]| c.iter().zip(m).map(|(a, b)| a * b).sum::<f64>();
         Vector2::new(dot(&self.ax), dot(&self.ay))
+    }
+
+    fn linear_design(&self) -> Option<&dyn LinearDesign> {
+        Some(self)
     }
 
     fn pixel_jacobian(&self, s: f64, l: f64) -> Matrix2<f64> {

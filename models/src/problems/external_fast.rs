@@ -13,11 +13,11 @@
 //! trial points, the scheme's final cost): the residual does not need a Jacobian.
 
 use nalgebra::Matrix3;
-use navcal_estimator::{EstimationError, NormalEquations};
+use navcal_estimator::{EstimationError, NormalEquations, Problem};
 
-use super::{predicted, CachedCamera, CalibrationProblem, N_EXTERNAL};
+use super::{predicted, CalibrationProblem, N_EXTERNAL};
 use crate::camera::polynomial::monomials_scaled;
-use crate::camera::PointingPolynomial;
+use crate::camera::{CameraModel, PointingPolynomial};
 use crate::frames::Mounting;
 use crate::observation::Observation;
 
@@ -27,16 +27,16 @@ pub struct ExternalFrame {
     m: Matrix3<f64>,
     d: [Matrix3<f64>; 3],
     sigma_t: f64,
-    camera: CachedCamera,
+    camera: Box<dyn CameraModel>,
 }
 
 impl ExternalFrame {
     pub fn new(problem: &CalibrationProblem, x: &[f64]) -> Result<Self, EstimationError> {
-        if x.len() != problem.parameters_len() {
+        if x.len() != problem.parameters().len() {
             return Err(EstimationError::InvalidInput(format!(
                 "parameter vector has {} entries, problem has {}",
                 x.len(),
-                problem.parameters_len()
+                problem.parameters().len()
             )));
         }
         let mounting = Mounting::from_array(&x[..N_EXTERNAL]);
@@ -75,7 +75,7 @@ impl ExternalSums {
         first_index: u64,
         jacobian: bool,
     ) -> Result<(), EstimationError> {
-        let cam = frame.camera.1.as_ref();
+        let cam = frame.camera.as_ref();
         // The paper's cubic evaluated inline (its coefficients and scaling hoisted out of the
         // loop); any other model through the trait.
         let cubic = cam
@@ -104,7 +104,7 @@ impl ExternalSums {
             }
             let u = ma * o.star;
             let (px, py) = predicted(&u).map_err(|e| EstimationError::Evaluation {
-                index: problem.label_of(o).unwrap_or(first_index + k as u64),
+                index: problem.label(o).unwrap_or(first_index + k as u64),
                 reason: e.0,
             })?;
             let t = match &cubic {

@@ -1,8 +1,9 @@
 //! The linearization navcal's schemes run on: the general streaming path of the estimator,
 //! plus two specialised paths — the external step's fold (`external_fast`) and, here, the
-//! internal polynomial step of SPEC §4. With only the
-//! polynomial coefficients free (no nuisance, no robust loss) the problem is linear and its
-//! 20×20 normal matrix is block diagonal with two identical 10×10 blocks `Σ m mᵀ`: one pass
+//! internal step of SPEC §4 for a model linear in its parameters (one that gives a
+//! [`crate::camera::LinearDesign`]: the pointing polynomial). With only its coefficients
+//! free (no nuisance, no robust loss) the problem is linear and its normal matrix is block
+//! diagonal with two identical blocks `Σ m mᵀ` (10×10 for the cubic): one pass
 //! accumulates that block and the two right-hand sides `c_k = Σ m r0_k` of the residuals at
 //! the coefficients `a0` in force during the pass, and every later request at the same
 //! external angles — at any coefficients `a = a0 + δ` — is answered without another pass:
@@ -10,7 +11,7 @@
 //! Accumulating residuals about `a0` rather than the raw tangents keeps `Σr²` accurate: the
 //! raw form cancels ~12 digits (tangents ~1e-3, residuals ~1e-9).
 
-use navcal_estimator::parallel::{fold_parts, split};
+use navcal_estimator::parallel::fold_slice;
 use navcal_estimator::{
     EstimationError, Linearization, LocalParameters, NormalEquations, ObservationSource, Parameter,
     Problem, RobustLoss, SharedBlockNormals, SliceSource, StreamingLinearization,
@@ -18,7 +19,6 @@ use navcal_estimator::{
 
 use super::external_fast::{is_external_only, ExternalFrame, ExternalSums};
 use super::{predicted, CalibrationProblem, N_EXTERNAL};
-use crate::camera::PointingPolynomial;
 use crate::frames::Mounting;
 use crate::observation::Observation;
 
@@ -43,11 +43,11 @@ pub struct CalibrationLinearization<'a, S: ObservationSource<Observation>> {
 
 impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
     pub fn new(problem: &'a CalibrationProblem, source: S) -> Self {
-        let polynomial = problem.camera_kind() == "polynomial";
+        let linear = problem.camera().linear_design().is_some();
         Self {
             problem,
             inner: StreamingLinearization::new(problem, source),
-            general_only: !polynomial,
+            general_only: !linear,
             external_fast: true,
             block: None,
             fast_passes: 0,
@@ -139,8 +139,9 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
                 sums.add(problem, frame, part, first, jacobian)?;
                 return Ok(sums.normals(jacobian));
             }
-            let mut lin = StreamingLinearization::new(problem, SliceSource::new(part));
-            let result = if jacobian {
+            let mut lin =
+                StreamingLinearization::new(problem, SliceSource::new(part)).starting_at(first);
+            if jacobian {
                 lin.normals(x, free)
             } else {
                 lin.cost(x).map(|c| {
@@ -148,40 +149,14 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
                     n.add_dense(&[], &[], c);
                     n
                 })
-            };
-            // Unlabelled observations are reported by position in the whole pass.
-            result.map_err(|e| match e {
-                EstimationError::Evaluation { index, reason }
-                    if part.first().is_some_and(|o| problem.label(o).is_none()) =>
-                {
-                    EstimationError::Evaluation {
-                        index: index + first,
-                        reason,
-                    }
-                }
-                other => other,
-            })
+            }
         };
         let threads = pool.current_num_threads();
         let mut total: Option<NormalEquations> = None;
         let mut offset = 0u64;
         self.inner.source_mut().pass(&mut |chunk| {
-            let parts = split(chunk, threads, None);
-            let starts: Vec<u64> = parts
-                .iter()
-                .scan(offset, |acc, p| {
-                    let start = *acc;
-                    *acc += p.len() as u64;
-                    Some(start)
-                })
-                .collect();
+            let merged = fold_slice(pool, chunk, threads, None, offset, fold)?;
             offset += chunk.len() as u64;
-            let merged = fold_parts(
-                pool,
-                &parts,
-                |i, part| fold(part, starts[i]),
-                |a, b| a.merge(&b),
-            )?;
             if let Some(n) = merged {
                 match total.as_mut() {
                     None => total = Some(n),
@@ -205,7 +180,7 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
     }
 
     fn is_internal_only(&self, free: &[usize]) -> bool {
-        let np = self.problem.parameters_len();
+        let np = self.problem.parameters().len();
         free.len() == np - N_EXTERNAL && free.iter().enumerate().all(|(k, &i)| i == N_EXTERNAL + k)
     }
 
@@ -214,19 +189,23 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
         let angles = [x[0], x[1], x[2]];
         let fresh = !matches!(&self.block, Some((a, _, _)) if *a == angles);
         if fresh {
+            // The model at `x` (validates the coefficients); its design row does not depend
+            // on them, and the residuals about `a0` use them straight from `x`.
             let cam = self
                 .problem
                 .camera_at(x)
                 .map_err(|e| EstimationError::InvalidInput(e.0))?;
-            let poly: &PointingPolynomial =
-                cam.1.as_any().downcast_ref().ok_or_else(|| {
-                    EstimationError::InvalidInput("not a polynomial model".into())
-                })?;
-            let nt = poly.n_terms();
+            let design = cam.linear_design().ok_or_else(|| {
+                EstimationError::InvalidInput(
+                    "the camera model is not linear in its parameters".into(),
+                )
+            })?;
+            let nt = design.design_len();
+            let (ax, ay) = x[N_EXTERNAL..].split_at(nt);
             let mut acc = SharedBlockNormals::new(nt, 2);
             let m = Mounting::from_array(&angles).matrix();
             let w = 1.0 / (self.problem.sigma_t() * self.problem.sigma_t());
-            let mut mono = [0.0f64; 21];
+            let mut mono = vec![0.0f64; nt];
             let mut index = 0u64;
             let problem = self.problem;
             // One M·A(q) per image: its stars share the quaternion.
@@ -240,17 +219,16 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
                     }
                     let u = ma * o.star;
                     let (px, py) = predicted(&u).map_err(|e| EstimationError::Evaluation {
-                        index: problem.label_of(o).unwrap_or(index),
+                        index: problem.label(o).unwrap_or(index),
                         reason: e.0,
                     })?;
-                    let mo = &mut mono[..nt];
-                    poly.monomials(o.s, o.l, mo);
+                    design.design_row(o.s, o.l, &mut mono);
                     let (mut tx, mut ty) = (0.0, 0.0);
-                    for ((m, ax), ay) in mo.iter().zip(&poly.ax).zip(&poly.ay) {
+                    for ((m, ax), ay) in mono.iter().zip(ax).zip(ay) {
                         tx += ax * m;
                         ty += ay * m;
                     }
-                    acc.add(mo, &[px - tx, py - ty], w);
+                    acc.add(&mono, &[px - tx, py - ty], w);
                     index += 1;
                 }
                 Ok(())

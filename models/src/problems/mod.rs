@@ -12,16 +12,12 @@ pub mod attitude;
 pub mod external_fast;
 pub mod internal_fast;
 
-use std::cell::RefCell;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, RwLock};
-
 use nalgebra::{Matrix3, Vector3};
 
 use crate::camera::CameraModel;
 use crate::frames::Mounting;
 use crate::observation::Observation;
-use navcal_estimator::{EvalError, Jacobian, Parameter, Problem};
+use navcal_estimator::{EvalError, Evaluator, Parameter, Problem};
 
 pub use attitude::AttitudeNuisance;
 pub use external_fast::{ExternalFrame, ExternalSums};
@@ -30,37 +26,13 @@ pub use internal_fast::CalibrationLinearization;
 /// Number of external parameters at the head of the vector.
 pub const N_EXTERNAL: usize = 3;
 
-/// The internal parameter values a camera instance was built for, and the instance.
-pub type CachedCamera = Arc<(Vec<f64>, Box<dyn CameraModel>)>;
-
 /// Star-calibration problem: external angles and an internal camera model.
 pub struct CalibrationProblem {
     params: Vec<Parameter>,
     /// Tangent-space standard deviation that whitens residuals (1 = unit weights).
     sigma_t: f64,
-    /// The camera at the last `x` seen (per-observation evaluation must not rebuild it).
-    cache: RwLock<CachedCamera>,
-    /// Identifies this problem in the per-thread evaluation cache.
-    id: u64,
-}
-
-static NEXT_PROBLEM_ID: AtomicU64 = AtomicU64::new(1);
-
-/// What one thread's per-observation evaluations reuse while `x` does not change: the camera
-/// at the internal part, the mounting and its derivatives at the angles. Per thread, not
-/// behind the shared lock: a read lock and an `Arc` clone per observation are atomic writes
-/// to one cache line, which two threads folding at once bounce between their cores.
-struct Evaluation {
-    problem: u64,
-    internal: Vec<f64>,
+    /// The model whose parameter values the internal part of `x` replaces.
     camera: Box<dyn CameraModel>,
-    angles: [f64; 3],
-    m: Matrix3<f64>,
-    d: [Matrix3<f64>; 3],
-}
-
-thread_local! {
-    static EVALUATION: RefCell<Option<Evaluation>> = const { RefCell::new(None) };
 }
 
 impl CalibrationProblem {
@@ -72,12 +44,10 @@ impl CalibrationProblem {
             Parameter::new("yaw", "rad", 1e-5, "external"),
         ];
         params.extend(camera.parameters());
-        let values = camera.values();
         Self {
             params,
             sigma_t,
-            cache: RwLock::new(Arc::new((values, camera.clone_box()))),
-            id: NEXT_PROBLEM_ID.fetch_add(1, Ordering::Relaxed),
+            camera: camera.clone_box(),
         }
     }
 
@@ -93,17 +63,10 @@ impl CalibrationProblem {
         self.params.clone()
     }
 
-    pub fn parameters_len(&self) -> usize {
-        self.params.len()
-    }
-
-    /// Kind of the internal model (`polynomial`, `strict`, `pinhole`).
-    pub fn camera_kind(&self) -> &'static str {
-        self.cache.read().expect("camera cache poisoned").1.kind()
-    }
-
-    pub(crate) fn label_of(&self, obs: &Observation) -> Option<u64> {
-        (obs.line > 0).then_some(obs.line)
+    /// The camera model this problem was built for (its values are the start's, not the
+    /// iterate's: see [`CalibrationProblem::camera_at`]).
+    pub fn camera(&self) -> &dyn CameraModel {
+        self.camera.as_ref()
     }
 
     pub fn sigma_t(&self) -> f64 {
@@ -111,68 +74,33 @@ impl CalibrationProblem {
     }
 
     /// The camera model with the internal part of `x`.
-    pub fn camera_at(&self, x: &[f64]) -> Result<CachedCamera, EvalError> {
-        let internal = &x[N_EXTERNAL..];
-        {
-            let c = self.cache.read().expect("camera cache poisoned");
-            if c.0.as_slice() == internal {
-                return Ok(c.clone());
-            }
-        }
-        let mut cam = self
-            .cache
-            .read()
-            .expect("camera cache poisoned")
-            .1
-            .clone_box();
-        cam.set_values(internal)
+    pub fn camera_at(&self, x: &[f64]) -> Result<Box<dyn CameraModel>, EvalError> {
+        let mut cam = self.camera.clone_box();
+        cam.set_values(&x[N_EXTERNAL..])
             .map_err(|e| EvalError(e.to_string()))?;
-        let fresh = Arc::new((internal.to_vec(), cam));
-        *self.cache.write().expect("camera cache poisoned") = fresh.clone();
-        Ok(fresh)
+        Ok(cam)
     }
+}
 
-    /// Run `f` with this thread's camera, mounting matrix and mounting derivatives at `x`,
-    /// building them only when `x` changed since this thread's last call.
-    fn with_evaluation<R>(
-        &self,
-        x: &[f64],
-        f: impl FnOnce(&dyn CameraModel, &Matrix3<f64>, &[Matrix3<f64>; 3]) -> R,
-    ) -> Result<R, EvalError> {
-        let internal = &x[N_EXTERNAL..];
-        let angles = [x[0], x[1], x[2]];
-        EVALUATION.with(|cell| {
-            let mut slot = cell.borrow_mut();
-            let camera_ok =
-                matches!(&*slot, Some(e) if e.problem == self.id && e.internal == internal);
-            if !camera_ok {
-                let cam = self.camera_at(x)?;
-                let mounting = Mounting::from_array(&angles);
-                *slot = Some(Evaluation {
-                    problem: self.id,
-                    internal: internal.to_vec(),
-                    camera: cam.1.clone_box(),
-                    angles,
-                    m: mounting.matrix(),
-                    d: mounting.derivatives(),
-                });
-            }
-            let e = slot.as_mut().expect("just set");
-            if e.angles != angles {
-                let mounting = Mounting::from_array(&angles);
-                e.angles = angles;
-                e.m = mounting.matrix();
-                e.d = mounting.derivatives();
-            }
-            Ok(f(e.camera.as_ref(), &e.m, &e.d))
-        })
-    }
+/// [`CalibrationProblem`] at one parameter vector: the camera with its internal part, the
+/// mounting matrix and its derivatives, and the scratch row of the internal Jacobian (sized
+/// for this model, whatever its parameter count).
+pub struct CalibrationEvaluator {
+    camera: Box<dyn CameraModel>,
+    m: Matrix3<f64>,
+    d: [Matrix3<f64>; 3],
+    sigma_t: f64,
+    n_params: usize,
+    /// `2 × n_internal`, row-major: `∂t/∂p` of the current star.
+    jt: Vec<f64>,
+}
 
+impl CalibrationEvaluator {
     /// Camera-frame direction of an observation's star, and the ADCS direction `A v`.
     #[inline]
-    fn star_camera(m: &Matrix3<f64>, obs: &Observation) -> (Vector3<f64>, Vector3<f64>) {
+    fn star_camera(&self, obs: &Observation) -> (Vector3<f64>, Vector3<f64>) {
         let w = obs.star_adcs();
-        (m * w, w)
+        (self.m * w, w)
     }
 }
 
@@ -190,6 +118,7 @@ pub(crate) fn predicted(u: &Vector3<f64>) -> Result<(f64, f64), EvalError> {
 
 impl Problem for CalibrationProblem {
     type Obs = Observation;
+    type Evaluator<'a> = CalibrationEvaluator;
 
     fn parameters(&self) -> &[Parameter] {
         &self.params
@@ -199,15 +128,23 @@ impl Problem for CalibrationProblem {
         2
     }
 
-    fn residuals(&self, x: &[f64], obs: &Observation, r: &mut [f64]) -> Result<(), EvalError> {
-        self.with_evaluation(x, |cam, m, _| {
-            let (u, _) = Self::star_camera(m, obs);
-            let (px, py) = predicted(&u)?;
-            let t = cam.tangents(obs.s, obs.l);
-            r[0] = (px - t.x) / self.sigma_t;
-            r[1] = (py - t.y) / self.sigma_t;
-            Ok(())
-        })?
+    fn prepare(&self, x: &[f64]) -> Result<CalibrationEvaluator, EvalError> {
+        if x.len() != self.params.len() {
+            return Err(EvalError(format!(
+                "parameter vector has {} entries, problem has {}",
+                x.len(),
+                self.params.len()
+            )));
+        }
+        let mounting = Mounting::from_array(&x[..N_EXTERNAL]);
+        Ok(CalibrationEvaluator {
+            camera: self.camera_at(x)?,
+            m: mounting.matrix(),
+            d: mounting.derivatives(),
+            sigma_t: self.sigma_t,
+            n_params: self.params.len(),
+            jt: vec![0.0; 2 * (self.params.len() - N_EXTERNAL)],
+        })
     }
 
     fn label(&self, obs: &Observation) -> Option<u64> {
@@ -215,38 +152,43 @@ impl Problem for CalibrationProblem {
     }
 }
 
-impl Jacobian for CalibrationProblem {
+impl Evaluator<Observation> for CalibrationEvaluator {
+    fn residuals(&mut self, obs: &Observation, r: &mut [f64]) -> Result<(), EvalError> {
+        let (u, _) = self.star_camera(obs);
+        let (px, py) = predicted(&u)?;
+        let t = self.camera.tangents(obs.s, obs.l);
+        r[0] = (px - t.x) / self.sigma_t;
+        r[1] = (py - t.y) / self.sigma_t;
+        Ok(())
+    }
+
     fn jacobian(
-        &self,
-        x: &[f64],
+        &mut self,
         obs: &Observation,
         r: &mut [f64],
         jac: &mut [f64],
     ) -> Result<(), EvalError> {
-        let np = self.params.len();
+        let np = self.n_params;
         let ni = np - N_EXTERNAL;
-        self.with_evaluation(x, |cam, m, d| {
-            let (u, w) = Self::star_camera(m, obs);
-            let (px, py) = predicted(&u)?;
-            // Internal part: −∂t/∂p, written straight into the Jacobian rows.
-            let mut jt = [0.0f64; 64];
-            let jt = &mut jt[..2 * ni];
-            let t = cam.tangents_with_jacobian(obs.s, obs.l, jt);
-            r[0] = (px - t.x) / self.sigma_t;
-            r[1] = (py - t.y) / self.sigma_t;
-            let inv = 1.0 / self.sigma_t;
-            // External part: ∂(−u1/u3)/∂θ = −(u1' u3 − u1 u3')/u3², u' = (∂M/∂θ) w.
-            let iz = 1.0 / u.z;
-            for k in 0..N_EXTERNAL {
-                let du = d[k] * w;
-                jac[k] = -(du.x - u.x * iz * du.z) * iz * inv;
-                jac[np + k] = -(du.y - u.y * iz * du.z) * iz * inv;
-            }
-            for p in 0..ni {
-                jac[N_EXTERNAL + p] = -jt[p] * inv;
-                jac[np + N_EXTERNAL + p] = -jt[ni + p] * inv;
-            }
-            Ok(())
-        })?
+        let (u, w) = self.star_camera(obs);
+        let (px, py) = predicted(&u)?;
+        // Internal part: −∂t/∂p, copied into the Jacobian rows.
+        let jt = &mut self.jt[..];
+        let t = self.camera.tangents_with_jacobian(obs.s, obs.l, jt);
+        r[0] = (px - t.x) / self.sigma_t;
+        r[1] = (py - t.y) / self.sigma_t;
+        let inv = 1.0 / self.sigma_t;
+        // External part: ∂(−u1/u3)/∂θ = −(u1' u3 − u1 u3')/u3², u' = (∂M/∂θ) w.
+        let iz = 1.0 / u.z;
+        for k in 0..N_EXTERNAL {
+            let du = self.d[k] * w;
+            jac[k] = -(du.x - u.x * iz * du.z) * iz * inv;
+            jac[np + k] = -(du.y - u.y * iz * du.z) * iz * inv;
+        }
+        for p in 0..ni {
+            jac[N_EXTERNAL + p] = -jt[p] * inv;
+            jac[np + N_EXTERNAL + p] = -jt[ni + p] * inv;
+        }
+        Ok(())
     }
 }
