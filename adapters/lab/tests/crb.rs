@@ -8,7 +8,7 @@ use std::sync::OnceLock;
 use approx::assert_relative_eq;
 use nalgebra::DMatrix;
 use navcal_catalogs::SyntheticCatalog;
-use navcal_estimator::{Jacobian, LocalParameters};
+use navcal_estimator::{LocalParameters, Problem};
 use navcal_lab::study::{monte_carlo, no_progress, McConfig};
 use navcal_models::camera::{CameraModel, PointingPolynomial};
 use navcal_models::frames::Mounting;
