@@ -76,7 +76,7 @@ pub struct CalibrationSpec {
 }
 
 fn default_scheme() -> Scheme {
-    Scheme::stepwise(1)
+    navcal_models::schemes::stepwise(1)
 }
 fn default_model() -> ModelChoice {
     ModelChoice::Polynomial { degree: 3 }
@@ -493,7 +493,7 @@ pub fn run_paper(
         &obs,
         &true_m,
         camera0.as_ref(),
-        &paper_cfg(Scheme::internal_only()),
+        &paper_cfg(navcal_models::schemes::internal_only()),
         &judge,
         true,
     )?;
@@ -506,7 +506,7 @@ pub fn run_paper(
         &obs,
         &ground.mounting(),
         camera0.as_ref(),
-        &paper_cfg(Scheme::stepwise(1)),
+        &paper_cfg(navcal_models::schemes::stepwise(1)),
         &judge,
         true,
     )?;
@@ -519,7 +519,7 @@ pub fn run_paper(
         &obs,
         &true_m,
         camera0.as_ref(),
-        &navcal_cfg(Scheme::internal_only()),
+        &navcal_cfg(navcal_models::schemes::internal_only()),
         &judge,
         true,
     )?;
@@ -530,7 +530,7 @@ pub fn run_paper(
         &obs,
         &ground.mounting(),
         camera0.as_ref(),
-        &navcal_cfg(Scheme::stepwise(1)),
+        &navcal_cfg(navcal_models::schemes::stepwise(1)),
         &judge,
         true,
     )?;
@@ -555,7 +555,7 @@ pub fn run_paper(
         &obs3,
         &cfg.e3_start_mounting.mounting(),
         e2_run.internal.as_ref(),
-        &paper_cfg(Scheme::external_only()),
+        &paper_cfg(navcal_models::schemes::external_only()),
         &judge3,
         true,
     )?;

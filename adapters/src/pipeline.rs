@@ -5,8 +5,8 @@
 
 use navcal_estimator::parallel::thread_pool;
 use navcal_estimator::{
-    EstimationError, GaussNewton, LevenbergMarquardt, ObservationSource, RobustLoss, Scheme,
-    SchemeState, SchemeSummary, Solver,
+    EstimationError, GaussNewton, ObservationSource, RobustLoss, Scheme, SchemeState,
+    SchemeSummary, Solver,
 };
 use navcal_models::camera::{fit_polynomial, CameraModel, Pinhole, StrictCamera};
 use navcal_models::frames::Mounting;
@@ -77,7 +77,7 @@ impl CalibrateConfig {
     /// The paper's method: stepwise, cubic polynomial, Gauss-Newton, unit weights.
     pub fn paper() -> Self {
         Self {
-            scheme: Scheme::stepwise(1),
+            scheme: navcal_models::schemes::stepwise(1),
             model: ModelChoice::Polynomial { degree: 3 },
             solver: Box::new(GaussNewton::default()),
             centroid_sigma_px: None,
@@ -87,28 +87,17 @@ impl CalibrateConfig {
     }
 
     pub fn robust_name(&self) -> (&'static str, f64) {
-        match self.robust {
-            RobustLoss::None => ("none", 0.0),
-            RobustLoss::Huber { k } => ("huber", k),
-            RobustLoss::Cauchy { k } => ("cauchy", k),
-            RobustLoss::Clip { k } => ("clip", k),
-        }
+        let k = match self.robust {
+            RobustLoss::None => 0.0,
+            other => other.k(),
+        };
+        (self.robust.name(), k)
     }
 }
 
-/// A solver by the names of SPEC §9's `--solver`.
+/// A solver by the names of `--solver` (the estimator's [`navcal_estimator::SOLVERS`]).
 pub fn solver_by_name(name: &str) -> Result<Box<dyn Solver>, PipelineError> {
-    match name {
-        "gauss-newton" => Ok(Box::new(GaussNewton::default())),
-        "lm" => Ok(Box::new(LevenbergMarquardt::default())),
-        "argmin-gauss-newton" => Ok(Box::new(navcal_estimator::ArgminGaussNewton::default())),
-        "argmin-lm" => Ok(Box::new(
-            navcal_estimator::ArgminLevenbergMarquardt::default(),
-        )),
-        other => Err(PipelineError::Config(format!(
-            "unknown solver `{other}` (gauss-newton, lm, argmin-gauss-newton, argmin-lm)"
-        ))),
-    }
+    navcal_estimator::solver_by_name(name).map_err(|e| PipelineError::Config(e.to_string()))
 }
 
 /// The robust loss of `--robust`/`--robust-k`.
@@ -118,15 +107,7 @@ pub fn robust_by_name(name: &str, k: f64) -> Result<RobustLoss, PipelineError> {
             "--robust-k must be > 0, got {k}"
         )));
     }
-    match name {
-        "none" => Ok(RobustLoss::None),
-        "huber" => Ok(RobustLoss::Huber { k }),
-        "cauchy" => Ok(RobustLoss::Cauchy { k }),
-        "clip" => Ok(RobustLoss::Clip { k }),
-        other => Err(PipelineError::Config(format!(
-            "unknown robust loss `{other}` (none, huber, cauchy, clip)"
-        ))),
-    }
+    RobustLoss::by_name(name, k).map_err(|e| PipelineError::Config(e.to_string()))
 }
 
 /// The starting internal model of the kind asked for, from whatever model the camera file

@@ -12,7 +12,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
 
-use navcal_estimator::{GaussNewton, RobustLoss, Scheme, SliceSource};
+use navcal_estimator::{GaussNewton, RobustLoss, SliceSource};
 use navcal_models::camera::CameraModel;
 use navcal_models::frames::Mounting;
 use navcal_models::Observation;
@@ -85,7 +85,7 @@ impl Weighting {
             } => (Some(centroid_sigma_px), Some(attitude_sigma_arcsec)),
         };
         CalibrateConfig {
-            scheme: Scheme::stepwise(1),
+            scheme: navcal_models::schemes::stepwise(1),
             model: ModelChoice::Polynomial { degree },
             solver: Box::new(GaussNewton::default()),
             centroid_sigma_px: c,
@@ -811,12 +811,11 @@ impl RobustReport {
 }
 
 fn loss_name(l: &RobustLoss) -> (&'static str, f64) {
-    match *l {
-        RobustLoss::None => ("none", 0.0),
-        RobustLoss::Huber { k } => ("huber", k),
-        RobustLoss::Cauchy { k } => ("cauchy", k),
-        RobustLoss::Clip { k } => ("clip", k),
-    }
+    let k = match l {
+        RobustLoss::None => 0.0,
+        other => other.k(),
+    };
+    (l.name(), k)
 }
 
 /// The robust study of issue 7 part 2: plain least squares on clean data, on data with

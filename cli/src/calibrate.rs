@@ -13,7 +13,6 @@ use navcal_adapters::pipeline::{
     self, robust_by_name, solver_by_name, starting_camera, CalibrateConfig, ModelChoice,
 };
 use navcal_adapters::pixels::{run_los, Frame};
-use navcal_estimator::Scheme;
 
 #[derive(Args, Debug)]
 #[command(after_help = "Examples:
@@ -78,7 +77,7 @@ pub struct CalibrateArgs {
 
 pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     let camera = CameraFile::read(&a.camera)?;
-    let mut scheme = Scheme::by_name(&a.scheme)?;
+    let mut scheme = navcal_models::schemes::by_name(&a.scheme)?;
     scheme.name = a.scheme.clone();
     let model = ModelChoice::from_cli(&a.model, a.degree)?;
     if let ModelChoice::Polynomial { degree } = model {

@@ -1,43 +1,52 @@
-//! navcal-estimator: a generic streaming least-squares framework (SPEC §4-§5). It knows
-//! nothing about cameras. A [`problem::Problem`] gives residual rows and their Jacobian per
-//! observation; [`normal::NormalEquations`] folds them; a [`solver::Solver`] decides steps;
-//! a [`scheme::Scheme`] orders solves over parameter masks; [`diagnostics`] explains the
-//! result. Solvers: [`solver::GaussNewton`], [`lm::LevenbergMarquardt`], and argmin-driven
-//! ones in [`argmin_glue`]; [`block::SharedBlockNormals`] is the fast accumulator for rows
-//! that share one design row; [`wahba`] is the closed-form rotation of Wahba's problem;
-//! [`parallel`] folds in-memory data on several threads. See `docs/embedding.md` for using
-//! it outside navcal.
+//! navcal-estimator: a generic streaming least-squares framework (`docs/spec.md` §4-§5). It
+//! knows nothing about cameras. A [`Problem`] gives residual rows and their [`Jacobian`]
+//! per observation; a [`Linearization`] folds one pass of them into [`NormalEquations`]; a
+//! [`Solver`] builds a [`StepMachine`] that decides steps, run by one driver ([`drive`], or
+//! argmin's executor through [`run_argmin`]) that owns the history, the iteration cap, the
+//! checkpoints ([`SolverState`]) and the [`SolveSummary`]; a [`Scheme`] orders solves over
+//! parameter selectors; [`Diagnostics`] explain the result. [`SharedBlockNormals`] is the
+//! fast accumulator for rows that share one design row; [`WahbaSolution`] is the
+//! closed-form rotation of Wahba's problem; [`ParallelSliceLinearization`] folds in-memory
+//! data on several threads. Names of solvers and robust losses come from one table each
+//! ([`SOLVERS`], [`LOSSES`]). See `docs/embedding.md` for using it outside navcal.
 
-pub mod argmin_glue;
+mod argmin_glue;
 pub mod block;
-pub mod diagnostics;
-pub mod error;
+mod diagnostics;
+mod error;
 pub mod linearization;
-pub mod lm;
+mod lm;
 pub mod normal;
 pub mod parallel;
-pub mod params;
+mod params;
 pub mod problem;
-pub mod robust;
-pub mod scheme;
-pub mod solver;
-pub mod source;
-pub mod summary;
-pub mod wahba;
+mod registry;
+mod robust;
+mod scheme;
+mod solver;
+mod source;
+mod summary;
+mod wahba;
 
-pub use argmin_glue::{ArgminGaussNewton, ArgminLevenbergMarquardt, ArgminNativeGaussNewton};
+pub use argmin_glue::{
+    run_argmin, ArgminGaussNewton, ArgminLevenbergMarquardt, ArgminSteps, HistoryObserver,
+    LinearizationOperator, StreamState,
+};
 pub use block::SharedBlockNormals;
 pub use diagnostics::{Correlation, Diagnostics};
-pub use error::{EstimationError, SingularNormals};
+pub use error::{EstimationError, SingularNormals, SourceError};
 pub use linearization::{Linearization, StreamingLinearization};
-pub use lm::LevenbergMarquardt;
+pub use lm::{Damping, LevenbergMarquardt, LevenbergMarquardtSteps};
 pub use normal::NormalEquations;
 pub use parallel::ParallelSliceLinearization;
 pub use params::{Mask, Parameter};
 pub use problem::{EvalError, Jacobian, LocalParameters, Problem};
-pub use robust::RobustLoss;
+pub use registry::{solver_by_name, Entry, MakeSolver, Registry, UnknownName, SOLVERS};
+pub use robust::{MakeLoss, RobustLoss, LOSSES};
 pub use scheme::{Scheme, SchemeState, SchemeSummary, Stage};
-pub use solver::{GaussNewton, Solver, SolverState};
+pub use solver::{
+    drive, GaussNewton, GaussNewtonSteps, Progress, Solver, SolverState, Step, StepMachine,
+};
 pub use source::{FnSource, ObservationSource, SliceSource, Visit};
 pub use summary::{IterationRecord, SolveSummary, Termination};
 pub use wahba::{AttitudeProfile, WahbaSolution};

@@ -11,7 +11,9 @@
 //!
 //! Passes: a rejected trial costs one pass (its cost), an accepted one two (cost, then the
 //! normals at the new iterate, after [`Linearization::accept`] so a robust loss reweights
-//! before the next linearisation).
+//! before the next linearisation). The step machine rebuilds those normals at the start of
+//! the next iteration, so that a checkpoint after an accepted step resumes with exactly the
+//! passes an uninterrupted run makes.
 
 use serde::{Deserialize, Serialize};
 
@@ -19,8 +21,8 @@ use crate::error::EstimationError;
 use crate::linearization::Linearization;
 use crate::normal::NormalEquations;
 use crate::params::{Mask, Parameter};
-use crate::solver::{check_input, free_parameters, scaled_step, summarise, Solver};
-use crate::summary::{IterationRecord, SolveSummary, Termination};
+use crate::solver::{drive, Progress, Solver, SolverState, Step, StepMachine};
+use crate::summary::{SolveSummary, Termination};
 
 /// Levenberg–Marquardt with Marquardt scaling and Nielsen's damping update.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -50,7 +52,7 @@ impl Default for LevenbergMarquardt {
 
 /// Reduction of the cost `Σ w r²` that the linear model `r + JΔ` predicts for `Δ`:
 /// `−(2 bᵀΔ + ΔᵀNΔ)`.
-pub fn predicted_reduction(n: &NormalEquations, step: &[f64]) -> f64 {
+fn predicted_reduction(n: &NormalEquations, step: &[f64]) -> f64 {
     let dim = n.dim();
     let b = n.rhs();
     let mut quad = 0.0;
@@ -65,7 +67,7 @@ pub fn predicted_reduction(n: &NormalEquations, step: &[f64]) -> f64 {
 
 /// Gain ratio of a trial step; a non-positive prediction (rounding at the optimum) counts
 /// as a success only if the cost actually fell.
-pub fn gain_ratio(actual: f64, predicted: f64) -> f64 {
+fn gain_ratio(actual: f64, predicted: f64) -> f64 {
     if predicted > 0.0 {
         actual / predicted
     } else if actual > 0.0 {
@@ -76,24 +78,24 @@ pub fn gain_ratio(actual: f64, predicted: f64) -> f64 {
 }
 
 /// Nielsen's damping state: `(λ, ν)`.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Damping {
     pub lambda: f64,
     nu: f64,
 }
 
 impl Damping {
-    pub fn new(lambda: f64) -> Self {
+    fn new(lambda: f64) -> Self {
         Self { lambda, nu: 2.0 }
     }
 
-    pub fn accepted(&mut self, rho: f64) {
+    fn accepted(&mut self, rho: f64) {
         let f = 1.0 - (2.0 * rho - 1.0).powi(3);
         self.lambda *= f.max(1.0 / 3.0);
         self.nu = 2.0;
     }
 
-    pub fn rejected(&mut self) {
+    fn rejected(&mut self) {
         self.lambda *= self.nu;
         self.nu *= 2.0;
     }
@@ -101,9 +103,9 @@ impl Damping {
 
 /// A matrix that Cholesky cannot factor without damping means the data do not determine
 /// the free parameters; LM would still return a number (the damping regularises it), so
-/// every solver checks the undamped matrix at its final iterate and fails with the
-/// diagnostics instead.
-pub fn singular_reason(
+/// it checks the undamped matrix at its final iterate and fails with the diagnostics
+/// instead.
+fn singular_reason(
     n: &NormalEquations,
     params: &[Parameter],
 ) -> Result<Option<String>, EstimationError> {
@@ -114,154 +116,212 @@ pub fn singular_reason(
     }
 }
 
+impl LevenbergMarquardt {
+    /// The step machine of this configuration, reporting as `name`.
+    pub fn machine(&self, name: String) -> LevenbergMarquardtSteps {
+        LevenbergMarquardtSteps {
+            damping: Damping::new(self.initial_damping),
+            config: self.clone(),
+            name,
+            normals: None,
+            stale: true,
+            final_cost: None,
+        }
+    }
+}
+
+/// Levenberg–Marquardt's step machine: one trial step per iteration.
+#[derive(Clone, Debug)]
+pub struct LevenbergMarquardtSteps {
+    config: LevenbergMarquardt,
+    name: String,
+    /// Normals at `x` (or, when `stale`, at the iterate before the last accepted step).
+    normals: Option<NormalEquations>,
+    stale: bool,
+    damping: Damping,
+    final_cost: Option<f64>,
+}
+
+impl LevenbergMarquardtSteps {
+    /// Rebuild the normals at `x` after an accepted step (or at the start): one pass.
+    fn refresh(
+        &mut self,
+        lin: &mut dyn Linearization,
+        p: &mut Progress,
+    ) -> Result<Option<Termination>, EstimationError> {
+        let n = lin.normals(&p.x, &p.free)?;
+        p.passes += 1;
+        if p.iteration == 0 {
+            p.initial_cost = n.rtr();
+            p.check_rows(&n)?;
+        }
+        let finite = n.rtr().is_finite();
+        self.normals = Some(n);
+        self.stale = false;
+        Ok((!finite).then(|| Termination::Failed {
+            reason: "cost is not finite".into(),
+        }))
+    }
+}
+
+impl StepMachine for LevenbergMarquardtSteps {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn max_iterations(&self) -> usize {
+        self.config.max_iterations
+    }
+
+    fn start(
+        &mut self,
+        lin: &mut dyn Linearization,
+        p: &mut Progress,
+        resumed: Option<&SolverState>,
+    ) -> Result<(), EstimationError> {
+        if !(self.config.initial_damping > 0.0 && self.config.initial_damping.is_finite()) {
+            return Err(EstimationError::InvalidInput(format!(
+                "levenberg_marquardt: initial_damping must be positive and finite, got {}",
+                self.config.initial_damping
+            )));
+        }
+        self.damping = resumed
+            .and_then(|s| s.damping)
+            .unwrap_or(Damping::new(self.config.initial_damping));
+        self.stale = true;
+        lin.accept(&p.x)
+    }
+
+    fn next_iter(
+        &mut self,
+        lin: &mut dyn Linearization,
+        p: &mut Progress,
+    ) -> Result<Step, EstimationError> {
+        if self.stale {
+            if let Some(t) = self.refresh(lin, p)? {
+                return Ok(Step::Stop(t));
+            }
+        }
+        let Some(n) = self.normals.as_ref() else {
+            return Err(EstimationError::InvalidInput(
+                "levenberg_marquardt: no normal equations".into(),
+            ));
+        };
+        let it = p.iteration;
+        p.iteration += 1;
+        let lambda = self.damping.lambda;
+        let step = match n.step(lambda, &p.free_params) {
+            Ok(s) => s,
+            Err(EstimationError::Singular(s)) => {
+                return Ok(Step::Stop(Termination::Failed {
+                    reason: s.to_string(),
+                }))
+            }
+            Err(e) => return Err(e),
+        };
+        let size = p.scaled_step(&step);
+        let cost = n.rtr();
+        p.record(it, cost, size, lambda);
+        let trial = p.moved(&step);
+        let trial_cost = lin.cost(&trial)?;
+        p.passes += 1;
+        let rho = if trial_cost.is_finite() {
+            gain_ratio(cost - trial_cost, predicted_reduction(n, &step))
+        } else {
+            -1.0
+        };
+        let tol = self.config.step_tolerance;
+        if rho > 0.0 {
+            p.x = trial;
+            lin.accept(&p.x)?;
+            if size <= tol {
+                // As Gauss-Newton: the diagnostics come from the normals before this last
+                // (negligible) step, which saves a pass over the data.
+                self.final_cost = Some(trial_cost);
+                return Ok(Step::Stop(Termination::Converged {
+                    reason: format!("scaled step {size:.3e} <= {tol:.1e}"),
+                }));
+            }
+            self.damping.accepted(rho);
+            self.stale = true;
+        } else {
+            if size <= tol {
+                return Ok(Step::Stop(Termination::Converged {
+                    reason: format!("scaled step {size:.3e} <= {tol:.1e} (no further decrease)"),
+                }));
+            }
+            self.damping.rejected();
+            if self.damping.lambda > self.config.max_damping {
+                return Ok(Step::Stop(Termination::Failed {
+                    reason: format!(
+                        "damping {:.3e} exceeds {:.1e}: no step decreases the cost",
+                        self.damping.lambda, self.config.max_damping
+                    ),
+                }));
+            }
+        }
+        Ok(Step::Continue)
+    }
+
+    fn finish(
+        &mut self,
+        lin: &mut dyn Linearization,
+        p: &mut Progress,
+        mut termination: Termination,
+    ) -> Result<Termination, EstimationError> {
+        // Stopped at the cap right after an accepted step: the diagnostics need the normals
+        // at the final iterate.
+        if self.stale && !termination.is_failed() && self.final_cost.is_none() {
+            if let Some(t) = self.refresh(lin, p)? {
+                return Ok(t);
+            }
+        }
+        // The damping lets LM move through points where the data leave a direction
+        // undetermined (and recover from them); only at the end does such a matrix mean
+        // that the answer is not determined.
+        if !termination.is_failed() {
+            if let Some(n) = &self.normals {
+                if let Some(reason) = singular_reason(n, &p.free_params)? {
+                    termination = Termination::Failed { reason };
+                }
+            }
+        }
+        Ok(termination)
+    }
+
+    fn normals(&self) -> Option<&NormalEquations> {
+        self.normals.as_ref()
+    }
+
+    fn final_cost(&self) -> Option<f64> {
+        self.final_cost
+    }
+
+    /// After a rejected trial the normals at `x` are current and a resume would rebuild
+    /// them with one more pass than the run makes, so only accepted steps are saved.
+    fn resumable(&self) -> bool {
+        self.stale
+    }
+
+    fn damping(&self) -> Option<Damping> {
+        Some(self.damping)
+    }
+}
+
 #[typetag::serde(name = "levenberg_marquardt")]
 impl Solver for LevenbergMarquardt {
     fn name(&self) -> String {
         "levenberg-marquardt".into()
     }
 
-    fn solve(
+    fn solve_resumable(
         &self,
         lin: &mut dyn Linearization,
         x0: &[f64],
         mask: &Mask,
+        resume: Option<SolverState>,
+        save: &mut dyn FnMut(&SolverState) -> Result<(), EstimationError>,
     ) -> Result<SolveSummary, EstimationError> {
-        check_input(lin, x0, mask)?;
-        if !(self.initial_damping > 0.0 && self.initial_damping.is_finite()) {
-            return Err(EstimationError::InvalidInput(format!(
-                "levenberg_marquardt: initial_damping must be positive and finite, got {}",
-                self.initial_damping
-            )));
-        }
-        let free = mask.free_indices();
-        let params = lin.parameters().to_vec();
-        let fp = free_parameters(&params, &free);
-        let mut x = x0.to_vec();
-        let mut history = Vec::new();
-        lin.accept(&x)?;
-        let mut n = lin.normals(&x, &free)?;
-        let mut passes = 1;
-        let initial_cost = n.rtr();
-        if (n.rows() as usize) < free.len() {
-            return Err(EstimationError::TooFewObservations {
-                rows: n.rows(),
-                params: free.len(),
-            });
-        }
-        let mut final_cost = None;
-        let mut iterations = 0;
-        let mut damping = Damping::new(self.initial_damping);
-        let mut termination = Termination::IterationCap {
-            iterations: self.max_iterations,
-        };
-        let not_finite = || Termination::Failed {
-            reason: "cost is not finite".into(),
-        };
-        if !n.rtr().is_finite() {
-            termination = not_finite();
-        } else {
-            for it in 0..self.max_iterations {
-                iterations = it + 1;
-                let step = match n.step(damping.lambda, &fp) {
-                    Ok(s) => s,
-                    Err(EstimationError::Singular(s)) => {
-                        termination = Termination::Failed {
-                            reason: s.to_string(),
-                        };
-                        break;
-                    }
-                    Err(e) => return Err(e),
-                };
-                let size = scaled_step(&params, &free, &step);
-                history.push(IterationRecord {
-                    iteration: it,
-                    cost: n.rtr(),
-                    step: size,
-                    damping: damping.lambda,
-                });
-                let mut trial = x.clone();
-                for (k, &i) in free.iter().enumerate() {
-                    trial[i] += step[k];
-                }
-                let trial_cost = lin.cost(&trial)?;
-                passes += 1;
-                let actual = n.rtr() - trial_cost;
-                let rho = if trial_cost.is_finite() {
-                    gain_ratio(actual, predicted_reduction(&n, &step))
-                } else {
-                    -1.0
-                };
-                if rho > 0.0 {
-                    x = trial;
-                    lin.accept(&x)?;
-                    if size <= self.step_tolerance {
-                        // As Gauss-Newton: the diagnostics come from the normals before this
-                        // last (negligible) step, which saves a pass over the data.
-                        final_cost = Some(trial_cost);
-                        termination = Termination::Converged {
-                            reason: format!(
-                                "scaled step {size:.3e} <= {:.1e}",
-                                self.step_tolerance
-                            ),
-                        };
-                        break;
-                    }
-                    n = lin.normals(&x, &free)?;
-                    passes += 1;
-                    if !n.rtr().is_finite() {
-                        termination = not_finite();
-                        break;
-                    }
-                    damping.accepted(rho);
-                } else {
-                    if size <= self.step_tolerance {
-                        termination = Termination::Converged {
-                            reason: format!(
-                                "scaled step {size:.3e} <= {:.1e} (no further decrease)",
-                                self.step_tolerance
-                            ),
-                        };
-                        break;
-                    }
-                    damping.rejected();
-                    if damping.lambda > self.max_damping {
-                        termination = Termination::Failed {
-                            reason: format!(
-                                "damping {:.3e} exceeds {:.1e}: no step decreases the cost",
-                                damping.lambda, self.max_damping
-                            ),
-                        };
-                        break;
-                    }
-                }
-            }
-        }
-        // The damping lets LM move through points where the data leave a direction
-        // undetermined (and recover from them); only at the end does such a matrix mean that
-        // the answer is not determined.
-        if !termination.is_failed() {
-            if let Some(reason) = singular_reason(&n, &fp)? {
-                termination = Termination::Failed { reason };
-            }
-        }
-        let mut summary = summarise(
-            self.name(),
-            lin,
-            termination,
-            iterations,
-            passes,
-            x,
-            &free,
-            initial_cost,
-            Some(&n),
-            history,
-        );
-        if let Some(c) = final_cost {
-            summary.final_cost = c;
-            if summary.rows > 0 {
-                summary.rms = (c / summary.rows as f64).sqrt();
-            }
-        }
-        Ok(summary)
+        drive(self.machine(self.name()), lin, x0, mask, resume, save)
     }
 }

@@ -68,18 +68,6 @@ impl Mask {
         m
     }
 
-    /// Free the named parameters; an unknown name is an error.
-    pub fn from_names(params: &[Parameter], names: &[&str]) -> Result<Self, EstimationError> {
-        let mut m = Self::none(params.len());
-        for name in names {
-            let i = params.iter().position(|p| p.name == *name).ok_or_else(|| {
-                EstimationError::InvalidInput(format!("unknown parameter `{name}`"))
-            })?;
-            m.free[i] = true;
-        }
-        Ok(m)
-    }
-
     /// Free every parameter whose name or group is listed; a selector that matches
     /// nothing is an error (so a typo in a scheme never silently freezes a parameter).
     pub fn from_selectors(

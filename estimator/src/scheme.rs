@@ -1,6 +1,7 @@
-//! Schemes: an ordered list of solves over parameter masks (SPEC §1, §4). `stepwise` is
-//! `[external], [internal]` (optionally repeated), `joint` is `[all]`, `internal-only` and
-//! `external-only` are single stages. A scheme is data, not a code path.
+//! Schemes: an ordered list of solves over parameter selectors (names or groups of the
+//! problem's parameters), run for a number of rounds, resumable from a [`SchemeState`]. A
+//! scheme is data, not a code path; which schemes a problem offers, and under what names,
+//! belongs to the problem's crate (navcal-models' `schemes` for the paper's).
 
 use serde::{Deserialize, Serialize};
 
@@ -61,68 +62,18 @@ impl SchemeSummary {
     }
 }
 
-impl Scheme {
-    fn stage(name: &str, free: &[&str]) -> Stage {
+impl Stage {
+    /// A stage freeing the parameters and groups `free`, with the scheme's solver.
+    pub fn new(name: &str, free: &[&str]) -> Self {
         Stage {
             name: name.into(),
             free: free.iter().map(|s| s.to_string()).collect(),
             solver: None,
         }
     }
+}
 
-    /// External angles then internal model (the paper), repeated `rounds` times.
-    pub fn stepwise(rounds: usize) -> Self {
-        Self {
-            name: if rounds > 1 {
-                format!("stepwise-x{rounds}")
-            } else {
-                "stepwise".into()
-            },
-            stages: vec![
-                Self::stage("external", &["external"]),
-                Self::stage("internal", &["internal"]),
-            ],
-            rounds: rounds.max(1),
-        }
-    }
-
-    pub fn joint() -> Self {
-        Self {
-            name: "joint".into(),
-            stages: vec![Self::stage("joint", &["external", "internal"])],
-            rounds: 1,
-        }
-    }
-
-    pub fn internal_only() -> Self {
-        Self {
-            name: "internal-only".into(),
-            stages: vec![Self::stage("internal", &["internal"])],
-            rounds: 1,
-        }
-    }
-
-    pub fn external_only() -> Self {
-        Self {
-            name: "external-only".into(),
-            stages: vec![Self::stage("external", &["external"])],
-            rounds: 1,
-        }
-    }
-
-    /// By the names of SPEC §9's `--scheme`.
-    pub fn by_name(name: &str) -> Result<Self, EstimationError> {
-        match name {
-            "stepwise" => Ok(Self::stepwise(1)),
-            "joint" => Ok(Self::joint()),
-            "internal-only" => Ok(Self::internal_only()),
-            "external-only" => Ok(Self::external_only()),
-            other => Err(EstimationError::InvalidInput(format!(
-                "unknown scheme `{other}` (stepwise, joint, internal-only, external-only)"
-            ))),
-        }
-    }
-
+impl Scheme {
     /// Run every stage in order from `x0`. A stage that fails stops the scheme; its summary
     /// (with the diagnostics that explain the failure) is the last one returned.
     pub fn run(

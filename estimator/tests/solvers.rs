@@ -3,6 +3,8 @@
 //! round-trip through JSON and TOML.
 #![allow(clippy::needless_range_loop)] // index loops read as the formulas they check
 
+#[path = "common/argmin_native.rs"]
+mod argmin_native;
 mod common;
 
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -10,13 +12,12 @@ use std::sync::Arc;
 
 use argmin::core::observers::{Observe, ObserverMode};
 use argmin::core::{Error as ArgminError, State, KV};
+use argmin_native::ArgminNativeGaussNewton;
 use common::*;
-use navcal_estimator::argmin_glue::{run_streaming, StreamState, StreamingLevenbergMarquardt};
 use navcal_estimator::{
-    ArgminGaussNewton, ArgminLevenbergMarquardt, ArgminNativeGaussNewton, Diagnostics,
-    EstimationError, GaussNewton, LevenbergMarquardt, Linearization, Mask,
-    ParallelSliceLinearization, Scheme, SliceSource, Solver, Stage, StreamingLinearization,
-    Termination,
+    run_argmin, ArgminGaussNewton, ArgminLevenbergMarquardt, Diagnostics, EstimationError,
+    GaussNewton, LevenbergMarquardt, Linearization, Mask, ParallelSliceLinearization, Scheme,
+    SliceSource, Solver, Stage, StreamState, StreamingLinearization, Termination,
 };
 
 const TRUTH: [f64; 3] = [2.0, 0.7, 0.5];
@@ -32,14 +33,15 @@ fn solvers() -> Vec<Box<dyn Solver>> {
             step_tolerance: 1e-12,
             ..Default::default()
         }),
-        Box::new(ArgminGaussNewton {
+        Box::new(ArgminGaussNewton(GaussNewton {
             max_iterations: 50,
             step_tolerance: 1e-12,
-        }),
-        Box::new(ArgminLevenbergMarquardt {
+            cost_tolerance: 0.0,
+        })),
+        Box::new(ArgminLevenbergMarquardt(LevenbergMarquardt {
             step_tolerance: 1e-12,
             ..Default::default()
-        }),
+        })),
     ]
 }
 
@@ -340,16 +342,17 @@ fn every_solver_kind_round_trips_json_and_toml() {
             initial_damping: 0.5,
             max_damping: 1e10,
         }),
-        Box::new(ArgminGaussNewton {
+        Box::new(ArgminGaussNewton(GaussNewton {
             max_iterations: 11,
             step_tolerance: 1e-6,
-        }),
-        Box::new(ArgminLevenbergMarquardt {
+            cost_tolerance: 1e-10,
+        })),
+        Box::new(ArgminLevenbergMarquardt(LevenbergMarquardt {
             max_iterations: 13,
             step_tolerance: 1e-5,
             initial_damping: 2.0,
             max_damping: 1e12,
-        }),
+        })),
     ];
     let kinds = [
         "gauss_newton",
@@ -387,7 +390,11 @@ fn every_solver_kind_round_trips_json_and_toml() {
 
 #[test]
 fn scheme_round_trips_and_runs() {
-    let mut scheme = Scheme::stepwise(2);
+    let mut scheme = Scheme {
+        name: "two-step".into(),
+        stages: vec![Stage::new("a", &["model"]), Stage::new("b", &["offset"])],
+        rounds: 2,
+    };
     scheme.stages[1].solver = Some(Box::new(LevenbergMarquardt::default()));
     scheme.stages.push(Stage {
         name: "all".into(),
@@ -400,14 +407,6 @@ fn scheme_round_trips_and_runs() {
     let toml_text = toml::to_string(&scheme).unwrap();
     let back: Scheme = toml::from_str(&toml_text).unwrap();
     assert_eq!(serde_json::to_string(&back).unwrap(), json);
-    for name in ["stepwise", "joint", "internal-only", "external-only"] {
-        let s = Scheme::by_name(name).unwrap();
-        let t: Scheme = toml::from_str(&toml::to_string(&s).unwrap()).unwrap();
-        assert_eq!(
-            serde_json::to_string(&t).unwrap(),
-            serde_json::to_string(&s).unwrap()
-        );
-    }
 
     // A scheme over the decay problem's groups: model, then background, then all.
     let p = DecayFit::new();
@@ -458,12 +457,13 @@ fn argmin_observers_and_iteration_cap_work() {
     let count = Arc::new(AtomicUsize::new(0));
     let mut lin = StreamingLinearization::new(&p, SliceSource::new(&data));
     let lin_dyn: &mut dyn Linearization = &mut lin;
-    let sum = run_streaming(
+    let sum = run_argmin(
+        LevenbergMarquardt::default().machine("lm".into()),
         lin_dyn,
         &[0.5, 3.0, 0.0],
         &Mask::all(3),
-        StreamingLevenbergMarquardt::new(LevenbergMarquardt::default()),
-        100,
+        None,
+        &mut |_| Ok(()),
         |e| e.add_observer(Counter(count.clone()), ObserverMode::Always),
     )
     .unwrap();
@@ -473,10 +473,11 @@ fn argmin_observers_and_iteration_cap_work() {
 
     // argmin's iteration cap becomes Termination::IterationCap.
     let mut lin = StreamingLinearization::new(&p, SliceSource::new(&data));
-    let capped = ArgminGaussNewton {
+    let capped = ArgminGaussNewton(GaussNewton {
         max_iterations: 2,
         step_tolerance: 1e-15,
-    }
+        ..Default::default()
+    })
     .solve(&mut lin, &[1.0, 1.5, 0.0], &Mask::all(3))
     .unwrap();
     assert_eq!(

@@ -5,6 +5,7 @@ pub mod camera;
 pub mod frames;
 pub mod observation;
 pub mod problems;
+pub mod schemes;
 
 pub use camera::{CameraModel, ModelError, Pinhole, PointingPolynomial, StrictCamera};
 pub use frames::{Attitude, Detector, Mounting};

@@ -174,7 +174,7 @@ fn stepwise_and_joint_schemes_recover_pinhole_truth_noise_free() {
     // Start the internal-only scheme at the true angles: it must find the true internal.
     let mut x0 = CalibrationProblem::start(&truth, &ground);
     let mut lin = CalibrationLinearization::new(&problem, SliceSource::new(&obs));
-    let s = Scheme::internal_only()
+    let s = navcal_models::schemes::internal_only()
         .run(&mut lin, &x0, &GaussNewton::default())
         .unwrap();
     for (a, b) in s.x[3..6].iter().zip(&x_true[3..6]) {
@@ -188,7 +188,9 @@ fn stepwise_and_joint_schemes_recover_pinhole_truth_noise_free() {
         step_tolerance: 1e-6,
         ..Default::default()
     };
-    let s = Scheme::joint().run(&mut lin, &x0, &gn).unwrap();
+    let s = navcal_models::schemes::joint()
+        .run(&mut lin, &x0, &gn)
+        .unwrap();
     let j = &s.stages[0].1;
     assert!(
         j.termination.is_converged(),
@@ -220,7 +222,7 @@ fn schur_attitude_elimination_keeps_noise_free_truth() {
     let mut lin =
         CalibrationLinearization::new(&problem, SliceSource::new(&obs)).with_local(&local);
     let x0 = CalibrationProblem::start(&Mounting::from_degrees(30.001, 20.0, 15.0), &cam);
-    let s = Scheme::external_only()
+    let s = navcal_models::schemes::external_only()
         .run(&mut lin, &x0, &GaussNewton::default())
         .unwrap();
     for k in 0..3 {
@@ -257,7 +259,7 @@ fn polynomial_fast_path_equals_general_path_in_one_pass() {
     let problem = CalibrationProblem::new(&start, 1.0);
     let x0 = CalibrationProblem::start(&truth, &start);
     let mut fast = CalibrationLinearization::new(&problem, SliceSource::new(&obs));
-    let sf = Scheme::internal_only()
+    let sf = navcal_models::schemes::internal_only()
         .run(&mut fast, &x0, &GaussNewton::default())
         .unwrap();
     assert_eq!(
@@ -267,7 +269,7 @@ fn polynomial_fast_path_equals_general_path_in_one_pass() {
     );
     let mut general =
         CalibrationLinearization::new(&problem, SliceSource::new(&obs)).general_only();
-    let sg = Scheme::internal_only()
+    let sg = navcal_models::schemes::internal_only()
         .run(&mut general, &x0, &GaussNewton::default())
         .unwrap();
     assert_eq!(general.fast_passes(), 0);
@@ -302,7 +304,7 @@ fn stepwise_polynomial_reproduces_strict_truth_noise_free() {
     let x0 = CalibrationProblem::start(&m0, &start);
     let mut lin = CalibrationLinearization::new(&problem, SliceSource::new(&obs));
     // Alternating rounds let the external step see an ever better internal model.
-    let s = Scheme::stepwise(3)
+    let s = navcal_models::schemes::stepwise(3)
         .run(&mut lin, &x0, &GaussNewton::default())
         .unwrap();
     assert!(s.failure().is_none());
@@ -328,7 +330,7 @@ fn polynomial_fast_path_cost_matches_a_residual_pass() {
     let problem = CalibrationProblem::new(&start, 1e-5);
     let x0 = CalibrationProblem::start(&truth, &start);
     let mut fast = CalibrationLinearization::new(&problem, SliceSource::new(&obs));
-    let s = Scheme::internal_only()
+    let s = navcal_models::schemes::internal_only()
         .run(&mut fast, &x0, &GaussNewton::default())
         .unwrap();
     let fast_cost = fast.cost(&s.x).unwrap();
@@ -440,10 +442,10 @@ fn external_fast_path_equals_general_path() {
             let mut fast = CalibrationLinearization::new(&problem, SliceSource::new(&obs));
             let mut general =
                 CalibrationLinearization::new(&problem, SliceSource::new(&obs)).general_only();
-            let sf = Scheme::external_only()
+            let sf = navcal_models::schemes::external_only()
                 .run(&mut fast, &x0, solver.as_ref())
                 .unwrap();
-            let sg = Scheme::external_only()
+            let sg = navcal_models::schemes::external_only()
                 .run(&mut general, &x0, solver.as_ref())
                 .unwrap();
             assert!(fast.external_passes() >= 2);

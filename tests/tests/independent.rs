@@ -194,7 +194,7 @@ fn internal_only_equals_an_independent_dense_solve() {
     .unwrap();
     let true_m = truth.true_mounting();
     let mut cfg = CalibrateConfig::paper();
-    cfg.scheme = Scheme::internal_only();
+    cfg.scheme = navcal_models::schemes::internal_only();
     let run = calibrate(&true_m, cam0.as_ref(), SliceSource::new(obs), &cfg).unwrap();
     let m = mounting(true_m.pitch, true_m.roll, true_m.yaw);
     let (ax, ay) = dense_internal(obs, &m);
