@@ -4,10 +4,12 @@
 //! argmin contributes its executor, its iteration cap and its observers (the history of
 //! these solvers is what a [`HistoryObserver`] saw).
 //!
-//! Every use of argmin is in this one module, on purpose: argmin 0.11's math traits come
-//! from argmin-math 0.5.1, which implements them only for nalgebra ≤ 0.34 (feature
-//! `nalgebra_v0_34`) and faer ≤ 0.23, which is why the workspace pins nalgebra and faer.
-//! When argmin moves, this file is the only one that has to.
+//! Every use of argmin in the library is in this one module, on purpose: argmin 0.11's
+//! math traits come from argmin-math 0.5.1, which implements them only for nalgebra ≤ 0.34
+//! (feature `nalgebra_v0_34`) and faer ≤ 0.23, which is why the workspace pins nalgebra
+//! and faer (the parameters here are plain `Vec<f64>`, but the test oracle in
+//! `tests/common/argmin_native.rs` runs argmin's own GaussNewton on nalgebra types). When
+//! argmin moves, this file and that oracle are the only ones that have to.
 
 use std::cell::RefCell;
 use std::sync::{Arc, Mutex};

@@ -181,6 +181,53 @@ impl RobustState {
     }
 }
 
+/// A constructor of a loss from its threshold `k`.
+pub type MakeLoss = fn(f64) -> RobustLoss;
+
+/// Every robust loss, by the names of `--robust`.
+pub static LOSSES: Registry<MakeLoss> = Registry::new(
+    "robust loss",
+    &[
+        Entry {
+            name: "none",
+            aliases: &[],
+            make: |_| RobustLoss::None,
+        },
+        Entry {
+            name: "huber",
+            aliases: &[],
+            make: |k| RobustLoss::Huber { k },
+        },
+        Entry {
+            name: "cauchy",
+            aliases: &[],
+            make: |k| RobustLoss::Cauchy { k },
+        },
+        Entry {
+            name: "clip",
+            aliases: &[],
+            make: |k| RobustLoss::Clip { k },
+        },
+    ],
+);
+
+impl RobustLoss {
+    /// The loss named `name` (one of [`LOSSES`]) with threshold `k`.
+    pub fn by_name(name: &str, k: f64) -> Result<Self, UnknownName> {
+        LOSSES.parse(name).map(|make| make(k))
+    }
+
+    /// This loss's name in [`LOSSES`] (the entry that makes the same kind of loss).
+    pub fn name(&self) -> &'static str {
+        let kind = std::mem::discriminant(self);
+        LOSSES
+            .entries()
+            .iter()
+            .find(|e| std::mem::discriminant(&(e.make)(1.0)) == kind)
+            .map_or("none", |e| e.name)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -241,52 +288,5 @@ mod tests {
         assert_eq!(st.weight(1, &[1e9, 0.0]), 1.0);
         st.end_pass();
         assert!(st.flagged().is_empty());
-    }
-}
-
-/// A constructor of a loss from its threshold `k`.
-pub type MakeLoss = fn(f64) -> RobustLoss;
-
-/// Every robust loss, by the names of `--robust`.
-pub static LOSSES: Registry<MakeLoss> = Registry::new(
-    "robust loss",
-    &[
-        Entry {
-            name: "none",
-            aliases: &[],
-            make: |_| RobustLoss::None,
-        },
-        Entry {
-            name: "huber",
-            aliases: &[],
-            make: |k| RobustLoss::Huber { k },
-        },
-        Entry {
-            name: "cauchy",
-            aliases: &[],
-            make: |k| RobustLoss::Cauchy { k },
-        },
-        Entry {
-            name: "clip",
-            aliases: &[],
-            make: |k| RobustLoss::Clip { k },
-        },
-    ],
-);
-
-impl RobustLoss {
-    /// The loss named `name` (one of [`LOSSES`]) with threshold `k`.
-    pub fn by_name(name: &str, k: f64) -> Result<Self, UnknownName> {
-        LOSSES.parse(name).map(|make| make(k))
-    }
-
-    /// This loss's name in [`LOSSES`] (the entry that makes the same kind of loss).
-    pub fn name(&self) -> &'static str {
-        let kind = std::mem::discriminant(self);
-        LOSSES
-            .entries()
-            .iter()
-            .find(|e| std::mem::discriminant(&(e.make)(1.0)) == kind)
-            .map_or("none", |e| e.name)
     }
 }

@@ -7,8 +7,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use navcal_estimator::{
-    GaussNewton, Jacobian, Linearization, LocalParameters, Mask, Problem, Scheme, SliceSource,
-    Solver, StreamingLinearization,
+    GaussNewton, Jacobian, Linearization, LocalParameters, Mask, Problem, SliceSource, Solver,
+    StreamingLinearization,
 };
 use navcal_models::camera::CameraModel;
 use navcal_models::frames::{exp_so3, paper_detector, Attitude, Mounting};

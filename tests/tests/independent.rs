@@ -14,7 +14,7 @@ use navcal_adapters::experiment::first_images;
 use navcal_adapters::pipeline::{calibrate, starting_camera, CalibrateConfig, ModelChoice};
 use navcal_adapters::scenario::Scenario;
 use navcal_adapters::simulate::simulate;
-use navcal_estimator::{GaussNewton, Scheme, SliceSource};
+use navcal_estimator::{GaussNewton, SliceSource};
 use navcal_models::camera::CameraModel;
 use navcal_models::Observation;
 
