@@ -5,7 +5,6 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use navcal_estimator::Scheme;
 use navcal_io::calib_file::{Calibration, InputInfo};
 use navcal_io::camera_file::CameraFile;
 use navcal_io::checkpoint::{CheckpointDir, Fingerprint};
@@ -109,7 +108,7 @@ fn model_name(s: &str) -> Result<String, String> {
 
 pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     let camera = CameraFile::read(&a.camera)?;
-    let mut scheme = Scheme::by_name(&a.scheme)?;
+    let mut scheme = navcal_models::schemes::by_name(&a.scheme)?;
     scheme.name = a.scheme.clone();
     let model = ModelChoice::from_cli(&a.model, a.degree)
         .map_err(|e| anyhow::anyhow!("--model {} --degree {}: {e}", a.model, a.degree))?;

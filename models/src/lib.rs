@@ -6,6 +6,7 @@ pub mod camera;
 pub mod frames;
 pub mod observation;
 pub mod problems;
+pub mod schemes;
 
 pub use camera::{
     CameraModel, ModelChoice, ModelError, ModelKind, Pinhole, PointingPolynomial, StrictCamera,

@@ -95,7 +95,7 @@ fn the_pipeline_calibrates_the_toy_model_and_its_json_round_trips() {
     assert_eq!(cam0.values(), vec![0.0, 0.0, 2100.0, 0.0]);
     let mut cfg = CalibrateConfig::paper();
     cfg.model = choice;
-    cfg.scheme = Scheme::internal_only();
+    cfg.scheme = navcal_models::schemes::internal_only();
     cfg.solver = Box::new(GaussNewton {
         max_iterations: 50,
         step_tolerance: 1e-12,

@@ -10,7 +10,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
-use navcal_estimator::{GaussNewton, Scheme, SliceSource};
+use navcal_estimator::{GaussNewton, SliceSource};
 use navcal_lab::judge::first_images;
 use navcal_models::camera::CameraModel;
 use navcal_models::Observation;
@@ -190,7 +190,7 @@ fn internal_only_equals_an_independent_dense_solve() {
     let cam0 = starting_camera(truth.ground.model().as_ref(), ModelChoice::polynomial(3)).unwrap();
     let true_m = truth.true_mounting();
     let mut cfg = CalibrateConfig::paper();
-    cfg.scheme = Scheme::internal_only();
+    cfg.scheme = navcal_models::schemes::internal_only();
     let run = calibrate(&true_m, cam0.as_ref(), SliceSource::new(obs), &cfg).unwrap();
     let m = mounting(true_m.pitch, true_m.roll, true_m.yaw);
     let (ax, ay) = dense_internal(obs, &m);

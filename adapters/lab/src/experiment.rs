@@ -82,7 +82,7 @@ pub struct CalibrationSpec {
 }
 
 fn default_scheme() -> Scheme {
-    Scheme::stepwise(1)
+    navcal_models::schemes::stepwise(1)
 }
 fn default_model() -> ModelChoice {
     ModelChoice::polynomial(3)
@@ -455,7 +455,7 @@ pub fn run_paper(
         &obs,
         &true_m,
         camera0.as_ref(),
-        &paper_cfg(Scheme::internal_only()),
+        &paper_cfg(navcal_models::schemes::internal_only()),
         &judge,
         true,
     )?;
@@ -468,7 +468,7 @@ pub fn run_paper(
         &obs,
         &ground.mounting(),
         camera0.as_ref(),
-        &paper_cfg(Scheme::stepwise(1)),
+        &paper_cfg(navcal_models::schemes::stepwise(1)),
         &judge,
         true,
     )?;
@@ -481,7 +481,7 @@ pub fn run_paper(
         &obs,
         &true_m,
         camera0.as_ref(),
-        &navcal_cfg(Scheme::internal_only()),
+        &navcal_cfg(navcal_models::schemes::internal_only()),
         &judge,
         true,
     )?;
@@ -492,7 +492,7 @@ pub fn run_paper(
         &obs,
         &ground.mounting(),
         camera0.as_ref(),
-        &navcal_cfg(Scheme::stepwise(1)),
+        &navcal_cfg(navcal_models::schemes::stepwise(1)),
         &judge,
         true,
     )?;
@@ -517,7 +517,7 @@ pub fn run_paper(
         &obs3,
         &cfg.e3_start_mounting.mounting(),
         e2_run.internal.as_ref(),
-        &paper_cfg(Scheme::external_only()),
+        &paper_cfg(navcal_models::schemes::external_only()),
         &judge3,
         true,
     )?;

@@ -8,7 +8,7 @@
 //! [`calibrate`] the command line runs, and judge by the focal-plane map of SPEC §6, so the
 //! numbers are what a user would get.
 
-use navcal_estimator::{GaussNewton, RobustLoss, Scheme, SliceSource};
+use navcal_estimator::{GaussNewton, RobustLoss, SliceSource};
 use navcal_models::Observation;
 use serde::{Deserialize, Serialize};
 
@@ -79,7 +79,7 @@ impl Weighting {
             } => (Some(centroid_sigma_px), Some(attitude_sigma_arcsec)),
         };
         CalibrateConfig {
-            scheme: Scheme::stepwise(1),
+            scheme: navcal_models::schemes::stepwise(1),
             model: ModelChoice::polynomial(degree),
             solver: Box::new(GaussNewton::default()),
             centroid_sigma_px: c,

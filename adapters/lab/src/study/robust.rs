@@ -125,12 +125,11 @@ impl RobustReport {
 }
 
 fn loss_name(l: &RobustLoss) -> (&'static str, f64) {
-    match *l {
-        RobustLoss::None => ("none", 0.0),
-        RobustLoss::Huber { k } => ("huber", k),
-        RobustLoss::Cauchy { k } => ("cauchy", k),
-        RobustLoss::Clip { k } => ("clip", k),
-    }
+    let k = match l {
+        RobustLoss::None => 0.0,
+        other => other.k(),
+    };
+    (l.name(), k)
 }
 
 /// The robust study of issue 7 part 2: plain least squares on clean data, on data with
