@@ -1,4 +1,4 @@
-//! `calibrate` and `los`, exactly as SPEC §9 fixes their flags.
+//! `calibrate` and `los`, exactly as docs/spec.md §9 fixes their flags.
 
 use std::path::PathBuf;
 
@@ -10,11 +10,11 @@ use navcal_io::camera_file::CameraFile;
 use navcal_io::checkpoint::{CheckpointDir, Fingerprint};
 use navcal_io::observations::arrow::ObservationInput;
 use navcal_io::pixels::{run_los, Frame};
+use navcal_models::camera::registry;
 use navcal_pipeline::{
     self as pipeline, self, robust_by_name, solver_by_name, starting_camera, CalibrateConfig,
     ModelChoice,
 };
-use navcal_models::camera::registry;
 
 #[derive(Args, Debug)]
 #[command(after_help = "Examples:
@@ -23,10 +23,10 @@ use navcal_models::camera::registry;
   navcal calibrate --camera camera.toml --obs obs2.csv --out calib2.json --scheme external-only --from calib.json
   navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --attitude-sigma-arcsec 3 --centroid-sigma-px 0.3")]
 pub struct CalibrateArgs {
-    /// Camera description (TOML, SPEC §9): detector, initial external and internal parameters.
+    /// Camera description (TOML, docs/spec.md §9): detector, initial external and internal parameters.
     #[arg(long)]
     pub camera: PathBuf,
-    /// Observations (CSV, SPEC §8; or an Arrow IPC file with the same columns, recognised
+    /// Observations (CSV, docs/spec.md §8; or an Arrow IPC file with the same columns, recognised
     /// by a .arrow extension or its magic bytes — see `navcal convert`).
     #[arg(long)]
     pub obs: PathBuf,
@@ -267,10 +267,10 @@ pub fn los(a: LosArgs) -> Result<()> {
   navcal convert obs.csv obs.arrow                        # streaming, constant memory
   navcal convert obs.csv obs.arrow --camera camera.toml   # also check centroids against the detector
   navcal calibrate --camera camera.toml --obs obs.arrow --out calib.json
-The Arrow IPC file has the CSV's columns (SPEC §8): image UInt64; q0..q3, s, l, ra_deg, dec_deg
+The Arrow IPC file has the CSV's columns (docs/spec.md §8): image UInt64; q0..q3, s, l, ra_deg, dec_deg
 Float64; optional vx_kms, vy_kms, vz_kms Float64; carried star_id UInt64 and mag Float64.")]
 pub struct ConvertArgs {
-    /// Observation CSV (SPEC §8).
+    /// Observation CSV (docs/spec.md §8).
     pub input: PathBuf,
     /// Arrow IPC file to write.
     pub output: PathBuf,

@@ -1,5 +1,5 @@
 //! `compare`: joint versus stepwise over a matrix of schemes, models and solvers with Monte
-//! Carlo runs (SPEC §4 "Joint solve"); the work is `navcal_lab::compare`.
+//! Carlo runs (docs/spec.md §4 "Joint solve"); the work is `navcal_lab::compare`.
 
 use std::path::PathBuf;
 

@@ -1,5 +1,5 @@
 //! `navcal`: the command line. It parses, wires and prints; every piece of work lives in
-//! the library crates. SPEC §9 fixes `calibrate` and `los`; the rest is navcal's own.
+//! the library crates. docs/spec.md §9 fixes `calibrate` and `los`; the rest is navcal's own.
 //! Errors go through one reporting layer (anyhow) that prints the whole cause chain as one
 //! paragraph on stderr and exits non-zero.
 
@@ -29,13 +29,13 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Calibrate a camera from an observation file (SPEC §9).
+    /// Calibrate a camera from an observation file (docs/spec.md §9).
     Calibrate(calibrate::CalibrateArgs),
-    /// Print each pixel's unit line of sight from a calibration (SPEC §9).
+    /// Print each pixel's unit line of sight from a calibration (docs/spec.md §9).
     Los(calibrate::LosArgs),
-    /// Simulate observations of a scenario (SPEC §7): obs.csv, check.csv, camera.toml, truth.json.
+    /// Simulate observations of a scenario (docs/spec.md §7): obs.csv, check.csv, camera.toml, truth.json.
     Simulate(sim::SimulateArgs),
-    /// Evaluate a calibration against a simulation's truth (SPEC §6).
+    /// Evaluate a calibration against a simulation's truth (docs/spec.md §6).
     Evaluate(sim::EvaluateArgs),
     /// Simulate → calibrate → evaluate from one config file.
     Run(sim::RunArgs),
@@ -45,7 +45,7 @@ enum Command {
     Compare(compare::CompareArgs),
     /// Statistical studies: `mc` (E2 Monte Carlo against the Cramér-Rao bound), `robust` (misidentified stars).
     Study(study::StudyArgs),
-    /// Performance measurements (issue 6): fold throughput, end-to-end calibrate, peak memory, threads.
+    /// Performance measurements: fold throughput, end-to-end calibrate, peak memory, threads.
     Bench(bench::BenchArgs),
     /// Convert an observation CSV to the binary Arrow IPC format `calibrate` also reads.
     Convert(calibrate::ConvertArgs),

@@ -47,7 +47,7 @@ impl Drop for Progress {
 
 #[derive(Args, Debug)]
 #[command(after_help = "Examples:
-  navcal simulate --out sim/                       # the paper's setup (SPEC §7)
+  navcal simulate --out sim/                       # the paper's setup (docs/spec.md §7)
   navcal simulate docs/experiments/scenario-paper.toml --out sim/
 Writes sim/obs.csv (calibration observations), sim/check.csv (noise-free check images),
 sim/camera.toml (the ground camera to calibrate from), sim/truth.json and sim/scenario.toml.")]
@@ -207,7 +207,7 @@ pub fn run_cmd(a: RunArgs) -> Result<()> {
 
 #[derive(Args, Debug)]
 #[command(after_help = "Example:
-  navcal experiment paper                  # E1, E2, E3 of SPEC §7, report in out/paper/
+  navcal experiment paper                  # E1, E2, E3 of docs/spec.md §7, report in out/paper/
   navcal experiment paper --out report/ --config docs/experiments/paper.toml")]
 pub struct ExperimentArgs {
     /// Which experiment: `paper`.

@@ -1,4 +1,4 @@
-//! `navcal study`: the statistical studies of issue 7 — `mc` (Monte Carlo of the paper's
+//! `navcal study`: the statistical studies — `mc` (Monte Carlo of the paper's
 //! E2 setup against the Cramér-Rao bound) and `robust` (misidentified stars). The work is
 //! in `navcal_lab::study`; this parses, runs and prints.
 
@@ -35,7 +35,7 @@ pub enum StudyCommand {
   navcal study mc --seeds 50 --images 1000 --out out/study-mc
 Writes mc.md, mc.json, mc-rms.svg and mc-max.svg; prints mc.md.")]
 pub struct McArgs {
-    /// Scenario (TOML); without it the paper's setup (SPEC §7).
+    /// Scenario (TOML); without it the paper's setup (docs/spec.md §7).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Noise seeds (scenario.seed = first-seed, first-seed + 1, ...).
@@ -131,7 +131,7 @@ fn robust_cmd(a: RobustArgs) -> Result<()> {
         );
     }
     let k = a.robust_k;
-    let mut cfg = RobustConfig::issue7(k);
+    let mut cfg = RobustConfig::misidentified_stars(k);
     cfg.losses = ["huber", "cauchy", "clip"]
         .iter()
         .map(|n| robust_by_name(n, k))

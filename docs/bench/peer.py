@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
-"""Peer comparison for navcal (issue 6): the paper's stepwise calibration with numpy/scipy.
+"""Peer comparison for navcal: the paper's stepwise calibration with numpy/scipy.
 
-Reads the same observation CSV (SPEC §8) and camera TOML (SPEC §9) as
-`navcal calibrate`, and does what navcal's stepwise scheme does (SPEC §4):
+Reads the same observation CSV (docs/spec.md §8) and camera TOML (docs/spec.md §9) as
+`navcal calibrate`, and does what navcal's stepwise scheme does (docs/spec.md §4):
 
 1. the starting internal model: the cubic pointing polynomial fitted (least squares) to the
    camera file's pinhole over the focal-plane grid (every 8 px plus the last row/column),

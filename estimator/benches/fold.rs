@@ -1,4 +1,4 @@
-//! Fold throughput (issue 3 targets: internal fold ≥ 50 M observations/s/core, external
+//! Fold throughput (targets: internal fold ≥ 50 M observations/s/core, external
 //! ≥ 20 M/s/core). Measures the accumulators only, on precomputed rows, so the figures are
 //! the ceiling the problems' own residual/Jacobian evaluation adds to.
 //!

@@ -1,4 +1,4 @@
-//! The shared-design-row accumulator (SPEC §4 "Internal step", §5).
+//! The shared-design-row accumulator (docs/spec.md §4 "Internal step", §5).
 //!
 //! When every observation gives `K` residual rows that share one design row `m` (each row
 //! `k` depends only on its own block of coefficients, through the same `m`: the internal

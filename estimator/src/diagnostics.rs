@@ -1,4 +1,4 @@
-//! Diagnostics of a solve (SPEC §4 "Joint solve", §5): condition numbers of the raw and the
+//! Diagnostics of a solve (docs/spec.md §4 "Joint solve", §5): condition numbers of the raw and the
 //! Jacobi-scaled normal matrix, formal covariance and standard deviations, the parameter
 //! correlation matrix, the most correlated pairs by name and, for a (near-)singular matrix,
 //! the parameter combination that the data cannot see.

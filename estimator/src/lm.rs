@@ -1,4 +1,4 @@
-//! Levenberg–Marquardt (SPEC §4 "Joint solve": the nonlinear problems may be started far
+//! Levenberg–Marquardt (docs/spec.md §4 "Joint solve": the nonlinear problems may be started far
 //! from the optimum, where plain Gauss-Newton can overshoot).
 //!
 //! Marquardt's scaled damping: the step solves `(N + λ diag N) Δ = −b`, which is what

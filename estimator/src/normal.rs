@@ -1,4 +1,4 @@
-//! The streaming normal-equation accumulator (SPEC §5; the paper's "row-by-row
+//! The streaming normal-equation accumulator (docs/spec.md §5; the paper's "row-by-row
 //! normalisation", eqs. 16-25).
 //!
 //! Each residual row `r` with Jacobian row `j` and weight `w` is folded into

@@ -1,4 +1,4 @@
-//! Parallel folding of in-memory observations (SPEC §5: accumulators of disjoint batches
+//! Parallel folding of in-memory observations (docs/spec.md §5: accumulators of disjoint batches
 //! add, so batches can be reduced on several threads).
 //!
 //! The slice is cut into contiguous parts, each part is folded into its own accumulator on

@@ -1,6 +1,6 @@
 //! Parameter vectors: names, units and the masks that say which parameters a solve frees.
 //!
-//! A scheme (SPEC §1, §4) is a sequence of solves over masks of one parameter vector, in the
+//! A scheme (docs/spec.md §1, §4) is a sequence of solves over masks of one parameter vector, in the
 //! way GIANT's `estimation_parameters` and Ceres's constant parameter blocks work: the
 //! problem always evaluates the full vector, the mask picks the columns a solve moves.
 

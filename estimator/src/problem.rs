@@ -1,5 +1,5 @@
 //! Problem traits: how a problem, prepared once per pass at `x`, computes the residual rows
-//! of one observation and their Jacobian (SPEC §4). In the spirit of argmin's `CostFunction`/`Jacobian` split and Ceres's
+//! of one observation and their Jacobian (docs/spec.md §4). In the spirit of argmin's `CostFunction`/`Jacobian` split and Ceres's
 //! cost functions: a problem knows nothing of accumulation, steps or schemes.
 //!
 //! Residuals are `model − measurement`, already whitened by the problem's own noise model
@@ -86,7 +86,7 @@ impl<P: Problem + ?Sized> Jacobian for P {}
 
 /// Nuisance parameters local to a group of consecutive observations (for navcal: the
 /// attitude error of one image), eliminated group by group with a Schur complement so that
-/// memory stays constant however many groups pass (SPEC §4 "Weights").
+/// memory stays constant however many groups pass (docs/spec.md §4 "Weights").
 pub trait LocalParameters<O>: Sync {
     /// Local parameters per group.
     fn n_local(&self) -> usize;

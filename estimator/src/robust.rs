@@ -1,4 +1,4 @@
-//! Robust losses by iteratively reweighted passes (SPEC §9 `--robust`), in the streaming
+//! Robust losses by iteratively reweighted passes (docs/spec.md §9 `--robust`), in the streaming
 //! setting: the scale and the weights of a pass come from the previous accepted estimate.
 //!
 //! For each observation `z = ‖r‖ / σ̂`, with `r` its whitened residual rows and σ̂ a robust
@@ -138,7 +138,7 @@ impl RobustState {
             Some(s) => {
                 let z = r2.sqrt() / s;
                 let w = self.loss.weight(z);
-                // Listed when beyond K robust σ (SPEC §9), not when down-weighted: Cauchy
+                // Listed when beyond K robust σ (docs/spec.md §9), not when down-weighted: Cauchy
                 // gives every row a weight below 1, and a list of every row says nothing.
                 if self.estimating && z > self.loss.k() {
                     self.flagged.push((label, w));

@@ -3,12 +3,12 @@
 //! source frame), from the 3×3 attitude profile matrix `B = Σ w b rᵀ` by SVD with the
 //! determinant correction (Markley 1988): `B = U S Vᵀ`, `R = U diag(1, 1, det U det V) Vᵀ`.
 //!
-//! Used by navcal (issue 3) to start the mounting without starting angles (`b` the
-//! camera-frame line of sight of a centroid, `r` the ADCS-frame star direction, SPEC §4
+//! Used by navcal to start the mounting without starting angles (`b` the
+//! camera-frame line of sight of a centroid, `r` the ADCS-frame star direction, docs/spec.md §4
 //! eq. 14), and as a solver of its own; here it is generic and knows no cameras.
 //!
 //! The accumulator is `B`, `Σ w r rᵀ`, `Σ w (|b|² + |r|²)`, `Σ w` and the count: fixed
-//! size, mergeable over disjoint batches, serde for checkpoints (SPEC §5).
+//! size, mergeable over disjoint batches, serde for checkpoints (docs/spec.md §5).
 //!
 //! Covariance: for `b = exp([φ]×) R r + e`, `e` of variance `1/w` per axis, the Fisher
 //! information of the target-frame rotation error `φ` is `Σ w (|r|² I − (Rr)(Rr)ᵀ)`

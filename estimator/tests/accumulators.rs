@@ -1,4 +1,4 @@
-//! Accumulators (SPEC §5): merge over a split equals one pass, the shared-block path equals
+//! Accumulators (docs/spec.md §5): merge over a split equals one pass, the shared-block path equals
 //! the general path, checkpoints restore bit for bit, parallel folding equals sequential.
 #![allow(clippy::needless_range_loop)] // index loops read as the formulas they check
 

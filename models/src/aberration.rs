@@ -1,9 +1,9 @@
-//! Stellar aberration (SPEC §8, observation file columns `vx_kms, vy_kms, vz_kms`).
+//! Stellar aberration (docs/spec.md §8, observation file columns `vx_kms, vy_kms, vz_kms`).
 //!
 //! A spacecraft moving at velocity `V` sees a star displaced towards its apex by about
 //! `|V|/c · sin θ` (θ the angle between star and apex): ~20" for Earth's 29.8 km/s, a
 //! hundred times the calibration accuracy. Below 1e-3 of c the first-order formula of
-//! SPEC §8, `v' = normalize(v + β − (v·β) v)` with `β = V / c`, is exact to second order
+//! docs/spec.md §8, `v' = normalize(v + β − (v·β) v)` with `β = V / c`, is exact to second order
 //! in β (≈ 1e-8 rad at 30 km/s … well below a milliarcsecond at deep-space speeds).
 
 use nalgebra::Vector3;

@@ -1,4 +1,4 @@
-//! Frames and rotations of SPEC §2: star unit vectors (eq. 7), the attitude matrix of a
+//! Frames and rotations of docs/spec.md §2: star unit vectors (eq. 7), the attitude matrix of a
 //! scalar-first quaternion (eq. 9), the mounting matrix `M = Ry(pitch)·Rx(roll)·Rz(yaw)ᵀ`
 //! (eq. 10, read literally) with its analytic derivatives, and centred detector coordinates.
 
@@ -65,19 +65,19 @@ pub fn exp_so3(e: &Vector3<f64>) -> Matrix3<f64> {
     nalgebra::Rotation3::new(*e).into_inner()
 }
 
-/// `Ry(p)` of SPEC §2 (note the sign of its sines: it is the frame rotation about y).
+/// `Ry(p)` of docs/spec.md §2 (note the sign of its sines: it is the frame rotation about y).
 pub fn ry(p: f64) -> Matrix3<f64> {
     let (s, c) = p.sin_cos();
     Matrix3::new(c, 0.0, -s, 0.0, 1.0, 0.0, s, 0.0, c)
 }
 
-/// `Rx(r)` of SPEC §2.
+/// `Rx(r)` of docs/spec.md §2.
 pub fn rx(r: f64) -> Matrix3<f64> {
     let (s, c) = r.sin_cos();
     Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)
 }
 
-/// `Rz(y)` of SPEC §2.
+/// `Rz(y)` of docs/spec.md §2.
 pub fn rz(y: f64) -> Matrix3<f64> {
     let (s, c) = y.sin_cos();
     Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
@@ -172,7 +172,7 @@ pub struct Detector {
 }
 
 impl Detector {
-    /// Centred coordinates `x = s − (W−1)/2`, `y = l − (H−1)/2` (SPEC §2).
+    /// Centred coordinates `x = s − (W−1)/2`, `y = l − (H−1)/2` (docs/spec.md §2).
     #[inline]
     pub fn centred(&self, s: f64, l: f64) -> (f64, f64) {
         (
@@ -208,7 +208,7 @@ impl Detector {
         focal_mm / self.pixel_pitch_mm
     }
 
-    /// The focal-plane grid of SPEC §7: every `step` px plus the last row and column.
+    /// The focal-plane grid of docs/spec.md §7: every `step` px plus the last row and column.
     pub fn grid(&self, step: u32) -> Vec<(f64, f64)> {
         let axis = |n: u32| {
             let mut v: Vec<f64> = (0..n)
@@ -232,7 +232,7 @@ impl Detector {
     }
 }
 
-/// The paper's detector (SPEC §7): 512 × 512, 21 µm.
+/// The paper's detector (docs/spec.md §7): 512 × 512, 21 µm.
 pub fn paper_detector() -> Detector {
     Detector {
         width: 512,

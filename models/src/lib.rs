@@ -1,5 +1,5 @@
-//! navcal-models: frames (SPEC §2), camera models (SPEC §3) and the calibration problems
-//! (SPEC §4) that implement the estimator's traits.
+//! navcal-models: frames (docs/spec.md §2), camera models (docs/spec.md §3) and the calibration problems
+//! (docs/spec.md §4) that implement the estimator's traits.
 
 pub mod aberration;
 pub mod camera;

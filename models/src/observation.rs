@@ -1,4 +1,4 @@
-//! One identified star (SPEC §8): its image, the reported attitude, the centroid and the
+//! One identified star (docs/spec.md §8): its image, the reported attitude, the centroid and the
 //! catalog direction (already propagated and corrected for aberration by the reader).
 
 use nalgebra::Vector3;

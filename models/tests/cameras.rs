@@ -1,5 +1,5 @@
-//! Camera models of SPEC §3: Jacobians against central finite differences, the Newton
-//! inverse over the whole detector (SPEC §7 grid, paper's true parameters), strict ≡
+//! Camera models of docs/spec.md §3: Jacobians against central finite differences, the Newton
+//! inverse over the whole detector (docs/spec.md §7 grid, paper's true parameters), strict ≡
 //! pinhole without rotations/distortion, the cubic fitted to the true strict model, the
 //! raw ↔ scaled coefficient conventions, and serde round trips by kind (JSON and TOML).
 
@@ -166,7 +166,7 @@ fn parameter_and_pixel_jacobians_match_finite_differences() {
     }
 }
 
-/// Max inverse∘forward error (px) over the SPEC §7 grid.
+/// Max inverse∘forward error (px) over the docs/spec.md §7 grid.
 fn inverse_error(model: &dyn CameraModel) -> f64 {
     let mut worst = 0.0f64;
     for (s, l) in model.detector().grid(8) {
@@ -355,7 +355,7 @@ fn cubic_fitted_to_true_strict_model_reproduces_it() {
         1.0 / f_px
     );
     assert!(rel_x < 1e-3 && rel_y < 1e-3);
-    // The radial term loads x·y² in tx (a7) more than x²·y (a6), as SPEC §7 notes.
+    // The radial term loads x·y² in tx (a7) more than x²·y (a6), as docs/spec.md §7 notes.
     assert!(ax[7].abs() > 10.0 * ax[6].abs());
 
     // Lower degrees cannot absorb the ~3 px of distortion at the corners; higher ones fit
@@ -586,7 +586,7 @@ fn serde_round_trip_json_and_toml_by_kind() {
         assert_eq!(toml::to_string(&back).unwrap(), toml_text);
     }
     println!("JSON round trip: worst {json_worst_ulps} ulp; TOML: exact");
-    // A hand-written strict camera in file units, as SPEC §9's tables.
+    // A hand-written strict camera in file units, as docs/spec.md §9's tables.
     let text = r#"
 model = "strict"
 focal_mm = 2095.0

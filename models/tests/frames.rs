@@ -1,4 +1,4 @@
-//! Frames of SPEC §2: star vectors (eq. 7), the attitude matrix (eq. 9), the mounting
+//! Frames of docs/spec.md §2: star vectors (eq. 7), the attitude matrix (eq. 9), the mounting
 //! matrix (eq. 10) and its derivatives, detector coordinates and the §7 grid.
 
 use approx::assert_abs_diff_eq;
@@ -9,7 +9,7 @@ use navcal_models::frames::{
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-/// SPEC §2's attitude matrix written out term by term (eq. 9).
+/// docs/spec.md §2's attitude matrix written out term by term (eq. 9).
 fn spec_attitude_matrix(q: [f64; 4]) -> Matrix3<f64> {
     let [q0, q1, q2, q3] = q;
     Matrix3::new(
@@ -25,7 +25,7 @@ fn spec_attitude_matrix(q: [f64; 4]) -> Matrix3<f64> {
     )
 }
 
-/// SPEC §2's Ry, Rx, Rz written out.
+/// docs/spec.md §2's Ry, Rx, Rz written out.
 fn spec_ry(p: f64) -> Matrix3<f64> {
     Matrix3::new(p.cos(), 0.0, -p.sin(), 0.0, 1.0, 0.0, p.sin(), 0.0, p.cos())
 }
@@ -83,7 +83,7 @@ fn attitude_matrix_of_known_rotations() {
         assert_abs_diff_eq!(a, want, epsilon = 1e-15);
         assert_abs_diff_eq!(a, spec_attitude_matrix(q), epsilon = 1e-15);
     }
-    // A rotation by θ about z is the frame rotation Rz(θ)ᵀ of SPEC §2's Rz.
+    // A rotation by θ about z is the frame rotation Rz(θ)ᵀ of docs/spec.md §2's Rz.
     let th: f64 = 0.7;
     let q = [(th / 2.0).cos(), 0.0, 0.0, (th / 2.0).sin()];
     assert_abs_diff_eq!(

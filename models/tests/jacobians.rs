@@ -317,8 +317,16 @@ fn every_path_recovers_the_truth_from_noise_free_data() {
                 ..Default::default()
             };
             let runs: [(&str, Scheme, &[f64]); 2] = [
-                ("internal", navcal_models::schemes::internal_only(), &internal_start),
-                ("external", navcal_models::schemes::external_only(), &external_start),
+                (
+                    "internal",
+                    navcal_models::schemes::internal_only(),
+                    &internal_start,
+                ),
+                (
+                    "external",
+                    navcal_models::schemes::external_only(),
+                    &external_start,
+                ),
             ];
             for (label, scheme, start_x) in runs {
                 let mut lin = linearization(&problem, &obs, &local, path);

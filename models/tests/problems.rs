@@ -1,4 +1,4 @@
-//! Calibration problems (SPEC §4): analytic Jacobians against central finite differences,
+//! Calibration problems (docs/spec.md §4): analytic Jacobians against central finite differences,
 //! the attitude nuisance Jacobian, and noise-free recovery through every scheme.
 
 use approx::assert_relative_eq;
@@ -233,7 +233,7 @@ fn schur_attitude_elimination_keeps_noise_free_truth() {
 }
 
 /// Largest angle (arcsec) between the ADCS-frame lines of sight of two calibrations over
-/// the focal-plane grid of SPEC §7.
+/// the focal-plane grid of docs/spec.md §7.
 fn map_max_arcsec(a: &dyn CameraModel, ma: &Mounting, b: &dyn CameraModel, mb: &Mounting) -> f64 {
     let (ra, rb) = (ma.matrix().transpose(), mb.matrix().transpose());
     a.detector()

@@ -6,17 +6,15 @@
 #[path = "toy/radial_pinhole.rs"]
 mod radial_pinhole;
 
+use navcal_estimator::{GaussNewton, SliceSource};
 use navcal_io::calib_file::{Calibration, InputInfo};
 use navcal_io::camera_file::CameraFile;
 use navcal_lab::compare::model_by_name;
-use navcal_pipeline::{
-    calibrate, starting_camera, to_calibration, CalibrateConfig, ModelChoice,
-};
-use navcal_sim::scenario::Scenario;
-use navcal_sim::simulate::simulate;
-use navcal_estimator::{GaussNewton, Scheme, SliceSource};
 use navcal_models::camera::registry;
 use navcal_models::CameraModel;
+use navcal_pipeline::{calibrate, starting_camera, to_calibration, CalibrateConfig, ModelChoice};
+use navcal_sim::scenario::Scenario;
+use navcal_sim::simulate::simulate;
 use radial_pinhole::RadialPinhole;
 
 const TOML: &str = r#"[detector]

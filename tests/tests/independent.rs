@@ -1,6 +1,6 @@
-//! Independent check of the paper's method (issue 4): the numbers navcal's streaming
-//! implementation produces must be exactly those of the least-squares problem SPEC §4
-//! defines. Here the same problem is re-derived from SPEC's formulas alone — its own
+//! Independent check of the paper's method: the numbers navcal's streaming
+//! implementation produces must be exactly those of the least-squares problem docs/spec.md §4
+//! defines. Here the same problem is re-derived from docs/spec.md's formulas alone — its own
 //! attitude matrix (eq. 9), mounting (eq. 10), tangents, monomials (eq. 11) in raw centred
 //! pixels — and solved densely (all rows in memory, QR for the linear internal step,
 //! Gauss-Newton with a finite-difference Jacobian for the external step). The two must
@@ -18,7 +18,7 @@ use navcal_pipeline::{calibrate, starting_camera, CalibrateConfig, ModelChoice};
 use navcal_sim::scenario::Scenario;
 use navcal_sim::simulate::simulate;
 
-/// SPEC §2 eq. 9 written out.
+/// docs/spec.md §2 eq. 9 written out.
 fn attitude(q: [f64; 4]) -> Matrix3<f64> {
     let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
     let [a, b, c, d] = [q[0] / n, q[1] / n, q[2] / n, q[3] / n];
@@ -35,7 +35,7 @@ fn attitude(q: [f64; 4]) -> Matrix3<f64> {
     )
 }
 
-/// SPEC §2 eq. 10 written out.
+/// docs/spec.md §2 eq. 10 written out.
 fn mounting(p: f64, r: f64, y: f64) -> Matrix3<f64> {
     let ry = Matrix3::new(p.cos(), 0.0, -p.sin(), 0.0, 1.0, 0.0, p.sin(), 0.0, p.cos());
     let rx = Matrix3::new(1.0, 0.0, 0.0, 0.0, r.cos(), -r.sin(), 0.0, r.sin(), r.cos());

@@ -1,4 +1,4 @@
-//! The synthetic catalog, navcal's default (SPEC §7: "Tycho-2 stars brighter than
+//! The synthetic catalog, navcal's default (docs/spec.md §7: "Tycho-2 stars brighter than
 //! magnitude 12, about 2.5 million, about 60 per square degree"): stars uniform on the
 //! sphere, without proper motion, with Tycho-2-like magnitude counts.
 //!
@@ -210,7 +210,7 @@ mod tests {
     }
 
     /// ~60.6 stars per square degree on average; cones of 1° radius anywhere hold that
-    /// density within Poisson noise (±4σ, σ = √190), and a camera field of SPEC §7
+    /// density within Poisson noise (±4σ, σ = √190), and a camera field of docs/spec.md §7
     /// (0.293° square, 0.0858 deg²) sees about 5.2 stars on average.
     #[test]
     fn stars_per_square_degree() {

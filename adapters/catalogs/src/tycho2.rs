@@ -1,5 +1,5 @@
 //! Reader of the Tycho-2 main catalogue, `tyc2.dat` (Høg et al. 2000, CDS I/259), the
-//! catalog the paper used (SPEC §7). CDS distributes it as `tyc2.dat.00.gz` …
+//! catalog the paper used (docs/spec.md §7). CDS distributes it as `tyc2.dat.00.gz` …
 //! `tyc2.dat.19.gz`; concatenate and decompress them into one file first.
 //!
 //! Records are 206 bytes, fields separated by `|` (the TYC triple counts as one field, and

@@ -1,4 +1,4 @@
-//! Observation CSV throughput (issue 6 target: ≥ 300 MB/s on one core): one streaming
+//! Observation CSV throughput (target: ≥ 300 MB/s on one core): one streaming
 //! pass over a generated 10⁶-row file of full-precision values (as the simulator writes
 //! them), reported in bytes/s and rows/s.
 //!

@@ -1,4 +1,4 @@
-//! The calibration result JSON of SPEC §8: external angles (degrees, at top level so an
+//! The calibration result JSON of docs/spec.md §8: external angles (degrees, at top level so an
 //! outside tool finds them without knowing navcal), the internal model tagged with its
 //! kind (`"model": "pinhole" | "strict" | "polynomial"`, typetag) so it reads back into the
 //! right model, the scheme and solver used, the options, the input, every stage's solve
@@ -12,7 +12,7 @@
 //! file is always valid JSON. Floats are written shortest-round-trip and parsed with
 //! serde_json's `float_roundtrip`, so a read gives bit-identical values.
 //!
-//! It also answers the line-of-sight query of SPEC §8 (eq. 13): `u_cam` from the internal
+//! It also answers the line-of-sight query of docs/spec.md §8 (eq. 13): `u_cam` from the internal
 //! model, `Mᵀ u_cam` in the ADCS frame, `A(q)ᵀ Mᵀ u_cam` in the inertial frame.
 
 use std::path::Path;
@@ -33,7 +33,7 @@ pub const CALIBRATION_FORMAT: &str = "navcal-calibration";
 /// Current `version`; files of a later version are refused.
 pub const CALIBRATION_VERSION: u32 = 1;
 
-/// Mounting angles in degrees, `M = Ry(pitch)·Rx(roll)·Rz(yaw)ᵀ` (SPEC §2).
+/// Mounting angles in degrees, `M = Ry(pitch)·Rx(roll)·Rz(yaw)ᵀ` (docs/spec.md §2).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ExternalAngles {
     pub pitch_deg: f64,
@@ -56,7 +56,7 @@ impl ExternalAngles {
     }
 }
 
-/// The weighting and robustness options of the run (SPEC §9 flags).
+/// The weighting and robustness options of the run (docs/spec.md §9 flags).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CalibrationOptions {
     pub centroid_sigma_px: Option<f64>,
@@ -116,7 +116,7 @@ pub struct FormalEntry {
     pub std_dev: f64,
 }
 
-/// Formal standard deviations of the final parameters (SPEC §4: formal covariance).
+/// Formal standard deviations of the final parameters (docs/spec.md §4: formal covariance).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FormalUncertainty {
     pub parameters: Vec<FormalEntry>,

@@ -1,4 +1,4 @@
-//! `--checkpoint DIR` (SPEC §9): the run's state — the stages done, the stage under way and
+//! `--checkpoint DIR` (docs/spec.md §9): the run's state — the stages done, the stage under way and
 //! its solver's last accepted iterate — saved atomically (write to a temporary file, fsync,
 //! rename) after every pass, so a run killed at any moment resumes from its last saved
 //! iterate and ends with the identical result. The state is stamped with a fingerprint of

@@ -1,5 +1,5 @@
 //! The crate-wide file error: every bad input of every navcal file names the file, the
-//! 1-based line and the 1-based column with its name (SPEC §8), never a panic.
+//! 1-based line and the 1-based column with its name (docs/spec.md §8), never a panic.
 
 use std::io;
 use std::path::{Path, PathBuf};

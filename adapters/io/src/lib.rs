@@ -1,4 +1,4 @@
-//! navcal-io: every file navcal reads or writes (SPEC §8) — observations (CSV, Arrow, the
+//! navcal-io: every file navcal reads or writes (docs/spec.md §8) — observations (CSV, Arrow, the
 //! spill file, their validation), camera TOML, calibration JSON, pixels/LOS CSV and solver
 //! checkpoints — with one error type, [`FileError`], that names file, line and column.
 //!

@@ -1,4 +1,4 @@
-//! The line-of-sight query of SPEC §8/§9 (`navcal los`): read `PIXELS.csv` (header `s,l`,
+//! The line-of-sight query of docs/spec.md §8/§9 (`navcal los`): read `PIXELS.csv` (header `s,l`,
 //! or `s,l,q0,q1,q2,q3` for the inertial frame; columns found by name, extra columns
 //! ignored), and write `s,l,x,y,z` — `s,l` echoed as given, the unit line of sight with 17
 //! significant digits (`{:.16e}`, enough to round-trip every double).

@@ -1,4 +1,4 @@
-//! File formats of SPEC §8–§9: observation CSV, camera TOML, calibration JSON and the
+//! File formats of docs/spec.md §8–§9: observation CSV, camera TOML, calibration JSON and the
 //! line-of-sight query. Every format round-trips exactly; every bad input gives its error
 //! at the right line and column.
 

@@ -1,6 +1,6 @@
 //! Config-driven pipelines: `navcal run EXPERIMENT.toml` (simulate → calibrate → evaluate)
-//! and `navcal experiment paper` (the paper's experiments E1, E2, E3 of SPEC §7, plus
-//! navcal's attitude-aware variant), with the accuracy-versus-images curves of SPEC §6.
+//! and `navcal experiment paper` (the paper's experiments E1, E2, E3 of docs/spec.md §7, plus
+//! navcal's attitude-aware variant), with the accuracy-versus-images curves of docs/spec.md §6.
 //!
 //! Everything random comes from the scenario's seeds; the same config gives the same
 //! numbers on every machine.
@@ -360,7 +360,7 @@ pub mod paper_claims {
     /// E3 result (table 4), degrees.
     pub const E3_EXTERNAL_DEG: [f64; 3] = [30.030837, 19.995062, 14.988801];
     /// Table 3 coefficients a0..a9, b0..b9 as printed (a6/a7 and b6/b7 swapped relative to
-    /// eq. 11, SPEC §7).
+    /// eq. 11, docs/spec.md §7).
     pub const TABLE3_A: [f64; 10] = [
         2.4480767e-6,
         1.0019344e-5,
@@ -397,13 +397,13 @@ pub struct PaperReport {
     pub check_stars: usize,
     pub experiments: Vec<Evaluated>,
     /// The Cramér-Rao bound of E1/E2's data and the unit-weight (paper) estimator's
-    /// predicted accuracy, per number of images (`crb`; issue 7).
+    /// predicted accuracy, per number of images (`crb`).
     #[serde(default)]
     pub bound_curve: Vec<PredictionPoint>,
     pub seconds: f64,
 }
 
-/// Run E1, E2, E3 of SPEC §7 and navcal's attitude-aware E1/E2.
+/// Run E1, E2, E3 of docs/spec.md §7 and navcal's attitude-aware E1/E2.
 pub fn run_paper(
     cfg: &PaperConfig,
     catalog: &dyn Catalog,

@@ -1,5 +1,5 @@
 //! What a calibration is judged against: the true camera and mounting, the check stars,
-//! and the first-`n`-images slices of the accuracy curves (SPEC §6). Shared by the
+//! and the first-`n`-images slices of the accuracy curves (docs/spec.md §6). Shared by the
 //! experiments, the studies and the comparison.
 
 use navcal_models::camera::CameraModel;

@@ -1,4 +1,4 @@
-//! `navcal compare` (SPEC §4 "Joint solve"): the config file, and an end-to-end run on a
+//! `navcal compare` (docs/spec.md §4 "Joint solve"): the config file, and an end-to-end run on a
 //! small case showing the paper's claim in numbers — the joint strict-model solve is
 //! ill-conditioned where the stepwise one is not, and table 1's pairs are what correlate.
 

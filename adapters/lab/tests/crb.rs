@@ -1,7 +1,7 @@
 //! The Cramér-Rao bound of the focal-plane map and the unit-weight sandwich (navcal_sim::crb):
 //! the line-of-sight Jacobian against central differences, the streamed Schur-eliminated
 //! information and sandwich against dense generalised least squares, the limiting cases,
-//! the paper-scale numbers of SPEC §7, and both predictions against a Monte Carlo.
+//! the paper-scale numbers of docs/spec.md §7, and both predictions against a Monte Carlo.
 
 use std::sync::OnceLock;
 
@@ -200,7 +200,7 @@ fn without_attitude_noise_unit_weights_attain_the_bound() {
 
 #[test]
 fn paper_geometry_gives_the_numbers_of_spec_section_7() {
-    // SPEC §7: bound ≈ 0.14" RMS (worst ≈ 0.24"), unit weights ≈ 0.24" RMS (worst ≈ 0.75").
+    // docs/spec.md §7: bound ≈ 0.14" RMS (worst ≈ 0.24"), unit weights ≈ 0.24" RMS (worst ≈ 0.75").
     let (obs, poly, mounting, scenario) = geometry(1000);
     let truth = scenario.true_camera();
     let b = accuracy_bound(&obs, &truth, &mounting, &paper_noise(), 3, 1000).unwrap();
@@ -252,7 +252,7 @@ fn bound_and_sandwich_predict_the_monte_carlo_scatter() {
 
 #[test]
 fn e2_attitude_aware_is_within_1p1_of_the_bound_over_50_seeds() {
-    // Issue 7's claim on the paper's E2 setup itself: 50 seeds of 1000 images, stepwise from
+    // The accuracy claim on the paper's E2 setup itself: 50 seeds of 1000 images, stepwise from
     // the ground values. The quadratic mean of the map RMS over seeds is what the bound
     // predicts in closed form; 50 seeds pin it to about ±7 %. Measured: 0.969x the bound,
     // the paper's unit weights 1.73x navcal's.

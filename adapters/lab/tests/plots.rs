@@ -59,7 +59,7 @@ fn hex(c: plotters::style::RGBColor) -> String {
     format!("#{:02X}{:02X}{:02X}", c.0, c.1, c.2)
 }
 
-/// SPEC §7's grid for a 512 px detector: 0, 8, …, 504, 511.
+/// docs/spec.md §7's grid for a 512 px detector: 0, 8, …, 504, 511.
 fn spec_grid() -> Vec<f64> {
     (0..64).map(|k| (8 * k) as f64).chain([511.0]).collect()
 }

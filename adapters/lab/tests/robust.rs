@@ -1,7 +1,7 @@
-//! The robust study (issue 7 part 2) at a smaller scale: 300 images of the paper's E2 setup
+//! The robust study at a smaller scale: 300 images of the paper's E2 setup
 //! with 3 % of the rows naming a wrong star within 1°, over 4 seeds, unit weights.
 //!
-//! Targets (issue 7): ≥ 95 % of the wrong rows flagged and < 1 % of the good ones; the
+//! Targets: ≥ 95 % of the wrong rows flagged and < 1 % of the good ones; the
 //! robust map max within 10 % of the clean run's. The last one mixes two effects: how well
 //! the loss removes the wrong rows, and the 3 % of true stars those rows no longer
 //! contribute. The oracle (plain least squares on the bad data with the wrong rows deleted)
@@ -26,7 +26,7 @@ fn catalog() -> &'static SyntheticCatalog {
 fn study() -> &'static RobustSeedsReport {
     static R: OnceLock<RobustSeedsReport> = OnceLock::new();
     R.get_or_init(|| {
-        let mut cfg = RobustConfig::issue7(5.0);
+        let mut cfg = RobustConfig::misidentified_stars(5.0);
         cfg.images = 300;
         cfg.seed = 1;
         robust_seeds(&Scenario::paper(), catalog(), &cfg, 4, &no_progress).unwrap()

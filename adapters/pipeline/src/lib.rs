@@ -1,7 +1,7 @@
 //! The calibration pipeline behind `navcal calibrate`, `run`, `experiment` and `compare`:
-//! choose the internal model to estimate, set the weights (SPEC §4 "Weights", §9), build
+//! choose the internal model to estimate, set the weights (docs/spec.md §4 "Weights", §9), build
 //! the problem and its linearization, run the scheme, and turn the outcome into a
-//! [`Calibration`] (SPEC §8). One function, so every command calibrates the same way.
+//! [`Calibration`] (docs/spec.md §8). One function, so every command calibrates the same way.
 //!
 //! navcal-pipeline may depend on `navcal-estimator`, `navcal-models` and `navcal-io` (the
 //! calibration JSON it produces); never on the simulation or the lab, so a flight ground
@@ -38,7 +38,7 @@ pub enum PipelineError {
 /// The internal model to estimate (`--model`, `--degree`): data over the models' registry.
 pub use navcal_models::camera::ModelChoice;
 
-/// Options of one calibration (SPEC §9 flags).
+/// Options of one calibration (docs/spec.md §9 flags).
 #[derive(Debug)]
 pub struct CalibrateConfig {
     pub scheme: Scheme,

@@ -1,5 +1,5 @@
-//! The linearised Cramér-Rao bound of the focal-plane map (SPEC §6 map, §7 "What the
-//! paper's numbers mean", §4 "Weights"; issue 7 part 1), and the covariance the paper's
+//! The linearised Cramér-Rao bound of the focal-plane map (docs/spec.md §6 map, §7 "What the
+//! paper's numbers mean", §4 "Weights", §11), and the covariance the paper's
 //! unit-weight estimator actually has under the true noise.
 //!
 //! **Fisher information.** At the truth (true mounting, the cubic polynomial closest to
@@ -75,7 +75,7 @@ pub enum CrbError {
     Singular(String),
 }
 
-/// The true noise of the data (SPEC §7): per-axis centroid σ and per-axis, per-image
+/// The true noise of the data (docs/spec.md §7): per-axis centroid σ and per-axis, per-image
 /// attitude σ.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct NoiseModel {
@@ -375,7 +375,7 @@ pub struct BoundStats {
     pub draws: usize,
 }
 
-/// The expected focal-plane error map of a parameter covariance, on the grid of SPEC §7.
+/// The expected focal-plane error map of a parameter covariance, on the grid of docs/spec.md §7.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MapBound {
     pub samples: Vec<f64>,
@@ -385,7 +385,7 @@ pub struct MapBound {
     pub stats: BoundStats,
 }
 
-/// Propagates `cov` to every pixel of the grid `step` (SPEC §7: 8) of `camera`'s detector,
+/// Propagates `cov` to every pixel of the grid `step` (docs/spec.md §7: 8) of `camera`'s detector,
 /// and estimates the expected map statistics from `draws` parameter draws (seeded).
 pub fn map_bound(
     cov: &ParameterCovariance,

@@ -1,4 +1,4 @@
-//! Accuracy evaluation (SPEC §6, the paper's section 2.3 and eq. 26): check-star angles,
+//! Accuracy evaluation (docs/spec.md §6, the paper's section 2.3 and eq. 26): check-star angles,
 //! the focal-plane error map, and the points of the accuracy-versus-images curve.
 //!
 //! A calibrated camera is an internal model (`&dyn CameraModel`) plus a [`Mounting`];
@@ -84,7 +84,7 @@ pub fn check_star_errors(
         .collect()
 }
 
-/// Check-star metric of SPEC §6 over noise-free check observations.
+/// Check-star metric of docs/spec.md §6 over noise-free check observations.
 pub fn check_stars(
     model: &dyn CameraModel,
     mounting: &Mounting,
@@ -116,7 +116,7 @@ pub struct MapStats {
     pub ifov_arcsec: f64,
 }
 
-/// The focal-plane error map of SPEC §6 on the grid of SPEC §7.
+/// The focal-plane error map of docs/spec.md §6 on the grid of docs/spec.md §7.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FocalPlaneMap {
     /// Grid samples (columns), px.
@@ -134,12 +134,12 @@ pub struct FocalPlaneMap {
     pub stats: MapStats,
 }
 
-/// Nominal IFOV, rad: pixel pitch / nominal focal length (SPEC §7).
+/// Nominal IFOV, rad: pixel pitch / nominal focal length (docs/spec.md §7).
 pub fn nominal_ifov_rad(pixel_pitch_mm: f64, nominal_focal_mm: f64) -> f64 {
     pixel_pitch_mm / nominal_focal_mm
 }
 
-/// Computes the focal-plane map on `Detector::grid(step)` (SPEC §7: step 8).
+/// Computes the focal-plane map on `Detector::grid(step)` (docs/spec.md §7: step 8).
 pub fn focal_plane_map(
     est: &dyn CameraModel,
     est_mounting: &Mounting,
@@ -243,7 +243,7 @@ impl FocalPlaneMap {
     }
 }
 
-/// One point of the accuracy-versus-images curve (SPEC §6), arcsec.
+/// One point of the accuracy-versus-images curve (docs/spec.md §6), arcsec.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AccuracyPoint {
     pub images: usize,

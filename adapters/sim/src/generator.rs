@@ -1,5 +1,5 @@
-//! A seeded generator of observation rows at any scale (SPEC §8 rows, true camera of
-//! SPEC §7), for benchmarks and format tests that need many rows fast.
+//! A seeded generator of observation rows at any scale (docs/spec.md §8 rows, true camera of
+//! docs/spec.md §7), for benchmarks and format tests that need many rows fast.
 //!
 //! The generator does not render a catalog: each image gets a random attitude and random
 //! centroids; the star direction is the true camera's line of sight through the true

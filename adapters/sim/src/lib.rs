@@ -1,4 +1,4 @@
-//! navcal-sim: the paper's experiment in software (SPEC §6, §7) — scenarios, simulated
+//! navcal-sim: the paper's experiment in software (docs/spec.md §6, §7) — scenarios, simulated
 //! observations, the row generator for benchmarks, evaluation against the truth (eq. 26)
 //! and the Cramér-Rao bound of a scenario.
 //!

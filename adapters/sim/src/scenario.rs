@@ -1,11 +1,11 @@
-//! Simulation scenario (SPEC §7): the TOML description of a simulated calibration run —
+//! Simulation scenario (docs/spec.md §7): the TOML description of a simulated calibration run —
 //! camera truth (strict model of §3.2 and mounting of eq. 10), the ground (initial) camera,
 //! the synthetic catalog, the attitude sequence, the noise model, the check images and the
 //! optional aberration and misidentification effects.
 //!
 //! Every angle in the file is in degrees (`*_deg`, `*_arcsec`); conversion to radians
 //! happens in the accessors. Every table rejects unknown keys, and every missing key takes
-//! the paper's value (table 2 and SPEC §7), so an empty file is the paper's setup.
+//! the paper's value (table 2 and docs/spec.md §7), so an empty file is the paper's setup.
 
 use std::path::Path;
 
@@ -74,7 +74,7 @@ impl MountingDeg {
     }
 }
 
-/// Strict-model parameters in file units (SPEC §3.2, §9): the camera without its detector.
+/// Strict-model parameters in file units (docs/spec.md §3.2, §9): the camera without its detector.
 /// Missing keys take table 2's true values.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -136,7 +136,7 @@ impl Default for StrictParams {
 }
 
 /// The ground (initial) internal model, tagged by kind as in the camera file's
-/// `[internal]` table (SPEC §9).
+/// `[internal]` table (docs/spec.md §9).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "model", rename_all = "lowercase", deny_unknown_fields)]
 pub enum GroundInternal {
@@ -160,7 +160,7 @@ pub enum GroundInternal {
 }
 
 impl GroundInternal {
-    /// Nominal focal length, mm (defines the nominal IFOV of SPEC §7).
+    /// Nominal focal length, mm (defines the nominal IFOV of docs/spec.md §7).
     pub fn focal_mm(&self) -> f64 {
         match *self {
             Self::Pinhole { focal_mm, .. } | Self::Strict { focal_mm, .. } => focal_mm,
@@ -216,7 +216,7 @@ impl Default for GroundInternal {
     }
 }
 
-/// The ground camera: what the calibration starts from, laid out like SPEC §9's camera
+/// The ground camera: what the calibration starts from, laid out like docs/spec.md §9's camera
 /// file (`[detector]`, `[external]`, `[internal]`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -243,12 +243,12 @@ impl GroundCamera {
         self.internal.model(self.detector)
     }
 
-    /// Nominal IFOV, rad: pixel pitch / nominal focal length (SPEC §7).
+    /// Nominal IFOV, rad: pixel pitch / nominal focal length (docs/spec.md §7).
     pub fn ifov_rad(&self) -> f64 {
         self.detector.pixel_pitch_mm / self.internal.focal_mm()
     }
 
-    /// The camera file of SPEC §9 this ground camera is (write it with
+    /// The camera file of docs/spec.md §9 this ground camera is (write it with
     /// [`CameraFile::write`]).
     pub fn camera_file(&self) -> CameraFile {
         CameraFile {
@@ -384,7 +384,7 @@ impl Default for NoiseSection {
     }
 }
 
-/// `[check]`: the noise-free check images of SPEC §6 (random attitudes).
+/// `[check]`: the noise-free check images of docs/spec.md §6 (random attitudes).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CheckSection {
@@ -454,7 +454,7 @@ fn finite(key: &'static str, v: f64) -> Result<(), ScenarioError> {
 }
 
 impl Scenario {
-    /// The paper's setup (SPEC §7).
+    /// The paper's setup (docs/spec.md §7).
     pub fn paper() -> Self {
         Self::default()
     }
@@ -588,7 +588,7 @@ impl Scenario {
                 finite("velocity_kms", c)?;
             }
             let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-            // First-order aberration (SPEC §8) is only exact enough below 1e-3 c.
+            // First-order aberration (docs/spec.md §8) is only exact enough below 1e-3 c.
             if speed >= 1e-3 * SPEED_OF_LIGHT_KMS {
                 return Err(invalid(
                     "velocity_kms",

@@ -1,10 +1,10 @@
-//! The paper's simulation (SPEC §7): renders a [`Scenario`] against a catalog into
+//! The paper's simulation (docs/spec.md §7): renders a [`Scenario`] against a catalog into
 //! calibration observations (attitude sequence, centroid and attitude noise, optional
 //! aberration and misidentified stars) and noise-free check observations (random
-//! attitudes, SPEC §6), plus the [`Truth`] needed to evaluate a calibration.
+//! attitudes, docs/spec.md §6), plus the [`Truth`] needed to evaluate a calibration.
 //!
 //! For a star of inertial direction `v`, the camera direction is `u = M A_true v` (eq. 10,
-//! eq. 9); its true centroid inverts the true strict model (SPEC §3.2) with
+//! eq. 9); its true centroid inverts the true strict model (docs/spec.md §3.2) with
 //! [`CameraModel::project`], which fails loudly rather than returning a wrong pixel. The
 //! reported attitude is `A_reported = exp(−[ε]×)·A_true`, one ε per image.
 //!
@@ -65,7 +65,7 @@ pub enum SimError {
     Parse { path: String, message: String },
 }
 
-/// One simulated observation, in the shape of an observation-file row (SPEC §8).
+/// One simulated observation, in the shape of an observation-file row (docs/spec.md §8).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SimRow {
     pub image: u64,
@@ -93,7 +93,7 @@ impl SimRow {
         self.obs_row().star_direction()
     }
 
-    /// The row of the observation file (SPEC §8) that carries this observation.
+    /// The row of the observation file (docs/spec.md §8) that carries this observation.
     pub fn obs_row(&self) -> ObsRow {
         ObsRow {
             image: self.image,
@@ -182,7 +182,7 @@ impl SetStats {
 pub struct Truth {
     pub true_camera: StrictCamera,
     pub true_mounting: MountingDeg,
-    /// Where the calibration starts from (table 2 "initial"); a SPEC §9 camera file.
+    /// Where the calibration starts from (table 2 "initial"); a docs/spec.md §9 camera file.
     pub ground: GroundCamera,
     pub scenario: Scenario,
     /// Half-angle of the catalog cone queried around each boresight, degrees.
@@ -216,7 +216,7 @@ impl Truth {
         self.misidentified.iter().map(|m| m.line).collect()
     }
 
-    /// Nominal IFOV in arcseconds (pixel pitch / ground focal length, SPEC §7).
+    /// Nominal IFOV in arcseconds (pixel pitch / ground focal length, docs/spec.md §7).
     pub fn ifov_arcsec(&self) -> f64 {
         self.ground.ifov_rad() / ARCSEC
     }
@@ -298,7 +298,7 @@ pub fn camera_attitude_matrix(ra: f64, dec: f64, roll: f64) -> Matrix3<f64> {
     Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()])
 }
 
-/// True attitude matrices of the calibration sequence (SPEC §7): image `k` is the initial
+/// True attitude matrices of the calibration sequence (docs/spec.md §7): image `k` is the initial
 /// attitude turned by `k·θ` about a body-fixed axis.
 pub fn sequence_attitudes(scenario: &Scenario) -> Vec<Matrix3<f64>> {
     let a = &scenario.attitude;

@@ -1,4 +1,4 @@
-//! Simulation (SPEC §7), scenario file and evaluation metrics (SPEC §6).
+//! Simulation (docs/spec.md §7), scenario file and evaluation metrics (docs/spec.md §6).
 
 use std::sync::OnceLock;
 
@@ -474,7 +474,7 @@ fn truth_round_trips_through_json() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("t.json"), "{err}");
-    // The ground camera is a SPEC §9 camera file.
+    // The ground camera is a docs/spec.md §9 camera file.
     let cam = dir.path().join("camera.toml");
     back.ground.camera_file().write(&cam).unwrap();
     let file = navcal_io::camera_file::read_camera(&cam).unwrap();

@@ -1,6 +1,6 @@
-//! Performance measurements of issue 6 behind `navcal bench`: in-memory fold throughput of
-//! the calibration linearizations (SPEC §4, §5), thread scaling of the per-thread
-//! accumulators merged in order (SPEC §5), and CPU-time / peak-memory probes (getrusage)
+//! Performance measurements behind `navcal bench`: in-memory fold throughput of
+//! the calibration linearizations (docs/spec.md §4, §5), thread scaling of the per-thread
+//! accumulators merged in order (docs/spec.md §5), and CPU-time / peak-memory probes (getrusage)
 //! for the end-to-end runs the command line makes in child processes. The rows come from
 //! `navcal_sim::generator::Synthetic`.
 

@@ -1,4 +1,4 @@
-//! `navcal bench`: the measurements of issue 6 (recorded in docs/benchmarks.md) on data it
+//! `navcal bench`: the measurements (recorded in docs/benchmarks.md) on data it
 //! generates (seeded), printed as markdown tables `| measure | value | unit | note |`; and
 //! `--generate DIR` to write a seeded data set (obs.csv, camera.toml) for outside tools such
 //! as docs/bench/peer.py. The measurement code lives in `crate::bench::harness`.

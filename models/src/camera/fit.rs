@@ -1,5 +1,5 @@
-//! Fitting a pointing polynomial (SPEC §3.3) to any other camera model by least squares
-//! over a detector grid (SPEC §7's focal-plane grid). This is how a pinhole or strict
+//! Fitting a pointing polynomial (docs/spec.md §3.3) to any other camera model by least squares
+//! over a detector grid (docs/spec.md §7's focal-plane grid). This is how a pinhole or strict
 //! ground calibration becomes the polynomial's starting point for the internal step.
 //!
 //! The design matrix is built on the polynomial's scaled monomials (all in [−1, 1]) and

@@ -1,4 +1,4 @@
-//! Camera models (SPEC §3): each maps a centroid `(s, l)` to the two tangents `(tx, ty)`
+//! Camera models (docs/spec.md §3): each maps a centroid `(s, l)` to the two tangents `(tx, ty)`
 //! of its line of sight `u ∝ (−tx, −ty, 1)` in the camera frame, and back.
 //!
 //! A model carries its detector and its parameter vector (internal units: px, mm, rad,
@@ -92,7 +92,7 @@ pub(crate) fn check_detector(kind: &str, d: &Detector) -> Result<(), ModelError>
     check_positive(kind, "pixel_pitch_mm", d.pixel_pitch_mm).map(|_| ())
 }
 
-/// Tolerance of every inverse projection (SPEC §3).
+/// Tolerance of every inverse projection (docs/spec.md §3).
 pub const INVERSE_TOLERANCE_PX: f64 = 1e-9;
 
 /// A pixel → line-of-sight model.
@@ -156,7 +156,7 @@ pub trait CameraModel: std::fmt::Debug + Send + Sync + CameraModelClone {
 /// A camera model linear in its parameters with one design row shared by both axes:
 /// `tx = Σ_i a_i m_i(s, l)`, `ty = Σ_i b_i m_i(s, l)`, its parameter vector `[a | b]` (each
 /// of [`LinearDesign::design_len`] entries). The internal step of such a model is linear
-/// and block diagonal (SPEC §4), which the internal fold exploits.
+/// and block diagonal (docs/spec.md §4), which the internal fold exploits.
 pub trait LinearDesign {
     /// Entries of the design row (parameters per axis).
     fn design_len(&self) -> usize;

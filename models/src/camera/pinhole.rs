@@ -1,4 +1,4 @@
-//! The pinhole ground model (SPEC §3.1, eq. 1/8): `tx = (x − x0)/F`, `ty = (y − y0)/F`,
+//! The pinhole ground model (docs/spec.md §3.1, eq. 1/8): `tx = (x − x0)/F`, `ty = (y − y0)/F`,
 //! `F = f / pixel_pitch`. Parameters `x0_px, y0_px, focal_mm`.
 
 use nalgebra::{Matrix2, Vector2, Vector3};

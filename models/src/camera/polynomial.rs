@@ -1,4 +1,4 @@
-//! The pointing-angle polynomial (SPEC §3.3, the paper's eq. 11): `tx = Σ ax_k m_k`,
+//! The pointing-angle polynomial (docs/spec.md §3.3, the paper's eq. 11): `tx = Σ ax_k m_k`,
 //! `ty = Σ ay_k m_k` over the monomials `m_k` of the centred pixel coordinates.
 //!
 //! Term order generalises eq. 11 to total degrees 1..=5: ascending total degree; degree 0

@@ -1,9 +1,9 @@
-//! The strict physical model (SPEC §3.2, the paper's eqs. 3-5 as resolved by the spec):
+//! The strict physical model (docs/spec.md §3.2, the paper's eqs. 3-5 as resolved by the spec):
 //! principal point, scale on x and y, detector rotation `(Rφ Rω Rκ)ᵀ`, then the
 //! photogrammetric radial + tangential distortion correction of eq. 4, then tangents.
 //!
 //! Parameter vector (internal units): `x0, y0` (px), `f` (mm), `φ, ω, κ` (rad), `λ` (1),
-//! `k1` (px⁻²), `p1, p2` (px⁻¹). The struct keeps the file units of SPEC §9 (angles in
+//! `k1` (px⁻²), `p1, p2` (px⁻¹). The struct keeps the file units of docs/spec.md §9 (angles in
 //! degrees), so it reads and writes the camera file's `[internal]` table directly.
 
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
@@ -17,7 +17,7 @@ use navcal_estimator::Parameter;
 /// Number of parameters of the strict model.
 pub const STRICT_N_PARAMS: usize = 10;
 
-/// Strict camera. Fields in file units (angles in degrees), as SPEC §9's camera file.
+/// Strict camera. Fields in file units (angles in degrees), as docs/spec.md §9's camera file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "StrictCameraFile")]
 pub struct StrictCamera {
@@ -106,7 +106,7 @@ impl StrictCamera {
         }
     }
 
-    /// The paper's true internal parameters (SPEC §7, table 2) on the paper's detector.
+    /// The paper's true internal parameters (docs/spec.md §7, table 2) on the paper's detector.
     pub fn paper_truth() -> Self {
         Self {
             detector: paper_detector(),
@@ -123,7 +123,7 @@ impl StrictCamera {
         }
     }
 
-    /// The paper's initial (ground) internal parameters (SPEC §7, table 2).
+    /// The paper's initial (ground) internal parameters (docs/spec.md §7, table 2).
     pub fn paper_initial() -> Self {
         Self::new(paper_detector(), 2100.0, 0.0, 0.0)
     }

@@ -1,4 +1,4 @@
-//! The per-image attitude error as a nuisance rotation (SPEC §4 "Weights", §9
+//! The per-image attitude error as a nuisance rotation (docs/spec.md §4 "Weights", §9
 //! `--attitude-sigma-arcsec`). The reported attitude is `A_rep = exp(−[ε]×)·A_true`, so the
 //! true one is `A_true ≈ (I + [ε]×)·A_rep` and a star's camera direction is
 //! `u = M (I + [ε]×) w`, `w = A_rep v`, giving `∂u/∂ε = −M [w]×`.

@@ -1,5 +1,5 @@
-//! The specialised fold of the external step (SPEC §4, the paper's eq. 14 and 16–21;
-//! SPEC §5): the three mounting angles free, the internal model fixed, no per-image nuisance
+//! The specialised fold of the external step (docs/spec.md §4, the paper's eq. 14 and 16–21;
+//! docs/spec.md §5): the three mounting angles free, the internal model fixed, no per-image nuisance
 //! and no robust reweighting. Per star the general path rebuilds the mounting matrix and its
 //! three derivatives from the angles (six `sin_cos`), evaluates the internal model's full
 //! parameter Jacobian and then keeps three of its columns. Here the mounting and its
@@ -174,7 +174,7 @@ pub fn is_external_only(free: &[usize]) -> bool {
 /// inner loop: its coefficients in fixed-size arrays, the monomials of
 /// [`monomials_scaled`], the sums of [`PointingPolynomial::tangents`].
 struct Cubic {
-    /// Half sizes `(W−1)/2`, `(H−1)/2`: the centre offset and the scale (SPEC §2, §3.3).
+    /// Half sizes `(W−1)/2`, `(H−1)/2`: the centre offset and the scale (docs/spec.md §2, §3.3).
     h: (f64, f64),
     ax: [f64; 10],
     ay: [f64; 10],

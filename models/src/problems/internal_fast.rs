@@ -1,6 +1,6 @@
 //! The linearization navcal's schemes run on: the general streaming path of the estimator,
 //! plus two specialised paths — the external step's fold (`external_fast`) and, here, the
-//! internal step of SPEC §4 for a model linear in its parameters (one that gives a
+//! internal step of docs/spec.md §4 for a model linear in its parameters (one that gives a
 //! [`crate::camera::LinearDesign`]: the pointing polynomial). With only its coefficients
 //! free (no nuisance, no robust loss) the problem is linear and its normal matrix is block
 //! diagonal with two identical blocks `Σ m mᵀ` (10×10 for the cubic): one pass
@@ -83,7 +83,7 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
 
     /// Fold every pass except the internal polynomial step's (which is one pass of a cheap
     /// kernel) on `pool`: each chunk the source hands out is cut into one part per thread,
-    /// each part folded into its own accumulator, and the parts merged in order (SPEC §5:
+    /// each part folded into its own accumulator, and the parts merged in order (docs/spec.md §5:
     /// accumulators of disjoint batches add). The source is still read once per pass, in
     /// order, so memory stays constant. Ignored with a nuisance or a robust loss, whose state
     /// spans chunks. A given thread count is bitwise reproducible.

@@ -1,4 +1,4 @@
-//! The calibration problems of SPEC §4, as implementations of the estimator's traits.
+//! The calibration problems of docs/spec.md §4, as implementations of the estimator's traits.
 //!
 //! One parameter vector serves every scheme: `[pitch, roll, yaw | internal model params]`,
 //! groups `external` and `internal`. The external step (eq. 14, 16-21) is a solve with the

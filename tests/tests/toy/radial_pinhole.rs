@@ -3,7 +3,7 @@
 //! for `--model radial-pinhole`, a camera-file form, compare configs and calibration JSON.
 //!
 //! The model: a pinhole with one radial term, `t = (x − x0, y − y0) (1 − k1 r²) / F`,
-//! `r² = (x − x0)² + (y − y0)²` (px), `F = f / pitch`. It is the strict model of SPEC §3.2
+//! `r² = (x − x0)² + (y − y0)²` (px), `F = f / pitch`. It is the strict model of docs/spec.md §3.2
 //! without rotation, scale or tangential terms, so simulated data from such a strict truth
 //! is exactly representable.
 

@@ -1,15 +1,15 @@
-//! The binary observation format (issue 6): an Apache Arrow IPC file with the columns of
-//! SPEC §8's CSV — `image` (UInt64), `q0..q3, s, l, ra_deg, dec_deg` (Float64), optionally
+//! The binary observation format (docs/spec.md §8.2): an Apache Arrow IPC file with the columns of
+//! docs/spec.md §8's CSV — `image` (UInt64), `q0..q3, s, l, ra_deg, dec_deg` (Float64), optionally
 //! `vx_kms, vy_kms, vz_kms` (Float64, all three or none) and the carried `star_id` (UInt64)
 //! and `mag` (Float64), which may be null. Other columns are ignored.
 //!
 //! [`ArrowObservationFile`] streams record batches on every pass (one batch in memory at a
-//! time, SPEC §5), or spills once to the scratch file of the CSV reader and applies exactly the CSV reader's checks, so a file converted from a
+//! time, docs/spec.md §5), or spills once to the scratch file of the CSV reader and applies exactly the CSV reader's checks, so a file converted from a
 //! CSV gives the identical observations and the identical calibration. Rows have no lines;
 //! row `r` (0-based, counting across batches) is reported as line `r + 2`, the line the same
 //! row has in the CSV it was converted from, so errors and robust-loss flags name the same
 //! row in both formats. Bad input (not Arrow, a truncated file, wrong column types, nulls or
-//! non-finite values in a required column, any of SPEC §8's row errors) is a [`FileError`]
+//! non-finite values in a required column, any of docs/spec.md §8's row errors) is a [`FileError`]
 //! naming the file — never a panic.
 //!
 //! [`ObservationInput`] opens either format by name or content (the Arrow magic `ARROW1`),

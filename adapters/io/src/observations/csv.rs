@@ -1,13 +1,13 @@
-//! The observation CSV of SPEC §8 (`image,q0,q1,q2,q3,s,l,ra_deg,dec_deg`, header required,
+//! The observation CSV of docs/spec.md §8 (`image,q0,q1,q2,q3,s,l,ra_deg,dec_deg`, header required,
 //! optional `vx_kms,vy_kms,vz_kms` for stellar aberration, optional carried columns such as
 //! `star_id, mag, t`): a streaming reader that is an [`ObservationSource`], a validating
 //! [`ObservationFile::scan`], and the writer the simulator uses.
 //!
 //! The reader never holds the file as parsed observations: every pass re-reads it through a
 //! fixed buffer and hands out chunks of [`DEFAULT_CHUNK_ROWS`] observations, so memory is
-//! constant in the number of rows (SPEC §5). Parsing is byte-level (memchr for separators,
+//! constant in the number of rows (docs/spec.md §5). Parsing is byte-level (memchr for separators,
 //! Eisel–Lemire float parsing) because a year of telemetry is hundreds of millions of rows
-//! (issue 6: ≥ 300 MB/s on one core).
+//! (target ≥ 300 MB/s on one core).
 //!
 //! Every bad input is a [`FileError`] naming the file, the 1-based line (the header is
 //! line 1) and the 1-based column with its name — never a panic and never a silently wrong
@@ -58,7 +58,7 @@ enum Role {
     Ignored,
 }
 
-/// The SPEC §8 columns a header lacks: every required one, and the other velocity columns
+/// The docs/spec.md §8 columns a header lacks: every required one, and the other velocity columns
 /// when only some of the three are present (shared by the CSV and Arrow readers).
 pub(crate) fn missing_columns(names: &[String]) -> Vec<String> {
     let has = |name: &str| names.iter().any(|n| n == name);

@@ -1,4 +1,4 @@
-//! Observation files (SPEC §8): the row type (`row`), the validation every reader applies
+//! Observation files (docs/spec.md §8): the row type (`row`), the validation every reader applies
 //! (`validate`), the CSV reader (`csv`) and writer (`writer`), the Arrow IPC reader and
 //! writer (`arrow`), and the spill file of validated observations (`spill`).
 

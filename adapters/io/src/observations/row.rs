@@ -25,7 +25,7 @@ pub struct ObsRow {
 }
 
 impl ObsRow {
-    /// Catalog direction corrected for aberration when the row carries a velocity (SPEC §8).
+    /// Catalog direction corrected for aberration when the row carries a velocity (docs/spec.md §8).
     pub fn star_direction(&self) -> Vector3<f64> {
         let v = star_vector(self.ra_deg.to_radians(), self.dec_deg.to_radians());
         match self.velocity_kms {

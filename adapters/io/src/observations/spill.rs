@@ -17,7 +17,7 @@ use crate::error::{FileError, FileErrorKind};
 pub const SPILL_RECORD_BYTES: usize = 88;
 
 /// Validated observations spilled once to an unnamed scratch file, so the solver's later
-/// passes cost a sequential read and a copy instead of a parse (issue 6). The values are
+/// passes cost a sequential read and a copy instead of a parse. The values are
 /// the exact `f64`s the parser produced, so a solve gives the bit-identical answer.
 #[derive(Debug)]
 pub struct ObservationSpill {

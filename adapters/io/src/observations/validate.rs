@@ -1,4 +1,4 @@
-//! Row validation shared by the CSV and Arrow readers (SPEC §8): finite fields, unit
+//! Row validation shared by the CSV and Arrow readers (docs/spec.md §8): finite fields, unit
 //! quaternions, one attitude per image, contiguous images, unique star ids per image.
 
 use std::collections::BTreeMap;
@@ -156,7 +156,7 @@ pub(crate) enum RowField {
     Dec,
 }
 
-/// The checks of SPEC §8 on rows in file order, shared by every observation format.
+/// The checks of docs/spec.md §8 on rows in file order, shared by every observation format.
 pub(crate) struct RowValidator {
     tracker: ImageTracker,
     detector: Detector,

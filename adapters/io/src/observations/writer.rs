@@ -1,4 +1,4 @@
-//! The observation CSV writer (SPEC §8): the required columns, optional velocity and
+//! The observation CSV writer (docs/spec.md §8): the required columns, optional velocity and
 //! carried columns, shortest round-trip float printing.
 
 use std::fmt;

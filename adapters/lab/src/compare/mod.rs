@@ -1,4 +1,4 @@
-//! `navcal compare`: joint versus stepwise, with numbers (SPEC §4 "Joint solve", §7; the
+//! `navcal compare`: joint versus stepwise, with numbers (docs/spec.md §4 "Joint solve", §7; the
 //! paper's table 1 and section 2.1.3). One config names a matrix of combinations — scheme
 //! (joint, stepwise, stepwise with alternation rounds, internal- or external-only), internal
 //! model (strict, polynomial of any degree, pinhole) and solver (Gauss-Newton, LM, the argmin
@@ -12,7 +12,7 @@
 //! where it ended (the two differ: the joint problem's conditioning depends on the estimated
 //! distortion), the correlations of table 1's pairs and the largest correlations by name,
 //! formal standard deviations beside the actual Monte Carlo scatter, external-angle errors
-//! against the truth, focal-plane map and check-star errors (SPEC §6) and run time. A
+//! against the truth, focal-plane map and check-star errors (docs/spec.md §6) and run time. A
 //! combination whose solve fails (a singular normal matrix, a diverged iterate) is a row that
 //! says so and why, with what its end point would give where it moved; it never aborts the
 //! comparison. A stage can list parameter names instead of groups, which is how a

@@ -78,7 +78,7 @@ fn solve_combination(
             }
         }
     };
-    // The paper's unit weights (SPEC §4): this comparison is about the paper's estimator.
+    // The paper's unit weights (docs/spec.md §4): this comparison is about the paper's estimator.
     let problem = CalibrationProblem::new(camera0.as_ref(), 1.0);
     let params = problem.parameters_owned();
     let scheme = match comb.scheme(&params) {

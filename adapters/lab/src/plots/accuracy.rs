@@ -1,4 +1,4 @@
-//! Accuracy-versus-images curves (SPEC §6; the paper's figures 4(c,f), 5(b)): one line per
+//! Accuracy-versus-images curves (docs/spec.md §6; the paper's figures 4(c,f), 5(b)): one line per
 //! series of a chosen metric, log or linear axes.
 
 use std::path::Path;
@@ -9,7 +9,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::{render, tick_label, ticked, titled, Axis, PlotError, FONT, SERIES_COLOURS};
 
-/// The quantity an accuracy curve shows (SPEC §6).
+/// The quantity an accuracy curve shows (docs/spec.md §6).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum AccuracyMetric {
     MapMax,
@@ -46,7 +46,7 @@ impl AccuracyMetric {
     }
 }
 
-/// Accuracy versus number of images (SPEC §6; the paper's figures 4(c,f), 5(b)): log x
+/// Accuracy versus number of images (docs/spec.md §6; the paper's figures 4(c,f), 5(b)): log x
 /// (images), `metric` in arcsec on a log or linear y, one line with markers per series (one
 /// `<circle>` per plotted point; points that cannot be placed break the line), a legend,
 /// and dashed horizontal reference lines labelled with their name and value (e.g. the

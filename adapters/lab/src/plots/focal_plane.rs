@@ -1,4 +1,4 @@
-//! Focal-plane figures (SPEC §6; the paper's figures 4 and 5): the error heat map and the
+//! Focal-plane figures (docs/spec.md §6; the paper's figures 4 and 5): the error heat map and the
 //! error-vector field over the detector.
 
 use std::path::Path;
@@ -11,7 +11,7 @@ use super::{
     Axis, PlotError, FONT, MAX_ARROWS_PER_AXIS, MISSING_COLOUR,
 };
 
-/// Heat map of the focal-plane error (SPEC §6; the paper's figures 4(a,b,d,e), 5(a)):
+/// Heat map of the focal-plane error (docs/spec.md §6; the paper's figures 4(a,b,d,e), 5(a)):
 /// sample on x, line on y with line 0 at the top as in an image, one cell per grid node,
 /// viridis colours from 0 to the largest error with a colour bar in arcsec, and the map's
 /// max/RMS/mean under the title. Non-finite errors are drawn grey.
@@ -91,7 +91,7 @@ fn subgrid(n: usize) -> Vec<usize> {
 /// Error vectors of the focal-plane map as arrows on a coarser subgrid (at most
 /// [`MAX_ARROWS_PER_AXIS`] per axis, both edges included). Each arrow starts at its grid
 /// node and has components `(dx_arcsec, dy_arcsec)` along (sample, line): the camera's x/y
-/// axes are parallel to sample/line (SPEC §2), and a direction error (dx, dy) moves the
+/// axes are parallel to sample/line (docs/spec.md §2), and a direction error (dx, dy) moves the
 /// calibrated projection of a star by about `F·(dx, dy)` pixels, so each arrow points from
 /// a star's true image position to where the calibrated camera predicts it. The longest
 /// arrow spans 0.9 of the subgrid spacing; the subtitle gives the scale. Nodes with a

@@ -1,4 +1,4 @@
-//! SVG figures for reports (SPEC §6-§7; the paper's figures 4 and 5): focal-plane error
+//! SVG figures for reports (docs/spec.md §6-§7; the paper's figures 4 and 5): focal-plane error
 //! maps (heat map and error vectors), accuracy-versus-number-of-images curves, bar charts
 //! (condition numbers, map errors per parameter combination) and correlation-matrix heat
 //! maps.

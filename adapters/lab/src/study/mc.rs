@@ -1,4 +1,4 @@
-//! `navcal study mc`: the Monte Carlo of the paper's E2 setup (SPEC §7) over seeds, navcal's
+//! `navcal study mc`: the Monte Carlo of the paper's E2 setup (docs/spec.md §7) over seeds, navcal's
 //! attitude-aware weighting against the paper's unit weights, each against the Cramér-Rao
 //! bound and the unit-weight prediction, with its report and plots.
 
@@ -211,7 +211,7 @@ fn noise_free(scenario: &Scenario, images: usize) -> Scenario {
     s
 }
 
-/// The Monte Carlo of issue 7 part 1. `scenario` gives everything but the seed and the
+/// The Monte Carlo study. `scenario` gives everything but the seed and the
 /// number of images; its noise is the truth the bound is computed for.
 pub fn monte_carlo(
     scenario: &Scenario,
@@ -364,7 +364,7 @@ pub fn write_mc_report(r: &McReport, dir: &Path) -> Result<(), StudyError> {
             AccuracyMetric::MapRms,
             &[("Cramér-Rao bound, E[RMS]".into(), b.expected_rms_arcsec)],
             true,
-            "E2 focal-plane RMS versus images (SPEC §7)",
+            "E2 focal-plane RMS versus images (docs/spec.md §7)",
             &dir.join("mc-rms.svg"),
         )?;
         plot_accuracy_curves(
@@ -378,7 +378,7 @@ pub fn write_mc_report(r: &McReport, dir: &Path) -> Result<(), StudyError> {
                 ("bound, expected max".into(), b.expected_max_arcsec),
             ],
             true,
-            "E2 focal-plane max error versus images (SPEC §7)",
+            "E2 focal-plane max error versus images (docs/spec.md §7)",
             &dir.join("mc-max.svg"),
         )?;
     }

@@ -1,11 +1,11 @@
-//! Statistical studies behind issue 7 (`navcal study`): the Monte Carlo of the paper's E2
-//! setup (SPEC §7) comparing navcal's attitude-aware weighting with the paper's unit
+//! Statistical studies (`navcal study`): the Monte Carlo of the paper's E2
+//! setup (docs/spec.md §7) comparing navcal's attitude-aware weighting with the paper's unit
 //! weights against the Cramér-Rao bound and the unit-weight prediction of [`navcal_sim::crb`],
-//! with the accuracy-versus-images curves of SPEC §6; and the robust-estimation study
-//! (misidentified stars, SPEC §9 `--robust`).
+//! with the accuracy-versus-images curves of docs/spec.md §6; and the robust-estimation study
+//! (misidentified stars, docs/spec.md §9 `--robust`).
 //!
 //! Both studies vary only `scenario.seed` (the catalog is fixed), run the same
-//! [`calibrate`] the command line runs, and judge by the focal-plane map of SPEC §6, so the
+//! [`calibrate`] the command line runs, and judge by the focal-plane map of docs/spec.md §6, so the
 //! numbers are what a user would get.
 
 use navcal_estimator::{GaussNewton, RobustLoss, SliceSource};
@@ -96,7 +96,7 @@ impl Weighting {
     }
 }
 
-/// E2 (SPEC §7): stepwise from the ground values, evaluated by the focal-plane map and
+/// E2 (docs/spec.md §7): stepwise from the ground values, evaluated by the focal-plane map and
 /// the check stars.
 fn run_e2(
     sim: &Simulation,

@@ -1,4 +1,4 @@
-//! `navcal study robust`: calibrations on data with misidentified stars (SPEC §9
+//! `navcal study robust`: calibrations on data with misidentified stars (docs/spec.md §9
 //! `--robust`) under each robust loss, one seed or many, with their reports.
 
 use std::fmt::Write as _;
@@ -30,8 +30,8 @@ pub struct RobustConfig {
 }
 
 impl RobustConfig {
-    /// Issue 7: 3 % wrong stars within 1°, Huber, Cauchy and clip at `k`, unit weights.
-    pub fn issue7(k: f64) -> Self {
+    /// The study's default: 3 % wrong stars within 1°, Huber, Cauchy and clip at `k`, unit weights.
+    pub fn misidentified_stars(k: f64) -> Self {
         Self {
             seed: 2016,
             images: 1000,
@@ -49,7 +49,7 @@ impl RobustConfig {
 }
 
 /// Whether a final robust weight `w` means the row's residual is beyond K robust standard
-/// deviations (SPEC §9's definition of a rejected or down-weighted row), inverting each
+/// deviations (docs/spec.md §9's definition of a rejected or down-weighted row), inverting each
 /// loss's weight function at `z = k`: Huber `w < 1`, Cauchy `w < 1/2`, clip `w = 0`.
 /// (Cauchy gives every row some `w < 1`, so "listed with w < 1" is not a flag for it.)
 pub fn beyond_k(loss: &RobustLoss, w: f64) -> bool {
@@ -132,7 +132,7 @@ fn loss_name(l: &RobustLoss) -> (&'static str, f64) {
     (l.name(), k)
 }
 
-/// The robust study of issue 7 part 2: plain least squares on clean data, on data with
+/// The robust study: plain least squares on clean data, on data with
 /// misidentified stars and on that data with the wrong rows deleted (the oracle); then each
 /// robust loss on the bad data and on the clean data (what it costs when nothing is wrong).
 pub fn robust_study(
