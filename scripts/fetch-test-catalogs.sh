@@ -5,7 +5,7 @@
 # that point the tests at them:
 #
 #     eval "$(bash scripts/fetch-test-catalogs.sh [DIR])"
-#     NAVCAL_REQUIRE_CATALOGS=1 cargo test -p navcal-catalogs --test catalogs
+#     cargo test -p navcal-catalogs --test catalogs -- --ignored
 #
 # DIR defaults to ${TMPDIR:-/tmp}/navcal-catalogs; an existing install there is reused.
 # Only the export lines go to stdout; pip's output goes to stderr.

@@ -4,8 +4,10 @@
 //! must be what the catalogs publish.
 //!
 //! The files come from `eval "$(bash scripts/fetch-test-catalogs.sh)"`, which sets
-//! `NAVCAL_HIP2_FILE` and `NAVCAL_GAIA_FILE`. Without them each test prints a "skipped"
-//! line and passes — unless `NAVCAL_REQUIRE_CATALOGS=1`, when a missing file fails.
+//! `NAVCAL_HIP2_FILE` and `NAVCAL_GAIA_FILE`. Every test here is `#[ignore]`d, so a plain
+//! `cargo test` lists each by name as ignored (with the reason) instead of counting it as
+//! passed; the README's test command (`bash scripts/test.sh`) installs the catalogs and runs
+//! them with `--ignored`. Run that way, a missing catalog fails the test.
 //!
 //! Reference positions: SIMBAD's ICRS J2000 coordinates of Sirius (06 45 08.91728,
 //! −16 42 58.0171) and Vega (18 36 56.33635, +38 47 01.2802), which derive from the
@@ -34,29 +36,20 @@ const VEGA_J2000: (f64, f64, f64, f64) = (279.234_734_79, 38.783_688_96, 200.94,
 /// rounding of the published digits (≤ 0.04 mas) and of linear propagation remains.
 const POSITION_TOLERANCE_MAS: f64 = 10.0;
 
-fn catalog_file(var: &str) -> Option<PathBuf> {
+fn catalog_file(var: &str) -> PathBuf {
     match std::env::var_os(var) {
-        Some(p) if !p.is_empty() => Some(PathBuf::from(p)),
-        _ => {
-            if std::env::var("NAVCAL_REQUIRE_CATALOGS").as_deref() == Ok("1") {
-                panic!(
-                    "{var} is not set but NAVCAL_REQUIRE_CATALOGS=1; run \
-                     eval \"$(bash scripts/fetch-test-catalogs.sh)\" first"
-                );
-            }
-            println!(
-                "skipped: set {var} (eval \"$(bash scripts/fetch-test-catalogs.sh)\") to run \
-                 this test on the real catalog"
-            );
-            None
-        }
+        Some(p) if !p.is_empty() => PathBuf::from(p),
+        _ => panic!(
+            "{var} is not set: run eval \"$(bash scripts/fetch-test-catalogs.sh)\" first \
+             (bash scripts/test.sh does)"
+        ),
     }
 }
 
-fn hip2() -> Option<&'static IndexedCatalog> {
-    static CAT: OnceLock<Option<IndexedCatalog>> = OnceLock::new();
+fn hip2() -> &'static IndexedCatalog {
+    static CAT: OnceLock<IndexedCatalog> = OnceLock::new();
     CAT.get_or_init(|| {
-        let path = catalog_file("NAVCAL_HIP2_FILE")?;
+        let path = catalog_file("NAVCAL_HIP2_FILE");
         let t = std::time::Instant::now();
         let cat = read_hip2(&path).unwrap_or_else(|e| panic!("{e}"));
         println!(
@@ -65,15 +58,14 @@ fn hip2() -> Option<&'static IndexedCatalog> {
             path.display(),
             t.elapsed()
         );
-        Some(cat)
+        cat
     })
-    .as_ref()
 }
 
-fn gaia() -> Option<&'static IndexedCatalog> {
-    static CAT: OnceLock<Option<IndexedCatalog>> = OnceLock::new();
+fn gaia() -> &'static IndexedCatalog {
+    static CAT: OnceLock<IndexedCatalog> = OnceLock::new();
     CAT.get_or_init(|| {
-        let path = catalog_file("NAVCAL_GAIA_FILE")?;
+        let path = catalog_file("NAVCAL_GAIA_FILE");
         let t = std::time::Instant::now();
         let cat = read_gaia(&path).unwrap_or_else(|e| panic!("{e}"));
         println!(
@@ -82,9 +74,8 @@ fn gaia() -> Option<&'static IndexedCatalog> {
             path.display(),
             t.elapsed()
         );
-        Some(cat)
+        cat
     })
-    .as_ref()
 }
 
 /// The reference position propagated linearly from J2000 by `years`.
@@ -99,8 +90,9 @@ fn sep_mas(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
 }
 
 #[test]
+#[ignore = "needs the real catalogs (NAVCAL_HIP2_FILE, NAVCAL_GAIA_FILE): bash scripts/test.sh runs it"]
 fn hipparcos_known_stars_and_census() {
-    let Some(cat) = hip2() else { return };
+    let cat = hip2();
     // The published record count of I/311 hip2.dat.
     assert_eq!(cat.len(), 117_955);
     assert_eq!(cat.epoch_jyear(), 1991.25);
@@ -141,14 +133,15 @@ fn hipparcos_known_stars_and_census() {
     println!("hip2: {n6} stars with Hp < 6");
     assert!((4_000..5_500).contains(&n6), "{n6}");
     // Format detection by name works on the real file.
-    let path = catalog_file("NAVCAL_HIP2_FILE").unwrap();
+    let path = catalog_file("NAVCAL_HIP2_FILE");
     assert_eq!(CatalogFormat::detect(&path).unwrap(), CatalogFormat::Hip2);
 }
 
 #[test]
+#[ignore = "needs the real catalogs (NAVCAL_HIP2_FILE, NAVCAL_GAIA_FILE): bash scripts/test.sh runs it"]
 fn gaia_known_stars_and_census() {
-    let Some(cat) = gaia() else { return };
-    let path = catalog_file("NAVCAL_GAIA_FILE").unwrap();
+    let cat = gaia();
+    let path = catalog_file("NAVCAL_GAIA_FILE");
     assert_eq!(
         CatalogFormat::detect(&path).unwrap(),
         CatalogFormat::GaiaBinary
@@ -196,10 +189,11 @@ fn gaia_known_stars_and_census() {
 /// star in the sky (10.36"/yr in hip2), barely moves if they are taken as proper motions.
 /// The default reader must notice and ignore them.
 #[test]
+#[ignore = "needs the real catalogs (NAVCAL_HIP2_FILE, NAVCAL_GAIA_FILE): bash scripts/test.sh runs it"]
 fn gaia_package_motion_fields_are_photometry() {
-    let Some(cat) = gaia() else { return };
-    let Some(hip) = hip2() else { return };
-    let path = catalog_file("NAVCAL_GAIA_FILE").unwrap();
+    let cat = gaia();
+    let hip = hip2();
+    let path = catalog_file("NAVCAL_GAIA_FILE");
     let taken_literally = read_gaia_with(&path, GaiaProperMotion::Use).unwrap();
     let b0 = taken_literally.star_by_id(BARNARD_GAIA, 2016.0).unwrap();
     let b10 = taken_literally.star_by_id(BARNARD_GAIA, 2026.0).unwrap();
@@ -231,10 +225,9 @@ fn gaia_package_motion_fields_are_photometry() {
 /// Every bright Hipparcos star propagated to J2016.0 has a Gaia counterpart within 2", and
 /// typically within a few tens of mas (Hipparcos proper-motion errors ~1 mas/yr × 25 yr).
 #[test]
+#[ignore = "needs the real catalogs (NAVCAL_HIP2_FILE, NAVCAL_GAIA_FILE): bash scripts/test.sh runs it"]
 fn gaia_and_hipparcos_agree_at_j2016() {
-    let (Some(gaia), Some(hip)) = (gaia(), hip2()) else {
-        return;
-    };
+    let (gaia, hip) = (gaia(), hip2());
     // Hipparcos substitutes inside the Gaia file (id = HIP) are trivially equal: skip them.
     let substitutes: std::collections::HashSet<u64> = gaia
         .iter(2016.0)
@@ -285,17 +278,16 @@ fn gaia_and_hipparcos_agree_at_j2016() {
 
 /// `load_catalog` with detection gives the same catalogs.
 #[test]
+#[ignore = "needs the real catalogs (NAVCAL_HIP2_FILE, NAVCAL_GAIA_FILE): bash scripts/test.sh runs it"]
 fn load_catalog_detects_real_files() {
     for var in ["NAVCAL_HIP2_FILE", "NAVCAL_GAIA_FILE"] {
-        let Some(path) = catalog_file(var) else {
-            continue;
-        };
+        let path = catalog_file(var);
         let cat = load_catalog(&path, None).unwrap();
         let reference = if var == "NAVCAL_HIP2_FILE" {
             hip2()
         } else {
             gaia()
         };
-        assert_eq!(cat.len(), reference.unwrap().len());
+        assert_eq!(cat.len(), reference.len());
     }
 }
