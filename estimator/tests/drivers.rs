@@ -74,12 +74,9 @@ fn argmin_adapters_give_the_native_iterates() {
 #[test]
 fn every_solver_resumes_from_a_mid_solve_checkpoint_bit_for_bit() {
     let far = [0.5, 3.0, 0.0];
-    let solvers: Vec<Box<dyn Solver>> = vec![
-        Box::new(GaussNewton::default()),
-        Box::new(LevenbergMarquardt::default()),
-        Box::new(ArgminGaussNewton::default()),
-        Box::new(ArgminLevenbergMarquardt::default()),
-    ];
+    // Every registered solver, so a new table entry is covered without editing this test.
+    let solvers: Vec<Box<dyn Solver>> = SOLVERS.entries().iter().map(|e| (e.make)()).collect();
+    assert!(solvers.len() >= 4, "the four built-in solvers at least");
     for s in &solvers {
         let (whole, saved) = solve(s.as_ref(), &far, None);
         assert!(
