@@ -11,15 +11,15 @@
 //! ([`SOLVERS`], [`LOSSES`]). See `docs/embedding.md` for using it outside navcal.
 
 mod argmin_glue;
-pub mod block;
+mod block;
 mod diagnostics;
 mod error;
-pub mod linearization;
+mod linearization;
 mod lm;
-pub mod normal;
+mod normal;
 pub mod parallel;
 mod params;
-pub mod problem;
+mod problem;
 mod registry;
 mod robust;
 mod scheme;
@@ -38,9 +38,9 @@ pub use error::{EstimationError, SingularNormals, SourceError};
 pub use linearization::{Linearization, StreamingLinearization};
 pub use lm::{Damping, LevenbergMarquardt, LevenbergMarquardtSteps};
 pub use normal::NormalEquations;
-pub use parallel::ParallelSliceLinearization;
+pub use parallel::{fold_slice, thread_pool, ParallelSliceLinearization};
 pub use params::{Mask, Parameter};
-pub use problem::{EvalError, Evaluator, Jacobian, LocalParameters, Problem};
+pub use problem::{EvalError, Evaluator, LocalParameters, Problem};
 pub use registry::{solver_by_name, Entry, MakeSolver, Registry, UnknownName, SOLVERS};
 pub use robust::{MakeLoss, RobustLoss, LOSSES};
 pub use scheme::{Scheme, SchemeState, SchemeSummary, Stage};

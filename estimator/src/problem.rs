@@ -78,12 +78,6 @@ pub trait Evaluator<O> {
     fn jacobian(&mut self, obs: &O, r: &mut [f64], jac: &mut [f64]) -> Result<(), EvalError>;
 }
 
-/// Every [`Problem`]'s evaluator gives its Jacobian; the name stays as the bound code
-/// written for the earlier problem/Jacobian split uses.
-pub trait Jacobian: Problem {}
-
-impl<P: Problem + ?Sized> Jacobian for P {}
-
 /// Nuisance parameters local to a group of consecutive observations (for navcal: the
 /// attitude error of one image), eliminated group by group with a Schur complement so that
 /// memory stays constant however many groups pass (docs/spec.md §4 "Weights").

@@ -7,7 +7,7 @@
 //! calibration JSON it produces); never on the simulation or the lab, so a flight ground
 //! segment can link the service without them.
 
-use navcal_estimator::parallel::thread_pool;
+use navcal_estimator::thread_pool;
 use navcal_estimator::{
     EstimationError, GaussNewton, ObservationSource, RobustLoss, Scheme, SchemeState,
     SchemeSummary, Solver,

@@ -13,7 +13,7 @@ use argmin::core::{
 use argmin::solver::gaussnewton::GaussNewton as ArgminGN;
 use nalgebra::{DMatrix, DVector};
 use navcal_estimator::{
-    EstimationError, IterationRecord, Jacobian, LevenbergMarquardt, Linearization, Mask, Parameter,
+    EstimationError, IterationRecord, LevenbergMarquardt, Linearization, Mask, Parameter, Problem,
     SliceSource, SolveSummary, Solver, StreamingLinearization, Termination,
 };
 
@@ -41,14 +41,14 @@ fn from_argmin(e: ArgminError) -> EstimationError {
 
 /// Stacked residuals and Jacobian of a navcal [`Jacobian`] problem over a slice, as
 /// argmin's `Operator` + `Jacobian` on the free parameters.
-pub struct SliceResiduals<'a, P: Jacobian> {
+pub struct SliceResiduals<'a, P: Problem> {
     problem: &'a P,
     data: &'a [P::Obs],
     template: Vec<f64>,
     free: Vec<usize>,
 }
 
-impl<'a, P: Jacobian> SliceResiduals<'a, P> {
+impl<'a, P: Problem> SliceResiduals<'a, P> {
     pub fn new(problem: &'a P, data: &'a [P::Obs], x0: &[f64], mask: &Mask) -> Self {
         Self {
             problem,
@@ -67,7 +67,7 @@ impl<'a, P: Jacobian> SliceResiduals<'a, P> {
     }
 }
 
-impl<P: Jacobian> Operator for SliceResiduals<'_, P> {
+impl<P: Problem> Operator for SliceResiduals<'_, P> {
     type Param = DVector<f64>;
     type Output = DVector<f64>;
 
@@ -84,7 +84,7 @@ impl<P: Jacobian> Operator for SliceResiduals<'_, P> {
     }
 }
 
-impl<P: Jacobian> ArgminJacobian for SliceResiduals<'_, P> {
+impl<P: Problem> ArgminJacobian for SliceResiduals<'_, P> {
     type Param = DVector<f64>;
     type Jacobian = DMatrix<f64>;
 
@@ -180,7 +180,7 @@ impl ArgminNativeGaussNewton {
     /// `data` in memory. The diagnostics come from [`NormalEquations`] folded at the final
     /// iterate (one more pass), which also turns a rank-deficient problem into
     /// [`Termination::Failed`] naming the parameters.
-    pub fn solve_slice<P: Jacobian>(
+    pub fn solve_slice<P: Problem>(
         &self,
         problem: &P,
         data: &[P::Obs],

@@ -4,7 +4,7 @@
 #![allow(dead_code)]
 
 use nalgebra::{Matrix3, Vector3};
-use navcal_estimator::{EvalError, Evaluator, Jacobian, LocalParameters, Parameter, Problem};
+use navcal_estimator::{EvalError, Evaluator, LocalParameters, Parameter, Problem};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -19,7 +19,7 @@ pub fn max_rel(a: &[f64], b: &[f64], floor: f64) -> f64 {
 }
 
 /// Check a problem's Jacobian against central differences at `x` for every observation.
-pub fn check_jacobian<P: Jacobian>(p: &P, x: &[f64], data: &[P::Obs], tol: f64) {
+pub fn check_jacobian<P: Problem>(p: &P, x: &[f64], data: &[P::Obs], tol: f64) {
     let nr = p.n_rows();
     let np = x.len();
     let mut r = vec![0.0; nr];

@@ -11,7 +11,7 @@
 //! Accumulating residuals about `a0` rather than the raw tangents keeps `Σr²` accurate: the
 //! raw form cancels ~12 digits (tangents ~1e-3, residuals ~1e-9).
 
-use navcal_estimator::parallel::fold_slice;
+use navcal_estimator::fold_slice;
 use navcal_estimator::{
     EstimationError, Linearization, LocalParameters, NormalEquations, ObservationSource, Parameter,
     Problem, RobustLoss, SharedBlockNormals, SliceSource, StreamingLinearization,
