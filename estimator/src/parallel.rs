@@ -20,7 +20,7 @@ pub type SameGroup<'f, O> = &'f dyn Fn(&O, &O) -> bool;
 
 /// Contiguous parts of `data`, about `parts` of them. When `same_group(a, b)` is given, a cut
 /// never falls between two neighbours of one group (so per-group elimination stays exact).
-pub fn split<'d, O>(
+pub(crate) fn split<'d, O>(
     data: &'d [O],
     parts: usize,
     same_group: Option<SameGroup<'_, O>>,
@@ -46,7 +46,7 @@ pub fn split<'d, O>(
 
 /// Fold each part on `pool` with `fold` (given the part's position and its observations),
 /// then merge the results in part order with `merge`. `None` when there are no parts.
-pub fn fold_parts<O, A, E, F, M>(
+pub(crate) fn fold_parts<O, A, E, F, M>(
     pool: &rayon::ThreadPool,
     parts: &[&[O]],
     fold: F,
@@ -233,5 +233,38 @@ where
 
     fn cost(&mut self, x: &[f64]) -> Result<f64, EstimationError> {
         Ok(self.fold(x, &[], true)?.rtr())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Cuts fall between groups when a group predicate is given, and the parts cover the
+    /// slice; the generic fold merges parts in order.
+    #[test]
+    fn split_respects_groups_and_fold_parts_merges_in_order() {
+        let groups: Vec<u32> = (0..1850).map(|i| i / 50).collect();
+        let parts = split(&groups, 7, Some(&|a: &u32, b: &u32| a == b));
+        for w in parts.windows(2) {
+            assert_ne!(w[0].last().unwrap(), &w[1][0]);
+        }
+        assert_eq!(parts.iter().map(|p| p.len()).sum::<usize>(), groups.len());
+
+        let pool = thread_pool(2).unwrap();
+        let values: Vec<f64> = (0..10000).map(|i| i as f64).collect();
+        let parts = split(&values, 5, None);
+        let total = fold_parts(
+            &pool,
+            &parts,
+            |_, s| Ok::<f64, ()>(s.iter().sum()),
+            |a, b| {
+                *a += b;
+                Ok(())
+            },
+        )
+        .unwrap()
+        .unwrap();
+        assert_eq!(total, 49995000.0);
     }
 }

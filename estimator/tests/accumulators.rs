@@ -5,7 +5,6 @@
 mod common;
 
 use common::*;
-use navcal_estimator::parallel::{fold_parts, split, thread_pool};
 use navcal_estimator::{
     AttitudeProfile, EstimationError, Linearization, NormalEquations, ParallelSliceLinearization,
     Parameter, SharedBlockNormals, SliceSource, StreamingLinearization,
@@ -322,30 +321,4 @@ fn parallel_fold_equals_sequential() {
         .with_local(&g)
         .with_parts(7);
     assert_normals_close(&par.normals(&xs, &[0, 1]).unwrap(), &seq, 1e-12);
-    let parts = split(
-        &gdata,
-        7,
-        Some(&|a: &GroupedObs, b: &GroupedObs| a.group == b.group),
-    );
-    for w in parts.windows(2) {
-        assert_ne!(w[0].last().unwrap().group, w[1][0].group);
-    }
-    assert_eq!(parts.iter().map(|p| p.len()).sum::<usize>(), gdata.len());
-
-    // The generic helper on a plain fold.
-    let pool = thread_pool(2).unwrap();
-    let values: Vec<f64> = (0..10000).map(|i| i as f64).collect();
-    let parts = split(&values, 5, None);
-    let total = fold_parts(
-        &pool,
-        &parts,
-        |_, s| Ok::<f64, ()>(s.iter().sum()),
-        |a, b| {
-            *a += b;
-            Ok(())
-        },
-    )
-    .unwrap()
-    .unwrap();
-    assert_eq!(total, 49995000.0);
 }

@@ -9,9 +9,8 @@ use std::process::{Command, Stdio};
 use std::time::Instant;
 
 use navcal_estimator::{
-    parallel::{fold_parts, split, thread_pool},
-    EstimationError, Linearization, NormalEquations, ParallelSliceLinearization,
-    SharedBlockNormals, SliceSource, StreamingLinearization,
+    fold_slice, thread_pool, EstimationError, Linearization, NormalEquations,
+    ParallelSliceLinearization, SharedBlockNormals, SliceSource, StreamingLinearization,
 };
 use navcal_models::camera::fit_polynomial;
 use navcal_models::frames::Detector;
@@ -333,16 +332,15 @@ pub fn thread_scaling(
         for t in [1, threads] {
             let pool = thread_pool(t)?;
             let rate = if *name != "joint" {
-                let parts = split(obs, 4 * t, None);
                 best_of(reps, n, process_cpu_s, true, &mut |rep| {
                     let mut x = x0.clone();
                     x[0] += 1e-9 * rep as f64;
-                    let fold = |_: usize, part: &[Observation]| {
+                    let fold = |part: &[Observation], _first: u64| {
                         CalibrationLinearization::new(&problem, SliceSource::new(part))
                             .normals(&x, free)
                     };
                     let merged: Option<NormalEquations> =
-                        fold_parts(&pool, &parts, fold, |a, b| a.merge(&b))?;
+                        fold_slice(&pool, obs, 4 * t, None, 0, fold)?;
                     std::hint::black_box(merged);
                     Ok(())
                 })?
