@@ -213,19 +213,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
         },
     );
     calib.write(&a.out)?;
-    for (name, s) in &run.summary.stages {
-        let cond = s
-            .diagnostics
-            .as_ref()
-            .map(|d| d.scaled_condition_number)
-            .unwrap_or(f64::NAN);
-        eprintln!(
-            "navcal: {name}: {:?} after {} iterations, residual rms {:.4e}, scaled condition {:.3e}",
-            s.termination, s.iterations, s.rms, cond
-        );
-    }
-    let [p, r, y] = run.mounting.degrees();
-    eprintln!("navcal: external angles pitch {p:.9}° roll {r:.9}° yaw {y:.9}°");
+    crate::report::print_outcome(&run, &cfg, start.focal_px(), &calib);
     if !calib.flagged.is_empty() {
         eprintln!(
             "navcal: robust loss flagged {} of {} rows (listed in {})",

@@ -12,19 +12,32 @@ use crate::sim::Progress;
 
 #[derive(Args, Debug)]
 #[command(after_help = "Example:
-  navcal compare docs/experiments/compare-paper.toml --out out/compare
-Prints the markdown table and writes compare.md, compare.json, condition.svg, map-error.svg
-and correlation-joint-strict.svg into the output directory.")]
+  navcal compare docs/experiments/compare-paper.toml --out out/compare --runs 1
+One Monte Carlo run per combination takes seconds; without --runs the config's 20 runs (the
+table of docs/joint-vs-stepwise.md) take minutes in a release build.
+Prints the markdown table and writes into the output directory: compare.md (the table),
+compare.json (every run), condition.svg and map-error.svg (bars per combination) and, when the
+config has a joint strict combination, correlation-joint-strict.svg (correlations at the
+ground values) and correlation-joint-strict-end.svg (at the solution).")]
 pub struct CompareArgs {
     /// Compare config (TOML): runs, [scenario], [[matrix]] entries of schemes × models × solvers.
     pub config: PathBuf,
     /// Output directory.
     #[arg(long, default_value = "out/compare")]
     pub out: PathBuf,
+    /// Monte Carlo runs per combination, instead of the config's `runs` (e.g. 1 for a quick look).
+    #[arg(long)]
+    pub runs: Option<usize>,
 }
 
 pub fn compare_cmd(a: CompareArgs) -> Result<()> {
-    let cfg = CompareConfig::read(&a.config)?;
+    let mut cfg = CompareConfig::read(&a.config)?;
+    if let Some(runs) = a.runs {
+        if runs == 0 {
+            anyhow::bail!("--runs must be at least 1");
+        }
+        cfg.runs = runs;
+    }
     let progress = Progress::new();
     progress.say("building the synthetic catalog");
     let catalog = cfg

@@ -6,6 +6,7 @@
 mod bench;
 mod calibrate;
 mod compare;
+mod report;
 mod sim;
 mod study;
 

@@ -83,10 +83,18 @@ pub fn simulate_cmd(a: SimulateArgs) -> Result<()> {
         .write(a.out.join("camera.toml"))?;
     scenario.write(&a.out.join("scenario.toml"))?;
     drop(progress);
+    // Rows are grouped by image, so a change of image number starts a new image.
+    let with_stars = sim
+        .calibration
+        .windows(2)
+        .filter(|w| w[0].image != w[1].image)
+        .count()
+        + usize::from(!sim.calibration.is_empty());
     eprintln!(
-        "navcal: {} calibration rows in {} images, {} check rows, written to {}",
+        "navcal: {} calibration rows from {} images ({} of them with identified stars), {} check rows, written to {}",
         sim.calibration.len(),
         scenario.images,
+        with_stars,
         sim.check.len(),
         a.out.display()
     );
@@ -109,7 +117,7 @@ pub struct EvaluateArgs {
     /// Also write the focal-plane map as CSV.
     #[arg(long)]
     pub map_csv: Option<PathBuf>,
-    /// Print JSON instead of a table.
+    /// Print JSON instead of the default CSV (columns metric,mean,rms,max,unit).
     #[arg(long)]
     pub json: bool,
 }

@@ -41,6 +41,7 @@ pub struct McArgs {
     /// Noise seeds (scenario.seed = first-seed, first-seed + 1, ...).
     #[arg(long, default_value_t = 50)]
     pub seeds: usize,
+    /// First noise seed.
     #[arg(long, default_value_t = 1)]
     pub first_seed: u64,
     /// Calibration images per run.
@@ -55,6 +56,7 @@ pub struct McArgs {
     /// Parameter draws behind the expected-maximum predictions.
     #[arg(long, default_value_t = 2000)]
     pub draws: usize,
+    /// Output directory for mc.md, mc.json and the plots.
     #[arg(long, default_value = "out/study-mc")]
     pub out: PathBuf,
 }
@@ -63,13 +65,16 @@ pub struct McArgs {
 #[command(after_help = "Example:
   navcal study robust --images 1000 --robust-k 5 --out out/study-robust")]
 pub struct RobustArgs {
+    /// Scenario (TOML); without it the paper's setup (docs/spec.md §7).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
+    /// Noise seed of the (first) run.
     #[arg(long, default_value_t = 2016)]
     pub seed: u64,
     /// Repeat over this many consecutive seeds and summarise.
     #[arg(long, default_value_t = 1)]
     pub seeds: usize,
+    /// Calibration images per run.
     #[arg(long, default_value_t = 1000)]
     pub images: usize,
     /// Fraction of rows given a wrong catalog star.
@@ -84,6 +89,7 @@ pub struct RobustArgs {
     /// Use navcal's attitude-aware weighting (the scenario's noise) instead of unit weights.
     #[arg(long)]
     pub weighted: bool,
+    /// Output directory for robust.md and robust.json (with --seeds > 1 also robust-seeds.md, robust-seeds.json).
     #[arg(long, default_value = "out/study-robust")]
     pub out: PathBuf,
 }

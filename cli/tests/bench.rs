@@ -12,6 +12,11 @@ fn quick_bench_prints_a_table_of_positive_finite_numbers() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "bench failed: {stderr}\n{stdout}");
+    // The measurements, not navcal's internal targets for them (those are docs/benchmarks.md's).
+    assert!(
+        !stdout.contains("target"),
+        "a target note is printed:\n{stdout}"
+    );
     let mut rows = 0;
     let mut sections = 0;
     for line in stdout.lines() {

@@ -7,6 +7,8 @@
 //! calibration JSON it produces); never on the simulation or the lab, so a flight ground
 //! segment can link the service without them.
 
+pub mod residuals;
+
 use navcal_estimator::parallel::thread_pool;
 use navcal_estimator::{
     EstimationError, GaussNewton, ObservationSource, RobustLoss, Scheme, SchemeState,
@@ -154,15 +156,7 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
     save: &mut dyn FnMut(&SchemeState) -> Result<(), EstimationError>,
 ) -> Result<CalibrationRun, PipelineError> {
     let f_px = camera0.focal_px();
-    let weighted = cfg.centroid_sigma_px.is_some() || cfg.attitude_sigma_arcsec.is_some();
-    // Residuals are in tangent units; a centroid σ in px maps to σ/F there. Unit weights
-    // (the paper) keep σ_t = 1. With an attitude prior but no centroid σ, the paper's
-    // centroid noise (0.3 px) sets the relative weight.
-    let sigma_t = if weighted {
-        cfg.centroid_sigma_px.unwrap_or(0.3) / f_px
-    } else {
-        1.0
-    };
+    let sigma_t = residuals::tangent_sigma(cfg, f_px);
     if let Some(s) = cfg.centroid_sigma_px {
         if !(s.is_finite() && s > 0.0) {
             return Err(PipelineError::Config(format!(

@@ -127,6 +127,9 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
     if a.threads < 2 {
         bail!("--threads must be at least 2 (it is compared with one thread)");
     }
+    if let Some(peer) = &a.peer {
+        check_peer(&a.python, peer)?;
+    }
     let (fold_rows, e2e_rows, max_rows, reps) = if a.quick {
         (20_000, 20_000, 100_000, 2)
     } else {
@@ -165,7 +168,7 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
         "internal step kernel (shared 10x10 block, prepared monomials)",
         mobs(&rates.internal_kernel),
         "M obs/s",
-        "target >= 50",
+        "",
     );
     t.row(
         "internal step pass (star through mounting, monomials, block)",
@@ -177,7 +180,7 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
         "external step, one Gauss-Newton pass (3 free)",
         mobs(&rates.external),
         "M obs/s",
-        "target >= 20",
+        "",
     );
     t.row(
         "joint, one pass (23 free)",
@@ -210,7 +213,7 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
             &format!("{name}: speed-up"),
             one.wall_s / many.wall_s,
             "x",
-            "target >= 1.8 (idle machine)",
+            "",
         );
     }
 
@@ -238,7 +241,7 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
         "CSV parse + validate, one pass",
         bytes_s / 1e6,
         "MB/s",
-        "CPU time; target >= 300",
+        "CPU time",
     );
     t.row(
         "CSV parse + validate, one pass",
@@ -302,12 +305,7 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
         let out = set.dir.join(format!("calib-{}.json", outputs.len()));
         let u = calib(input, &out, extra)?;
         first_wall.get_or_insert(u.wall_s);
-        t.row(
-            &format!("{name}: wall"),
-            u.wall_s,
-            "s",
-            &format!("target < 2 (idle); {}", load_note()),
-        );
+        t.row(&format!("{name}: wall"), u.wall_s, "s", &load_note());
         t.row(&format!("{name}: CPU"), u.cpu_s, "s", "user + sys");
         t.row(
             &format!("{name}: throughput"),
@@ -334,7 +332,7 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
         "largest relative difference of any run's angles and coefficients from the first",
         worst,
         "",
-        "target <= 1e-9",
+        "",
     );
     std::fs::remove_file(&arrow).ok();
 
@@ -391,25 +389,25 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
             "ratio end to end (peer total / navcal)",
             num("total_s") / e2e_wall,
             "x",
-            "target >= 5",
+            "",
         );
         t.row(
             "ratio solve alone (peer solve / navcal solve)",
             num("solve_s") / solve_wall,
             "x",
-            "target >= 20",
+            "",
         );
         t.row(
             "agreement: external angles, max relative difference",
             num("max_rel_angles"),
             "",
-            "target <= 1e-9",
+            "",
         );
         t.row(
             "agreement: coefficients, max difference / largest coefficient of the axis",
             num("max_rel_coefficients_of_scale"),
             "",
-            "target <= 1e-9",
+            "",
         );
     }
 
@@ -452,6 +450,28 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
         if let Some(s) = set_n {
             std::fs::remove_dir_all(&s.dir).ok();
         }
+    }
+    Ok(())
+}
+
+/// Fail at once, before any measurement, when the peer cannot run: the script must exist and
+/// the interpreter must have what it imports (numpy, scipy, and tomllib of Python 3.11+).
+fn check_peer(python: &str, peer: &Path) -> Result<()> {
+    if !peer.is_file() {
+        bail!("--peer {}: no such file", peer.display());
+    }
+    let out = std::process::Command::new(python)
+        .args(["-c", "import numpy, scipy, tomllib"])
+        .output()
+        .with_context(|| format!("--peer needs a Python interpreter: running {python}"))?;
+    if !out.status.success() {
+        let why = String::from_utf8_lossy(&out.stderr);
+        let why = why.trim().lines().last().unwrap_or("").to_string();
+        bail!(
+            "--peer needs Python 3.11+ with numpy and scipy, and {python} cannot import them ({why}); \
+             install them with `{python} -m pip install -r docs/bench/requirements.txt` \
+             (or choose another interpreter with --python)"
+        );
     }
     Ok(())
 }

@@ -1,0 +1,297 @@
+//! What the commands print a person, through the real binary: `calibrate`'s stage lines in
+//! words with px and arcsec (the same physical RMS whatever the weighting) and its parameter
+//! table with 1-σ and units; `simulate`'s image counts; help texts that say what the
+//! command does (evaluate's CSV, every output file of compare, a text for every flag);
+//! `bench` without internal target notes, and `bench --peer` failing before measuring when
+//! the peer's Python lacks numpy/scipy.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn navcal() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_navcal"))
+}
+
+fn ok(args: &[&str]) -> Output {
+    let o = navcal().args(args).output().expect("navcal runs");
+    assert!(
+        o.status.success(),
+        "navcal {args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// A noisy simulation (0.3 px centroids, 3" attitude) of `images` images in `dir/sim`.
+fn simulate(dir: &Path, images: usize) -> (std::path::PathBuf, String) {
+    let sc = dir.join("scenario.toml");
+    std::fs::write(
+        &sc,
+        format!(
+            "seed = 7\nimages = {images}\n[catalog]\ncount = 400000\n[noise]\ncentroid_sigma_px = 0.3\nattitude_sigma_arcsec = 3.0\n[check]\nimages = 20\n"
+        ),
+    )
+    .unwrap();
+    let out = dir.join("sim");
+    let o = ok(&["simulate", s(&sc), "--out", s(&out)]);
+    (out, String::from_utf8_lossy(&o.stderr).into_owned())
+}
+
+/// The first number after `key` in `line` ("rms per axis 0.3012 px" → 0.3012 for key
+/// "rms per axis"; words between the key and the number are skipped).
+fn number_after(line: &str, key: &str) -> f64 {
+    let at = line
+        .find(key)
+        .unwrap_or_else(|| panic!("{key:?} in {line:?}"));
+    line[at + key.len()..]
+        .split_whitespace()
+        .find_map(|w| w.trim_end_matches([',', ';', ')']).parse().ok())
+        .unwrap_or_else(|| panic!("number after {key:?} in {line:?}"))
+}
+
+fn stage_lines(stderr: &str) -> Vec<&str> {
+    stderr.lines().filter(|l| l.contains(": stage ")).collect()
+}
+
+#[test]
+fn calibrate_prints_stages_in_words_and_units_and_parameters_with_sigma() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (sim, _) = simulate(tmp.path(), 200);
+    let base = |out: &str| {
+        vec![
+            "calibrate".to_string(),
+            "--camera".into(),
+            s(&sim.join("camera.toml")).into(),
+            "--obs".into(),
+            s(&sim.join("obs.csv")).into(),
+            "--out".into(),
+            s(&tmp.path().join(out)).into(),
+        ]
+    };
+    let plain = base("plain.json");
+    let plain = ok(&plain.iter().map(String::as_str).collect::<Vec<_>>());
+    let plain = String::from_utf8_lossy(&plain.stderr).into_owned();
+    let with = |out: &str, extra: &[&str]| {
+        let mut v = base(out);
+        v.extend(extra.iter().map(|x| x.to_string()));
+        let o = ok(&v.iter().map(String::as_str).collect::<Vec<_>>());
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let centroid = with("centroid.json", &["--centroid-sigma-px", "0.3"]);
+    let attitude = with(
+        "attitude.json",
+        &["--centroid-sigma-px", "0.3", "--attitude-sigma-arcsec", "3"],
+    );
+
+    for err in [&plain, &centroid, &attitude] {
+        assert!(
+            !err.contains("Converged {") && !err.contains("IterationCap {"),
+            "{err}"
+        );
+        let stages = stage_lines(err);
+        assert_eq!(stages.len(), 2, "two stepwise stages:\n{err}");
+        for (line, name) in stages.iter().zip(["external", "internal"]) {
+            assert!(
+                line.contains(&format!("stage {name}: converged (")),
+                "{line}"
+            );
+            assert!(
+                line.contains(" iterations; ") || line.contains(" iteration; "),
+                "{line}"
+            );
+            assert!(line.contains("scaled condition number "), "{line}");
+            let px = number_after(line, "rms per axis");
+            let arcsec = number_after(line, "px =");
+            // The simulated camera: F = 100 000 px, an IFOV of 2.063"/px.
+            assert!((2.05..2.07).contains(&(arcsec / px)), "{line}");
+        }
+    }
+    let internal_px = |err: &str| number_after(stage_lines(err)[1], "rms per axis");
+    // Uniform σ's do not move the solution: the physical RMS is the same number (to the
+    // last printed digit), only the whitened value is new, and it is px / σ.
+    assert_eq!(
+        internal_px(&plain),
+        internal_px(&centroid),
+        "{plain}\n{centroid}"
+    );
+    assert!(!plain.contains("whitened"), "{plain}");
+    let wh = number_after(stage_lines(&centroid)[1], "whitened");
+    assert!(
+        (wh - internal_px(&centroid) / 0.3).abs() < 1e-3,
+        "whitened {wh}"
+    );
+    // Raw residuals: 0.3 px of centroid noise ⊕ 3" of attitude noise (1.45 px) ≈ 1.48 px;
+    // after the per-image attitude corrections only the centroid noise, 0.3 px, is left
+    // (to 15 %), and its whitened value is ≈ 1.
+    let p = internal_px(&plain);
+    assert!((1.3..1.7).contains(&p), "unit weights: {p} px");
+    let a_line = stage_lines(&attitude)[1];
+    assert!(
+        a_line.contains("rms per axis after the per-image attitude corrections "),
+        "{a_line}"
+    );
+    let a = number_after(a_line, "attitude corrections");
+    assert!(
+        (0.255..0.345).contains(&a),
+        "with the attitude nuisance: {a} px"
+    );
+    let wh = number_after(a_line, "whitened");
+    assert!((0.85..1.15).contains(&wh), "whitened {wh}");
+
+    // Parameters: external in degrees with σ in arcsec; polynomial coefficients in file units.
+    assert!(
+        plain.contains("parameters (value ± formal 1-σ):"),
+        "{plain}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(tmp.path().join("plain.json")).unwrap())
+            .unwrap();
+    let formal = json["formal"]["parameters"].as_array().unwrap();
+    for name in ["pitch", "roll", "yaw"] {
+        let line = plain
+            .lines()
+            .find(|l| {
+                l.trim_start_matches("navcal:")
+                    .trim_start()
+                    .starts_with(&format!("{name} "))
+            })
+            .unwrap_or_else(|| panic!("no {name} line:\n{plain}"));
+        assert!(
+            line.contains(" deg ± ") && line.ends_with(" arcsec"),
+            "{line}"
+        );
+        // The calibration file's formal σ (degrees), in arcseconds to the printed digits.
+        let sd = number_after(line, "±");
+        let file_sd = formal
+            .iter()
+            .find(|f| f["name"] == name)
+            .and_then(|f| f["std_dev"].as_f64())
+            .unwrap();
+        assert!(
+            (sd - file_sd * 3600.0).abs() < 1e-3,
+            "{line} vs {file_sd} deg"
+        );
+    }
+    let ax0 = plain
+        .lines()
+        .find(|l| {
+            l.trim_start_matches("navcal:")
+                .trim_start()
+                .starts_with("ax0 ")
+        })
+        .unwrap_or_else(|| panic!("no ax0 line:\n{plain}"));
+    assert!(ax0.contains(" ± "), "{ax0}");
+}
+
+#[test]
+fn simulate_counts_images_and_images_with_stars() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (sim, err) = simulate(tmp.path(), 120);
+    let text = std::fs::read_to_string(sim.join("obs.csv")).unwrap();
+    let mut images: Vec<&str> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    images.dedup();
+    let want = format!(
+        "from 120 images ({} of them with identified stars)",
+        images.len()
+    );
+    assert!(err.contains(&want), "{want:?} not in {err}");
+}
+
+fn help(args: &[&str]) -> String {
+    let mut a = args.to_vec();
+    a.push("--help");
+    String::from_utf8_lossy(&ok(&a).stdout).into_owned()
+}
+
+#[test]
+fn help_texts_say_what_the_commands_do() {
+    let ev = help(&["evaluate"]);
+    assert!(ev.contains("instead of the default CSV"), "{ev}");
+    let cmp = help(&["compare"]);
+    for f in [
+        "compare.md",
+        "compare.json",
+        "condition.svg",
+        "map-error.svg",
+        "correlation-joint-strict.svg",
+        "correlation-joint-strict-end.svg",
+    ] {
+        assert!(cmp.contains(f), "compare --help lacks {f}:\n{cmp}");
+    }
+    // Every flag of every command has a text: the line after an option's name is not blank.
+    for cmd in [
+        &["calibrate"][..],
+        &["los"],
+        &["simulate"],
+        &["evaluate"],
+        &["run"],
+        &["experiment"],
+        &["compare"],
+        &["study", "mc"],
+        &["study", "robust"],
+        &["bench"],
+        &["convert"],
+    ] {
+        let h = help(cmd);
+        let lines: Vec<&str> = h.lines().collect();
+        for (i, l) in lines.iter().enumerate() {
+            let t = l.trim_start();
+            if t.starts_with("--") || t.starts_with("-h,") {
+                // Short help: the text follows on the same line after two spaces; long
+                // help: on the next line.
+                let same = t.split_once("  ").map(|(_, r)| r.trim()).unwrap_or("");
+                let next = lines.get(i + 1).map(|n| n.trim()).unwrap_or("");
+                assert!(
+                    !same.is_empty() || (!next.is_empty() && !next.starts_with('-')),
+                    "navcal {cmd:?}: {} has no help text:\n{h}",
+                    l.trim()
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn bench_peer_without_numpy_fails_before_measuring() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A Python without numpy, whatever this machine has installed.
+    let py = tmp.path().join("python-without-numpy");
+    std::fs::write(
+        &py,
+        "#!/bin/sh\necho \"ModuleNotFoundError: No module named 'numpy'\" >&2\nexit 1\n",
+    )
+    .unwrap();
+    std::process::Command::new("chmod")
+        .arg("+x")
+        .arg(&py)
+        .status()
+        .unwrap();
+    let peer = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/bench/peer.py");
+    let t0 = std::time::Instant::now();
+    let o = navcal()
+        .args(["bench", "--quick", "--peer", peer, "--python", s(&py)])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("No module named 'numpy'"), "{err}");
+    assert!(
+        err.contains("pip install -r docs/bench/requirements.txt"),
+        "{err}"
+    );
+    // Nothing measured: no table printed, and well under the quick run's time.
+    assert!(
+        o.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    assert!(t0.elapsed().as_secs_f64() < 5.0, "{:?}", t0.elapsed());
+}
