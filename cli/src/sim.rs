@@ -48,7 +48,7 @@ impl Drop for Progress {
 #[derive(Args, Debug)]
 #[command(after_help = "Examples:
   navcal simulate --out sim/                       # the paper's setup (docs/spec.md §7)
-  navcal simulate docs/experiments/scenario-paper.toml --out sim/
+  navcal simulate sim/scenario.toml --out sim-again/   # a scenario file (here the one simulate wrote)
 Writes sim/obs.csv (calibration observations), sim/check.csv (noise-free check images),
 sim/camera.toml (the ground camera to calibrate from), sim/truth.json and sim/scenario.toml.")]
 pub struct SimulateArgs {
