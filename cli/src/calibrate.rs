@@ -9,6 +9,7 @@ use navcal_io::calib_file::{Calibration, InputInfo};
 use navcal_io::camera_file::CameraFile;
 use navcal_io::checkpoint::{CheckpointDir, Fingerprint};
 use navcal_io::observations::arrow::ObservationInput;
+use navcal_io::observations::csv::near_miss;
 use navcal_io::pixels::{run_los, Frame};
 use navcal_models::camera::registry;
 use navcal_pipeline::{
@@ -38,8 +39,8 @@ pub struct CalibrateArgs {
     pub scheme: String,
     #[arg(long, default_value = "polynomial", help = model_help(), value_parser = model_name)]
     pub model: String,
-    #[arg(long, default_value_t = 3, help = degree_help())]
-    pub degree: u32,
+    #[arg(long, help = degree_help(), allow_negative_numbers = true)]
+    pub degree: Option<u32>,
     /// gauss-newton | lm (also argmin-gauss-newton | argmin-lm)
     #[arg(long, default_value = "gauss-newton")]
     pub solver: String,
@@ -47,17 +48,18 @@ pub struct CalibrateArgs {
     #[arg(long)]
     pub from: Option<PathBuf>,
     /// Centroid noise σ per axis, px (sets the weights).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub centroid_sigma_px: Option<f64>,
-    /// Attitude error σ per axis, arcsec: one nuisance rotation per image, eliminated image by image.
-    #[arg(long)]
+    /// Attitude error σ per axis, arcsec: one nuisance rotation per image, eliminated image by
+    /// image (the rows of an image must then be contiguous, docs/spec.md §8).
+    #[arg(long, allow_negative_numbers = true)]
     pub attitude_sigma_arcsec: Option<f64>,
     /// none | huber | cauchy | clip
     #[arg(long, default_value = "none")]
     pub robust: String,
-    /// Robust threshold in robust standard deviations.
-    #[arg(long, default_value_t = 5.0)]
-    pub robust_k: f64,
+    /// Robust threshold in robust standard deviations (default 5; needs --robust).
+    #[arg(long, allow_negative_numbers = true)]
+    pub robust_k: Option<f64>,
     /// Directory to save the run's state in, and resume from.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
@@ -94,7 +96,7 @@ fn degree_help() -> String {
         })
         .collect();
     format!(
-        "Total degree, for models that take one ({}); ignored by the others",
+        "Total degree, for models that take one ({}; default {DEFAULT_DEGREE}); an error with the others",
         ranges.join(", ")
     )
 }
@@ -106,19 +108,67 @@ fn model_name(s: &str) -> Result<String, String> {
         .map_err(|e| e.to_string())
 }
 
+/// `--degree` when a model that takes one is given none.
+const DEFAULT_DEGREE: u32 = 3;
+
+/// `--robust-k` when `--robust` is given without it.
+const DEFAULT_ROBUST_K: f64 = 5.0;
+
+/// The flag values `calibrate` runs with, after the checks docs/spec.md §9 makes on their
+/// values and combinations: a value out of range or a flag that the others make meaningless
+/// is an error, never silently ignored.
+fn checked_flags(a: &CalibrateArgs) -> Result<(u32, f64)> {
+    let positive = |flag: &str, v: Option<f64>, unit: &str| -> Result<()> {
+        match v {
+            Some(x) if !(x.is_finite() && x > 0.0) => {
+                bail!("{flag} {x}: must be a positive number of {unit}")
+            }
+            _ => Ok(()),
+        }
+    };
+    positive("--centroid-sigma-px", a.centroid_sigma_px, "pixels")?;
+    positive(
+        "--attitude-sigma-arcsec",
+        a.attitude_sigma_arcsec,
+        "arcseconds",
+    )?;
+    positive("--robust-k", a.robust_k, "robust standard deviations")?;
+    if a.robust_k.is_some() && a.robust == "none" {
+        bail!("--robust-k has no effect without a robust loss: add --robust huber|cauchy|clip, or drop --robust-k");
+    }
+    let kind = registry::kind(&a.model)?;
+    if let (Some(d), None) = (a.degree, &kind.degrees) {
+        bail!(
+            "--degree {d}: model `{}` has no degree (models with one: {})",
+            kind.name,
+            registry::kinds()
+                .iter()
+                .filter(|k| k.degrees.is_some())
+                .map(|k| k.name)
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    Ok((
+        a.degree.unwrap_or(DEFAULT_DEGREE),
+        a.robust_k.unwrap_or(DEFAULT_ROBUST_K),
+    ))
+}
+
 pub fn calibrate(a: CalibrateArgs) -> Result<()> {
+    let (degree, robust_k) = checked_flags(&a)?;
     let camera = CameraFile::read(&a.camera)?;
     let mut scheme = navcal_models::schemes::by_name(&a.scheme)?;
     scheme.name = a.scheme.clone();
-    let model = ModelChoice::from_cli(&a.model, a.degree)
-        .map_err(|e| anyhow::anyhow!("--model {} --degree {}: {e}", a.model, a.degree))?;
+    let model = ModelChoice::from_cli(&a.model, degree)
+        .map_err(|e| anyhow::anyhow!("--model {} --degree {degree}: {e}", a.model))?;
     let cfg = CalibrateConfig {
         scheme,
         model,
         solver: solver_by_name(&a.solver)?,
         centroid_sigma_px: a.centroid_sigma_px,
         attitude_sigma_arcsec: a.attitude_sigma_arcsec,
-        robust: robust_by_name(&a.robust, a.robust_k)?,
+        robust: robust_by_name(&a.robust, robust_k)?,
     };
     let (mounting0, internal0) = match &a.from {
         Some(p) => {
@@ -139,6 +189,14 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
         .context("building the starting internal model")?;
     let mut file = ObservationInput::open(&a.obs, camera.detector)?;
     let stats = file.scan(!a.no_spill, a.scratch_dir.as_deref())?;
+    for c in &stats.ignored_columns {
+        if let Some(known) = near_miss(c) {
+            eprintln!(
+                "navcal: warning: {}: column `{c}` is not used; did you mean `{known}`? (docs/spec.md §8.1)",
+                a.obs.display()
+            );
+        }
+    }
     let threads = a.threads;
     let free = {
         let n_int = start.values().len();
@@ -170,12 +228,12 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
                 "{}|{}|{}|{}|{:?}|{:?}|{}|{}",
                 a.scheme,
                 a.model,
-                a.degree,
+                degree,
                 a.solver,
                 a.centroid_sigma_px,
                 a.attitude_sigma_arcsec,
                 a.robust,
-                a.robust_k
+                robust_k
             ));
             // The thread count changes the rounding of the merged sums; a resumed run must
             // use the one it started with to give the identical result.

@@ -129,8 +129,10 @@ pub fn evaluate_cmd(a: EvaluateArgs) -> Result<()> {
     )?;
     let cs = check_stars(calib.internal.as_ref(), &m, &check)?;
     if let Some(p) = &a.map_csv {
-        let f = std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?;
-        map.write_csv(f)
+        let mut f = navcal_io::atomic::AtomicFile::create(p)
+            .with_context(|| format!("creating {}", p.display()))?;
+        map.write_csv(&mut f)
+            .and_then(|_| f.commit())
             .with_context(|| format!("writing {}", p.display()))?;
     }
     if a.json {
@@ -179,7 +181,7 @@ pub fn run_cmd(a: RunArgs) -> Result<()> {
     drop(progress);
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let r = &out.result;
-    std::fs::write(a.out.join("results.json"), serde_json::to_string_pretty(r)?)
+    navcal_io::atomic::write_atomic(a.out.join("results.json"), serde_json::to_string_pretty(r)?)
         .with_context(|| format!("writing {}", a.out.join("results.json").display()))?;
     if let Some(map) = &r.focal_plane {
         navcal_lab::plots::plot_focal_plane_map(map, &cfg.name, &a.out.join("map.svg"))?;

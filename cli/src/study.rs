@@ -154,9 +154,10 @@ fn robust_cmd(a: RobustArgs) -> Result<()> {
         write_robust_report(&many.per_seed[0], &a.out)?;
         let text = robust_seeds_markdown(&many);
         let p = a.out.join("robust-seeds.md");
-        std::fs::write(&p, &text).with_context(|| format!("writing {}", p.display()))?;
+        navcal_io::atomic::write_atomic(&p, &text)
+            .with_context(|| format!("writing {}", p.display()))?;
         let p = a.out.join("robust-seeds.json");
-        std::fs::write(&p, serde_json::to_string_pretty(&many)?)
+        navcal_io::atomic::write_atomic(&p, serde_json::to_string_pretty(&many)?)
             .with_context(|| format!("writing {}", p.display()))?;
         drop(progress);
         println!("{}", robust_markdown(&many.per_seed[0]));

@@ -39,6 +39,19 @@ impl Attitude {
         }
     }
 
+    /// The rotation angle (rad) between two attitudes, `q` and `−q` being the same:
+    /// `4 asin(|q₁ − q₂| / 2)` with the sign of `q₂` that makes `q₁·q₂ ≥ 0`, which keeps
+    /// full precision for the tiny angles a file's rounding gives (an `acos` would not).
+    pub fn angle_to(&self, other: &Attitude) -> f64 {
+        let dot: f64 = (0..4).map(|k| self.q[k] * other.q[k]).sum();
+        let sign = if dot < 0.0 { -1.0 } else { 1.0 };
+        let d = (0..4)
+            .map(|k| (self.q[k] - sign * other.q[k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        4.0 * (d / 2.0).min(1.0).asin()
+    }
+
     /// The attitude matrix `A(q)` of eq. 9, mapping inertial to ADCS components.
     ///
     /// nalgebra's rotation of a unit quaternion is the active rotation `R(q)`; the attitude
@@ -198,7 +211,25 @@ impl Detector {
         )
     }
 
-    /// Whether `(s, l)` lies in `[0, W−1] × [0, H−1]`.
+    /// The physical extent of the detector in pixel coordinates: the outer pixel edges,
+    /// `([−0.5, W−0.5], [−0.5, H−0.5])` (docs/spec.md §2). A centroider reports positions
+    /// anywhere in the edge pixels, so every reader and command accepts this extent.
+    pub fn extent(&self) -> ([f64; 2], [f64; 2]) {
+        (
+            [-0.5, self.width as f64 - 0.5],
+            [-0.5, self.height as f64 - 0.5],
+        )
+    }
+
+    /// Whether `(s, l)` lies on the detector's physical [`Detector::extent`] (edges included).
+    pub fn on_detector(&self, s: f64, l: f64) -> bool {
+        let ([s0, s1], [l0, l1]) = self.extent();
+        s >= s0 && s <= s1 && l >= l0 && l <= l1
+    }
+
+    /// Whether `(s, l)` lies in the span of pixel centres `[0, W−1] × [0, H−1]`: where the
+    /// simulator places centroids (docs/spec.md §7). Input is checked with
+    /// [`Detector::on_detector`] instead.
     pub fn contains(&self, s: f64, l: f64) -> bool {
         s >= 0.0 && l >= 0.0 && s <= self.width as f64 - 1.0 && l <= self.height as f64 - 1.0
     }

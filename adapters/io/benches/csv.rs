@@ -45,7 +45,7 @@ fn generate(path: &std::path::Path, rows: usize, velocity: bool) {
         }
         image += 1;
     }
-    w.finish().unwrap();
+    w.commit().unwrap();
 }
 
 fn bench(c: &mut Criterion) {

@@ -235,7 +235,8 @@ impl Calibration {
         let mut text = serde_json::to_string_pretty(&nonfinite::Ser(self))
             .map_err(|e| FileError::new(path, FileErrorKind::Invalid(e.to_string())))?;
         text.push('\n');
-        std::fs::write(path, text).map_err(|e| FileError::new(path, FileErrorKind::Write(e)))
+        crate::atomic::write_atomic(path, text)
+            .map_err(|e| FileError::new(path, FileErrorKind::Write(e)))
     }
 }
 

@@ -282,7 +282,8 @@ impl CameraFile {
         let text = self
             .render()
             .map_err(|m| FileError::new(path, FileErrorKind::Invalid(m)))?;
-        std::fs::write(path, text).map_err(|e| FileError::new(path, FileErrorKind::Write(e)))
+        crate::atomic::write_atomic(path, text)
+            .map_err(|e| FileError::new(path, FileErrorKind::Write(e)))
     }
 
     fn render(&self) -> Result<String, String> {

@@ -5,7 +5,6 @@
 //! the input files and the configuration; a checkpoint of another run is refused.
 
 use std::hash::{Hash, Hasher};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use navcal_estimator::{EstimationError, SchemeState};
@@ -141,13 +140,7 @@ impl CheckpointDir {
         };
         let text =
             serde_json::to_string(&saved).map_err(|e| EstimationError::Source(Box::new(e)))?;
-        let tmp = self.file.with_extension("json.tmp");
-        {
-            let mut f = std::fs::File::create(&tmp).map_err(io)?;
-            f.write_all(text.as_bytes()).map_err(io)?;
-            f.sync_all().map_err(io)?;
-        }
-        std::fs::rename(&tmp, &self.file).map_err(io)?;
+        crate::atomic::write_atomic(&self.file, text).map_err(io)?;
         if self.abort_after == Some(self.saves) {
             // Simulate a kill right after a save (tests only).
             std::process::abort();

@@ -4,9 +4,11 @@
 use std::io;
 use std::path::{Path, PathBuf};
 
+use navcal_models::frames::Detector;
+
 use crate::fields::MAX_LINE;
 use crate::observations::csv::REQUIRED_COLUMNS;
-use crate::observations::validate::QUATERNION_NORM_TOLERANCE;
+use crate::observations::validate::{QUATERNION_NORM_TOLERANCE, SAME_ATTITUDE_TOLERANCE_ARCSEC};
 
 /// What went wrong in a file.
 #[derive(Debug, thiserror::Error)]
@@ -34,22 +36,22 @@ pub enum FileErrorKind {
     NotFinite(String),
     #[error("quaternion norm {norm:.9} differs from 1 by more than {QUATERNION_NORM_TOLERANCE:e}")]
     QuaternionNorm { norm: f64 },
-    #[error("centroid (s, l) = ({s}, {l}) is off the {width} x {height} detector ([0, {}] x [0, {}])",
-        *.width as f64 - 1.0, *.height as f64 - 1.0)]
-    OffDetector {
-        s: f64,
-        l: f64,
-        width: u32,
-        height: u32,
-    },
+    #[error("centroid (s, l) = ({s}, {l}) is off the {}", extent_text(detector))]
+    OffDetector { s: f64, l: f64, detector: Detector },
     #[error("declination {0} deg is outside [-90, 90]")]
     Declination(f64),
     #[error(
         "image {image} reappears after rows of other images (rows of one image must be contiguous)"
     )]
     NonContiguousImage { image: u64 },
-    #[error("image {image}: quaternion differs from the one on line {first_line} (rows of one image share its attitude)")]
-    AttitudeMismatch { image: u64, first_line: u64 },
+    #[error("image {image}: this row's attitude is {arcsec:.4} arcsec from the one on line {first_line} \
+(rows of one image share one attitude; quaternions are compared normalised and up to sign, \
+tolerance {SAME_ATTITUDE_TOLERANCE_ARCSEC} arcsec)")]
+    AttitudeMismatch {
+        image: u64,
+        first_line: u64,
+        arcsec: f64,
+    },
     #[error("no observation rows after the header")]
     NoRows,
     #[error("line longer than {MAX_LINE} bytes")]
@@ -124,4 +126,14 @@ impl FileError {
     pub fn io(path: &Path, e: io::Error) -> Self {
         Self::new(path, FileErrorKind::Io(e))
     }
+}
+
+/// `512 x 512 detector ([-0.5, 511.5] x [-0.5, 511.5])`: the physical extent every reader
+/// checks pixel positions against (docs/spec.md §2).
+pub fn extent_text(d: &Detector) -> String {
+    let ([s0, s1], [l0, l1]) = d.extent();
+    format!(
+        "{} x {} detector ([{s0}, {s1}] x [{l0}, {l1}])",
+        d.width, d.height
+    )
 }

@@ -5,6 +5,7 @@
 //! May depend on `navcal-models` (the types the files hold, aberration) and
 //! `navcal-estimator` (the `ObservationSource` the readers implement); nothing above it.
 
+pub mod atomic;
 pub mod calib_file;
 pub mod camera_file;
 pub mod checkpoint;

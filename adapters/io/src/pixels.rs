@@ -18,7 +18,7 @@ use nalgebra::Vector3;
 use navcal_models::frames::Attitude;
 
 use crate::calib_file::Calibration;
-use crate::error::{FileError, FileErrorKind};
+use crate::error::{extent_text, FileError, FileErrorKind};
 use crate::fields::{field_count, header_names, is_blank, parse_f64, trim, LineReader};
 use crate::observations::validate::QUATERNION_NORM_TOLERANCE;
 
@@ -144,7 +144,6 @@ fn for_each_pixel<E: From<FileError>>(
     let layout = PixelLayout::from_header(path, header, frame)?;
     let n = layout.names.len();
     let d = *calib.internal.detector();
-    let (s_max, l_max) = (d.width as f64 - 0.5, d.height as f64 - 0.5);
     let mut rows = 0u64;
     loop {
         let range = match reader.next_line() {
@@ -177,8 +176,8 @@ fn for_each_pixel<E: From<FileError>>(
         let num = |c: usize| parse_f64(fields[c]).map_err(|k| at(c, k));
         let s = num(layout.s)?;
         let l = num(layout.l)?;
-        if !(s >= -0.5 && s <= s_max && l >= -0.5 && l <= l_max) {
-            let c = if s >= -0.5 && s <= s_max {
+        if !d.on_detector(s, l) {
+            let c = if d.on_detector(s, d.extent().1[0]) {
                 layout.l
             } else {
                 layout.s
@@ -186,8 +185,8 @@ fn for_each_pixel<E: From<FileError>>(
             return Err(at(
                 c,
                 FileErrorKind::Invalid(format!(
-                    "pixel (s, l) = ({s}, {l}) is off the {} x {} detector ([-0.5, {s_max}] x [-0.5, {l_max}])",
-                    d.width, d.height
+                    "pixel (s, l) = ({s}, {l}) is off the {}",
+                    extent_text(&d)
                 )),
             )
             .into());

@@ -380,19 +380,21 @@ fn physical_checks_name_line_and_column() {
     );
     assert_at(&e, 2, Some((2, "q0")));
 
-    let e = scan_error(&csv_with(&format!("2,{Q},512,13,12.0,22.0"), 4));
+    let e = scan_error(&csv_with(&format!("2,{Q},511.501,13,12.0,22.0"), 4));
     assert!(matches!(e.kind, FileErrorKind::OffDetector { .. }), "{e}");
     assert_at(&e, 4, Some((6, "s")));
-    let e = scan_error(&csv_with(&format!("2,{Q},12,-0.001,12.0,22.0"), 4));
+    let e = scan_error(&csv_with(&format!("2,{Q},12,-0.501,12.0,22.0"), 4));
     assert_at(&e, 4, Some((7, "l")));
-    // Exactly on the last pixel centre is on the detector.
+    // The outer pixel edges are on the detector (docs/spec.md §2).
     let dir = tmp();
-    let p = write_text(
-        dir.path(),
-        "ok.csv",
-        &csv_with(&format!("2,{Q},511,0,12.0,22.0"), 4),
-    );
-    assert!(read_all(&p, det()).is_ok());
+    for (s, l) in [(511.5, -0.5), (-0.5, 511.5), (511.3, -0.2)] {
+        let p = write_text(
+            dir.path(),
+            "ok.csv",
+            &csv_with(&format!("2,{Q},{s},{l},12.0,22.0"), 4),
+        );
+        assert!(read_all(&p, det()).is_ok(), "({s}, {l})");
+    }
 
     let e = scan_error(&csv_with(&format!("2,{Q},12,13,12.0,90.5"), 4));
     assert!(matches!(e.kind, FileErrorKind::Declination(_)), "{e}");
@@ -420,12 +422,13 @@ fn image_rows_must_be_contiguous_and_share_the_attitude() {
             e.kind,
             FileErrorKind::AttitudeMismatch {
                 image: 1,
-                first_line: 2
+                first_line: 2,
+                ..
             }
         ),
         "{e}"
     );
-    assert_at(&e, 3, Some((4, "q2")));
+    assert_at(&e, 3, Some((2, "q0")));
 
     // The same attitude written as −q is accepted.
     let dir = tmp();

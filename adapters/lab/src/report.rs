@@ -22,7 +22,7 @@ pub enum ReportError {
 }
 
 fn write(path: &Path, text: &str) -> Result<(), ReportError> {
-    std::fs::write(path, text).map_err(|source| ReportError::Io {
+    navcal_io::atomic::write_atomic(path, text).map_err(|source| ReportError::Io {
         path: path.display().to_string(),
         source,
     })

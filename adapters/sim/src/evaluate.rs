@@ -236,10 +236,13 @@ impl FocalPlaneMap {
             path: path.display().to_string(),
             source,
         };
-        let f = std::fs::File::create(path).map_err(err)?;
+        let f = navcal_io::atomic::AtomicFile::create(path).map_err(err)?;
         let mut w = std::io::BufWriter::new(f);
         self.write_csv(&mut w).map_err(err)?;
-        w.flush().map_err(err)
+        w.into_inner()
+            .map_err(|e| err(e.into_error()))?
+            .commit()
+            .map_err(err)
     }
 }
 

@@ -128,7 +128,7 @@ impl Synthetic {
         };
         let mut w = ObservationWriter::create(path, columns)?;
         self.for_each_row(n, &mut |r| w.write_row(r))?;
-        drop(w.finish()?);
+        w.commit()?;
         std::fs::metadata(path)
             .map(|m| m.len())
             .map_err(|e| FileError::io(path, e))

@@ -622,9 +622,11 @@ impl Scenario {
     }
 
     pub fn write(&self, path: &Path) -> Result<(), ScenarioError> {
-        std::fs::write(path, self.to_toml_string()).map_err(|source| ScenarioError::Write {
-            path: path.display().to_string(),
-            source,
+        navcal_io::atomic::write_atomic(path, self.to_toml_string()).map_err(|source| {
+            ScenarioError::Write {
+                path: path.display().to_string(),
+                source,
+            }
         })
     }
 }

@@ -233,9 +233,11 @@ impl Truth {
     }
 
     pub fn write(&self, path: &Path) -> Result<(), SimError> {
-        std::fs::write(path, self.to_json_string()).map_err(|source| SimError::Write {
-            path: path.display().to_string(),
-            source,
+        navcal_io::atomic::write_atomic(path, self.to_json_string()).map_err(|source| {
+            SimError::Write {
+                path: path.display().to_string(),
+                source,
+            }
         })
     }
 

@@ -28,6 +28,7 @@ use navcal_estimator::{EstimationError, ObservationSource};
 use navcal_models::frames::Detector;
 use navcal_models::Observation;
 
+use crate::atomic::AtomicFile;
 use crate::error::{FileError, FileErrorKind};
 use crate::observations::csv::{
     ObservationFile, ScanStats, DEFAULT_CHUNK_ROWS, REQUIRED_COLUMNS, VELOCITY_COLUMNS,
@@ -72,7 +73,7 @@ pub fn schema(columns: OutputColumns) -> Schema {
 
 /// Streams rows into an Arrow IPC file, one record batch per [`DEFAULT_BATCH_ROWS`].
 pub struct ArrowObservationWriter {
-    writer: FileWriter<BufWriter<File>>,
+    writer: FileWriter<BufWriter<AtomicFile>>,
     path: PathBuf,
     schema: Arc<Schema>,
     columns: OutputColumns,
@@ -88,8 +89,8 @@ pub struct ArrowObservationWriter {
 impl ArrowObservationWriter {
     pub fn create(path: impl AsRef<Path>, columns: OutputColumns) -> Result<Self, FileError> {
         let path = path.as_ref().to_path_buf();
-        let file =
-            File::create(&path).map_err(|e| FileError::new(&path, FileErrorKind::Write(e)))?;
+        let file = AtomicFile::create(&path)
+            .map_err(|e| FileError::new(&path, FileErrorKind::Write(e)))?;
         let schema = Arc::new(schema(columns));
         let writer = FileWriter::try_new(BufWriter::with_capacity(1 << 20, file), &schema)
             .map_err(|e| invalid(&path, format!("cannot start an Arrow file: {e}")))?;
@@ -207,7 +208,9 @@ impl ArrowObservationWriter {
             .map_err(|e| invalid(&self.path, format!("cannot finish the Arrow file: {e}")))?;
         inner
             .into_inner()
-            .map_err(|e| FileError::new(&self.path, FileErrorKind::Write(e.into_error())))?;
+            .map_err(|e| FileError::new(&self.path, FileErrorKind::Write(e.into_error())))?
+            .commit()
+            .map_err(|e| FileError::new(&self.path, FileErrorKind::Write(e)))?;
         Ok(self.rows)
     }
 }

@@ -79,6 +79,47 @@ pub(crate) fn missing_columns(names: &[String]) -> Vec<String> {
     missing
 }
 
+/// The optional columns navcal uses or carries by name (docs/spec.md §8.1).
+pub const OPTIONAL_COLUMNS: [&str; 5] = ["vx_kms", "vy_kms", "vz_kms", "star_id", "mag"];
+
+/// The known optional column an unrecognised header name was probably meant to be
+/// (`vx_km_s`, `VX_KMS`, `vx_kmss` for `vx_kms`): equal after dropping case and `_`, `-`,
+/// spaces, or one edit away. A near miss silently turns a feature off (no aberration
+/// correction without the velocity columns), so readers report it.
+pub fn near_miss(name: &str) -> Option<&'static str> {
+    let norm = |s: &str| -> Vec<char> {
+        s.chars()
+            .filter(|c| !matches!(c, '_' | '-' | ' '))
+            .flat_map(char::to_lowercase)
+            .collect()
+    };
+    if OPTIONAL_COLUMNS.contains(&name) || REQUIRED_COLUMNS.contains(&name) {
+        return None;
+    }
+    let n = norm(name);
+    OPTIONAL_COLUMNS
+        .iter()
+        .map(|c| (edit_distance(&norm(c), &n), *c))
+        .filter(|&(d, c)| d == 0 || (c.len() > 3 && d <= 1))
+        .min_by_key(|&(d, _)| d)
+        .map(|(_, c)| c)
+}
+
+/// Levenshtein distance.
+fn edit_distance(a: &[char], b: &[char]) -> usize {
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.iter().enumerate() {
+        let mut cur = vec![i + 1; b.len() + 1];
+        for (j, cb) in b.iter().enumerate() {
+            cur[j + 1] = (prev[j] + usize::from(ca != cb))
+                .min(prev[j + 1] + 1)
+                .min(cur[j] + 1);
+        }
+        prev = cur;
+    }
+    prev[b.len()]
+}
+
 #[derive(Clone, Debug)]
 struct Layout {
     names: Vec<String>,

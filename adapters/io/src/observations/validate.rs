@@ -12,8 +12,12 @@ use crate::observations::row::ObsRow;
 /// Largest accepted deviation of a quaternion norm from 1; smaller ones are normalised.
 pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
 
-/// Largest difference between the quaternion components of two rows of one image.
-pub const SAME_ATTITUDE_TOLERANCE: f64 = 1e-12;
+/// Largest rotation (arcsec) between the attitudes of two rows of one image, compared
+/// normalised and up to sign (docs/spec.md §8): far below any ADCS accuracy, far above the
+/// rounding of a quaternion written with 9 or more significant digits.
+pub const SAME_ATTITUDE_TOLERANCE_ARCSEC: f64 = 0.01;
+
+const ARCSEC_PER_RAD: f64 = 180.0 / std::f64::consts::PI * 3600.0;
 
 /// Contiguity of image ids: the ids of finished images as disjoint inclusive intervals, so
 /// the usual increasing ids cost one interval whatever the number of images.
@@ -110,18 +114,15 @@ impl ImageTracker {
         if let Some(c) = &mut self.current {
             if c.id == id {
                 if q != c.q {
-                    let same = (0..4).all(|k| (q[k] - c.q[k]).abs() <= SAME_ATTITUDE_TOLERANCE);
-                    let flipped = (0..4).all(|k| (q[k] + c.q[k]).abs() <= SAME_ATTITUDE_TOLERANCE);
-                    if !same && !flipped {
-                        let k = (0..4)
-                            .find(|&k| (q[k] - c.q[k]).abs() > SAME_ATTITUDE_TOLERANCE)
-                            .unwrap_or(0);
+                    let angle = c.attitude.angle_to(&Attitude::new(q)) * ARCSEC_PER_RAD;
+                    if angle.is_nan() || angle > SAME_ATTITUDE_TOLERANCE_ARCSEC {
                         return Err((
                             FileErrorKind::AttitudeMismatch {
                                 image: id,
                                 first_line: c.first_line,
+                                arcsec: angle,
                             },
-                            Some(k),
+                            Some(0),
                         ));
                     }
                 }
@@ -182,7 +183,6 @@ impl RowValidator {
         line: u64,
     ) -> Result<Observation, (FileErrorKind, RowField)> {
         let d = self.detector;
-        let (w_max, h_max) = (d.width as f64 - 1.0, d.height as f64 - 1.0);
         let norm = row.q.iter().map(|v| v * v).sum::<f64>().sqrt();
         if (norm - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
             return Err((FileErrorKind::QuaternionNorm { norm }, RowField::Q(0)));
@@ -190,14 +190,13 @@ impl RowValidator {
         if !(row.dec_deg >= -90.0 && row.dec_deg <= 90.0) {
             return Err((FileErrorKind::Declination(row.dec_deg), RowField::Dec));
         }
-        let s_in = row.s >= 0.0 && row.s <= w_max;
-        if !(s_in && row.l >= 0.0 && row.l <= h_max) {
+        if !d.on_detector(row.s, row.l) {
+            let s_in = d.on_detector(row.s, d.extent().1[0]);
             return Err((
                 FileErrorKind::OffDetector {
                     s: row.s,
                     l: row.l,
-                    width: d.width,
-                    height: d.height,
+                    detector: d,
                 },
                 if s_in { RowField::L } else { RowField::S },
             ));

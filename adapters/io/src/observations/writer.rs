@@ -2,10 +2,10 @@
 //! carried columns, shortest round-trip float printing.
 
 use std::fmt;
-use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use crate::atomic::AtomicFile;
 use crate::error::{FileError, FileErrorKind};
 use crate::observations::csv::{REQUIRED_COLUMNS, VELOCITY_COLUMNS};
 use crate::observations::row::ObsRow;
@@ -54,11 +54,22 @@ pub struct ObservationWriter<W: Write> {
     buf: ryu::Buffer,
 }
 
-impl ObservationWriter<File> {
+impl ObservationWriter<AtomicFile> {
+    /// Starts writing `path`; the file appears there only when [`ObservationWriter::commit`]
+    /// succeeds ([`crate::atomic`]).
     pub fn create(path: impl AsRef<Path>, columns: OutputColumns) -> Result<Self, FileError> {
         let path = path.as_ref();
-        let file = File::create(path).map_err(|e| FileError::new(path, FileErrorKind::Write(e)))?;
+        let file =
+            AtomicFile::create(path).map_err(|e| FileError::new(path, FileErrorKind::Write(e)))?;
         Self::new(file, path, columns)
+    }
+
+    /// Flushes the rows and puts the file in place.
+    pub fn commit(self) -> Result<(), FileError> {
+        let path = self.path.clone();
+        self.finish()?
+            .commit()
+            .map_err(|e| FileError::new(path, FileErrorKind::Write(e)))
     }
 }
 
@@ -161,7 +172,7 @@ fn itoa_u64(v: u64) -> String {
     v.to_string()
 }
 
-impl fmt::Debug for ObservationWriter<File> {
+impl<W: Write> fmt::Debug for ObservationWriter<W> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("ObservationWriter")
             .field("path", &self.path)
@@ -176,7 +187,5 @@ pub fn write_observations(path: impl AsRef<Path>, rows: &[ObsRow]) -> Result<(),
     for r in rows {
         w.write_row(r)?;
     }
-    let file = w.finish()?;
-    drop(file);
-    Ok(())
+    w.commit()
 }

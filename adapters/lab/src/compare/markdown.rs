@@ -347,7 +347,7 @@ pub fn write_compare_outputs(
     dir: &Path,
 ) -> Result<Vec<PathBuf>, CompareError> {
     let write = |path: PathBuf, text: String| -> Result<PathBuf, CompareError> {
-        std::fs::write(&path, text).map_err(|source| CompareError::Write {
+        navcal_io::atomic::write_atomic(&path, text).map_err(|source| CompareError::Write {
             path: path.display().to_string(),
             source,
         })?;

@@ -142,7 +142,7 @@ where
                 message: e.to_string(),
             })?;
     }
-    std::fs::write(path, svg).map_err(|source| PlotError::Write {
+    navcal_io::atomic::write_atomic(path, svg).map_err(|source| PlotError::Write {
         path: path.to_path_buf(),
         source,
     })

@@ -353,9 +353,9 @@ pub fn write_mc_report(r: &McReport, dir: &Path) -> Result<(), StudyError> {
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     let json = serde_json::to_string_pretty(r).expect("reports serialise");
     let p = dir.join("mc.json");
-    std::fs::write(&p, json).map_err(io(&p))?;
+    navcal_io::atomic::write_atomic(&p, json).map_err(io(&p))?;
     let p = dir.join("mc.md");
-    std::fs::write(&p, mc_markdown(r)).map_err(io(&p))?;
+    navcal_io::atomic::write_atomic(&p, mc_markdown(r)).map_err(io(&p))?;
     if r.config.curve {
         let series = mc_series(r);
         let b = r.prediction.bound.stats;

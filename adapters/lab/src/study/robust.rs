@@ -323,13 +323,13 @@ pub fn write_robust_report(r: &RobustReport, dir: &Path) -> Result<(), StudyErro
     };
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     let p = dir.join("robust.json");
-    std::fs::write(
+    navcal_io::atomic::write_atomic(
         &p,
         serde_json::to_string_pretty(r).expect("reports serialise"),
     )
     .map_err(io(&p))?;
     let p = dir.join("robust.md");
-    std::fs::write(&p, robust_markdown(r)).map_err(io(&p))?;
+    navcal_io::atomic::write_atomic(&p, robust_markdown(r)).map_err(io(&p))?;
     Ok(())
 }
 
