@@ -11,6 +11,8 @@ use navcal_io::checkpoint::{CheckpointDir, Fingerprint};
 use navcal_io::observations::arrow::ObservationInput;
 use navcal_io::pixels::{run_los, Frame};
 use navcal_models::camera::registry;
+use navcal_models::problems::CalibrationProblem;
+use navcal_models::schemes;
 use navcal_pipeline::{
     self as pipeline, self, robust_by_name, solver_by_name, starting_camera, CalibrateConfig,
     ModelChoice,
@@ -73,7 +75,31 @@ pub struct CalibrateArgs {
     /// Directory for the scratch file (default: the system temporary directory).
     #[arg(long, value_name = "DIR")]
     pub scratch_dir: Option<PathBuf>,
+    /// Parameters to hold at their start values in every stage, comma-separated, by the
+    /// names the JSON and the diagnostics use (e.g. `scale,k1` or `y0`).
+    #[arg(long, value_name = "NAMES", value_delimiter = ',')]
+    pub fix: Vec<String>,
+    /// Parameters to free in the internal (or joint) stage besides the model's default set,
+    /// comma-separated (e.g. `p1,p2` for the strict model's tangential terms).
+    #[arg(long, value_name = "NAMES", value_delimiter = ',')]
+    pub free: Vec<String>,
+    /// Write the calibration and exit 0 even when a stage stopped at its iteration cap (the
+    /// JSON's `verdict` says so); for experiments. Without it that is exit status 3.
+    #[arg(long)]
+    pub allow_unconverged: bool,
 }
+
+/// A solve that stopped at its iteration cap (exit status 3, docs/spec.md §10).
+#[derive(Debug)]
+pub struct Unconverged(pub String);
+
+impl std::fmt::Display for Unconverged {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Unconverged {}
 
 /// `--model`'s help: the registered camera model kinds.
 fn model_help() -> String {
@@ -112,14 +138,6 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     scheme.name = a.scheme.clone();
     let model = ModelChoice::from_cli(&a.model, a.degree)
         .map_err(|e| anyhow::anyhow!("--model {} --degree {}: {e}", a.model, a.degree))?;
-    let cfg = CalibrateConfig {
-        scheme,
-        model,
-        solver: solver_by_name(&a.solver)?,
-        centroid_sigma_px: a.centroid_sigma_px,
-        attitude_sigma_arcsec: a.attitude_sigma_arcsec,
-        robust: robust_by_name(&a.robust, a.robust_k)?,
-    };
     let (mounting0, internal0) = match &a.from {
         Some(p) => {
             let c = Calibration::read(p)?;
@@ -135,19 +153,48 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
         }
         None => (camera.mounting, camera.internal.clone()),
     };
-    let start = starting_camera(internal0.as_ref(), cfg.model)
+    let start = starting_camera(internal0.as_ref(), model)
         .context("building the starting internal model")?;
+    let params = CalibrationProblem::new(start.as_ref(), 1.0).parameters_owned();
+    if let Some(both) = a.fix.iter().find(|n| a.free.contains(n)) {
+        bail!("--fix and --free both name `{both}`");
+    }
+    let fixed: Vec<String> = model
+        .kind()
+        .default_fixed
+        .iter()
+        .map(|n| n.to_string())
+        .filter(|n| !a.free.contains(n))
+        .chain(a.fix.iter().cloned())
+        .collect();
+    let scheme_name = scheme.name.clone();
+    let mut scheme = schemes::with_fixed_and_freed(scheme, &params, &fixed, &a.free)
+        .map_err(|e| anyhow::anyhow!("--fix/--free: {e}"))?;
+    // The JSON's `scheme` stays the `--scheme` name; the free sets are in each stage.
+    scheme.name = scheme_name;
+    let cfg = CalibrateConfig {
+        scheme,
+        model,
+        solver: solver_by_name(&a.solver)?,
+        centroid_sigma_px: a.centroid_sigma_px,
+        attitude_sigma_arcsec: a.attitude_sigma_arcsec,
+        robust: robust_by_name(&a.robust, a.robust_k)?,
+        screen: true,
+    };
     let mut file = ObservationInput::open(&a.obs, camera.detector)?;
     let stats = file.scan(!a.no_spill, a.scratch_dir.as_deref())?;
     let threads = a.threads;
-    let free = {
-        let n_int = start.values().len();
-        match a.scheme.as_str() {
-            "external-only" => 3,
-            "internal-only" => n_int,
-            _ => 3.max(n_int),
-        }
-    };
+    let free = cfg
+        .scheme
+        .stages
+        .iter()
+        .map(|st| {
+            navcal_estimator::Mask::from_selectors(&params, &st.free)
+                .map(|m| m.n_free())
+                .unwrap_or(0)
+        })
+        .max()
+        .unwrap_or(0);
     if (stats.rows as usize) * 2 < free + 1 {
         bail!(
             "{}: too few observations: {} rows give {} residuals for {} free parameters",
@@ -167,7 +214,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
                 fp.file(f)?;
             }
             fp.text(&format!(
-                "{}|{}|{}|{}|{:?}|{:?}|{}|{}",
+                "{}|{}|{}|{}|{:?}|{:?}|{}|{}{}",
                 a.scheme,
                 a.model,
                 a.degree,
@@ -175,7 +222,12 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
                 a.centroid_sigma_px,
                 a.attitude_sigma_arcsec,
                 a.robust,
-                a.robust_k
+                a.robust_k,
+                if a.fix.is_empty() && a.free.is_empty() {
+                    String::new()
+                } else {
+                    format!("|fix={:?}|free={:?}", a.fix, a.free)
+                }
             ));
             // The thread count changes the rounding of the merged sums; a resumed run must
             // use the one it started with to give the identical result.
@@ -212,7 +264,37 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
             images: stats.images,
         },
     );
+    let verdict = calib
+        .verdict
+        .clone()
+        .expect("to_calibration gives a verdict");
+    if verdict.status != "converged" && !a.allow_unconverged {
+        return Err(Unconverged(format!(
+            "{}; no calibration written (--allow-unconverged writes it anyway)",
+            verdict.message.unwrap_or_default()
+        ))
+        .into());
+    }
     calib.write(&a.out)?;
+    if let Some(m) = &verdict.message {
+        eprintln!(
+            "navcal: warning: {m}; written to {} anyway (--allow-unconverged)",
+            a.out.display()
+        );
+    }
+    if let Some(w) = calib.screening.as_ref().and_then(|s| s.warning.as_ref()) {
+        eprintln!("navcal: warning: {w}");
+    }
+    let excluded = calib.flagged.iter().filter(|f| f.reason.is_some());
+    let lines: Vec<String> = excluded.map(|f| f.line.to_string()).collect();
+    if !lines.is_empty() {
+        eprintln!(
+            "navcal: excluded {} rows that cannot be evaluated at the solution (lines {}; listed in {})",
+            lines.len(),
+            lines.join(", "),
+            a.out.display()
+        );
+    }
     for (name, s) in &run.summary.stages {
         let cond = s
             .diagnostics

@@ -77,7 +77,21 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("navcal: error: {e:#}");
-            ExitCode::from(1)
+            ExitCode::from(exit_status(&e))
         }
     }
+}
+
+/// The exit status of an error (docs/spec.md §10): 3 a solve stopped at its iteration cap,
+/// 4 a solve failed numerically, 1 anything else (2 is clap's, for usage errors).
+fn exit_status(e: &anyhow::Error) -> u8 {
+    for cause in e.chain() {
+        if cause.is::<calibrate::Unconverged>() {
+            return 3;
+        }
+        if let Some(navcal_pipeline::PipelineError::SolveFailed { .. }) = cause.downcast_ref() {
+            return 4;
+        }
+    }
+    1
 }

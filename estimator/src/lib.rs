@@ -23,6 +23,7 @@ pub mod problem;
 mod registry;
 mod robust;
 mod scheme;
+mod screening;
 mod solver;
 mod source;
 mod summary;
@@ -44,6 +45,7 @@ pub use problem::{EvalError, Evaluator, Jacobian, LocalParameters, Problem};
 pub use registry::{solver_by_name, Entry, MakeSolver, Registry, UnknownName, SOLVERS};
 pub use robust::{MakeLoss, RobustLoss, LOSSES};
 pub use scheme::{Scheme, SchemeState, SchemeSummary, Stage};
+pub use screening::{screen, Screening};
 pub use solver::{
     drive, GaussNewton, GaussNewtonSteps, Progress, Solver, SolverState, Step, StepMachine,
 };

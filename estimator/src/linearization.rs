@@ -37,6 +37,12 @@ pub trait Linearization {
     fn flagged(&self) -> Vec<(u64, f64)> {
         Vec::new()
     }
+
+    /// Observations that could not be evaluated and were excluded (weight 0) under a robust
+    /// loss, by label. Without a robust loss such an observation is an error instead.
+    fn excluded(&self) -> Vec<u64> {
+        Vec::new()
+    }
 }
 
 /// The general streaming linearization.
@@ -127,12 +133,24 @@ impl<'a, P: Problem, S: ObservationSource<P::Obs>> StreamingLinearization<'a, P,
                     Some(e) => e,
                     None => evaluator.insert(problem.prepare(x).map_err(fail)?),
                 };
-                if want_jacobian && nf > 0 {
-                    eval.jacobian(obs, &mut r, &mut jac).map_err(fail)?;
-                } else {
-                    eval.residuals(obs, &mut r).map_err(fail)?;
-                }
                 let label = problem.label(obs).unwrap_or(index);
+                let evaluated = if want_jacobian && nf > 0 {
+                    eval.jacobian(obs, &mut r, &mut jac)
+                } else {
+                    eval.residuals(obs, &mut r)
+                }
+                .and_then(|()| match local {
+                    Some(l) => l.local_jacobian(x, obs, &mut jl),
+                    None => Ok(()),
+                });
+                if let Err(e) = evaluated {
+                    if !robust.is_active() {
+                        return Err(fail(e));
+                    }
+                    robust.exclude(label);
+                    index += 1;
+                    continue;
+                }
                 let w = robust.weight(label, &r);
                 if let Some(l) = local {
                     let g = l.group(obs);
@@ -140,7 +158,6 @@ impl<'a, P: Problem, S: ObservationSource<P::Obs>> StreamingLinearization<'a, P,
                         group.flush(&mut acc);
                         group.key = Some(g);
                     }
-                    l.local_jacobian(x, obs, &mut jl).map_err(fail)?;
                     for row in 0..nr {
                         for (k, &c) in free.iter().enumerate() {
                             jf[k] = jac[row * np + c];
@@ -196,6 +213,10 @@ impl<P: Problem, S: ObservationSource<P::Obs>> Linearization for StreamingLinear
 
     fn flagged(&self) -> Vec<(u64, f64)> {
         self.robust.flagged()
+    }
+
+    fn excluded(&self) -> Vec<u64> {
+        self.robust.excluded()
     }
 }
 

@@ -85,6 +85,9 @@ pub struct RobustState {
     estimating: bool,
     hist: Vec<u64>,
     flagged: Vec<(u64, f64)>,
+    /// Observations that could not be evaluated at the last passes (weight 0), by label.
+    #[serde(default)]
+    excluded: Vec<u64>,
     rows: usize,
 }
 
@@ -96,6 +99,7 @@ impl RobustState {
             estimating: false,
             hist: Vec::new(),
             flagged: Vec::new(),
+            excluded: Vec::new(),
             rows: 0,
         }
     }
@@ -104,8 +108,8 @@ impl RobustState {
         self.loss != RobustLoss::None
     }
 
-    #[cfg(test)]
-    fn sigma(&self) -> Option<f64> {
+    /// The robust per-row scale in force (none before the first estimating pass ends).
+    pub fn sigma(&self) -> Option<f64> {
         self.sigma
     }
 
@@ -117,7 +121,20 @@ impl RobustState {
         if self.estimating {
             self.hist = vec![0; BINS];
             self.flagged.clear();
+            self.excluded.clear();
         }
+    }
+
+    /// An observation that could not be evaluated: under a robust loss it is the grossest
+    /// outlier there is, so it gets weight 0 and is listed rather than aborting the pass.
+    pub fn exclude(&mut self, label: u64) {
+        if !self.excluded.contains(&label) {
+            self.excluded.push(label);
+        }
+    }
+
+    pub fn excluded(&self) -> Vec<u64> {
+        self.excluded.clone()
     }
 
     /// Weight of one observation with residual rows `r`.

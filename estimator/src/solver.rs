@@ -387,6 +387,7 @@ fn summarise(
         history,
         diagnostics,
         flagged: lin.flagged(),
+        excluded: lin.excluded(),
     }
 }
 

@@ -72,4 +72,7 @@ pub struct SolveSummary {
     /// Observations a robust loss flagged at the end, as (label, weight).
     #[serde(default)]
     pub flagged: Vec<(u64, f64)>,
+    /// Observations a robust loss excluded because they could not be evaluated, by label.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub excluded: Vec<u64>,
 }

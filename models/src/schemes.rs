@@ -3,7 +3,7 @@
 //! `joint` frees both at once, `internal-only` and `external-only` are single stages. The
 //! estimator supplies the mechanism ([`Scheme`]); this module owns the names ([`SCHEMES`]).
 
-use navcal_estimator::{Entry, Registry, Scheme, Stage, UnknownName};
+use navcal_estimator::{Entry, Mask, Parameter, Registry, Scheme, Stage, UnknownName};
 
 /// The group of the mounting angles.
 pub const EXTERNAL: &str = "external";
@@ -80,6 +80,66 @@ pub static SCHEMES: Registry<MakeScheme> = Registry::new(
 /// The scheme named `name` in [`SCHEMES`].
 pub fn by_name(name: &str) -> Result<Scheme, UnknownName> {
     SCHEMES.parse(name).map(|make| make())
+}
+
+/// `base` with every stage's groups expanded to parameter names, minus `fixed`, plus
+/// `freed` in the stages that free the internal model (`internal` or `all`); the name says
+/// what changed. Unchanged when both lists are empty. An unknown name is an error listing
+/// the problem's names; so is a stage left with nothing free.
+pub fn with_fixed_and_freed(
+    base: Scheme,
+    params: &[Parameter],
+    fixed: &[String],
+    freed: &[String],
+) -> Result<Scheme, String> {
+    if fixed.is_empty() && freed.is_empty() {
+        return Ok(base);
+    }
+    if let Some(bad) = fixed
+        .iter()
+        .chain(freed)
+        .find(|n| !params.iter().any(|p| &p.name == *n))
+    {
+        let names: Vec<&str> = params.iter().map(|p| p.name.as_str()).collect();
+        return Err(format!(
+            "`{bad}` is not a parameter of this model (its parameters: {})",
+            names.join(", ")
+        ));
+    }
+    let mut stages = Vec::new();
+    for st in &base.stages {
+        let mut selectors = st.free.clone();
+        if st.free.iter().any(|g| g == INTERNAL || g == "all") {
+            selectors.extend(freed.iter().cloned());
+        }
+        let mask = Mask::from_selectors(params, &selectors).map_err(|e| e.to_string())?;
+        let free: Vec<String> = mask
+            .free_indices()
+            .into_iter()
+            .map(|i| params[i].name.clone())
+            .filter(|n| !fixed.contains(n))
+            .collect();
+        if free.is_empty() {
+            return Err(format!("stage `{}` has no free parameter left", st.name));
+        }
+        stages.push(Stage {
+            name: st.name.clone(),
+            free,
+            solver: None,
+        });
+    }
+    let mut name = base.name.clone();
+    if !fixed.is_empty() {
+        name.push_str(&format!(" (fixed: {})", fixed.join(", ")));
+    }
+    if !freed.is_empty() {
+        name.push_str(&format!(" (also free: {})", freed.join(", ")));
+    }
+    Ok(Scheme {
+        name,
+        stages,
+        rounds: base.rounds,
+    })
 }
 
 #[cfg(test)]

@@ -100,11 +100,44 @@ impl StageReport {
 }
 
 /// An observation a robust loss down-weighted (weight in (0, 1)) or rejected (weight 0).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FlaggedRow {
     /// Line in the observation file (header is line 1).
     pub line: u64,
     pub weight: f64,
+    /// Why it was excluded when it is not a large residual (`"not evaluable: …"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+}
+
+/// The overall verdict of a run (docs/spec.md §10): `converged` when every stage's stopping
+/// rule held, `not_converged` when one stopped at its iteration cap (written only with
+/// `--allow-unconverged`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Verdict {
+    /// `converged` or `not_converged`.
+    pub status: String,
+    /// The first stage that did not converge.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stage: Option<String>,
+    /// What it means and what to try.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub message: Option<String>,
+}
+
+/// Residual screening at the solution (docs/spec.md §9): rows beyond `k` robust σ.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ResidualScreen {
+    /// Threshold in robust standard deviations.
+    pub k: f64,
+    /// Rows beyond it, and their fraction of the rows evaluated.
+    pub beyond: u64,
+    pub fraction: f64,
+    /// The worst rows by file line, with their residual in robust σ, largest first.
+    pub worst: Vec<(u64, f64)>,
+    /// A plain least-squares solve with more than 0.5 % of rows beyond `k`: the solution has
+    /// probably absorbed outliers; `--robust cauchy` is the remedy.
+    pub warning: Option<String>,
 }
 
 /// Formal standard deviation of one estimated parameter, in file units.
@@ -144,6 +177,12 @@ pub struct Calibration {
     pub flagged: Vec<FlaggedRow>,
     #[serde(default)]
     pub formal: Option<FormalUncertainty>,
+    /// The overall verdict (absent in files written before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub verdict: Option<Verdict>,
+    /// Residual screening at the solution, when `calibrate` ran it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub screening: Option<ResidualScreen>,
     pub created_by: String,
 }
 

@@ -772,6 +772,7 @@ fn summary(nonfinite: bool) -> SolveSummary {
             null_space: None,
         }),
         flagged: vec![(17, 0.0)],
+        excluded: vec![],
     }
 }
 
@@ -804,6 +805,7 @@ fn calibration(internal: Box<dyn CameraModel>) -> Calibration {
         flagged: vec![FlaggedRow {
             line: 17,
             weight: 0.0,
+            reason: None,
         }],
         formal: Some(FormalUncertainty {
             parameters: vec![FormalEntry {
@@ -812,6 +814,8 @@ fn calibration(internal: Box<dyn CameraModel>) -> Calibration {
                 std_dev: 1e-5,
             }],
         }),
+        verdict: None,
+        screening: None,
         created_by: Calibration::creator(),
     }
 }

@@ -104,6 +104,7 @@ impl CalibrationSpec {
             centroid_sigma_px: self.centroid_sigma_px,
             attitude_sigma_arcsec: self.attitude_sigma_arcsec,
             robust: self.robust,
+            screen: false,
         }
     }
 }
@@ -437,6 +438,7 @@ pub fn run_paper(
         centroid_sigma_px: None,
         attitude_sigma_arcsec: None,
         robust: RobustLoss::None,
+        screen: false,
     };
     let navcal_cfg = |scheme: Scheme| CalibrateConfig {
         scheme,
@@ -445,6 +447,7 @@ pub fn run_paper(
         centroid_sigma_px: Some(cfg.navcal_centroid_sigma_px),
         attitude_sigma_arcsec: Some(cfg.navcal_attitude_sigma_arcsec),
         robust: RobustLoss::None,
+        screen: false,
     };
     let mut experiments = Vec::new();
 

@@ -10,7 +10,7 @@
 use navcal_estimator::parallel::thread_pool;
 use navcal_estimator::{
     EstimationError, GaussNewton, ObservationSource, RobustLoss, Scheme, SchemeState,
-    SchemeSummary, Solver,
+    SchemeSummary, Screening, SolveSummary, Solver, Termination,
 };
 use navcal_models::camera::CameraModel;
 use navcal_models::frames::Mounting;
@@ -19,8 +19,16 @@ use navcal_models::Observation;
 
 use navcal_io::calib_file::{
     Calibration, CalibrationOptions, ExternalAngles, FlaggedRow, FormalEntry, FormalUncertainty,
-    InputInfo, StageReport, CALIBRATION_FORMAT, CALIBRATION_VERSION,
+    InputInfo, ResidualScreen, StageReport, Verdict, CALIBRATION_FORMAT, CALIBRATION_VERSION,
 };
+
+/// Rows beyond this many robust σ count as outliers in the screening after a solve.
+pub const SCREEN_K: f64 = 5.0;
+/// A plain least-squares solve warns when more than this fraction of rows is beyond
+/// [`SCREEN_K`] (a Gaussian sample has ~1e-5 there; 0.5 % is many).
+pub const SCREEN_WARN_FRACTION: f64 = 0.005;
+/// How many of the worst rows a screening names.
+pub const SCREEN_WORST: usize = 5;
 
 /// Errors of a calibration run.
 #[derive(Debug, thiserror::Error)]
@@ -29,8 +37,15 @@ pub enum PipelineError {
     Config(String),
     #[error(transparent)]
     Estimation(#[from] EstimationError),
-    #[error("{stage} solve failed: {reason}")]
-    SolveFailed { stage: String, reason: String },
+    #[error("{stage} solve failed: {reason}{advice}")]
+    SolveFailed {
+        stage: String,
+        reason: String,
+        /// What to try, from the stage's diagnostics (starts with "; " when not empty).
+        advice: String,
+    },
+    #[error("line {line}: {reason}: the row cannot be evaluated at the current angles (a misidentified star far from its true position?); rerun with `--robust cauchy` to exclude such rows, or remove the line")]
+    Unevaluable { line: u64, reason: String },
     #[error(transparent)]
     Model(#[from] navcal_models::ModelError),
 }
@@ -47,6 +62,8 @@ pub struct CalibrateConfig {
     pub centroid_sigma_px: Option<f64>,
     pub attitude_sigma_arcsec: Option<f64>,
     pub robust: RobustLoss,
+    /// Screen the residuals at the solution ([`navcal_estimator::screen`], two extra passes).
+    pub screen: bool,
 }
 
 impl CalibrateConfig {
@@ -59,6 +76,7 @@ impl CalibrateConfig {
             centroid_sigma_px: None,
             attitude_sigma_arcsec: None,
             robust: RobustLoss::None,
+            screen: false,
         }
     }
 
@@ -101,6 +119,8 @@ pub struct CalibrationRun {
     pub mounting: Mounting,
     pub internal: Box<dyn CameraModel>,
     pub summary: SchemeSummary,
+    /// Residual screening at the solution, when [`CalibrateConfig::screen`] asked for it.
+    pub screening: Option<Screening>,
 }
 
 /// Run a calibration from `mounting0` and `camera0` (already of the kind to estimate) over a
@@ -195,17 +215,40 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
     }
     let summary = cfg
         .scheme
-        .run_resumable(&mut lin, &x0, cfg.solver.as_ref(), resume, save)?;
+        .run_resumable(&mut lin, &x0, cfg.solver.as_ref(), resume, save)
+        .map_err(|e| match e {
+            EstimationError::Evaluation { index, reason } => PipelineError::Unevaluable {
+                line: index,
+                reason,
+            },
+            other => other.into(),
+        })?;
     if let Some((stage, s)) = summary.failure() {
         let reason = match &s.termination {
-            navcal_estimator::Termination::Failed { reason } => reason.clone(),
+            Termination::Failed { reason } => reason.clone(),
             other => format!("{other:?}"),
+        };
+        let advice = match conditioning_advice(s) {
+            Some(a) => format!("; {a}"),
+            None => String::new(),
         };
         return Err(PipelineError::SolveFailed {
             stage: stage.clone(),
             reason,
+            advice,
         });
     }
+    let screening = if cfg.screen {
+        Some(navcal_estimator::screen(
+            &problem,
+            lin.source_mut(),
+            &summary.x,
+            SCREEN_K,
+            SCREEN_WORST,
+        )?)
+    } else {
+        None
+    };
     let mounting = Mounting::from_array(&summary.x[..3]);
     let mut internal = camera0.clone_box();
     internal.set_values(&summary.x[3..])?;
@@ -213,7 +256,104 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
         mounting,
         internal,
         summary,
+        screening,
     })
+}
+
+/// When a stage's normal matrix is ill-conditioned: which parameters the data cannot
+/// separate, and the `--fix` that would help.
+pub fn conditioning_advice(s: &SolveSummary) -> Option<String> {
+    let d = s.diagnostics.as_ref()?;
+    if let Some(null) = &d.null_space {
+        // Its dominant component comes first ("+0.743·y0 +0.461·f …").
+        let first = null.split('·').nth(1)?.split_whitespace().next()?;
+        return Some(format!(
+            "the data cannot see the combination {null} (scaled condition number {:.3e}); hold one of its parameters at its start value, e.g. `--fix {first}`",
+            d.scaled_condition_number
+        ));
+    }
+    let top = d.top_correlations.first()?;
+    if d.scaled_condition_number < 1e8 && top.correlation.abs() < 0.99999 {
+        return None;
+    }
+    Some(format!(
+        "the data cannot separate {} from {} (correlation {:+.4}, scaled condition number {:.3e}); hold one at its start value, e.g. `--fix {}`",
+        top.a, top.b, top.correlation, d.scaled_condition_number, top.b
+    ))
+}
+
+/// The run's verdict: converged, or the first stage that stopped at its iteration cap, with
+/// what it means and what to try (the worst rows when the screening found outliers, the
+/// correlated parameters when the matrix is ill-conditioned).
+pub fn verdict(run: &CalibrationRun, robust: RobustLoss) -> Verdict {
+    let Some((stage, s)) = run
+        .summary
+        .stages
+        .iter()
+        .find(|(_, s)| !s.termination.is_converged())
+    else {
+        return Verdict {
+            status: "converged".into(),
+            stage: None,
+            message: None,
+        };
+    };
+    let mut message = format!(
+        "the {stage} solve stopped at its iteration cap ({} iterations) without meeting its stopping rule: the result is not a solution",
+        s.iterations
+    );
+    if let Some(sc) = run.screening.as_ref().filter(|sc| sc.beyond > 0) {
+        message.push_str(&format!(
+            "; {} rows sit beyond {} robust σ (worst: {}){}",
+            sc.beyond,
+            sc.k,
+            worst_lines(sc),
+            if robust == RobustLoss::None {
+                ", outliers? rerun with `--robust cauchy`, or remove those lines"
+            } else {
+                ""
+            }
+        ));
+    }
+    if let Some(a) = conditioning_advice(s) {
+        message.push_str(&format!("; {a}"));
+    }
+    Verdict {
+        status: "not_converged".into(),
+        stage: Some(stage.clone()),
+        message: Some(message),
+    }
+}
+
+/// "line L (z σ), …" for the worst rows of a screening.
+pub fn worst_lines(sc: &Screening) -> String {
+    sc.worst
+        .iter()
+        .map(|(line, z)| format!("line {line} ({z:.1} σ)"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The screening as the calibration file records it, with the warning a plain least-squares
+/// solve gets when many rows sit beyond [`SCREEN_K`] robust σ.
+pub fn residual_screen(sc: &Screening, robust: RobustLoss) -> ResidualScreen {
+    let warning = (robust == RobustLoss::None && sc.fraction() > SCREEN_WARN_FRACTION).then(|| {
+        format!(
+            "{} of {} rows ({:.2} %) sit beyond {} robust σ after a plain least-squares solve, which has probably absorbed outliers (misidentified stars?); worst: {}; rerun with `--robust cauchy`",
+            sc.beyond,
+            sc.observations,
+            100.0 * sc.fraction(),
+            sc.k,
+            worst_lines(sc)
+        )
+    });
+    ResidualScreen {
+        k: sc.k,
+        beyond: sc.beyond,
+        fraction: sc.fraction(),
+        worst: sc.worst.clone(),
+        warning,
+    }
 }
 
 /// The calibration file of a run.
@@ -249,9 +389,19 @@ pub fn to_calibration(
         .stages
         .last()
         .map(|(_, s)| {
+            let excluded = s.excluded.iter().map(|&line| FlaggedRow {
+                line,
+                weight: 0.0,
+                reason: Some("not evaluable at the solution's angles".into()),
+            });
             s.flagged
                 .iter()
-                .map(|&(line, weight)| FlaggedRow { line, weight })
+                .map(|&(line, weight)| FlaggedRow {
+                    line,
+                    weight,
+                    reason: None,
+                })
+                .chain(excluded)
                 .collect()
         })
         .unwrap_or_default();
@@ -275,6 +425,11 @@ pub fn to_calibration(
         formal: Some(FormalUncertainty {
             parameters: formal.into_iter().flatten().collect(),
         }),
+        verdict: Some(verdict(run, cfg.robust)),
+        screening: run
+            .screening
+            .as_ref()
+            .map(|sc| residual_screen(sc, cfg.robust)),
         created_by: Calibration::creator(),
     }
 }

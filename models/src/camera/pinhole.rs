@@ -49,6 +49,7 @@ crate::register_camera_model!(ModelKind {
     degrees: None,
     camera_file: true,
     start: start_pinhole,
+    default_fixed: &[],
 });
 
 /// A pinhole is kept, or taken from any model with `f`, `x0`, `y0` (a strict model's

@@ -273,6 +273,7 @@ crate::register_camera_model!(ModelKind {
     degrees: Some(DEGREES),
     camera_file: false,
     start: start_polynomial,
+    default_fixed: &[],
 });
 
 /// A polynomial of the same degree is kept; any other model is fitted over the detector

@@ -39,6 +39,9 @@ pub struct ModelKind {
     pub camera_file: bool,
     /// Builds this kind's starting model from another model.
     pub start: StartFn,
+    /// Parameters `calibrate` holds at their start values unless `--free` names them: the
+    /// ones stepwise data cannot determine (docs/spec.md §3.2).
+    pub default_fixed: &'static [&'static str],
 }
 
 inventory::collect!(ModelKind);

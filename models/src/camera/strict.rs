@@ -212,6 +212,10 @@ crate::register_camera_model!(ModelKind {
     degrees: None,
     camera_file: true,
     start: start_strict,
+    // The detector tilts φ, ω are twins of the principal point (correlation −0.9999999 with
+    // x0, y0 on `navcal simulate` data: the internal stage's matrix is singular with them
+    // free); held, the internal stage's scaled condition number is 2.4e1 (docs/spec.md §3.2).
+    default_fixed: &["phi", "omega"],
 });
 
 /// A strict model is kept, or started distortion-free from any model with `f`, `x0`, `y0`.

@@ -74,6 +74,11 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
         self
     }
 
+    /// The observations, for a pass of one's own after the solve (e.g. residual screening).
+    pub fn source_mut(&mut self) -> &mut S {
+        self.inner.source_mut()
+    }
+
     /// Force the general path (to compare both in tests).
     pub fn general_only(mut self) -> Self {
         self.general_only = true;
@@ -310,5 +315,9 @@ impl<S: ObservationSource<Observation>> Linearization for CalibrationLinearizati
 
     fn flagged(&self) -> Vec<(u64, f64)> {
         self.inner.flagged()
+    }
+
+    fn excluded(&self) -> Vec<u64> {
+        self.inner.excluded()
     }
 }

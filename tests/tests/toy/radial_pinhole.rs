@@ -34,6 +34,7 @@ navcal_models::register_camera_model!(ModelKind {
     degrees: None,
     camera_file: true,
     start: start_radial_pinhole,
+    default_fixed: &[],
 });
 
 /// Kept as is, or started distortion-free from any model with `f`, `x0`, `y0`.

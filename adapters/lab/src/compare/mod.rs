@@ -21,7 +21,7 @@
 use std::collections::BTreeSet;
 use std::path::Path;
 
-use navcal_estimator::{Mask, Parameter, Scheme, Stage};
+use navcal_estimator::{Parameter, Scheme};
 use navcal_models::camera::CameraModel;
 use navcal_models::problems::CalibrationProblem;
 use serde::{Deserialize, Serialize};
@@ -169,44 +169,12 @@ impl Combination {
     /// ones, plus the freed ones where the stage frees the internal model (a stage can list
     /// names instead of groups).
     pub fn scheme(&self, params: &[Parameter]) -> Result<Scheme, String> {
-        let base = self.base_scheme();
-        if self.fixed.is_empty() && self.freed.is_empty() {
-            return Ok(base);
-        }
-        let mut stages = Vec::new();
-        for st in &base.stages {
-            let mut selectors = st.free.clone();
-            if st.free.iter().any(|g| g == "internal" || g == "all") {
-                selectors.extend(self.freed.iter().cloned());
-            }
-            let mask = Mask::from_selectors(params, &selectors).map_err(|e| e.to_string())?;
-            let free: Vec<String> = mask
-                .free_indices()
-                .into_iter()
-                .map(|i| params[i].name.clone())
-                .filter(|n| !self.fixed.contains(n))
-                .collect();
-            if free.is_empty() {
-                return Err(format!("stage `{}` has no free parameter left", st.name));
-            }
-            stages.push(Stage {
-                name: st.name.clone(),
-                free,
-                solver: None,
-            });
-        }
-        let mut name = base.name.clone();
-        if !self.fixed.is_empty() {
-            name.push_str(&format!(" (fixed: {})", self.fixed.join(", ")));
-        }
-        if !self.freed.is_empty() {
-            name.push_str(&format!(" (also free: {})", self.freed.join(", ")));
-        }
-        Ok(Scheme {
-            name,
-            stages,
-            rounds: base.rounds,
-        })
+        navcal_models::schemes::with_fixed_and_freed(
+            self.base_scheme(),
+            params,
+            &self.fixed,
+            &self.freed,
+        )
     }
 }
 

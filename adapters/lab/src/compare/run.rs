@@ -122,6 +122,7 @@ fn solve_combination(
                     mounting,
                     internal,
                     summary: summary.clone(),
+                    screening: None,
                 })
             };
             if let Some((stage, s)) = summary.failure() {

@@ -85,6 +85,7 @@ impl Weighting {
             centroid_sigma_px: c,
             attitude_sigma_arcsec: a,
             robust,
+            screen: false,
         }
     }
 

@@ -1,0 +1,171 @@
+//! Residual screening after a solve: how many observations sit beyond `k` robust standard
+//! deviations at the solution, and which are the worst. It answers "did a plain
+//! least-squares solve absorb outliers?" and "which rows stop a solve from converging?"
+//! without changing the solution: two extra passes, the first for the robust scale (the same
+//! streaming median as [`crate::robust`]), the second for the normalised residuals.
+
+use crate::error::EstimationError;
+use crate::problem::{Evaluator, Problem};
+use crate::robust::{RobustLoss, RobustState};
+use crate::source::ObservationSource;
+
+/// The outcome of [`screen`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Screening {
+    /// Robust per-observation scale σ̂ of the residual norm (whitened units).
+    pub sigma: f64,
+    /// The threshold in σ̂.
+    pub k: f64,
+    /// Observations evaluated.
+    pub observations: u64,
+    /// Observations with ‖r‖/σ̂ > k.
+    pub beyond: u64,
+    /// Observations that could not be evaluated at the solution, by label.
+    pub unevaluable: Vec<u64>,
+    /// The largest ‖r‖/σ̂, largest first, as (label, z); at most the number asked for.
+    pub worst: Vec<(u64, f64)>,
+}
+
+impl Screening {
+    /// Fraction of the evaluated observations beyond `k` σ̂.
+    pub fn fraction(&self) -> f64 {
+        if self.observations == 0 {
+            0.0
+        } else {
+            self.beyond as f64 / self.observations as f64
+        }
+    }
+}
+
+/// Screen the residuals of `problem` over `source` at `x`: the robust scale, the count beyond
+/// `k` robust σ and the `keep` worst observations. Unlabelled observations are named by
+/// position.
+pub fn screen<P: Problem, S: ObservationSource<P::Obs>>(
+    problem: &P,
+    source: &mut S,
+    x: &[f64],
+    k: f64,
+    keep: usize,
+) -> Result<Screening, EstimationError> {
+    let nr = problem.n_rows();
+    let mut r = vec![0.0; nr];
+    let prepare = || {
+        problem.prepare(x).map_err(|e| EstimationError::Evaluation {
+            index: 0,
+            reason: e.0,
+        })
+    };
+    // Pass 1: the robust scale, as the robust loss estimates it.
+    let mut state = RobustState::new(RobustLoss::Clip { k });
+    state.set_estimating(true);
+    state.begin_pass();
+    let mut eval = prepare()?;
+    let mut index = 0u64;
+    source.pass(&mut |chunk| {
+        for obs in chunk {
+            let label = problem.label(obs).unwrap_or(index);
+            index += 1;
+            if eval.residuals(obs, &mut r).is_ok() {
+                state.weight(label, &r);
+            }
+        }
+        Ok(())
+    })?;
+    state.end_pass();
+    let sigma = state.sigma().unwrap_or(f64::NAN);
+    // Pass 2: normalised residuals against it.
+    let mut out = Screening {
+        sigma,
+        k,
+        observations: 0,
+        beyond: 0,
+        unevaluable: Vec::new(),
+        worst: Vec::new(),
+    };
+    let mut eval = prepare()?;
+    let mut index = 0u64;
+    source.pass(&mut |chunk| {
+        for obs in chunk {
+            let label = problem.label(obs).unwrap_or(index);
+            index += 1;
+            if eval.residuals(obs, &mut r).is_err() {
+                out.unevaluable.push(label);
+                continue;
+            }
+            let z = r.iter().map(|v| v * v).sum::<f64>().sqrt() / sigma;
+            out.observations += 1;
+            if z > k {
+                out.beyond += 1;
+            }
+            if keep > 0 && (out.worst.len() < keep || z > out.worst[keep - 1].1) {
+                let at = out.worst.partition_point(|w| w.1 >= z);
+                out.worst.insert(at, (label, z));
+                out.worst.truncate(keep);
+            }
+        }
+        Ok(())
+    })?;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::Parameter;
+    use crate::problem::EvalError;
+    use crate::source::SliceSource;
+
+    /// r = obs − x[0], one row; an observation of NaN cannot be evaluated.
+    struct Offset(Vec<Parameter>);
+    struct OffsetEval(f64);
+
+    impl Evaluator<f64> for OffsetEval {
+        fn residuals(&mut self, obs: &f64, r: &mut [f64]) -> Result<(), EvalError> {
+            if obs.is_nan() {
+                return Err(EvalError("not evaluable".into()));
+            }
+            r[0] = obs - self.0;
+            Ok(())
+        }
+        fn jacobian(&mut self, obs: &f64, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
+            j[0] = -1.0;
+            self.residuals(obs, r)
+        }
+    }
+
+    impl Problem for Offset {
+        type Obs = f64;
+        type Evaluator<'a> = OffsetEval;
+        fn parameters(&self) -> &[Parameter] {
+            &self.0
+        }
+        fn n_rows(&self) -> usize {
+            1
+        }
+        fn prepare(&self, x: &[f64]) -> Result<OffsetEval, EvalError> {
+            Ok(OffsetEval(x[0]))
+        }
+    }
+
+    #[test]
+    fn counts_rows_beyond_k_and_ranks_the_worst() {
+        // 100 residuals ±1 (robust σ: |r| median 1 over χ²₁ median 0.4549 → σ̂ = 1.4826),
+        // two gross ones at 50 and -80 and one that cannot be evaluated.
+        let mut data: Vec<f64> = (0..100)
+            .map(|i| if i % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        data.extend([50.0, -80.0, f64::NAN]);
+        let p = Offset(vec![Parameter::new("a", "1", 1.0, "g")]);
+        let s = screen(&p, &mut SliceSource::new(&data), &[0.0], 5.0, 2).unwrap();
+        // The median comes from a histogram of 0.05-decade bins in ‖r‖²: σ̂ within 3 %.
+        assert!((s.sigma - 1.4826).abs() < 0.03 * 1.4826, "σ̂ {}", s.sigma);
+        assert_eq!(s.observations, 102);
+        assert_eq!(s.beyond, 2);
+        assert_eq!(s.unevaluable, vec![102]);
+        assert_eq!(
+            s.worst.iter().map(|w| w.0).collect::<Vec<_>>(),
+            vec![101, 100]
+        );
+        assert!((s.worst[0].1 - 80.0 / s.sigma).abs() < 1e-12);
+    }
+}
