@@ -302,3 +302,106 @@ fn a_near_miss_of_an_optional_column_is_warned_about() {
     let err = stderr(&ok(&calibrate(&sim, &sim.join("obs.csv"), &out)));
     assert!(!err.contains("warning"), "{err}");
 }
+
+/// A file given to the wrong flag is named for what it is (docs/spec.md §10), instead of
+/// failing deep in the parser with "missing field `format`" or "expected value"; a pixels
+/// file with a wrong header is told the pixels header, not the observation one.
+#[test]
+fn a_file_of_another_kind_is_named_for_what_it_is() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = simulate(dir.path());
+    let calib = dir.path().join("calib.json");
+    let camera = sim.join("camera.toml");
+    let obs = sim.join("obs.csv");
+    ok(&[
+        "calibrate",
+        "--camera",
+        s(&camera),
+        "--obs",
+        s(&obs),
+        "--out",
+        s(&calib),
+    ]);
+    let pixels = dir.path().join("pixels.csv");
+    std::fs::write(&pixels, "s,l\n1,2\n").unwrap();
+
+    let err = fails_with(
+        &[
+            "los",
+            "--calib",
+            s(&sim.join("truth.json")),
+            "--pixels",
+            s(&pixels),
+        ],
+        &[
+            "truth.json",
+            "this is a simulation truth file",
+            "not a calibration result",
+        ],
+    );
+    assert!(!err.contains("missing field"), "{err}");
+    fails_with(
+        &[
+            "calibrate",
+            "--camera",
+            s(&camera),
+            "--obs",
+            s(&obs),
+            "--out",
+            s(&dir.path().join("c2.json")),
+            "--from",
+            s(&camera),
+        ],
+        &[
+            "camera.toml",
+            "this is a camera description",
+            "not a calibration result",
+        ],
+    );
+    fails_with(
+        &[
+            "calibrate",
+            "--camera",
+            s(&calib),
+            "--obs",
+            s(&obs),
+            "--out",
+            s(&dir.path().join("c3.json")),
+        ],
+        &[
+            "calib.json",
+            "this is a calibration result",
+            "not a camera description",
+        ],
+    );
+    fails_with(
+        &[
+            "calibrate",
+            "--camera",
+            s(&camera),
+            "--obs",
+            s(&pixels),
+            "--out",
+            s(&dir.path().join("c4.json")),
+        ],
+        &[
+            "pixels.csv:1",
+            "this is a pixels file",
+            "not an observation file",
+        ],
+    );
+    let wrong = dir.path().join("wrong.csv");
+    std::fs::write(&wrong, "x,l\n1,2\n").unwrap();
+    let err = fails_with(
+        &["los", "--calib", s(&calib), "--pixels", s(&wrong)],
+        &[
+            "wrong.csv:1",
+            "missing column(s) `s`",
+            "the header of a pixels file is `s,l`",
+        ],
+    );
+    assert!(
+        !err.contains("ra_deg"),
+        "told the observation header: {err}"
+    );
+}

@@ -25,6 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera_file::exact_degrees;
 use crate::error::{FileError, FileErrorKind};
+use crate::kind::FileKind;
 use crate::nonfinite;
 
 /// Value of the `format` field.
@@ -218,6 +219,15 @@ impl Calibration {
     /// Parses calibration JSON `text`; `origin` names it in errors.
     pub fn parse(text: &str, origin: impl AsRef<Path>) -> Result<Self, FileError> {
         let origin = origin.as_ref();
+        Self::parse_calibration(text, origin).map_err(|e| {
+            match FileKind::mismatch(text, FileKind::Calibration, "a calibration result") {
+                Some(m) => FileError::new(origin, FileErrorKind::Invalid(m)),
+                None => e,
+            }
+        })
+    }
+
+    fn parse_calibration(text: &str, origin: &Path) -> Result<Self, FileError> {
         let json_error = |e: serde_json::Error| {
             let kind = match e.classify() {
                 serde_json::error::Category::Data => FileErrorKind::Invalid(json_message(&e)),

@@ -22,6 +22,7 @@ use serde::Deserialize;
 use toml::Spanned;
 
 use crate::error::{FileError, FileErrorKind};
+use crate::kind::FileKind;
 
 /// A camera file, parsed: the detector, the (initial) mounting and the internal model.
 #[derive(Clone, Debug)]
@@ -235,10 +236,17 @@ impl CameraFile {
 
     /// Parses camera TOML `text`; `origin` names it in errors.
     pub fn parse(text: &str, origin: impl AsRef<Path>) -> Result<Self, FileError> {
-        let ctx = Ctx {
-            path: origin.as_ref(),
-            text,
-        };
+        let origin = origin.as_ref();
+        Self::parse_camera(text, origin).map_err(|e| {
+            match FileKind::mismatch(text, FileKind::CameraToml, "a camera description") {
+                Some(m) => FileError::new(origin, FileErrorKind::Invalid(m)),
+                None => e,
+            }
+        })
+    }
+
+    fn parse_camera(text: &str, origin: &Path) -> Result<Self, FileError> {
+        let ctx = Ctx { path: origin, text };
         let raw: CameraToml = toml::from_str(text).map_err(|e| {
             let kind = FileErrorKind::Syntax(e.message().trim().to_string());
             match e.span() {

@@ -11,6 +11,7 @@ pub mod camera_file;
 pub mod checkpoint;
 pub mod error;
 mod fields;
+pub mod kind;
 pub mod nonfinite;
 pub mod observations;
 pub mod pixels;

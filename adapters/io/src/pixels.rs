@@ -20,6 +20,7 @@ use navcal_models::frames::Attitude;
 use crate::calib_file::Calibration;
 use crate::error::{extent_text, FileError, FileErrorKind};
 use crate::fields::{field_count, header_names, is_blank, parse_f64, trim, LineReader};
+use crate::kind::FileKind;
 use crate::observations::validate::QUATERNION_NORM_TOLERANCE;
 
 /// The frame of the answer.
@@ -87,14 +88,26 @@ impl PixelLayout {
             .map(|n| n.to_string())
             .collect();
         if !missing.is_empty() {
-            let mut e = FileError::new(path, FileErrorKind::MissingColumns(missing)).at_line(1);
-            if frame == Frame::Inertial && !any_q {
-                e.kind = FileErrorKind::Invalid(
-                    "the inertial frame needs the attitude of every pixel: header `s,l,q0,q1,q2,q3`"
-                        .into(),
-                );
-            }
-            return Err(e);
+            let message = if let Some(m) =
+                FileKind::mismatch(&names.join(","), FileKind::PixelsCsv, "a pixels file")
+            {
+                m
+            } else if frame == Frame::Inertial && !any_q {
+                "the inertial frame needs the attitude of every pixel: header `s,l,q0,q1,q2,q3`"
+                    .into()
+            } else {
+                // Not the observation header: a pixels file has its own (docs/spec.md §8.5).
+                format!(
+                    "missing column(s) {}: the header of a pixels file is `s,l` (or \
+                     `s,l,q0,q1,q2,q3` with the attitude of each pixel)",
+                    missing
+                        .iter()
+                        .map(|c| format!("`{c}`"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
+            };
+            return Err(FileError::new(path, FileErrorKind::Invalid(message)).at_line(1));
         }
         for (i, n) in names.iter().enumerate() {
             if !n.is_empty() && names[..i].contains(n) {

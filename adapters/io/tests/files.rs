@@ -1063,8 +1063,10 @@ fn los_query_bad_input_is_located() {
     }
     let p = write_text(dir.path(), "pixels.csv", "x,y\n1,2\n");
     let e = read_pixels(&calib, &p, Frame::Adcs).unwrap_err();
+    // The pixels header, not the observation file's (a different file, docs/spec.md §8.5).
     assert!(
-        matches!(&e.kind, FileErrorKind::MissingColumns(c) if c == &["s", "l"]),
+        matches!(&e.kind, FileErrorKind::Invalid(m)
+            if m.contains("missing column(s) `s`, `l`") && m.contains("pixels file is `s,l`")),
         "{e}"
     );
 }

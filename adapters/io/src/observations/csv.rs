@@ -26,6 +26,7 @@ use navcal_models::Observation;
 
 use crate::error::{FileError, FileErrorKind};
 use crate::fields::{field_count, header_names, is_blank, parse_f64, parse_u64, LineReader};
+use crate::kind::FileKind;
 use crate::observations::row::ObsRow;
 use crate::observations::spill::ObservationSpill;
 use crate::observations::validate::{PassTotals, RowField, RowValidator};
@@ -160,7 +161,13 @@ impl Layout {
         }
         let missing = missing_columns(&names);
         if !missing.is_empty() {
-            return Err((FileErrorKind::MissingColumns(missing), 0));
+            let header = names.join(",");
+            return Err(
+                match FileKind::mismatch(&header, FileKind::ObservationCsv, "an observation file") {
+                    Some(m) => (FileErrorKind::Invalid(m), 0),
+                    None => (FileErrorKind::MissingColumns(missing), 0),
+                },
+            );
         }
         let col = |name: &str| names.iter().position(|n| n == name);
         let nv = VELOCITY_COLUMNS.iter().filter(|c| col(c).is_some()).count();
