@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera_file::exact_degrees;
 use crate::error::{FileError, FileErrorKind};
-use crate::kind::FileKind;
+use crate::kind::{self, FileKind};
 use crate::nonfinite;
 
 /// Value of the `format` field.
@@ -220,10 +220,13 @@ impl Calibration {
     pub fn parse(text: &str, origin: impl AsRef<Path>) -> Result<Self, FileError> {
         let origin = origin.as_ref();
         Self::parse_calibration(text, origin).map_err(|e| {
-            match FileKind::mismatch(text, FileKind::Calibration, "a calibration result") {
-                Some(m) => FileError::new(origin, FileErrorKind::Invalid(m)),
-                None => e,
-            }
+            kind::explain(
+                e,
+                text,
+                origin,
+                FileKind::Calibration,
+                "a calibration result",
+            )
         })
     }
 

@@ -22,7 +22,7 @@ use serde::Deserialize;
 use toml::Spanned;
 
 use crate::error::{FileError, FileErrorKind};
-use crate::kind::FileKind;
+use crate::kind::{self, FileKind};
 
 /// A camera file, parsed: the detector, the (initial) mounting and the internal model.
 #[derive(Clone, Debug)]
@@ -238,10 +238,13 @@ impl CameraFile {
     pub fn parse(text: &str, origin: impl AsRef<Path>) -> Result<Self, FileError> {
         let origin = origin.as_ref();
         Self::parse_camera(text, origin).map_err(|e| {
-            match FileKind::mismatch(text, FileKind::CameraToml, "a camera description") {
-                Some(m) => FileError::new(origin, FileErrorKind::Invalid(m)),
-                None => e,
-            }
+            kind::explain(
+                e,
+                text,
+                origin,
+                FileKind::CameraToml,
+                "a camera description",
+            )
         })
     }
 

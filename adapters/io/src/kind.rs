@@ -6,6 +6,9 @@
 //! mistake. Readers call [`FileKind::sniff`] only on their error path, so a valid file costs
 //! nothing and an invalid file of the right kind keeps its precise message.
 
+use std::path::Path;
+
+use crate::error::{FileError, FileErrorKind};
 use crate::fields::header_names;
 
 /// The kinds of file navcal reads and writes.
@@ -86,6 +89,21 @@ impl FileKind {
             Some(k) if k != wanted => Some(format!("this is {}, not {wanted_name}", k.describe())),
             _ => None,
         }
+    }
+}
+
+/// A reader's error `e` for `text` (from `origin`), replaced by "this is X, not Y" when
+/// `text` is recognisably another kind of file than `wanted`.
+pub fn explain(
+    e: FileError,
+    text: &str,
+    origin: &Path,
+    wanted: FileKind,
+    wanted_name: &str,
+) -> FileError {
+    match FileKind::mismatch(text, wanted, wanted_name) {
+        Some(m) => FileError::new(origin, FileErrorKind::Invalid(m)),
+        None => e,
     }
 }
 
