@@ -219,15 +219,8 @@ impl Calibration {
     /// Parses calibration JSON `text`; `origin` names it in errors.
     pub fn parse(text: &str, origin: impl AsRef<Path>) -> Result<Self, FileError> {
         let origin = origin.as_ref();
-        Self::parse_calibration(text, origin).map_err(|e| {
-            kind::explain(
-                e,
-                text,
-                origin,
-                FileKind::Calibration,
-                "a calibration result",
-            )
-        })
+        Self::parse_calibration(text, origin)
+            .map_err(|e| kind::explain(e, text, origin, FileKind::Calibration))
     }
 
     fn parse_calibration(text: &str, origin: &Path) -> Result<Self, FileError> {

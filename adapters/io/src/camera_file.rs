@@ -237,15 +237,8 @@ impl CameraFile {
     /// Parses camera TOML `text`; `origin` names it in errors.
     pub fn parse(text: &str, origin: impl AsRef<Path>) -> Result<Self, FileError> {
         let origin = origin.as_ref();
-        Self::parse_camera(text, origin).map_err(|e| {
-            kind::explain(
-                e,
-                text,
-                origin,
-                FileKind::CameraToml,
-                "a camera description",
-            )
-        })
+        Self::parse_camera(text, origin)
+            .map_err(|e| kind::explain(e, text, origin, FileKind::CameraToml))
     }
 
     fn parse_camera(text: &str, origin: &Path) -> Result<Self, FileError> {

@@ -83,10 +83,24 @@ impl FileKind {
         }
     }
 
+    /// The kind's short name ("a calibration result"), for "not …".
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Calibration => "a calibration result",
+            Self::SimulationTruth => "a simulation truth file",
+            Self::CameraToml => "a camera description",
+            Self::Scenario => "a simulation scenario",
+            Self::ObservationCsv => "an observation file",
+            Self::PixelsCsv => "a pixels file",
+        }
+    }
+
     /// "this is X, not Y" when `text` is recognisably another kind than `wanted`.
-    pub fn mismatch(text: &str, wanted: Self, wanted_name: &str) -> Option<String> {
+    pub fn mismatch(text: &str, wanted: Self) -> Option<String> {
         match Self::sniff(text) {
-            Some(k) if k != wanted => Some(format!("this is {}, not {wanted_name}", k.describe())),
+            Some(k) if k != wanted => {
+                Some(format!("this is {}, not {}", k.describe(), wanted.name()))
+            }
             _ => None,
         }
     }
@@ -94,14 +108,8 @@ impl FileKind {
 
 /// A reader's error `e` for `text` (from `origin`), replaced by "this is X, not Y" when
 /// `text` is recognisably another kind of file than `wanted`.
-pub fn explain(
-    e: FileError,
-    text: &str,
-    origin: &Path,
-    wanted: FileKind,
-    wanted_name: &str,
-) -> FileError {
-    match FileKind::mismatch(text, wanted, wanted_name) {
+pub fn explain(e: FileError, text: &str, origin: &Path, wanted: FileKind) -> FileError {
+    match FileKind::mismatch(text, wanted) {
         Some(m) => FileError::new(origin, FileErrorKind::Invalid(m)),
         None => e,
     }
@@ -140,15 +148,12 @@ mod tests {
             assert_eq!(FileKind::sniff(text), kind, "{text:?}");
         }
         assert_eq!(
-            FileKind::mismatch("s,l\n", FileKind::ObservationCsv, "an observation file").as_deref(),
+            FileKind::mismatch("s,l\n", FileKind::ObservationCsv).as_deref(),
             Some(
                 "this is a pixels file (docs/spec.md §8.5; `navcal los --pixels` reads it), \
                  not an observation file"
             )
         );
-        assert_eq!(
-            FileKind::mismatch("s,l\n", FileKind::PixelsCsv, "a pixels file"),
-            None
-        );
+        assert_eq!(FileKind::mismatch("s,l\n", FileKind::PixelsCsv), None);
     }
 }

@@ -88,8 +88,7 @@ impl PixelLayout {
             .map(|n| n.to_string())
             .collect();
         if !missing.is_empty() {
-            let message = if let Some(m) =
-                FileKind::mismatch(&names.join(","), FileKind::PixelsCsv, "a pixels file")
+            let message = if let Some(m) = FileKind::mismatch(&names.join(","), FileKind::PixelsCsv)
             {
                 m
             } else if frame == Frame::Inertial && !any_q {

@@ -163,7 +163,7 @@ impl Layout {
         if !missing.is_empty() {
             let header = names.join(",");
             return Err(
-                match FileKind::mismatch(&header, FileKind::ObservationCsv, "an observation file") {
+                match FileKind::mismatch(&header, FileKind::ObservationCsv) {
                     Some(m) => (FileErrorKind::Invalid(m), 0),
                     None => (FileErrorKind::MissingColumns(missing), 0),
                 },
