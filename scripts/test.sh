@@ -12,6 +12,8 @@
 # 2. `cargo test --workspace` runs the Rust tests. The real-catalog tests are `#[ignore]`d
 #    there (cargo lists each by name as "ignored" with the reason), and run in step 3.
 # 3. With the catalogs installed, the real-catalog tests run with `--ignored`.
+# 4. The heavy examples of the help texts and docs (`#[ignore]`d in cli/tests/examples.rs:
+#    a 1.6 GB CSV, a minutes-long comparison) run with `--ignored`: never skipped.
 # The last lines say which tests were skipped, by name, and why.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -30,6 +32,7 @@ elif [[ "${NAVCAL_REQUIRE_CATALOGS:-}" == "1" ]]; then
 fi
 
 cargo test --workspace
+cargo test -p navcal --test examples -- --ignored
 
 if [[ $catalogs == 1 ]]; then
     cargo test "${CATALOG_TESTS[@]}" -- --ignored
