@@ -556,3 +556,54 @@ impl<'de, A: de::VariantAccess<'de>> de::VariantAccess<'de> for Access<A> {
         self.0.struct_variant(fields, Vis(v))
     }
 }
+
+/// Pretty JSON of `v` with non-finite floats as strings: the one JSON writer of every navcal
+/// output (calibrations, reports, studies).
+pub fn to_string_pretty<T: Serialize + ?Sized>(v: &T) -> serde_json::Result<String> {
+    serde_json::to_string_pretty(&Ser(v))
+}
+
+/// Read JSON written by [`to_string_pretty`] (or plain JSON), restoring non-finite floats.
+pub fn from_str<T: serde::de::DeserializeOwned>(text: &str) -> serde_json::Result<T> {
+    let mut de = serde_json::Deserializer::from_str(text);
+    let v = T::deserialize(De(&mut de))?;
+    de.end()?;
+    Ok(v)
+}
+
+#[cfg(test)]
+mod json_tests {
+    #[derive(Debug, serde::Serialize, serde::Deserialize)]
+    struct T {
+        a: f64,
+        b: Vec<f64>,
+        c: Option<[f64; 2]>,
+        d: Option<f64>,
+    }
+
+    #[test]
+    fn non_finite_numbers_round_trip_through_json() {
+        let t = T {
+            a: f64::INFINITY,
+            b: vec![1.5, f64::NAN, f64::NEG_INFINITY, -0.25],
+            c: Some([2.0, f64::INFINITY]),
+            d: None,
+        };
+        let text = super::to_string_pretty(&t).unwrap();
+        let compact: String = text.split_whitespace().collect();
+        assert_eq!(
+            compact,
+            r#"{"a":"Infinity","b":[1.5,"NaN","-Infinity",-0.25],"c":[2.0,"Infinity"],"d":null}"#
+        );
+        let back: T = super::from_str(&text).unwrap();
+        assert_eq!(back.a, f64::INFINITY);
+        assert!(back.b[1].is_nan());
+        assert_eq!(
+            (back.b[0], back.b[2], back.b[3]),
+            (1.5, f64::NEG_INFINITY, -0.25)
+        );
+        assert_eq!(back.c, Some([2.0, f64::INFINITY]));
+        assert_eq!(back.d, None);
+        assert!(super::from_str::<T>(r#"{"a":"big","b":[],"c":null,"d":null}"#).is_err());
+    }
+}

@@ -244,8 +244,8 @@ pub fn write_paper_report(r: &PaperReport, dir: &Path) -> Result<Vec<PathBuf>, R
         source,
     })?;
     let mut files = Vec::new();
-    let json =
-        serde_json::to_string_pretty(r).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+    let json = navcal_io::nonfinite::to_string_pretty(r)
+        .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
     let p = dir.join("results.json");
     write(&p, &json)?;
     files.push(p);

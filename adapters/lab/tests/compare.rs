@@ -349,46 +349,10 @@ fn report_files_are_written_and_read_back() {
         );
     }
     let text = std::fs::read_to_string(dir.path().join("compare.json")).unwrap();
-    let back: CompareReport = serde_json::from_str(&text).unwrap();
+    let back: CompareReport = navcal_io::nonfinite::from_str(&text).unwrap();
     assert_eq!(back.results.len(), r.results.len());
     assert_eq!(back.seeds, r.seeds);
     let h = back.heatmap.as_ref().unwrap();
     assert_eq!(h.names.len(), 7);
     assert_eq!(h.end.len(), 49);
-}
-
-#[test]
-fn non_finite_numbers_round_trip_through_json() {
-    #[derive(serde::Serialize, serde::Deserialize)]
-    struct T {
-        #[serde(with = "navcal_lab::compare::real")]
-        a: f64,
-        #[serde(with = "navcal_lab::compare::real")]
-        b: Vec<f64>,
-        #[serde(with = "navcal_lab::compare::real")]
-        c: Option<[f64; 2]>,
-        #[serde(with = "navcal_lab::compare::real")]
-        d: Option<f64>,
-    }
-    let t = T {
-        a: f64::INFINITY,
-        b: vec![1.5, f64::NAN, f64::NEG_INFINITY, -0.25],
-        c: Some([2.0, f64::INFINITY]),
-        d: None,
-    };
-    let text = serde_json::to_string(&t).unwrap();
-    assert_eq!(
-        text,
-        r#"{"a":"inf","b":[1.5,"NaN","-inf",-0.25],"c":[2.0,"inf"],"d":null}"#
-    );
-    let back: T = serde_json::from_str(&text).unwrap();
-    assert_eq!(back.a, f64::INFINITY);
-    assert!(back.b[1].is_nan());
-    assert_eq!(
-        (back.b[0], back.b[2], back.b[3]),
-        (1.5, f64::NEG_INFINITY, -0.25)
-    );
-    assert_eq!(back.c, Some([2.0, f64::INFINITY]));
-    assert_eq!(back.d, None);
-    assert!(serde_json::from_str::<T>(r#"{"a":"big","b":[],"c":null,"d":null}"#).is_err());
 }

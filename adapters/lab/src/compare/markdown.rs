@@ -361,7 +361,7 @@ pub fn write_compare_outputs(
         write(dir.join("compare.md"), compare_markdown(report))?,
         write(
             dir.join("compare.json"),
-            serde_json::to_string_pretty(report).expect("report serialises"),
+            navcal_io::nonfinite::to_string_pretty(report).expect("report serialises"),
         )?,
     ];
     let labels: Vec<String> = report

@@ -32,7 +32,6 @@ use navcal_sim::scenario::Scenario;
 use navcal_sim::simulate::SimError;
 
 mod markdown;
-pub mod real;
 mod results;
 mod run;
 

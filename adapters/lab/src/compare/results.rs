@@ -1,12 +1,11 @@
 //! What a comparison produced: per-run records of every stage, per-combination summaries
-//! and the report, serialised to JSON with non-finite numbers kept (`real`).
+//! and the report, serialised to JSON with non-finite numbers kept (`navcal_io::nonfinite`).
 
 use navcal_estimator::Correlation;
 use navcal_sim::evaluate::{CheckStats, MapStats};
 use navcal_sim::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 
-use super::real;
 use super::Combination;
 use crate::stats::max_nan;
 
@@ -20,7 +19,6 @@ pub struct StageRecord {
     pub failed: bool,
     pub iterations: usize,
     /// λmax/λmin of the Jacobi-scaled normal matrix at the end of the stage.
-    #[serde(with = "real")]
     pub scaled_condition: f64,
     /// The largest correlations of the stage (at most 10).
     pub top_correlations: Vec<Correlation>,
@@ -28,7 +26,6 @@ pub struct StageRecord {
     pub pairs: Vec<Correlation>,
     /// The same three at the point the stage started from (the ground values for the
     /// first stage): what the solver's first step sees.
-    #[serde(with = "real")]
     pub start_scaled_condition: f64,
     pub start_top_correlations: Vec<Correlation>,
     pub start_pairs: Vec<Correlation>,
@@ -40,10 +37,8 @@ pub struct TrackedValue {
     pub name: String,
     /// Unit of `value` and `formal_sd` (the problem's internal unit).
     pub unit: String,
-    #[serde(with = "real")]
     pub value: f64,
     /// Formal σ from the last stage that freed it (`None` when never free).
-    #[serde(with = "real")]
     pub formal_sd: Option<f64>,
 }
 
@@ -57,19 +52,16 @@ pub struct RunRecord {
     pub stages: Vec<StageRecord>,
     pub tracked: Vec<TrackedValue>,
     /// Estimated minus true pitch, roll, yaw, arcsec.
-    #[serde(with = "real")]
     pub external_error_arcsec: Option<[f64; 3]>,
     /// The mounting error as one small rotation in the camera frame, arcsec: its tilt
     /// (|component across the boresight|, which moves the field) and its twist (component
     /// about the boresight, which the narrow field barely sees).
-    #[serde(with = "real")]
     pub mounting_tilt_twist_arcsec: Option<[f64; 2]>,
     /// The numbers above and below come from where a failed solve stopped.
     pub from_failed_endpoint: bool,
     pub map: Option<MapStats>,
     pub check: Option<CheckStats>,
     /// Calibration (solve) wall time.
-    #[serde(with = "real")]
     pub seconds: f64,
 }
 
@@ -91,13 +83,10 @@ pub struct Scatter {
     /// Unit of the three numbers below (`arcsec` for the external angles).
     pub unit: String,
     /// Mean over the runs of the formal σ.
-    #[serde(with = "real")]
     pub formal_sd: f64,
     /// Sample standard deviation of the estimates over the runs.
-    #[serde(with = "real")]
     pub monte_carlo_sd: f64,
     /// Mean estimate minus the truth, where the truth is a parameter of the true model.
-    #[serde(with = "real")]
     pub mean_error: Option<f64>,
 }
 
@@ -110,10 +99,8 @@ pub struct CombinationResult {
     pub converged: usize,
     pub stages: Vec<StageSummary>,
     /// Median over runs of the largest stage condition number at the stages' ends.
-    #[serde(with = "real")]
     pub max_scaled_condition: f64,
     /// The same at the stages' starting points.
-    #[serde(with = "real")]
     pub max_start_scaled_condition: f64,
     /// Configured pairs some stage freed together: mean correlations over runs.
     pub pairs: Vec<PairSummary>,
@@ -123,18 +110,12 @@ pub struct CombinationResult {
     pub start_top_correlations: (String, Vec<Correlation>),
     pub scatter: Vec<Scatter>,
     /// Mean over runs of (estimate − truth), arcsec.
-    #[serde(with = "real")]
     pub external_error_arcsec: Option<[f64; 3]>,
     /// Mean tilt and mean twist of the mounting error, arcsec.
-    #[serde(with = "real")]
     pub mounting_tilt_twist_arcsec: Option<[f64; 2]>,
-    #[serde(with = "real")]
     pub map_rms_arcsec: f64,
-    #[serde(with = "real")]
     pub map_max_arcsec: f64,
-    #[serde(with = "real")]
     pub check_mean_arcsec: f64,
-    #[serde(with = "real")]
     pub seconds: f64,
     /// The first failure's reason, if any run failed.
     pub failure: Option<String>,
@@ -146,15 +127,10 @@ pub struct CombinationResult {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Endpoint {
     pub runs: usize,
-    #[serde(with = "real")]
     pub external_error_arcsec: [f64; 3],
-    #[serde(with = "real")]
     pub mounting_tilt_twist_arcsec: [f64; 2],
-    #[serde(with = "real")]
     pub map_rms_arcsec: f64,
-    #[serde(with = "real")]
     pub map_max_arcsec: f64,
-    #[serde(with = "real")]
     pub check_mean_arcsec: f64,
 }
 
@@ -163,13 +139,10 @@ pub struct Endpoint {
 pub struct StageSummary {
     pub name: String,
     /// Mean iterations.
-    #[serde(with = "real")]
     pub iterations: f64,
     /// Median scaled condition number at the stage's end.
-    #[serde(with = "real")]
     pub scaled_condition: f64,
     /// Median scaled condition number where the stage started.
-    #[serde(with = "real")]
     pub start_scaled_condition: f64,
 }
 
@@ -180,10 +153,8 @@ pub struct PairSummary {
     pub b: String,
     pub stage: String,
     /// At the stage's end.
-    #[serde(with = "real")]
     pub correlation: f64,
     /// Where the stage started.
-    #[serde(with = "real")]
     pub start_correlation: f64,
 }
 
@@ -194,10 +165,8 @@ pub struct Heatmap {
     pub stage: String,
     pub names: Vec<String>,
     /// Correlation matrix (row-major) where the stage started (the ground values).
-    #[serde(with = "real")]
     pub start: Option<Vec<f64>>,
     /// Correlation matrix at the stage's end.
-    #[serde(with = "real")]
     pub end: Vec<f64>,
 }
 
@@ -212,7 +181,6 @@ pub struct CompareReport {
     pub rows_per_run: Vec<usize>,
     pub results: Vec<CombinationResult>,
     pub heatmap: Option<Heatmap>,
-    #[serde(with = "real")]
     pub seconds: f64,
 }
 

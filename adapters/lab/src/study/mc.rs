@@ -351,7 +351,7 @@ pub fn write_mc_report(r: &McReport, dir: &Path) -> Result<(), StudyError> {
         move |source| StudyError::Io { path, source }
     };
     std::fs::create_dir_all(dir).map_err(io(dir))?;
-    let json = serde_json::to_string_pretty(r).expect("reports serialise");
+    let json = navcal_io::nonfinite::to_string_pretty(r).expect("reports serialise");
     let p = dir.join("mc.json");
     navcal_io::atomic::write_atomic(&p, json).map_err(io(&p))?;
     let p = dir.join("mc.md");

@@ -325,7 +325,7 @@ pub fn write_robust_report(r: &RobustReport, dir: &Path) -> Result<(), StudyErro
     let p = dir.join("robust.json");
     navcal_io::atomic::write_atomic(
         &p,
-        serde_json::to_string_pretty(r).expect("reports serialise"),
+        navcal_io::nonfinite::to_string_pretty(r).expect("reports serialise"),
     )
     .map_err(io(&p))?;
     let p = dir.join("robust.md");
