@@ -5,6 +5,8 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
+use navcal_estimator::EstimationError;
+use navcal_io::attitude_file::AttitudeWriter;
 use navcal_io::calib_file::{Calibration, InputInfo};
 use navcal_io::camera_file::CameraFile;
 use navcal_io::checkpoint::{CheckpointDir, Fingerprint};
@@ -12,7 +14,7 @@ use navcal_io::observations::arrow::ObservationInput;
 use navcal_io::observations::csv::near_miss;
 use navcal_io::pixels::{run_los, Frame};
 use navcal_models::camera::registry;
-use navcal_models::problems::CalibrationProblem;
+use navcal_models::problems::{AttitudeCorrection, CalibrationProblem};
 use navcal_models::schemes;
 use navcal_pipeline::{
     self as pipeline, self, robust_by_name, solver_by_name, starting_camera, CalibrateConfig,
@@ -24,7 +26,8 @@ use navcal_pipeline::{
   navcal calibrate --camera camera.toml --obs obs.csv --out calib.json
   navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --scheme joint --model strict --solver lm
   navcal calibrate --camera camera.toml --obs obs2.csv --out calib2.json --scheme external-only --from calib.json
-  navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --attitude-sigma-arcsec 3 --centroid-sigma-px 0.3")]
+  navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --attitude-sigma-arcsec 3 --centroid-sigma-px 0.3
+  navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --attitude-sigma-arcsec 3 --centroid-sigma-px 0.3 --attitude-out attitude.csv")]
 pub struct CalibrateArgs {
     /// Camera description (TOML, docs/spec.md §9): detector, initial external and internal parameters.
     #[arg(long)]
@@ -56,6 +59,11 @@ pub struct CalibrateArgs {
     /// image (the rows of an image must then be contiguous, docs/spec.md §8).
     #[arg(long, allow_negative_numbers = true)]
     pub attitude_sigma_arcsec: Option<f64>,
+    /// Write each image's estimated attitude correction (corrected quaternion, correction
+    /// per ADCS axis and its 1-σ, arcsec; CSV, docs/spec.md §8.7). Needs
+    /// --attitude-sigma-arcsec.
+    #[arg(long, value_name = "FILE")]
+    pub attitude_out: Option<PathBuf>,
     /// none | huber | cauchy | clip
     #[arg(long, default_value = "none")]
     pub robust: String,
@@ -159,6 +167,9 @@ fn checked_flags(a: &CalibrateArgs) -> Result<(u32, f64)> {
         "arcseconds",
     )?;
     positive("--robust-k", a.robust_k, "robust standard deviations")?;
+    if a.attitude_out.is_some() && a.attitude_sigma_arcsec.is_none() {
+        bail!("--attitude-out needs --attitude-sigma-arcsec: the per-image attitude corrections are estimated only when the attitude error is modelled (give its σ per axis in arcseconds)");
+    }
     if a.robust_k.is_some() && a.robust == "none" {
         bail!("--robust-k has no effect without a robust loss: add --robust huber|cauchy|clip, or drop --robust-k");
     }
@@ -262,8 +273,31 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
             free
         );
     }
+    let mut attitude_file = match &a.attitude_out {
+        Some(p) => Some(AttitudeWriter::create(p)?),
+        None => None,
+    };
+    let mut write_attitude = |c: &AttitudeCorrection| -> Result<(), EstimationError> {
+        match attitude_file.as_mut() {
+            Some(w) => w.write(c).map_err(|e| EstimationError::Source(Box::new(e))),
+            None => Ok(()),
+        }
+    };
+    let attitudes: Option<&mut pipeline::AttitudeSink<'_>> = match a.attitude_out {
+        Some(_) => Some(&mut write_attitude),
+        None => None,
+    };
     let run = match &a.checkpoint {
-        None => pipeline::calibrate_threads(&mounting0, start.as_ref(), file, &cfg, threads),
+        None => pipeline::calibrate_resumable_threads(
+            &mounting0,
+            start.as_ref(),
+            file,
+            &cfg,
+            threads,
+            None,
+            &mut |_| Ok(()),
+            attitudes,
+        ),
         Some(dir) => {
             let mut fp = Fingerprint::new();
             fp.file(&a.obs)?;
@@ -309,6 +343,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
                 threads,
                 resume,
                 &mut |st| store.save(st),
+                attitudes,
             )
         }
     }
@@ -334,6 +369,14 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
         .into());
     }
     calib.write(&a.out)?;
+    if let (Some(w), Some(p)) = (attitude_file, &a.attitude_out) {
+        let images = w.rows();
+        w.commit()?;
+        eprintln!(
+            "navcal: wrote the attitude corrections of {images} images to {}",
+            p.display()
+        );
+    }
     if let Some(m) = &verdict.message {
         eprintln!(
             "navcal: warning: {m}; written to {} anyway (--allow-unconverged)",
@@ -353,7 +396,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
             a.out.display()
         );
     }
-    crate::report::print_outcome(&run, &cfg, start.focal_px(), &calib);
+    crate::report::print_outcome(&run, &cfg, start.focal_px());
     if !calib.flagged.is_empty() {
         eprintln!(
             "navcal: robust loss flagged {} of {} rows (listed in {})",

@@ -2,24 +2,18 @@
 //! words, iterations, residual RMS per axis in pixels and arcseconds (and the whitened value,
 //! labelled, when σ's weight the run) and the scaled condition number; then every parameter
 //! with its formal 1-σ and unit — external angles in degrees with σ in arcseconds, internal
-//! parameters in the model's own units, as the calibration file's `formal` section gives
-//! them. The numbers come from the run and its calibration file; this module only words them.
+//! parameters in the unit the calibration file holds them in (the model says which:
+//! `CameraModel::display_units`). The numbers come from the run; this module only words them.
 
-use navcal_io::calib_file::Calibration;
 use navcal_models::problems::CalibrationProblem;
 use navcal_pipeline::residuals::ResidualRms;
-use navcal_pipeline::{CalibrateConfig, CalibrationRun};
+use navcal_pipeline::{self as pipeline, CalibrateConfig, CalibrationRun};
 
 /// The stage verdicts, then the parameters, on stderr.
-pub fn print_outcome(
-    run: &CalibrationRun,
-    cfg: &CalibrateConfig,
-    focal_px: f64,
-    calib: &Calibration,
-) {
+pub fn print_outcome(run: &CalibrationRun, cfg: &CalibrateConfig, focal_px: f64) {
     for line in stage_lines(run, cfg, focal_px)
         .into_iter()
-        .chain(parameter_lines(run, calib))
+        .chain(parameter_lines(run))
     {
         eprintln!("navcal: {line}");
     }
@@ -60,31 +54,41 @@ pub fn stage_lines(run: &CalibrationRun, cfg: &CalibrateConfig, focal_px: f64) -
         .collect()
 }
 
-/// A header and one line per parameter: value, formal 1-σ and unit.
-pub fn parameter_lines(run: &CalibrationRun, calib: &Calibration) -> Vec<String> {
-    let params = CalibrationProblem::new(run.internal.as_ref(), 1.0).parameters_owned();
-    let formal = calib
-        .formal
-        .as_ref()
-        .map(|f| f.parameters.as_slice())
-        .unwrap_or(&[]);
-    let width = params.iter().map(|p| p.name.len()).max().unwrap_or(0);
+/// A header and one line per parameter, `name (file field) = value ± σ`: value and formal
+/// 1-σ in the unit of the calibration file's field (the model's
+/// [`CalibrationProblem::display_units`]: degrees for the strict model's φ, ω, κ), external
+/// σ's in arcseconds.
+pub fn parameter_lines(run: &CalibrationRun) -> Vec<String> {
+    let problem = CalibrationProblem::new(run.internal.as_ref(), 1.0);
+    let params = problem.parameters_owned();
+    let units = problem.display_units();
+    let formal = pipeline::formal_std_devs(run);
+    let labels: Vec<String> = params
+        .iter()
+        .zip(&units)
+        .map(|(p, u)| format!("{} ({})", p.name, u.field))
+        .collect();
+    let width = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0);
     let mut lines = vec!["parameters (value ± formal 1-σ):".to_string()];
-    for (p, &x) in params.iter().zip(&run.summary.x) {
-        let sd = formal.iter().find(|f| f.name == p.name).map(|f| f.std_dev);
+    for ((((p, u), label), &x), sd) in params
+        .iter()
+        .zip(&units)
+        .zip(&labels)
+        .zip(&run.summary.x)
+        .zip(formal)
+    {
         let (value, sd_text) = if p.group == "external" {
-            // The calibration file's external σ is in degrees.
-            let v = format!("{:.9} deg", x.to_degrees());
-            (v, sd.map(|s| format!("{:.3} arcsec", s * 3600.0)))
+            let v = format!("{:.9} {}", u.show(x), u.unit);
+            (v, sd.map(|s| format!("{:.3} arcsec", u.show(s) * 3600.0)))
         } else {
-            let v = format!("{x:.9e} {}", p.unit);
-            (v, sd.map(|s| format!("{s:.3e} {}", p.unit)))
+            let v = format!("{:.9e} {}", u.show(x), u.unit);
+            (v, sd.map(|s| format!("{:.3e} {}", u.show(s), u.unit)))
         };
         let uncertainty = match sd_text {
             Some(s) => format!("± {s}"),
             None => "(held fixed)".into(),
         };
-        lines.push(format!("  {:width$} = {value} {uncertainty}", p.name));
+        lines.push(format!("  {label:width$} = {value} {uncertainty}"));
     }
     lines
 }

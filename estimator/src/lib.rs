@@ -4,7 +4,8 @@
 //! [`Solver`] builds a [`StepMachine`] that decides steps, run by one driver ([`drive`], or
 //! argmin's executor through [`run_argmin`]) that owns the history, the iteration cap, the
 //! checkpoints ([`SolverState`]) and the [`SolveSummary`]; a [`Scheme`] orders solves over
-//! parameter selectors; [`Diagnostics`] explain the result. [`SharedBlockNormals`] is the
+//! parameter selectors; [`Diagnostics`] explain the result; [`LocalEstimate`]s give back the eliminated per-group
+//! nuisance at the solution (`StreamingLinearization::recover_locals`). [`SharedBlockNormals`] is the
 //! fast accumulator for rows that share one design row; [`WahbaSolution`] is the
 //! closed-form rotation of Wahba's problem; [`ParallelSliceLinearization`] folds in-memory
 //! data on several threads. Names of solvers and robust losses come from one table each
@@ -16,6 +17,7 @@ mod diagnostics;
 mod error;
 mod linearization;
 mod lm;
+mod locals;
 mod normal;
 mod parallel;
 mod params;
@@ -38,6 +40,7 @@ pub use diagnostics::{Correlation, Diagnostics};
 pub use error::{EstimationError, SingularNormals, SourceError};
 pub use linearization::{Linearization, StreamingLinearization};
 pub use lm::{Damping, LevenbergMarquardt, LevenbergMarquardtSteps};
+pub use locals::LocalEstimate;
 pub use normal::NormalEquations;
 pub use parallel::{fold_slice, thread_pool, ParallelSliceLinearization, SameGroup};
 pub use params::{Mask, Parameter};

@@ -50,13 +50,13 @@ pub trait Linearization {
 /// Each pass prepares the problem's evaluator at `x` once (at its first observation, so a
 /// failed preparation is reported against it) and evaluates every observation with it.
 pub struct StreamingLinearization<'a, P: Problem, S> {
-    problem: &'a P,
-    source: S,
-    local: Option<&'a dyn LocalParameters<P::Obs>>,
-    robust: RobustState,
+    pub(crate) problem: &'a P,
+    pub(crate) source: S,
+    pub(crate) local: Option<&'a dyn LocalParameters<P::Obs>>,
+    pub(crate) robust: RobustState,
     /// Position of the source's first observation in the whole pass (unlabelled
     /// observations are reported by position; a part of a parallel fold starts inside).
-    first_index: u64,
+    pub(crate) first_index: u64,
 }
 
 impl<'a, P: Problem, S: ObservationSource<P::Obs>> StreamingLinearization<'a, P, S> {
@@ -226,14 +226,14 @@ impl<P: Problem, S: ObservationSource<P::Obs>> Linearization for StreamingLinear
 /// At its end: `N −= H_gl H_ll⁻¹ H_glᵀ`, `b −= H_gl H_ll⁻¹ b_l`, `rᵀr −= b_lᵀ H_ll⁻¹ b_l`,
 /// i.e. the global normals of the problem with each group's nuisance profiled out.
 pub struct Schur {
-    nf: usize,
-    nl: usize,
+    pub(crate) nf: usize,
+    pub(crate) nl: usize,
     prior: Vec<f64>,
     pub key: Option<u64>,
-    hll: Vec<f64>,
-    hgl: Vec<f64>,
-    bl: Vec<f64>,
-    rows: usize,
+    pub(crate) hll: Vec<f64>,
+    pub(crate) hgl: Vec<f64>,
+    pub(crate) bl: Vec<f64>,
+    pub(crate) rows: usize,
 }
 
 impl Schur {
@@ -252,7 +252,7 @@ impl Schur {
         s
     }
 
-    fn reset(&mut self) {
+    pub(crate) fn reset(&mut self) {
         self.hll.iter_mut().for_each(|v| *v = 0.0);
         for i in 0..self.nl {
             self.hll[i * self.nl + i] = self.prior.get(i).copied().unwrap_or(0.0);

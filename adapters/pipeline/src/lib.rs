@@ -16,7 +16,9 @@ use navcal_estimator::{
 };
 use navcal_models::camera::CameraModel;
 use navcal_models::frames::Mounting;
-use navcal_models::problems::{AttitudeNuisance, CalibrationLinearization, CalibrationProblem};
+use navcal_models::problems::{
+    AttitudeCorrection, AttitudeNuisance, CalibrationLinearization, CalibrationProblem,
+};
 use navcal_models::Observation;
 
 use navcal_io::calib_file::{
@@ -145,7 +147,7 @@ pub fn calibrate_resumable<S: ObservationSource<Observation>>(
     resume: Option<SchemeState>,
     save: &mut dyn FnMut(&SchemeState) -> Result<(), EstimationError>,
 ) -> Result<CalibrationRun, PipelineError> {
-    calibrate_resumable_threads(mounting0, camera0, source, cfg, 1, resume, save)
+    calibrate_resumable_threads(mounting0, camera0, source, cfg, 1, resume, save, None)
 }
 
 /// [`calibrate`] with each pass's fold spread over `threads` threads (0: one per core).
@@ -158,13 +160,27 @@ pub fn calibrate_threads<S: ObservationSource<Observation>>(
     cfg: &CalibrateConfig,
     threads: usize,
 ) -> Result<CalibrationRun, PipelineError> {
-    calibrate_resumable_threads(mounting0, camera0, source, cfg, threads, None, &mut |_| {
-        Ok(())
-    })
+    calibrate_resumable_threads(
+        mounting0,
+        camera0,
+        source,
+        cfg,
+        threads,
+        None,
+        &mut |_| Ok(()),
+        None,
+    )
 }
+
+/// Receives each image's estimated attitude correction, in file order (`--attitude-out`).
+pub type AttitudeSink<'a> = dyn FnMut(&AttitudeCorrection) -> Result<(), EstimationError> + 'a;
 
 /// [`calibrate_resumable`] on `threads` threads (see [`calibrate_threads`]). The attitude
 /// nuisance and robust losses keep the sequential fold (their state spans chunks).
+///
+/// With `attitudes`, one more pass at the solution recovers each image's attitude
+/// correction (the eliminated nuisance, by back-substitution: docs/spec.md §11.1) and hands
+/// it over image by image; that needs [`CalibrateConfig::attitude_sigma_arcsec`].
 #[allow(clippy::too_many_arguments)]
 pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
     mounting0: &Mounting,
@@ -174,6 +190,7 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
     threads: usize,
     resume: Option<SchemeState>,
     save: &mut dyn FnMut(&SchemeState) -> Result<(), EstimationError>,
+    attitudes: Option<&mut AttitudeSink<'_>>,
 ) -> Result<CalibrationRun, PipelineError> {
     let f_px = camera0.focal_px();
     let sigma_t = residuals::tangent_sigma(cfg, f_px);
@@ -194,6 +211,11 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
         }
         None => None,
     };
+    if attitudes.is_some() && local.is_none() {
+        return Err(PipelineError::Config(
+            "attitude corrections are estimated only with the per-image attitude term: give --attitude-sigma-arcsec".into(),
+        ));
+    }
     let x0 = CalibrationProblem::start(mounting0, camera0);
     let pool = if threads == 1 || local.is_some() || cfg.robust != RobustLoss::None {
         None
@@ -207,16 +229,17 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
     if let Some(pool) = pool {
         lin = lin.with_pool(pool);
     }
+    let unevaluable = |e| match e {
+        EstimationError::Evaluation { index, reason } => PipelineError::Unevaluable {
+            line: index,
+            reason,
+        },
+        other => other.into(),
+    };
     let summary = cfg
         .scheme
         .run_resumable(&mut lin, &x0, cfg.solver.as_ref(), resume, save)
-        .map_err(|e| match e {
-            EstimationError::Evaluation { index, reason } => PipelineError::Unevaluable {
-                line: index,
-                reason,
-            },
-            other => other.into(),
-        })?;
+        .map_err(unevaluable)?;
     if let Some((stage, s)) = summary.failure() {
         let reason = match &s.termination {
             Termination::Failed { reason } => reason.clone(),
@@ -231,6 +254,19 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
             reason,
             advice,
         });
+    }
+    if let (Some(sink), Some(l)) = (attitudes, &local) {
+        // Scaled as the last stage's covariance is; at the solution the global step is
+        // below the stopping rule, so Δg = 0.
+        let variance_factor = summary
+            .stages
+            .last()
+            .and_then(|(_, s)| s.diagnostics.as_ref())
+            .map_or(1.0, |d| d.variance_factor);
+        lin.recover_locals(&summary.x, &[], &[], variance_factor, &mut |e| {
+            sink(&l.correction(&e))
+        })
+        .map_err(unevaluable)?;
     }
     let screening = if cfg.screen {
         Some(navcal_estimator::screen(
@@ -350,6 +386,23 @@ pub fn residual_screen(sc: &Screening, robust: RobustLoss) -> ResidualScreen {
     }
 }
 
+/// The formal σ of each parameter of the run's vector, internal units, from the last stage
+/// that freed it (`None`: no stage did).
+pub fn formal_std_devs(run: &CalibrationRun) -> Vec<Option<f64>> {
+    let params = CalibrationProblem::new(run.internal.as_ref(), 1.0).parameters_owned();
+    let mut out = vec![None; params.len()];
+    for (_, s) in &run.summary.stages {
+        if let Some(d) = &s.diagnostics {
+            for (k, name) in d.parameters.iter().enumerate() {
+                if let Some(i) = params.iter().position(|p| &p.name == name) {
+                    out[i] = Some(d.std_dev[k]);
+                }
+            }
+        }
+    }
+    out
+}
+
 /// The calibration file of a run.
 pub fn to_calibration(
     run: &CalibrationRun,
@@ -357,27 +410,24 @@ pub fn to_calibration(
     input: InputInfo,
 ) -> Calibration {
     let (robust, robust_k) = cfg.robust_name();
-    // Formal σ of each parameter from the last stage that freed it.
     let params = CalibrationProblem::new(run.internal.as_ref(), 1.0).parameters_owned();
-    let mut formal: Vec<Option<FormalEntry>> = vec![None; params.len()];
-    for (_, s) in &run.summary.stages {
-        if let Some(d) = &s.diagnostics {
-            for (k, name) in d.parameters.iter().enumerate() {
-                if let Some(i) = params.iter().position(|p| &p.name == name) {
-                    let (unit, sd) = if params[i].group == "external" {
-                        ("deg".to_string(), d.std_dev[k].to_degrees())
-                    } else {
-                        (params[i].unit.clone(), d.std_dev[k])
-                    };
-                    formal[i] = Some(FormalEntry {
-                        name: name.clone(),
-                        unit,
-                        std_dev: sd,
-                    });
-                }
-            }
-        }
-    }
+    let formal: Vec<FormalEntry> = params
+        .iter()
+        .zip(formal_std_devs(run))
+        .filter_map(|(p, sd)| {
+            let sd = sd?;
+            let (unit, std_dev) = if p.group == "external" {
+                ("deg".to_string(), sd.to_degrees())
+            } else {
+                (p.unit.clone(), sd)
+            };
+            Some(FormalEntry {
+                name: p.name.clone(),
+                unit,
+                std_dev,
+            })
+        })
+        .collect();
     let flagged: Vec<FlaggedRow> = run
         .summary
         .stages
@@ -416,9 +466,7 @@ pub fn to_calibration(
         input,
         stages: StageReport::from_scheme(&run.summary),
         flagged,
-        formal: Some(FormalUncertainty {
-            parameters: formal.into_iter().flatten().collect(),
-        }),
+        formal: Some(FormalUncertainty { parameters: formal }),
         verdict: Some(verdict(run, cfg.robust)),
         screening: run
             .screening

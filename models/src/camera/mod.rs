@@ -6,7 +6,9 @@
 //! (for the internal and joint solves) and to the pixel (for the Newton inverse), and is
 //! serde + typetag so configs and calibration files name it by kind (`"model": "strict"`).
 //! Every kind also registers a [`registry::ModelKind`] (name, degrees, camera-file form,
-//! starting-model rule), which is all the rest of navcal knows about it.
+//! starting-model rule), which is all the rest of navcal knows about it. Each model also
+//! says how its parameters are shown to a person ([`DisplayUnit`]): in the unit of the
+//! camera-file / calibration-JSON field that holds them (degrees where the file has `_deg`).
 
 pub mod fit;
 pub mod pinhole;
@@ -95,6 +97,42 @@ pub(crate) fn check_detector(kind: &str, d: &Detector) -> Result<(), ModelError>
 /// Tolerance of every inverse projection (docs/spec.md §3).
 pub const INVERSE_TOLERANCE_PX: f64 = 1e-9;
 
+/// How one parameter is shown to a person: the file field that holds it and that field's unit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DisplayUnit {
+    /// The camera-file / calibration-JSON field (`phi_deg`, `focal_mm`, `ax[3]`).
+    pub field: String,
+    /// The field's unit (`deg`, `mm`, `px`, `rad`, `1`, ...).
+    pub unit: String,
+    /// Field units per internal unit: a value (or σ) times this is in `unit`.
+    pub per_internal: f64,
+}
+
+impl DisplayUnit {
+    pub fn new(field: impl Into<String>, unit: impl Into<String>, per_internal: f64) -> Self {
+        Self {
+            field: field.into(),
+            unit: unit.into(),
+            per_internal,
+        }
+    }
+
+    /// An angle held in radians, shown (and filed) in degrees.
+    pub fn degrees(field: impl Into<String>) -> Self {
+        Self::new(field, "deg", 180.0 / std::f64::consts::PI)
+    }
+
+    /// A parameter shown as it is held: its own name and internal unit.
+    pub fn internal(p: &Parameter) -> Self {
+        Self::new(p.name.clone(), p.unit.clone(), 1.0)
+    }
+
+    /// `value` (internal units) in this unit.
+    pub fn show(&self, value: f64) -> f64 {
+        value * self.per_internal
+    }
+}
+
 /// A pixel → line-of-sight model.
 #[typetag::serde(tag = "model")]
 pub trait CameraModel: std::fmt::Debug + Send + Sync + CameraModelClone {
@@ -105,6 +143,17 @@ pub trait CameraModel: std::fmt::Debug + Send + Sync + CameraModelClone {
 
     /// The parameter vector's names, units and scales (group `internal`).
     fn parameters(&self) -> Vec<Parameter>;
+
+    /// How each parameter, in the order of `parameters()`, is shown to a person: the field
+    /// of the model's file form and its unit. The default shows each as it is held (its
+    /// name, internal unit); a model whose file stores a parameter in another unit (degrees
+    /// for an angle held in radians) says so.
+    fn display_units(&self) -> Vec<DisplayUnit> {
+        self.parameters()
+            .iter()
+            .map(DisplayUnit::internal)
+            .collect()
+    }
 
     /// Current parameter values in internal units, in the order of `parameters()`.
     fn values(&self) -> Vec<f64>;

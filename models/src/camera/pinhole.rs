@@ -5,7 +5,7 @@ use nalgebra::{Matrix2, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::registry::{focal_and_principal_point, no_conversion, ModelKind};
-use super::{check_detector, check_finite, check_positive, CameraModel, ModelError};
+use super::{check_detector, check_finite, check_positive, CameraModel, DisplayUnit, ModelError};
 use crate::frames::Detector;
 use navcal_estimator::Parameter;
 
@@ -92,6 +92,14 @@ impl CameraModel for Pinhole {
             Parameter::new("x0", "px", 1.0, "internal"),
             Parameter::new("y0", "px", 1.0, "internal"),
             Parameter::new("f", "mm", 1.0, "internal"),
+        ]
+    }
+
+    fn display_units(&self) -> Vec<DisplayUnit> {
+        vec![
+            DisplayUnit::new("x0_px", "px", 1.0),
+            DisplayUnit::new("y0_px", "px", 1.0),
+            DisplayUnit::new("focal_mm", "mm", 1.0),
         ]
     }
 

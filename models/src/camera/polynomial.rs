@@ -17,7 +17,7 @@ use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use super::registry::ModelKind;
-use super::{CameraModel, LinearDesign, ModelError};
+use super::{CameraModel, DisplayUnit, LinearDesign, ModelError};
 use crate::frames::Detector;
 use navcal_estimator::Parameter;
 
@@ -319,6 +319,15 @@ impl CameraModel for PointingPolynomial {
         let n = self.n_terms();
         let axis = |name: &'static str| {
             (0..n).map(move |k| Parameter::new(format!("{name}{k}"), "rad", 1e-6, "internal"))
+        };
+        axis("ax").chain(axis("ay")).collect()
+    }
+
+    fn display_units(&self) -> Vec<DisplayUnit> {
+        // The calibration JSON holds the coefficients as they are, in arrays `ax`, `ay`.
+        let n = self.n_terms();
+        let axis = |name: &'static str| {
+            (0..n).map(move |k| DisplayUnit::new(format!("{name}[{k}]"), "rad", 1.0))
         };
         axis("ax").chain(axis("ay")).collect()
     }

@@ -10,7 +10,7 @@ use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::registry::{focal_and_principal_point, no_conversion, ModelKind};
-use super::{check_detector, check_finite, check_positive, CameraModel, ModelError};
+use super::{check_detector, check_finite, check_positive, CameraModel, DisplayUnit, ModelError};
 use crate::frames::{paper_detector, rx, ry, rz, Detector};
 use navcal_estimator::Parameter;
 
@@ -257,6 +257,21 @@ impl CameraModel for StrictCamera {
             Parameter::new("k1", "px^-2", 1e-8, "internal"),
             Parameter::new("p1", "px^-1", 1e-7, "internal"),
             Parameter::new("p2", "px^-1", 1e-7, "internal"),
+        ]
+    }
+
+    fn display_units(&self) -> Vec<DisplayUnit> {
+        vec![
+            DisplayUnit::new("x0_px", "px", 1.0),
+            DisplayUnit::new("y0_px", "px", 1.0),
+            DisplayUnit::new("focal_mm", "mm", 1.0),
+            DisplayUnit::degrees("phi_deg"),
+            DisplayUnit::degrees("omega_deg"),
+            DisplayUnit::degrees("kappa_deg"),
+            DisplayUnit::new("scale", "1", 1.0),
+            DisplayUnit::new("k1", "px^-2", 1.0),
+            DisplayUnit::new("p1", "px^-1", 1.0),
+            DisplayUnit::new("p2", "px^-1", 1.0),
         ]
     }
 

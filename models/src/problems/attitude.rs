@@ -8,10 +8,34 @@
 //! mounting: a free rotation per image would absorb any mounting change (the same rotation in
 //! every image), leaving the mounting unobservable. With the prior, the mounting is the part
 //! of the rotation common to all images and ε the zero-mean scatter around it.
+//!
+//! After the solve the eliminated ε of each image is recovered by back-substitution
+//! ([`navcal_estimator::LocalEstimate`]); [`AttitudeNuisance::correction`] says what its three
+//! numbers mean: the corrected attitude `A_true ≈ exp([ε]×)·A_rep` and ε per ADCS axis with
+//! its 1-σ, in arcseconds (docs/spec.md §8.7).
 
-use crate::frames::{skew, Mounting};
+use nalgebra::Vector3;
+
+use crate::frames::{exp_so3, skew, Attitude, Mounting};
 use crate::observation::Observation;
-use navcal_estimator::{EvalError, LocalParameters};
+use navcal_estimator::{EvalError, LocalEstimate, LocalParameters};
+
+const ARCSEC_PER_RAD: f64 = 180.0 * 3600.0 / std::f64::consts::PI;
+
+/// The estimated attitude error of one image (docs/spec.md §8.7).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AttitudeCorrection {
+    pub image: u64,
+    /// The reported attitude corrected by ε, `exp([ε]×)·A(q_reported)`, its quaternion of
+    /// the reported one's sign.
+    pub corrected: Attitude,
+    /// ε per ADCS axis, arcsec (`A_reported = exp(−[ε]×)·A_true`).
+    pub correction_arcsec: [f64; 3],
+    /// Formal 1-σ of each component of ε, arcsec.
+    pub sigma_arcsec: [f64; 3],
+    /// Observation rows of the image that entered the estimate.
+    pub rows: u64,
+}
 
 use super::N_EXTERNAL;
 
@@ -27,6 +51,26 @@ impl AttitudeNuisance {
         Self {
             sigma_rad: (sigma_arcsec / 3600.0).to_radians(),
             sigma_t,
+        }
+    }
+}
+
+impl AttitudeNuisance {
+    /// What an image's recovered local estimate (ε in rad, its covariance in rad²) means.
+    pub fn correction(&self, e: &LocalEstimate<Observation>) -> AttitudeCorrection {
+        let eps = Vector3::new(e.delta[0], e.delta[1], e.delta[2]);
+        let reported = e.first.attitude;
+        let mut corrected = Attitude::from_matrix(&(exp_so3(&eps) * reported.matrix()));
+        let dot: f64 = (0..4).map(|k| corrected.q[k] * reported.q[k]).sum();
+        if dot < 0.0 {
+            corrected.q.iter_mut().for_each(|v| *v = -*v);
+        }
+        AttitudeCorrection {
+            image: e.group,
+            corrected,
+            correction_arcsec: [0, 1, 2].map(|k| eps[k] * ARCSEC_PER_RAD),
+            sigma_arcsec: [0, 1, 2].map(|k| e.covariance[k * 3 + k].sqrt() * ARCSEC_PER_RAD),
+            rows: e.observations,
         }
     }
 }

@@ -13,8 +13,9 @@
 
 use navcal_estimator::fold_slice;
 use navcal_estimator::{
-    EstimationError, Linearization, LocalParameters, NormalEquations, ObservationSource, Parameter,
-    Problem, RobustLoss, SharedBlockNormals, SliceSource, StreamingLinearization,
+    EstimationError, Linearization, LocalEstimate, LocalParameters, NormalEquations,
+    ObservationSource, Parameter, Problem, RobustLoss, SharedBlockNormals, SliceSource,
+    StreamingLinearization,
 };
 
 use super::external_fast::{is_external_only, ExternalFrame, ExternalSums};
@@ -77,6 +78,20 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
     /// The observations, for a pass of one's own after the solve (e.g. residual screening).
     pub fn source_mut(&mut self) -> &mut S {
         self.inner.source_mut()
+    }
+
+    /// Recover each group's eliminated local parameters at `x` (one pass, the general
+    /// fold's weights): [`StreamingLinearization::recover_locals`].
+    pub fn recover_locals(
+        &mut self,
+        x: &[f64],
+        free: &[usize],
+        dg: &[f64],
+        variance_factor: f64,
+        visit: &mut dyn FnMut(LocalEstimate<Observation>) -> Result<(), EstimationError>,
+    ) -> Result<(), EstimationError> {
+        self.inner
+            .recover_locals(x, free, dg, variance_factor, visit)
     }
 
     /// Force the general path (to compare both in tests).

@@ -14,12 +14,12 @@ pub mod internal_fast;
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::camera::CameraModel;
+use crate::camera::{CameraModel, DisplayUnit};
 use crate::frames::Mounting;
 use crate::observation::Observation;
 use navcal_estimator::{EvalError, Evaluator, Parameter, Problem};
 
-pub use attitude::AttitudeNuisance;
+pub use attitude::{AttitudeCorrection, AttitudeNuisance};
 pub use external_fast::{ExternalFrame, ExternalSums};
 pub use internal_fast::CalibrationLinearization;
 
@@ -56,6 +56,17 @@ impl CalibrationProblem {
         let mut x = mounting.as_array().to_vec();
         x.extend(camera.values());
         x
+    }
+
+    /// How each parameter of the vector is shown to a person: the external angles in
+    /// degrees (the calibration's `pitch_deg`, ...), the internal ones as the camera model
+    /// files them ([`CameraModel::display_units`]).
+    pub fn display_units(&self) -> Vec<DisplayUnit> {
+        ["pitch_deg", "roll_deg", "yaw_deg"]
+            .into_iter()
+            .map(DisplayUnit::degrees)
+            .chain(self.camera.display_units())
+            .collect()
     }
 
     /// The parameter vector (owned copy).
@@ -190,5 +201,52 @@ impl Evaluator<Observation> for CalibrationEvaluator {
             jac[np + N_EXTERNAL + p] = -jt[ni + p] * inv;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::registry::to_fields;
+    use crate::camera::{Pinhole, PointingPolynomial, StrictCamera};
+    use crate::frames::paper_detector;
+
+    #[test]
+    fn display_units_are_the_file_fields_and_their_values() {
+        let strict = StrictCamera::paper_truth();
+        let pinhole = Pinhole::new(paper_detector(), 2100.0, 1.5, -0.5);
+        // Every parameter of a camera-file model is shown as its file field holds it.
+        for cam in [&strict as &dyn CameraModel, &pinhole] {
+            let fields = to_fields(cam).unwrap();
+            let units = cam.display_units();
+            assert_eq!(units.len(), cam.parameters().len());
+            for (u, v) in units.iter().zip(cam.values()) {
+                let (_, filed) = fields
+                    .iter()
+                    .find(|(k, _)| *k == u.field)
+                    .unwrap_or_else(|| panic!("{} is not a field of {}", u.field, cam.kind()));
+                assert!(
+                    (u.show(v) - filed).abs() <= 1e-15 * filed.abs().max(1e-300),
+                    "{}: {} vs {filed}",
+                    u.field,
+                    u.show(v)
+                );
+            }
+        }
+        let phi = &strict.display_units()[3];
+        assert_eq!((phi.field.as_str(), phi.unit.as_str()), ("phi_deg", "deg"));
+        assert!((phi.show(strict.values()[3]) - 9e-4).abs() < 1e-18);
+        let poly = PointingPolynomial::new(paper_detector(), 3).unwrap();
+        let units = poly.display_units();
+        assert_eq!(units.len(), 20);
+        assert_eq!(
+            (units[13].field.as_str(), units[13].unit.as_str()),
+            ("ay[3]", "rad")
+        );
+        let problem = CalibrationProblem::new(&strict, 1.0);
+        let all = problem.display_units();
+        assert_eq!(all.len(), problem.parameters().len());
+        assert_eq!(all[1].field, "roll_deg");
+        assert!((all[1].show(1.0) - 57.29577951308232).abs() < 1e-12);
     }
 }
