@@ -70,11 +70,11 @@ fn recovered_attitude_corrections_match_the_true_attitude_errors() {
     let (mut before, mut after) = (0.0, 0.0);
     for c in &got {
         let t = truth.attitude_errors_arcsec[c.image as usize];
-        for k in 0..3 {
-            assert!(c.sigma_arcsec[k] > 0.0 && c.sigma_arcsec[k] <= 3.0 + 1e-9);
-            z2 += ((c.correction_arcsec[k] - t[k]) / c.sigma_arcsec[k]).powi(2);
-            est.push(c.correction_arcsec[k]);
-            tru.push(t[k]);
+        for ((&e, &sd), &tk) in c.correction_arcsec.iter().zip(&c.sigma_arcsec).zip(&t) {
+            assert!(sd > 0.0 && sd <= 3.0 + 1e-9);
+            z2 += ((e - tk) / sd).powi(2);
+            est.push(e);
+            tru.push(tk);
         }
         let across = |v: [f64; 3]| {
             let v = Vector3::from(v);
