@@ -8,7 +8,8 @@ use crate::frames::Attitude;
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Observation {
-    /// Image identifier; rows of one image are contiguous and share the attitude.
+    /// Image identifier; rows of one image share the attitude (and are contiguous in what a
+    /// source delivers when a per-image term is estimated, docs/spec.md §11.1).
     pub image: u64,
     /// Reported ADCS attitude.
     pub attitude: Attitude,

@@ -27,6 +27,7 @@ use crate::camera_file::exact_degrees;
 use crate::error::{FileError, FileErrorKind};
 use crate::kind::{self, FileKind};
 use crate::nonfinite;
+use crate::observations::skipped::SkippedRow;
 
 /// Value of the `format` field.
 pub const CALIBRATION_FORMAT: &str = "navcal-calibration";
@@ -67,12 +68,22 @@ pub struct CalibrationOptions {
     pub robust_k: f64,
 }
 
+/// Skipped rows the calibration JSON lists; the rest are only counted.
+pub const SKIPPED_ROWS_IN_JSON: usize = 20;
+
 /// Which observations were used.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct InputInfo {
     pub obs_file: String,
     pub rows: u64,
     pub images: u64,
+    /// Bad rows `--skip-bad-rows` passed over (docs/spec.md §8.4); 0 in files written
+    /// before it existed.
+    #[serde(default)]
+    pub skipped_rows: u64,
+    /// The first [`SKIPPED_ROWS_IN_JSON`] of them: line, column and reason.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub skipped: Vec<SkippedRow>,
 }
 
 /// One stage of the scheme (`external`, `internal`, `joint`, ...) and how its solve went.

@@ -41,7 +41,11 @@ pub enum FileErrorKind {
     #[error("declination {0} deg is outside [-90, 90]")]
     Declination(f64),
     #[error(
-        "image {image} reappears after rows of other images (rows of one image must be contiguous)"
+        "image {image} reappears after rows of other images; the per-image attitude term \
+(--attitude-sigma-arcsec, docs/spec.md §11.1) estimates one correction per image from all of its \
+rows at once, so they must be contiguous: let navcal group them through its scratch file (drop \
+--no-spill), or sort the rows by image, e.g. for a CSV whose first column is `image`: \
+(head -n1 obs.csv; tail -n+2 obs.csv | sort -t, -k1,1n -s) > sorted.csv"
     )]
     NonContiguousImage { image: u64 },
     #[error("image {image}: this row's attitude is {arcsec:.4} arcsec from the one on line {first_line} \

@@ -401,17 +401,72 @@ fn physical_checks_name_line_and_column() {
     assert_at(&e, 4, Some((9, "dec_deg")));
 }
 
+/// The lines of one pass, in the order the pass delivers them.
+fn pass_lines(f: &ObservationFile) -> Vec<u64> {
+    let mut lines = Vec::new();
+    f.try_for_each_chunk(|e| e, &mut |c| {
+        lines.extend(c.iter().map(|o| o.line));
+        Ok(())
+    })
+    .unwrap();
+    lines
+}
+
 #[test]
-fn image_rows_must_be_contiguous_and_share_the_attitude() {
+fn image_rows_may_reappear_but_must_share_the_attitude() {
     let text = csv_with(&format!("1,{Q},12,13,12.0,22.0"), 4)
         .replace(&format!("1,{Q},300"), &format!("2,{Q},300"));
-    // Lines: 2 image 1, 3 image 2, 4 image 1 again.
-    let e = scan_error(&text);
+    // Lines: 2 image 1, 3 image 2, 4 image 1 again: accepted, and where it reappears is kept.
+    let dir = tmp();
+    let p = write_text(dir.path(), "again.csv", &text);
+    let mut f = ObservationFile::open(&p, det()).unwrap();
+    let stats = f.scan().unwrap();
+    assert_eq!((stats.rows, stats.images), (3, 2));
+    assert_eq!((stats.min_rows_per_image, stats.max_rows_per_image), (1, 2));
+    let again = stats.first_reappearance.expect("image 1 reappears");
+    assert_eq!((again.image, again.line), (1, 4));
+    assert_eq!(pass_lines(&f), [2, 3, 4]);
+    // Grouping by image needs the scratch file; without one, an error at the row.
+    let e = f
+        .group_by_image()
+        .expect_err("nothing to sort without a spill");
     assert!(
         matches!(e.kind, FileErrorKind::NonContiguousImage { image: 1 }),
         "{e}"
     );
     assert_at(&e, 4, Some((1, "image")));
+    assert!(e.to_string().contains("sort -t, -k1,1n -s"), "{e}");
+    f.scan_and_spill(Some(dir.path())).unwrap();
+    f.group_by_image().unwrap();
+    assert_eq!(pass_lines(&f), [2, 4, 3]);
+    // A contiguous file needs nothing.
+    let p = write_text(
+        dir.path(),
+        "sorted.csv",
+        &csv_with(&format!("2,{Q},12,13,12.0,22.0"), 4),
+    );
+    let mut f = ObservationFile::open(&p, det()).unwrap();
+    assert_eq!(f.scan().unwrap().first_reappearance, None);
+    f.group_by_image().unwrap();
+    assert_eq!(pass_lines(&f), [2, 3, 4]);
+
+    // A reappearing row is still compared with its image's first row.
+    let e = scan_error(&text.replace(
+        &format!("1,{Q},12,13"),
+        "1,0.5,0.5,0.5000001,0.4999999,12,13",
+    ));
+    assert!(
+        matches!(
+            e.kind,
+            FileErrorKind::AttitudeMismatch {
+                image: 1,
+                first_line: 2,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert_at(&e, 4, Some((2, "q0")));
 
     let e = scan_error(&csv_with(
         "1,0.5,0.5,0.5000001,0.4999999,300,400,11.0,-21.5",
@@ -800,6 +855,7 @@ fn calibration(internal: Box<dyn CameraModel>) -> Calibration {
             obs_file: "obs.csv".into(),
             rows: 5000,
             images: 1000,
+            ..Default::default()
         },
         stages: vec![
             StageReport::new("external", summary(true)),

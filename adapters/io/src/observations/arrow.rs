@@ -31,11 +31,12 @@ use navcal_models::Observation;
 use crate::atomic::AtomicFile;
 use crate::error::{FileError, FileErrorKind};
 use crate::observations::csv::{
-    ObservationFile, ScanStats, DEFAULT_CHUNK_ROWS, REQUIRED_COLUMNS, VELOCITY_COLUMNS,
+    group_spill, ObservationFile, ScanStats, DEFAULT_CHUNK_ROWS, REQUIRED_COLUMNS, VELOCITY_COLUMNS,
 };
 use crate::observations::row::ObsRow;
+use crate::observations::skipped::{BadRows, SkippedRows};
 use crate::observations::spill::ObservationSpill;
-use crate::observations::validate::{RowField, RowValidator};
+use crate::observations::validate::{PassTotals, RowField, RowValidator};
 use crate::observations::writer::OutputColumns;
 
 /// Rows per record batch the writer emits.
@@ -231,16 +232,27 @@ pub fn convert_csv(
     arrow: impl AsRef<Path>,
     detector: Detector,
 ) -> Result<u64, FileError> {
+    convert_csv_with(csv, arrow, detector, BadRows::Fail).map(|(rows, _)| rows)
+}
+
+/// [`convert_csv`] with a bad-row policy: under [`BadRows::Skip`] the bad rows are left out
+/// of the Arrow file and returned with the rows written.
+pub fn convert_csv_with(
+    csv: impl AsRef<Path>,
+    arrow: impl AsRef<Path>,
+    detector: Detector,
+    bad_rows: BadRows,
+) -> Result<(u64, SkippedRows), FileError> {
     let csv = csv.as_ref();
-    let file = ObservationFile::open(csv, detector)?;
+    let file = ObservationFile::open(csv, detector)?.with_bad_rows(bad_rows);
     let columns = OutputColumns {
         velocity: file.has_velocity(),
         star_id: file_has_column(csv, "star_id")?,
         mag: file_has_column(csv, "mag")?,
     };
     let mut w = ArrowObservationWriter::create(arrow, columns)?;
-    file.try_for_each_row(&mut |row, _| w.write_row(row))?;
-    w.finish()
+    let skipped = file.try_for_each_row(&mut |row, _| w.write_row(row))?;
+    Ok((w.finish()?, skipped))
 }
 
 fn file_has_column(csv: &Path, name: &str) -> Result<bool, FileError> {
@@ -319,6 +331,7 @@ pub struct ArrowObservationFile {
     layout: ArrowLayout,
     scanned: Option<ScanStats>,
     spill: Option<Arc<ObservationSpill>>,
+    bad_rows: BadRows,
 }
 
 impl ArrowObservationFile {
@@ -334,7 +347,24 @@ impl ArrowObservationFile {
             layout,
             scanned: None,
             spill: None,
+            bad_rows: BadRows::Fail,
         })
+    }
+
+    /// What to do with a bad row (docs/spec.md §8.4): fail (the default) or skip it.
+    pub fn with_bad_rows(mut self, policy: BadRows) -> Self {
+        self.bad_rows = policy;
+        self.scanned = None;
+        self.spill = None;
+        self
+    }
+
+    /// As [`ObservationFile::group_by_image`].
+    pub fn group_by_image(&mut self) -> Result<(), FileError> {
+        let again = self.scanned.as_ref().and_then(|s| s.first_reappearance);
+        self.spill = group_spill(&self.path, self.spill.as_deref(), again, self.layout.image)?
+            .or(self.spill.take());
+        Ok(())
     }
 
     /// Most observations per chunk handed to the solver (batches are cut to it).
@@ -375,8 +405,16 @@ impl ArrowObservationFile {
         Ok(stats)
     }
 
-    fn finish_scan(&mut self, totals: (u64, u64, u64, u64)) -> Result<ScanStats, FileError> {
-        let (rows, images, min_rows, max_rows) = totals;
+    fn finish_scan(&mut self, totals: PassTotals) -> Result<ScanStats, FileError> {
+        let PassTotals {
+            rows,
+            images,
+            min_rows,
+            max_rows,
+            skipped,
+            first_reappearance,
+            ..
+        } = totals;
         if rows == 0 {
             return Err(FileError::new(&self.path, FileErrorKind::NoRows));
         }
@@ -399,6 +437,8 @@ impl ArrowObservationFile {
                 .cloned()
                 .collect(),
             bytes: std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0),
+            skipped,
+            first_reappearance,
         };
         self.scanned = Some(stats.clone());
         Ok(stats)
@@ -449,12 +489,12 @@ impl ArrowObservationFile {
         Ok(())
     }
 
-    /// Read, validate, convert; returns (rows, images, min rows, max rows per image).
+    /// Read, validate, convert; returns the pass's counts.
     fn drive<E>(
         &self,
         wrap: &dyn Fn(FileError) -> E,
         on_row: &mut dyn FnMut(&ObsRow, Observation) -> Result<(), E>,
-    ) -> Result<(u64, u64, u64, u64), E> {
+    ) -> Result<PassTotals, E> {
         let path = &self.path;
         let reader = open_reader(path).map_err(wrap)?;
         let layout = ArrowLayout::from_schema(path, &reader.schema()).map_err(wrap)?;
@@ -465,6 +505,7 @@ impl ArrowObservationFile {
             )));
         }
         let mut validator = RowValidator::new(self.detector);
+        let mut skipped = SkippedRows::default();
         let mut row_index = 0u64;
         let star_id_col = layout.names.iter().position(|n| n == "star_id");
         let mag_col = layout.names.iter().position(|n| n == "mag");
@@ -484,38 +525,44 @@ impl ArrowObservationFile {
                 .map_err(wrap)?;
             for i in 0..batch.num_rows() {
                 let line = row_index + 2;
-                let row = cols.row(i, line).map_err(wrap)?;
-                let obs = validator.check(&row, line).map_err(|(k, field)| {
-                    let c = match field {
-                        RowField::Image => layout.image,
-                        RowField::Q(k) => layout.required[k],
-                        RowField::S => layout.required[4],
-                        RowField::L => layout.required[5],
-                        RowField::Dec => layout.required[7],
-                    };
-                    wrap(
-                        FileError::new(path, k)
-                            .at_line(line)
-                            .at_column(c + 1, layout.names[c].clone()),
-                    )
-                })?;
-                on_row(&row, obs)?;
                 row_index += 1;
+                let row = match cols.row(i, line) {
+                    Ok(row) => row,
+                    Err(e) => {
+                        skipped.take(self.bad_rows, e).map_err(wrap)?;
+                        continue;
+                    }
+                };
+                match validator.check(&row, line) {
+                    Ok(obs) => on_row(&row, obs)?,
+                    Err((k, field)) => {
+                        let c = match field {
+                            RowField::Q(k) => layout.required[k],
+                            RowField::S => layout.required[4],
+                            RowField::L => layout.required[5],
+                            RowField::Dec => layout.required[7],
+                        };
+                        let e = FileError::new(path, k)
+                            .at_line(line)
+                            .at_column(c + 1, layout.names[c].clone());
+                        skipped.take(self.bad_rows, e).map_err(wrap)?;
+                    }
+                }
             }
         }
-        let totals = validator.totals();
+        let totals = validator.finish();
         if let Some(stats) = &self.scanned {
-            if stats.rows != totals.0 {
+            if stats.rows != totals.rows {
                 return Err(wrap(FileError::new(
                     path,
                     FileErrorKind::Changed(format!(
                         "{} rows now, {} when scanned",
-                        totals.0, stats.rows
+                        totals.rows, stats.rows
                     )),
                 )));
             }
         }
-        Ok(totals)
+        Ok(PassTotals { skipped, ..totals })
     }
 }
 
@@ -716,6 +763,23 @@ impl ObservationInput {
 
     pub fn is_arrow(&self) -> bool {
         matches!(self, Self::Arrow(_))
+    }
+
+    /// What to do with a bad row (docs/spec.md §8.4); set before [`ObservationInput::scan`].
+    pub fn with_bad_rows(self, policy: BadRows) -> Self {
+        match self {
+            Self::Csv(f) => Self::Csv(f.with_bad_rows(policy)),
+            Self::Arrow(f) => Self::Arrow(f.with_bad_rows(policy)),
+        }
+    }
+
+    /// Rows of each image together on every later pass, after [`ObservationInput::scan`]
+    /// (see [`ObservationFile::group_by_image`]).
+    pub fn group_by_image(&mut self) -> Result<(), FileError> {
+        match self {
+            Self::Csv(f) => f.group_by_image(),
+            Self::Arrow(f) => f.group_by_image(),
+        }
     }
 }
 

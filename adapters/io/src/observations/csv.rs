@@ -28,8 +28,9 @@ use crate::error::{FileError, FileErrorKind};
 use crate::fields::{field_count, header_names, is_blank, parse_f64, parse_u64, LineReader};
 use crate::kind::FileKind;
 use crate::observations::row::ObsRow;
+use crate::observations::skipped::{BadRows, SkippedRows};
 use crate::observations::spill::ObservationSpill;
-use crate::observations::validate::{PassTotals, RowField, RowValidator};
+use crate::observations::validate::{PassTotals, Reappearance, RowField, RowValidator};
 
 /// Rows per chunk handed to the solver.
 pub const DEFAULT_CHUNK_ROWS: usize = 8192;
@@ -213,6 +214,13 @@ pub struct ScanStats {
     pub ignored_columns: Vec<String>,
     /// Bytes read.
     pub bytes: u64,
+    /// Rows passed over under [`BadRows::Skip`] (docs/spec.md §8.4).
+    #[serde(default)]
+    pub skipped: SkippedRows,
+    /// Where an image first comes back after rows of other images (docs/spec.md §8.1);
+    /// `None` when the rows of every image are contiguous.
+    #[serde(default)]
+    pub first_reappearance: Option<Reappearance>,
 }
 
 /// A streaming, validating reader of one observation file.
@@ -226,6 +234,7 @@ pub struct ObservationFile {
     scanned: Option<ScanStats>,
     /// The validated observations of the last [`ObservationFile::scan_and_spill`].
     spill: Option<Arc<ObservationSpill>>,
+    bad_rows: BadRows,
 }
 
 impl ObservationFile {
@@ -241,7 +250,16 @@ impl ObservationFile {
             layout,
             scanned: None,
             spill: None,
+            bad_rows: BadRows::Fail,
         })
+    }
+
+    /// What to do with a bad row (docs/spec.md §8.4): fail (the default) or skip it.
+    pub fn with_bad_rows(mut self, policy: BadRows) -> Self {
+        self.bad_rows = policy;
+        self.scanned = None;
+        self.spill = None;
+        self
     }
 
     /// Rows per chunk handed to the solver (at least 1).
@@ -305,6 +323,23 @@ impl ObservationFile {
         self.spill.is_some()
     }
 
+    /// Makes later passes deliver the rows of each image together, as the per-image
+    /// attitude term needs (docs/spec.md §11.1): nothing to do when the scan found every
+    /// image contiguous; the spilled observations sorted by image (stable: file order
+    /// within an image) when they are not; an error naming the first reappearing row and
+    /// saying how to sort when there is no spill to sort.
+    pub fn group_by_image(&mut self) -> Result<(), FileError> {
+        let again = self.scanned.as_ref().and_then(|s| s.first_reappearance);
+        self.spill = group_spill(
+            &self.path,
+            self.spill.as_deref(),
+            again,
+            self.layout.image_col,
+        )?
+        .or(self.spill.take());
+        Ok(())
+    }
+
     fn finish_scan(&mut self, totals: PassTotals) -> Result<ScanStats, FileError> {
         if totals.rows == 0 {
             return Err(FileError::new(&self.path, FileErrorKind::NoRows).at_line(1));
@@ -319,6 +354,8 @@ impl ObservationFile {
             columns: self.layout.names.clone(),
             ignored_columns: self.layout.ignored(),
             bytes: totals.bytes,
+            skipped: totals.skipped,
+            first_reappearance: totals.first_reappearance,
         };
         self.scanned = Some(stats.clone());
         Ok(stats)
@@ -382,13 +419,15 @@ impl ObservationFile {
     }
 
     /// Every row as written, streamed (with the carried `star_id` and `mag` columns):
-    /// how a converter reads a file too large to hold.
+    /// how a converter reads a file too large to hold. Returns the rows the bad-row policy
+    /// skipped.
     pub fn try_for_each_row(
         &self,
         f: &mut dyn FnMut(&ObsRow, &Observation) -> Result<(), FileError>,
-    ) -> Result<(), FileError> {
-        self.drive(&|e| e, &mut |row, obs| f(row, &obs), true)?;
-        Ok(())
+    ) -> Result<SkippedRows, FileError> {
+        Ok(self
+            .drive(&|e| e, &mut |row, obs| f(row, &obs), true)?
+            .skipped)
     }
 
     /// The pass shared by everything above: read, parse, validate, convert.
@@ -418,6 +457,7 @@ impl ObservationFile {
         }
         .map_err(wrap)?;
         let mut validator = RowValidator::new(self.detector);
+        let mut skipped = SkippedRows::default();
         loop {
             let range = match reader.next_line() {
                 Ok(Some(r)) => r,
@@ -430,32 +470,36 @@ impl ObservationFile {
                 continue;
             }
             let col_err = |k: FileErrorKind, c: usize| {
-                wrap(
-                    FileError::new(path, k)
-                        .at_line(line_no)
-                        .at_column(c + 1, layout.names[c].clone()),
-                )
+                FileError::new(path, k)
+                    .at_line(line_no)
+                    .at_column(c + 1, layout.names[c].clone())
             };
-            let row = parse_row(&layout, line).map_err(|(k, c)| match c {
-                Some(c) => col_err(k, c),
-                None => wrap(FileError::new(path, k).at_line(line_no)),
-            })?;
-            if validator.reached(self.image_limit, row.image) {
-                break;
+            let row = match parse_row(&layout, line) {
+                Ok(row) => row,
+                Err((k, c)) => {
+                    let e = match c {
+                        Some(c) => col_err(k, c),
+                        None => FileError::new(path, k).at_line(line_no),
+                    };
+                    skipped.take(self.bad_rows, e).map_err(wrap)?;
+                    continue;
+                }
+            };
+            if validator.beyond(self.image_limit, row.image) {
+                continue;
             }
-            let obs = validator.check(&row, line_no).map_err(|(k, field)| {
-                col_err(
-                    k,
-                    match field {
-                        RowField::Image => layout.image_col,
+            match validator.check(&row, line_no) {
+                Ok(obs) => on_row(&row, obs)?,
+                Err((k, field)) => {
+                    let c = match field {
                         RowField::Q(c) => layout.q_col[c],
                         RowField::S => layout.s_col,
                         RowField::L => layout.l_col,
                         RowField::Dec => layout.dec_col,
-                    },
-                )
-            })?;
-            on_row(&row, obs)?;
+                    };
+                    skipped.take(self.bad_rows, col_err(k, c)).map_err(wrap)?;
+                }
+            }
         }
         let totals = validator.finish();
         if let Some(stats) = &self.scanned {
@@ -471,8 +515,31 @@ impl ObservationFile {
         }
         Ok(PassTotals {
             bytes: reader.bytes,
+            skipped,
             ..totals
         })
+    }
+}
+
+/// The spill of [`ObservationFile::group_by_image`] and its Arrow twin: `None` when nothing
+/// needs grouping, a sorted copy when it does and can be.
+pub(crate) fn group_spill(
+    path: &Path,
+    spill: Option<&ObservationSpill>,
+    again: Option<Reappearance>,
+    image_col: usize,
+) -> Result<Option<Arc<ObservationSpill>>, FileError> {
+    let Some(again) = again else {
+        return Ok(None);
+    };
+    match spill {
+        Some(spill) => Ok(Some(Arc::new(spill.grouped_by_image()?))),
+        None => Err(FileError::new(
+            path,
+            FileErrorKind::NonContiguousImage { image: again.image },
+        )
+        .at_line(again.line)
+        .at_column(image_col + 1, "image")),
     }
 }
 

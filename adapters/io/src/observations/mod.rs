@@ -1,10 +1,11 @@
 //! Observation files (docs/spec.md §8): the row type (`row`), the validation every reader applies
-//! (`validate`), the CSV reader (`csv`) and writer (`writer`), the Arrow IPC reader and
+//! (`validate`), the bad-row policy (`skipped`), the CSV reader (`csv`) and writer (`writer`), the Arrow IPC reader and
 //! writer (`arrow`), and the spill file of validated observations (`spill`).
 
 pub mod arrow;
 pub mod csv;
 pub mod row;
+pub mod skipped;
 pub mod spill;
 pub mod validate;
 pub mod writer;

@@ -1,13 +1,16 @@
 //! Row validation shared by the CSV and Arrow readers (docs/spec.md §8): finite fields, unit
-//! quaternions, one attitude per image, contiguous images, unique star ids per image.
+//! quaternions, one attitude per image wherever its rows are, and where an image first
+//! reappears after rows of other images (docs/spec.md §8.1: allowed, but the per-image
+//! attitude term needs the rows of an image together, §11.1).
 
-use std::collections::BTreeMap;
+use std::collections::HashMap;
 
 use navcal_models::frames::{Attitude, Detector};
 use navcal_models::Observation;
 
 use crate::error::FileErrorKind;
 use crate::observations::row::ObsRow;
+use crate::observations::skipped::SkippedRows;
 
 /// Largest accepted deviation of a quaternion norm from 1; smaller ones are normalised.
 pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
@@ -19,138 +22,120 @@ pub const SAME_ATTITUDE_TOLERANCE_ARCSEC: f64 = 0.01;
 
 const ARCSEC_PER_RAD: f64 = 180.0 / std::f64::consts::PI * 3600.0;
 
-/// Contiguity of image ids: the ids of finished images as disjoint inclusive intervals, so
-/// the usual increasing ids cost one interval whatever the number of images.
-#[derive(Default, Debug)]
-struct IdSet {
-    intervals: BTreeMap<u64, u64>,
-}
-
-impl IdSet {
-    fn contains(&self, x: u64) -> bool {
-        self.intervals
-            .range(..=x)
-            .next_back()
-            .is_some_and(|(_, &end)| end >= x)
-    }
-
-    fn insert(&mut self, x: u64) {
-        if self.contains(x) {
-            return;
-        }
-        let below = self
-            .intervals
-            .range(..x)
-            .next_back()
-            .filter(|(_, &end)| end.checked_add(1) == Some(x))
-            .map(|(&start, _)| start);
-        let above = x
-            .checked_add(1)
-            .and_then(|n| self.intervals.get(&n).map(|&end| (n, end)));
-        match (below, above) {
-            (Some(start), Some((n, end))) => {
-                self.intervals.remove(&n);
-                self.intervals.insert(start, end);
-            }
-            (Some(start), None) => {
-                self.intervals.insert(start, x);
-            }
-            (None, Some((n, end))) => {
-                self.intervals.remove(&n);
-                self.intervals.insert(x, end);
-            }
-            (None, None) => {
-                self.intervals.insert(x, x);
-            }
-        }
-    }
-}
-
-struct CurrentImage {
-    id: u64,
+/// What the validator keeps of one image: the attitude of its first row (compared against
+/// every later row of the image, wherever in the file it is) and its row count. Per image,
+/// not per row, so memory grows with the images and not with the rows.
+#[derive(Clone, Copy, Debug)]
+struct ImageState {
+    /// The first row's quaternion as written: an identical later one skips the comparison.
     q: [f64; 4],
     attitude: Attitude,
     first_line: u64,
     rows: u64,
 }
 
-/// Per-pass validation state that spans rows.
+/// The first row of an image that follows rows of other images after the image's own rows
+/// (docs/spec.md §8.1): harmless unless a per-image term needs the image's rows together.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Reappearance {
+    pub image: u64,
+    /// 1-based file line of the row (row index + 2 in an Arrow file).
+    pub line: u64,
+}
+
+/// Per-pass validation state that spans rows: the image being read (the fast path for the
+/// usual contiguous files) and every other image seen so far.
 #[derive(Default)]
 struct ImageTracker {
-    current: Option<CurrentImage>,
-    finished: IdSet,
-    images: u64,
+    current: Option<(u64, ImageState)>,
+    others: HashMap<u64, ImageState>,
+    first_reappearance: Option<Reappearance>,
     rows: u64,
-    min_rows: u64,
-    max_rows: u64,
 }
 
 impl ImageTracker {
-    /// Whether a row of image `id` starts a new image.
-    fn is_new_image(&self, id: u64) -> bool {
-        self.current.as_ref().is_none_or(|c| c.id != id)
+    fn images(&self) -> u64 {
+        self.others.len() as u64 + u64::from(self.current.is_some())
     }
 
-    fn finish_current(&mut self) {
-        if let Some(c) = self.current.take() {
-            self.finished.insert(c.id);
-            self.min_rows = if self.images == 1 {
-                c.rows
-            } else {
-                self.min_rows.min(c.rows)
-            };
-            self.max_rows = self.max_rows.max(c.rows);
+    /// Whether image `id` has had no row yet.
+    fn is_unseen(&self, id: u64) -> bool {
+        self.current.as_ref().is_none_or(|(c, _)| *c != id) && !self.others.contains_key(&id)
+    }
+
+    /// Makes `id` the current image; `None` when it had no row yet.
+    fn switch_to(&mut self, id: u64, line: u64) -> Option<ImageState> {
+        if let Some((c, state)) = self.current.take() {
+            self.others.insert(c, state);
         }
+        let back = self.others.remove(&id)?;
+        if self.first_reappearance.is_none() {
+            self.first_reappearance = Some(Reappearance { image: id, line });
+        }
+        Some(back)
     }
 
     /// Attitude of the row, or the error and the 0-based quaternion component to blame.
+    /// A rejected row leaves the counts as they were (only an image that already has rows
+    /// can reject one), so a skipped row counts nowhere.
     fn observe(
         &mut self,
         id: u64,
         q: [f64; 4],
         line: u64,
-    ) -> Result<Attitude, (FileErrorKind, Option<usize>)> {
-        self.rows += 1;
-        if let Some(c) = &mut self.current {
-            if c.id == id {
-                if q != c.q {
-                    let angle = c.attitude.angle_to(&Attitude::new(q)) * ARCSEC_PER_RAD;
-                    if angle.is_nan() || angle > SAME_ATTITUDE_TOLERANCE_ARCSEC {
-                        return Err((
-                            FileErrorKind::AttitudeMismatch {
-                                image: id,
-                                first_line: c.first_line,
-                                arcsec: angle,
-                            },
-                            Some(0),
-                        ));
-                    }
-                }
-                c.rows += 1;
-                return Ok(c.attitude);
+    ) -> Result<Attitude, (FileErrorKind, usize)> {
+        if self.current.as_ref().is_none_or(|(c, _)| *c != id) {
+            let state = match self.switch_to(id, line) {
+                Some(state) => state,
+                None => ImageState {
+                    q,
+                    attitude: Attitude::new(q),
+                    first_line: line,
+                    rows: 0,
+                },
+            };
+            self.current = Some((id, state));
+        }
+        let (_, c) = self.current.as_mut().expect("set above");
+        if q != c.q {
+            let angle = c.attitude.angle_to(&Attitude::new(q)) * ARCSEC_PER_RAD;
+            if angle.is_nan() || angle > SAME_ATTITUDE_TOLERANCE_ARCSEC {
+                let err = FileErrorKind::AttitudeMismatch {
+                    image: id,
+                    first_line: c.first_line,
+                    arcsec: angle,
+                };
+                return Err((err, 0));
             }
         }
-        self.finish_current();
-        if self.finished.contains(id) {
-            return Err((FileErrorKind::NonContiguousImage { image: id }, None));
+        c.rows += 1;
+        self.rows += 1;
+        Ok(c.attitude)
+    }
+
+    /// Rows, images and the per-image extremes.
+    fn totals(&self) -> PassTotals {
+        let counts = self
+            .others
+            .values()
+            .chain(self.current.as_ref().map(|(_, s)| s))
+            .map(|s| s.rows);
+        let (min_rows, max_rows) = counts.fold((u64::MAX, 0), |(lo, hi), n| (lo.min(n), hi.max(n)));
+        PassTotals {
+            rows: self.rows,
+            images: self.images(),
+            min_rows: if self.images() == 0 { 0 } else { min_rows },
+            max_rows,
+            bytes: 0,
+            first_reappearance: self.first_reappearance,
+            skipped: SkippedRows::default(),
         }
-        let attitude = Attitude::new(q);
-        self.images += 1;
-        self.current = Some(CurrentImage {
-            id,
-            q,
-            attitude,
-            first_line: line,
-            rows: 1,
-        });
-        Ok(attitude)
     }
 }
 
 /// The field of a row a validation error blames (each format maps it to its column).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum RowField {
-    Image,
     Q(usize),
     S,
     L,
@@ -171,9 +156,10 @@ impl RowValidator {
         }
     }
 
-    /// Whether a row of `image` would start an image beyond `limit`.
-    pub(crate) fn reached(&self, limit: Option<u64>, image: u64) -> bool {
-        limit.is_some_and(|limit| self.tracker.images >= limit && self.tracker.is_new_image(image))
+    /// Whether a row of `image` belongs to an image beyond the first `limit` (such rows are
+    /// passed over: with rows in any order, rows of earlier images may still follow).
+    pub(crate) fn beyond(&self, limit: Option<u64>, image: u64) -> bool {
+        limit.is_some_and(|limit| self.tracker.images() >= limit && self.tracker.is_unseen(image))
     }
 
     /// Checks one row (numbers already finite) and builds its observation at `line`.
@@ -204,7 +190,7 @@ impl RowValidator {
         let attitude = self
             .tracker
             .observe(row.image, row.q, line)
-            .map_err(|(k, comp)| (k, comp.map_or(RowField::Image, RowField::Q)))?;
+            .map_err(|(k, comp)| (k, RowField::Q(comp)))?;
         Ok(Observation {
             image: row.image,
             attitude,
@@ -215,21 +201,8 @@ impl RowValidator {
         })
     }
 
-    pub(crate) fn finish(mut self) -> PassTotals {
-        self.tracker.finish_current();
-        PassTotals {
-            rows: self.tracker.rows,
-            images: self.tracker.images,
-            min_rows: self.tracker.min_rows,
-            max_rows: self.tracker.max_rows,
-            bytes: 0,
-        }
-    }
-
-    /// Rows and images so far, with the per-image extremes.
-    pub(crate) fn totals(self) -> (u64, u64, u64, u64) {
-        let t = self.finish();
-        (t.rows, t.images, t.min_rows, t.max_rows)
+    pub(crate) fn finish(self) -> PassTotals {
+        self.tracker.totals()
     }
 }
 
@@ -240,4 +213,6 @@ pub(crate) struct PassTotals {
     pub(crate) min_rows: u64,
     pub(crate) max_rows: u64,
     pub(crate) bytes: u64,
+    pub(crate) first_reappearance: Option<Reappearance>,
+    pub(crate) skipped: SkippedRows,
 }
