@@ -5,11 +5,12 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use navcal_io::calib_file::{Calibration, InputInfo};
+use navcal_io::calib_file::{Calibration, InputInfo, SKIPPED_ROWS_IN_JSON};
 use navcal_io::camera_file::CameraFile;
 use navcal_io::checkpoint::{CheckpointDir, Fingerprint};
 use navcal_io::observations::arrow::ObservationInput;
 use navcal_io::observations::csv::near_miss;
+use navcal_io::observations::skipped::{BadRows, SkippedRows};
 use navcal_io::pixels::{run_los, Frame};
 use navcal_models::camera::registry;
 use navcal_models::problems::CalibrationProblem;
@@ -89,6 +90,12 @@ pub struct CalibrateArgs {
     /// JSON's `verdict` says so); for experiments. Without it that is exit status 3.
     #[arg(long)]
     pub allow_unconverged: bool,
+    /// Skip every bad observation row (unparsable or non-finite field, wrong field count,
+    /// centroid off the detector, quaternion not unit or disagreeing with its image's…)
+    /// instead of stopping at the first; each is listed on stderr as FILE:LINE:COLUMN: reason
+    /// and counted in the JSON (`input.skipped_rows`, docs/spec.md §8.4).
+    #[arg(long)]
+    pub skip_bad_rows: bool,
 }
 
 /// A solve that stopped at its iteration cap (exit status 3, docs/spec.md §10).
@@ -231,8 +238,22 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
         robust: robust_by_name(&a.robust, robust_k)?,
         screen: true,
     };
-    let mut file = ObservationInput::open(&a.obs, camera.detector)?;
+    let mut file = ObservationInput::open(&a.obs, camera.detector)?
+        .with_bad_rows(bad_rows_policy(a.skip_bad_rows));
     let stats = file.scan(!a.no_spill, a.scratch_dir.as_deref())?;
+    report_skipped(&a.obs, &stats.skipped);
+    if cfg.attitude_sigma_arcsec.is_some() {
+        file.group_by_image()?;
+        if let Some(r) = stats.first_reappearance {
+            eprintln!(
+                "navcal: {}:{}: image {} reappears after rows of other images; its rows are \
+grouped by image through the scratch file for the per-image attitude term",
+                a.obs.display(),
+                r.line,
+                r.image
+            );
+        }
+    }
     for c in &stats.ignored_columns {
         if let Some(known) = near_miss(c) {
             eprintln!(
@@ -320,6 +341,14 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
             obs_file: a.obs.display().to_string(),
             rows: stats.rows,
             images: stats.images,
+            skipped_rows: stats.skipped.count,
+            skipped: stats
+                .skipped
+                .listed
+                .iter()
+                .take(SKIPPED_ROWS_IN_JSON)
+                .cloned()
+                .collect(),
         },
     );
     let verdict = calib
@@ -365,6 +394,31 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     Ok(())
 }
 
+fn bad_rows_policy(skip: bool) -> BadRows {
+    if skip {
+        BadRows::Skip
+    } else {
+        BadRows::Fail
+    }
+}
+
+/// The `--skip-bad-rows` listing on stderr: a count, then one `FILE:LINE:COLUMN: reason`
+/// line per row up to the listing cap and `… and N more`.
+fn report_skipped(path: &std::path::Path, skipped: &SkippedRows) {
+    if skipped.count == 0 {
+        return;
+    }
+    eprintln!(
+        "navcal: skipped {} bad row{} of {} (--skip-bad-rows):",
+        skipped.count,
+        if skipped.count == 1 { "" } else { "s" },
+        path.display()
+    );
+    for line in skipped.report_lines(path) {
+        eprintln!("{line}");
+    }
+}
+
 #[derive(Args, Debug)]
 #[command(after_help = "Examples:
   navcal los --calib calib.json --pixels pixels.csv               # s,l -> ADCS frame
@@ -406,6 +460,10 @@ pub struct ConvertArgs {
     /// detector bound; `calibrate` checks them when it reads the Arrow file).
     #[arg(long)]
     pub camera: Option<PathBuf>,
+    /// Leave bad rows out of the Arrow file instead of stopping at the first, each listed on
+    /// stderr as FILE:LINE:COLUMN: reason (as `calibrate --skip-bad-rows`).
+    #[arg(long)]
+    pub skip_bad_rows: bool,
 }
 
 pub fn convert(a: ConvertArgs) -> Result<()> {
@@ -417,7 +475,13 @@ pub fn convert(a: ConvertArgs) -> Result<()> {
             pixel_pitch_mm: 1.0,
         },
     };
-    let rows = navcal_io::observations::arrow::convert_csv(&a.input, &a.output, detector)?;
+    let (rows, skipped) = navcal_io::observations::arrow::convert_csv_with(
+        &a.input,
+        &a.output,
+        detector,
+        bad_rows_policy(a.skip_bad_rows),
+    )?;
+    report_skipped(&a.input, &skipped);
     eprintln!(
         "navcal: wrote {rows} rows from {} to {}",
         a.input.display(),

@@ -45,10 +45,15 @@ fn s(p: &Path) -> &str {
 
 /// A small noise-free simulation (40 images) in `dir/sim`.
 fn simulate(dir: &Path) -> PathBuf {
+    simulate_with_noise(dir, 0.0, 0.0)
+}
+
+/// A small simulation (40 images, seed 11) with centroid and attitude noise, in `dir/sim`.
+fn simulate_with_noise(dir: &Path, centroid_px: f64, attitude_arcsec: f64) -> PathBuf {
     let sc = dir.join("scenario.toml");
     std::fs::write(
         &sc,
-        "seed = 11\nimages = 40\n[catalog]\ncount = 400000\n[noise]\ncentroid_sigma_px = 0.0\nattitude_sigma_arcsec = 0.0\n[check]\nimages = 5\n",
+        format!("seed = 11\nimages = 40\n[catalog]\ncount = 400000\n[noise]\ncentroid_sigma_px = {centroid_px:?}\nattitude_sigma_arcsec = {attitude_arcsec:?}\n[check]\nimages = 5\n"),
     )
     .unwrap();
     let out = dir.join("sim");
@@ -404,4 +409,208 @@ fn a_file_of_another_kind_is_named_for_what_it_is() {
         !err.contains("ra_deg"),
         "told the observation header: {err}"
     );
+}
+
+/// The calibrated numbers of a calibration JSON: the three angles, then every internal
+/// parameter that is a number or a list of numbers, in the file's key order.
+fn calibrated_numbers(p: &Path) -> Vec<f64> {
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+    let mut out: Vec<f64> = ["pitch_deg", "roll_deg", "yaw_deg"]
+        .iter()
+        .map(|k| v["external"][k].as_f64().unwrap())
+        .collect();
+    for (k, x) in v["internal"].as_object().unwrap() {
+        match x {
+            serde_json::Value::Number(n) if k != "degree" => out.push(n.as_f64().unwrap()),
+            serde_json::Value::Array(a) => out.extend(a.iter().map(|n| n.as_f64().unwrap())),
+            _ => {}
+        }
+    }
+    out
+}
+
+/// Every number of `a` within `rel` (relative, floor 1e-12 absolute) of `b`'s.
+fn assert_same_calibration(a: &Path, b: &Path, rel: f64) {
+    let (x, y) = (calibrated_numbers(a), calibrated_numbers(b));
+    assert_eq!(x.len(), y.len());
+    assert!(x.len() > 3, "{x:?}");
+    for (i, (p, q)) in x.iter().zip(&y).enumerate() {
+        assert!(
+            (p - q).abs() <= rel * p.abs().max(q.abs()) + 1e-12,
+            "number {i}: {p} vs {q} ({} vs {})",
+            a.display(),
+            b.display()
+        );
+    }
+}
+
+#[test]
+fn rows_may_come_in_any_order_and_the_attitude_term_groups_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Attitude noise: a wrong grouping (an image's rows given two corrections) would move the
+    // answer far beyond the tolerances below.
+    let sim = simulate_with_noise(tmp.path(), 0.3, 3.0);
+    let obs = sim.join("obs.csv");
+    let mut csv = Csv::read(&obs);
+    // A fixed permutation (7919 is prime, so i -> 7919 i mod n is one unless n is a multiple):
+    // every image's rows end up scattered through the file.
+    let n = csv.rows.len();
+    assert_ne!(n % 7919, 0);
+    let rows = std::mem::take(&mut csv.rows);
+    csv.rows = (0..n).map(|i| rows[i * 7919 % n].clone()).collect();
+    let shuffled = tmp.path().join("shuffled.csv");
+    csv.write(&shuffled);
+    // The first row of an image that comes back after rows of other images.
+    let ic = csv.col("image");
+    let again = (1..n)
+        .find(|&i| {
+            let im = &csv.rows[i][ic];
+            im != &csv.rows[i - 1][ic] && csv.rows[..i - 1].iter().any(|r| &r[ic] == im)
+        })
+        .unwrap()
+        + 2;
+    let out = |name: &str| tmp.path().join(name);
+    let out_path = |name: &str| s_static(out(name));
+    let out_path = |name: &str| -> &'static Path { Path::new(out_path(name)) };
+
+    // Without the attitude term: the same calibration (sums in another order: rounding).
+    ok(&calibrate(&sim, &obs, &out("sorted.json")));
+    ok(&calibrate(&sim, &shuffled, &out("shuffled.json")));
+    assert_same_calibration(&out("sorted.json"), &out("shuffled.json"), 1e-9);
+
+    // With it: grouped through the scratch file, the sorted file's calibration, said on stderr.
+    let att = ["--attitude-sigma-arcsec", "3", "--centroid-sigma-px", "0.3"];
+    let mut a = calibrate(&sim, &obs, out_path("sorted-att.json"));
+    a.extend(att);
+    ok(&a);
+    let mut a = calibrate(&sim, &shuffled, out_path("shuffled-att.json"));
+    a.extend(att);
+    let err = stderr(&ok(&a));
+    let said = format!("shuffled.csv:{again}: image");
+    assert!(
+        err.contains(&said) && err.contains("grouped by image"),
+        "{err}"
+    );
+    assert_same_calibration(&out("sorted-att.json"), &out("shuffled-att.json"), 1e-9);
+    // The attitude term changes the answer (the comparison above is not the one before).
+    let (p, q) = (
+        calibrated_numbers(&out("sorted.json")),
+        calibrated_numbers(&out("sorted-att.json")),
+    );
+    assert!(p
+        .iter()
+        .zip(&q)
+        .any(|(p, q)| (p - q).abs() > 1e-6 * p.abs()));
+
+    // Arrow: the same.
+    let arrow = tmp.path().join("shuffled.arrow");
+    ok(&["convert", s(&shuffled), s(&arrow)]);
+    let mut a = calibrate(&sim, &arrow, out_path("arrow-att.json"));
+    a.extend(att);
+    ok(&a);
+    assert_same_calibration(&out("sorted-att.json"), &out("arrow-att.json"), 1e-9);
+
+    // No scratch file to sort: an error at the first reappearing row saying why and how.
+    let mut a = calibrate(&sim, &shuffled, out_path("no.json"));
+    a.extend(att);
+    a.push("--no-spill");
+    let at = format!("shuffled.csv:{again}:1 (column `image`)");
+    fails_with(
+        &a,
+        &[
+            &at,
+            "reappears after rows of other images",
+            "one correction per image from all of its rows",
+            "sort -t, -k1,1n -s",
+        ],
+    );
+    assert!(!out("no.json").exists());
+}
+
+#[test]
+fn bad_rows_are_an_error_or_skipped_listed_and_counted() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sim = simulate(tmp.path());
+    let mut csv = Csv::read(&sim.join("obs.csv"));
+    let good = csv.rows.clone();
+    // Three different bad rows (data rows 4, 11 and a later second row of an image, r+1).
+    let r = (12..csv.rows.len() - 1)
+        .find(|&i| csv.rows[i + 1][csv.col("image")] == csv.rows[i][csv.col("image")])
+        .unwrap();
+    csv.set(4, "ra_deg", "12.x");
+    csv.rows[11].pop();
+    let q1 = csv.get(r + 1, "q1");
+    csv.set(r + 1, "q1", q1 + 1e-4); // ~40 arcsec from its image's attitude
+    let bad = tmp.path().join("bad.csv");
+    csv.write(&bad);
+    let (l1, l2, l3) = (6, 13, r + 3);
+    let ra = csv.col("ra_deg") + 1;
+    let out = tmp.path().join("calib.json");
+
+    // Strict: the first bad row is the error.
+    fails_with(
+        &calibrate(&sim, &bad, &out),
+        &[
+            &format!("bad.csv:{l1}:{ra} (column `ra_deg`)"),
+            "not a number",
+        ],
+    );
+    assert!(!out.exists());
+
+    // Skipping: each listed with line (and column), counted in the JSON.
+    let mut a = calibrate(&sim, &bad, &out);
+    a.push("--skip-bad-rows");
+    let err = stderr(&ok(&a));
+    for needle in [
+        "skipped 3 bad rows of".to_string(),
+        format!("bad.csv:{l1}:{ra}: column `ra_deg`: not a number"),
+        format!("bad.csv:{l2}: expected {} fields", csv.header.len()),
+        format!("bad.csv:{l3}:2: column `q0`: image"),
+    ] {
+        assert!(err.contains(&needle), "stderr lacks {needle:?}:\n{err}");
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(v["input"]["skipped_rows"], 3);
+    assert_eq!(
+        v["input"]["rows"].as_u64().unwrap() as usize,
+        good.len() - 3
+    );
+    let lines: Vec<u64> = v["input"]["skipped"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x["line"].as_u64().unwrap())
+        .collect();
+    assert_eq!(lines, [l1 as u64, l2 as u64, l3 as u64]);
+    assert_eq!(v["input"]["skipped"][0]["column"], ra);
+
+    // The calibration of the file without those rows.
+    csv.rows = good
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| i != 4 && i != 11 && i != r + 1)
+        .map(|(_, row)| row.clone())
+        .collect();
+    let without = tmp.path().join("without.csv");
+    csv.write(&without);
+    let out2 = tmp.path().join("without.json");
+    ok(&calibrate(&sim, &without, &out2));
+    assert_same_calibration(&out, &out2, 1e-12);
+
+    // convert: strict fails, skipping writes the good rows, which calibrate the same.
+    let arrow = tmp.path().join("bad.arrow");
+    fails_with(
+        &["convert", s(&bad), s(&arrow)],
+        &[&format!("bad.csv:{l1}:{ra}")],
+    );
+    assert!(!arrow.exists());
+    let err = stderr(&ok(&["convert", s(&bad), s(&arrow), "--skip-bad-rows"]));
+    assert!(
+        err.contains("skipped 3 bad rows") && err.contains(&format!("bad.csv:{l2}:")),
+        "{err}"
+    );
+    let out3 = tmp.path().join("arrow.json");
+    ok(&calibrate(&sim, &arrow, &out3));
+    assert_same_calibration(&out, &out3, 1e-12);
 }

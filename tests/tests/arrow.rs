@@ -118,6 +118,7 @@ fn calibration_from_arrow_is_identical_to_csv() {
                 obs_file: "obs".into(),
                 rows: stats.rows,
                 images: stats.images,
+                ..Default::default()
             },
         );
         json.push(serde_json::to_string(&calib).unwrap());

@@ -136,6 +136,7 @@ fn the_pipeline_calibrates_the_toy_model_and_its_json_round_trips() {
         obs_file: "simulated".into(),
         rows: obs.len() as u64,
         images: sc.images as u64,
+        ..Default::default()
     };
     let calib = to_calibration(&run, &cfg, info);
     let json = calib.to_json_string().unwrap();
