@@ -54,7 +54,8 @@ pub struct CalibrateArgs {
     #[arg(long, allow_negative_numbers = true)]
     pub centroid_sigma_px: Option<f64>,
     /// Attitude error σ per axis, arcsec: one nuisance rotation per image, eliminated image by
-    /// image (the rows of an image must then be contiguous, docs/spec.md §8).
+    /// image (rows of an image that are not together are grouped through the scratch file
+    /// first; with --no-spill that is an error, docs/spec.md §8.1).
     #[arg(long, allow_negative_numbers = true)]
     pub attitude_sigma_arcsec: Option<f64>,
     /// none | huber | cauchy | clip

@@ -12,6 +12,7 @@ use navcal_io::observations::arrow::{
 };
 use navcal_io::observations::csv::ObservationFile;
 use navcal_io::observations::row::ObsRow;
+use navcal_io::observations::skipped::BadRows;
 use navcal_io::observations::writer::OutputColumns;
 use navcal_models::frames::paper_detector;
 use navcal_models::Observation;
@@ -257,6 +258,19 @@ fn bad_arrow_input_is_a_clear_error() {
         false,
     );
     expect_error(&p, "nan.arrow:3:6 (column `s`): not a finite number");
+    // Skipping bad rows (docs/spec.md §8.1): the NaN row is left out, listed at its line.
+    let mut f = ArrowObservationFile::open(&p, paper_detector())
+        .unwrap()
+        .with_bad_rows(BadRows::Skip);
+    let stats = f.scan().unwrap();
+    assert_eq!((stats.rows, stats.skipped.count), (2, 1));
+    assert_eq!(
+        stats.skipped.listed[0].display_in(&p),
+        format!(
+            "{}:3:6: column `s`: not a finite number: \"NaN\" (NaN and infinity are not allowed)",
+            p.display()
+        )
+    );
     let p = write(
         "off.arrow",
         Arc::new(UInt64Array::from(vec![1, 1])),
@@ -270,7 +284,25 @@ fn bad_arrow_input_is_a_clear_error() {
         vec![1.0, 2.0, 3.0],
         false,
     );
-    expect_error(&p, "reappears");
+    // Rows of an image may come back (docs/spec.md §8.1); only grouping them needs a spill.
+    let mut f = ArrowObservationFile::open(&p, paper_detector()).unwrap();
+    let again = f.scan().unwrap().first_reappearance.unwrap();
+    assert_eq!((again.image, again.line), (1, 4));
+    let msg = f.group_by_image().unwrap_err().to_string();
+    assert!(
+        msg.contains("split.arrow:4:1 (column `image`)") && msg.contains("reappears"),
+        "{msg}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    f.scan_and_spill(Some(dir.path())).unwrap();
+    f.group_by_image().unwrap();
+    let mut lines = Vec::new();
+    f.try_for_each_chunk(|e| e, &mut |c| {
+        lines.extend(c.iter().map(|o| o.line));
+        Ok(())
+    })
+    .unwrap();
+    assert_eq!(lines, [2, 4, 3]);
 }
 
 #[test]
