@@ -1,0 +1,437 @@
+//! Detection (docs/spec.md §14.3): the background-subtracted image convolved with a
+//! Gaussian of the PSF's σ (the matched filter, separable, two row-wise passes), thresholded
+//! at k·σ of the filtered noise, 8-connected components by runs and union–find, a minimum
+//! area; components with several significant maxima split by a saddle criterion (deblended,
+//! flagged blended); hot pixels and cosmic rays told from stars by sharpness.
+//!
+//! The sharpness test: a star centred on a pixel is the sharpest a PSF of σ can be, and the
+//! mean of that pixel's two neighbours along either axis is then `r(σ)` times its value
+//! ([`neighbour_ratio`]). A pixel whose weaker axis pair falls below half of that, by more
+//! than 5 noise σ, is not light through the optics (a hot pixel: both axes dark; a cosmic-ray
+//! track one pixel wide: dark across the track). [`clean_defects`] applies it to every pixel
+//! 5 σ above the sky before the filter and replaces the defects by their neighbours' mean;
+//! the detection applies it again to each candidate's peak (rejecting what the cleaning left,
+//! e.g. a defect two pixels wide) and flags a peak 3.5 σ below the PSF's ratio suspect.
+
+use super::psf::neighbour_ratio;
+use crate::raster::Image;
+
+/// What the detection needs to know.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DetectSettings {
+    /// Threshold in σ of the matched-filtered noise.
+    pub threshold_sigma: f64,
+    /// Minimum number of above-threshold (filtered) pixels of a detection.
+    pub min_area: usize,
+    /// PSF σ of the matched filter and of the sharpness test, px.
+    pub psf_sigma_px: f64,
+    /// A secondary maximum is its own star when it rises this many filtered-noise σ above
+    /// the saddle between it and every brighter maximum of its component.
+    pub deblend_sigma: f64,
+}
+
+/// A star candidate: its brightest pixel and footprint.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    /// Brightest background-subtracted pixel near the filtered maximum.
+    pub s: usize,
+    pub l: usize,
+    /// Footprint pixels (above threshold in the filtered image) assigned to this star.
+    pub npix: usize,
+    /// The component held more than one star.
+    pub blended: bool,
+    /// Sharper than the PSF allows, though not enough to reject.
+    pub suspect: bool,
+    /// Indices (into the candidate list) of the other stars split from the same component.
+    pub neighbours: Vec<usize>,
+}
+
+/// Counts of what the detection dropped, for the report.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DetectStats {
+    pub components: usize,
+    pub too_small: usize,
+    /// Candidates rejected as hot pixels or cosmic rays after the cleaning.
+    pub too_sharp: usize,
+    /// Pixels the cleaning replaced as hot pixels or cosmic-ray hits.
+    pub defect_pixels: usize,
+}
+
+/// The normalised 1-D Gaussian kernel of the matched filter (radius ⌈2.5σ⌉, at least 1).
+pub fn kernel(sigma: f64) -> Vec<f32> {
+    let r = (2.5 * sigma).ceil().max(1.0) as i64;
+    let k: Vec<f64> = (-r..=r)
+        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
+        .collect();
+    let sum: f64 = k.iter().sum();
+    k.iter().map(|v| (v / sum) as f32).collect()
+}
+
+/// Separable convolution of a row-major image with `k` along rows then columns, zero
+/// outside (the image is background-subtracted, so zero is the sky). Both passes run
+/// row-wise over contiguous memory.
+pub fn convolve(src: &[f32], w: usize, h: usize, k: &[f32], out: &mut Vec<f32>) {
+    let r = k.len() / 2;
+    let mut tmp = vec![0f32; w * h];
+    for l in 0..h {
+        let row = &src[l * w..(l + 1) * w];
+        let dst = &mut tmp[l * w..(l + 1) * w];
+        for (s, d) in dst.iter_mut().enumerate() {
+            let a = s.saturating_sub(r);
+            let b = (s + r + 1).min(w);
+            let k0 = r + a - s;
+            let mut acc = 0f32;
+            for (v, kk) in row[a..b].iter().zip(&k[k0..]) {
+                acc += v * kk;
+            }
+            *d = acc;
+        }
+    }
+    out.clear();
+    out.resize(w * h, 0.0);
+    for l in 0..h {
+        let a = l.saturating_sub(r);
+        let b = (l + r + 1).min(h);
+        let dst = &mut out[l * w..(l + 1) * w];
+        for (j, ll) in (a..b).enumerate() {
+            let kk = k[r + a + j - l];
+            let srow = &tmp[ll * w..(ll + 1) * w];
+            for (d, v) in dst.iter_mut().zip(srow) {
+                *d += kk * v;
+            }
+        }
+    }
+}
+
+/// How much sharper than the PSF the pixel (s, l) of `sub` is: the z-score of the weaker of
+/// its two axis-neighbour pair means against `ratio` times its value (a neighbour beyond the
+/// border is left out of its pair), and whether that pair falls below half the PSF's ratio.
+fn sharpness(
+    sub: &[f32],
+    w: usize,
+    h: usize,
+    noise: f32,
+    ratio: f32,
+    s: usize,
+    l: usize,
+) -> (f32, bool) {
+    let p = sub[l * w + s];
+    let pair = |a: Option<f32>, b: Option<f32>| match (a, b) {
+        (Some(a), Some(b)) => (0.5 * (a + b), 0.5f32),
+        (Some(v), None) | (None, Some(v)) => (v, 1.0),
+        (None, None) => (f32::INFINITY, 1.0),
+    };
+    let at = |ss: Option<usize>, ll: Option<usize>| match (ss, ll) {
+        (Some(ss), Some(ll)) if ss < w && ll < h => Some(sub[ll * w + ss]),
+        _ => None,
+    };
+    let (ms, vs) = pair(at(s.checked_sub(1), Some(l)), at(Some(s + 1), Some(l)));
+    let (ml, vl) = pair(at(Some(s), l.checked_sub(1)), at(Some(s), Some(l + 1)));
+    let (m, v) = if ms < ml { (ms, vs) } else { (ml, vl) };
+    // Noise of (pair − r·peak) from the noise map.
+    let sd = (noise * noise * (v + ratio * ratio)).sqrt().max(1e-12);
+    ((m - ratio * p) / sd, m < 0.5 * ratio * p)
+}
+
+/// z-score below which (with the pair under half the PSF's ratio) a pixel is a defect.
+const REJECT_Z: f32 = -5.0;
+/// z-score below which a kept star is flagged suspect.
+const SUSPECT_Z: f32 = -3.5;
+
+/// Finds the hot pixels and cosmic-ray pixels of `sub` (background-subtracted) — pixels
+/// more than `min_sigma` noise σ above the sky and sharper than a PSF of σ allows — and
+/// replaces each with the mean of its non-defect 8-neighbours, so that a defect neither
+/// becomes a detection nor hides a star beside it. Returns the defect mask.
+pub fn clean_defects(
+    sub: &mut Image,
+    noise: &[f32],
+    psf_sigma_px: f64,
+    min_sigma: f32,
+) -> Vec<bool> {
+    let (w, h) = (sub.width(), sub.height());
+    let ratio = neighbour_ratio(psf_sigma_px) as f32;
+    let mut defect = vec![false; w * h];
+    let mut any = Vec::new();
+    {
+        let p = sub.pixels();
+        for l in 0..h {
+            for s in 0..w {
+                let i = l * w + s;
+                if p[i] > min_sigma * noise[i] {
+                    let (z, below) = sharpness(p, w, h, noise[i], ratio, s, l);
+                    if below && z < REJECT_Z {
+                        defect[i] = true;
+                        any.push(i);
+                    }
+                }
+            }
+        }
+    }
+    let replacement: Vec<f32> = any
+        .iter()
+        .map(|&i| {
+            let (s, l) = ((i % w) as i64, (i / w) as i64);
+            let (mut sum, mut n) = (0f32, 0u32);
+            for dl in -1..=1 {
+                for ds in -1..=1 {
+                    let (ss, ll) = (s + ds, l + dl);
+                    if ss < 0 || ll < 0 || ss >= w as i64 || ll >= h as i64 {
+                        continue;
+                    }
+                    let j = ll as usize * w + ss as usize;
+                    if !defect[j] {
+                        sum += sub.pixels()[j];
+                        n += 1;
+                    }
+                }
+            }
+            if n > 0 {
+                sum / n as f32
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let px = sub.pixels_mut();
+    for (&i, v) in any.iter().zip(replacement) {
+        px[i] = v;
+    }
+    defect
+}
+
+/// Union–find over run indices.
+fn find(parent: &mut [u32], mut i: u32) -> u32 {
+    while parent[i as usize] != i {
+        parent[i as usize] = parent[parent[i as usize] as usize];
+        i = parent[i as usize];
+    }
+    i
+}
+
+#[derive(Clone, Copy)]
+struct Run {
+    l: usize,
+    s0: usize,
+    s1: usize, // exclusive
+}
+
+/// Detect star candidates in `sub` (the background-subtracted image) given the per-pixel
+/// noise σ.
+pub fn detect(
+    sub: &Image,
+    noise: &[f32],
+    settings: &DetectSettings,
+) -> (Vec<Candidate>, DetectStats) {
+    let (w, h) = (sub.width(), sub.height());
+    let k = kernel(settings.psf_sigma_px);
+    // σ of white noise after the 2-D filter: sqrt(Σ k²) = Σ k1² for a separable kernel.
+    let knorm: f32 = k.iter().map(|v| v * v).sum();
+    let mut filt = Vec::new();
+    convolve(sub.pixels(), w, h, &k, &mut filt);
+    let thr = settings.threshold_sigma as f32 * knorm;
+
+    // Runs of above-threshold pixels, row by row, joined to the previous row's runs that
+    // touch them (8-connected: overlap widened by one pixel).
+    let mut runs: Vec<Run> = Vec::new();
+    let mut parent: Vec<u32> = Vec::new();
+    let mut prev = 0..0;
+    for l in 0..h {
+        let frow = &filt[l * w..(l + 1) * w];
+        let nrow = &noise[l * w..(l + 1) * w];
+        let start = runs.len();
+        let mut s = 0;
+        while s < w {
+            if frow[s] > thr * nrow[s] {
+                let s0 = s;
+                while s < w && frow[s] > thr * nrow[s] {
+                    s += 1;
+                }
+                let id = runs.len() as u32;
+                runs.push(Run { l, s0, s1: s });
+                parent.push(id);
+                for p in prev.clone() {
+                    let q: Run = runs[p];
+                    if q.s0 <= s && s0 <= q.s1 {
+                        let (a, b) = (find(&mut parent, id), find(&mut parent, p as u32));
+                        if a != b {
+                            parent[a.max(b) as usize] = a.min(b);
+                        }
+                    }
+                }
+            } else {
+                s += 1;
+            }
+        }
+        prev = start..runs.len();
+    }
+    // Group runs by root (runs stay in raster order within a group).
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    let mut slot = vec![u32::MAX; runs.len()];
+    for i in 0..runs.len() {
+        let root = find(&mut parent, i as u32) as usize;
+        if slot[root] == u32::MAX {
+            slot[root] = groups.len() as u32;
+            groups.push(Vec::new());
+        }
+        groups[slot[root] as usize].push(i);
+    }
+
+    let mut stats = DetectStats {
+        components: groups.len(),
+        ..DetectStats::default()
+    };
+    let ratio = neighbour_ratio(settings.psf_sigma_px) as f32;
+    let mut out: Vec<Candidate> = Vec::new();
+    let idx = |s: usize, l: usize| l * w + s;
+    for g in &groups {
+        let area: usize = g.iter().map(|&i| runs[i].s1 - runs[i].s0).sum();
+        if area < settings.min_area {
+            stats.too_small += 1;
+            continue;
+        }
+        // Local maxima of the filtered image inside the component (ties broken by raster
+        // order, so a flat top gives one maximum).
+        let mut maxima: Vec<(usize, usize)> = Vec::new();
+        for &ri in g {
+            let run = runs[ri];
+            for s in run.s0..run.s1 {
+                let v = filt[idx(s, run.l)];
+                let mut is_max = true;
+                'n: for dl in -1i64..=1 {
+                    for ds in -1i64..=1 {
+                        if ds == 0 && dl == 0 {
+                            continue;
+                        }
+                        let (ss, ll) = (s as i64 + ds, run.l as i64 + dl);
+                        if ss < 0 || ll < 0 || ss >= w as i64 || ll >= h as i64 {
+                            continue;
+                        }
+                        let u = filt[idx(ss as usize, ll as usize)];
+                        let earlier = dl < 0 || (dl == 0 && ds < 0);
+                        if u > v || (earlier && u == v) {
+                            is_max = false;
+                            break 'n;
+                        }
+                    }
+                }
+                if is_max {
+                    maxima.push((s, run.l));
+                }
+            }
+        }
+        maxima.sort_by(|a, b| filt[idx(b.0, b.1)].total_cmp(&filt[idx(a.0, a.1)]));
+        let mut peaks: Vec<(usize, usize)> = Vec::new();
+        for &m in &maxima {
+            let vm = filt[idx(m.0, m.1)];
+            let need = settings.deblend_sigma as f32 * knorm * noise[idx(m.0, m.1)];
+            let separate = peaks.iter().all(|&p| {
+                let saddle = line_min(&filt, w, m, p);
+                vm - saddle >= need
+            });
+            if peaks.is_empty() || separate {
+                peaks.push(m);
+            }
+        }
+        // Footprint pixels go to the nearest peak.
+        let mut npix = vec![0usize; peaks.len()];
+        for &ri in g {
+            let run = runs[ri];
+            for s in run.s0..run.s1 {
+                let j = nearest(&peaks, s, run.l);
+                npix[j] += 1;
+            }
+        }
+        let first = out.len();
+        let blended = peaks.len() > 1;
+        for (j, &(ps, pl)) in peaks.iter().enumerate() {
+            // The brightest raw pixel within one pixel of the filtered maximum.
+            let (mut bs, mut bl) = (ps, pl);
+            for ll in pl.saturating_sub(1)..(pl + 2).min(h) {
+                for ss in ps.saturating_sub(1)..(ps + 2).min(w) {
+                    if sub.pixels()[idx(ss, ll)] > sub.pixels()[idx(bs, bl)] {
+                        (bs, bl) = (ss, ll);
+                    }
+                }
+            }
+            let (z, below) = sharpness(sub.pixels(), w, h, noise[idx(bs, bl)], ratio, bs, bl);
+            if below && z < REJECT_Z {
+                stats.too_sharp += 1;
+                continue;
+            }
+            let suspect = z < SUSPECT_Z;
+            out.push(Candidate {
+                s: bs,
+                l: bl,
+                npix: npix[j],
+                blended,
+                suspect,
+                neighbours: Vec::new(),
+            });
+        }
+        if out.len() - first > 1 {
+            let ids: Vec<usize> = (first..out.len()).collect();
+            for &i in &ids {
+                out[i].neighbours = ids.iter().copied().filter(|&j| j != i).collect();
+            }
+        } else if let Some(c) = out.get_mut(first) {
+            // Its twin was rejected as too sharp: what is left is one star.
+            c.blended = false;
+        }
+    }
+    (out, stats)
+}
+
+fn nearest(peaks: &[(usize, usize)], s: usize, l: usize) -> usize {
+    let d = |p: &(usize, usize)| {
+        let ds = p.0 as i64 - s as i64;
+        let dl = p.1 as i64 - l as i64;
+        ds * ds + dl * dl
+    };
+    (0..peaks.len()).min_by_key(|&j| d(&peaks[j])).unwrap_or(0)
+}
+
+/// The lowest filtered value on the straight segment between two pixels (the saddle
+/// between two maxima, sampled at the nearest pixel of each unit step).
+fn line_min(filt: &[f32], w: usize, a: (usize, usize), b: (usize, usize)) -> f32 {
+    let (ds, dl) = (b.0 as f64 - a.0 as f64, b.1 as f64 - a.1 as f64);
+    let n = ds.abs().max(dl.abs()).ceil().max(1.0) as usize;
+    let mut m = f32::INFINITY;
+    for i in 0..=n {
+        let t = i as f64 / n as f64;
+        let s = (a.0 as f64 + t * ds).round() as usize;
+        let l = (a.1 as f64 + t * dl).round() as usize;
+        m = m.min(filt[l * w + s]);
+    }
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn separable_convolution_matches_the_direct_sum() {
+        let (w, h) = (9, 7);
+        let src: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 11) as f32).collect();
+        let k = kernel(0.8);
+        let r = k.len() as i64 / 2;
+        let mut out = Vec::new();
+        convolve(&src, w, h, &k, &mut out);
+        for l in 0..h as i64 {
+            for s in 0..w as i64 {
+                let mut acc = 0f64;
+                for dl in -r..=r {
+                    for ds in -r..=r {
+                        let (ss, ll) = (s + ds, l + dl);
+                        if ss >= 0 && ll >= 0 && ss < w as i64 && ll < h as i64 {
+                            acc += (k[(ds + r) as usize] * k[(dl + r) as usize]) as f64
+                                * src[(ll * w as i64 + ss) as usize] as f64;
+                        }
+                    }
+                }
+                let got = out[(l * w as i64 + s) as usize] as f64;
+                assert!((got - acc).abs() < 1e-4, "({s},{l}): {got} vs {acc}");
+            }
+        }
+    }
+}
