@@ -197,7 +197,7 @@ impl ExtractOptions {
             return bad("min-area", "at least 1", 0.0);
         }
         if self.tile < 8 {
-            return bad("background tile", "at least 8 px", self.tile as f64);
+            return bad("background-tile", "at least 8 px", self.tile as f64);
         }
         if let Some(g) = self.gain.filter(|g| !(*g > 0.0 && g.is_finite())) {
             return bad("gain", "positive", g);
