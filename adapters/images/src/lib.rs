@@ -6,6 +6,8 @@
 //! `navcal-models`, `navcal-io`, `navcal-catalogs` and `navcal-sim` (a rendering is a
 //! simulation); the pipeline, the lab and the CLI may use it, never the other way round.
 
+pub mod formats;
 pub mod raster;
+pub mod render;
 
 pub use raster::{Image, RasterError};

@@ -32,6 +32,22 @@ pub struct CameraFile {
     pub mounting: Mounting,
     /// A model with a camera-file form (pinhole, strict), built on `detector`.
     pub internal: Box<dyn CameraModel>,
+    /// How the camera's images are stored relative to (s, l) (`[detector]` readout keys).
+    pub readout: Readout,
+}
+
+/// The readout orientation of a camera's image files (docs/spec.md §8.3): a camera that reads
+/// out mirrored or transposed stores its raster so that the stored (column, row) are not
+/// (s, l). Applied when an image is read: transpose first, then flip s, then flip l.
+/// All false (the default) is the convention of docs/spec.md §14.1.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Readout {
+    /// s → W − 1 − s.
+    pub flip_s: bool,
+    /// l → H − 1 − l.
+    pub flip_l: bool,
+    /// Stored column ↔ row.
+    pub transpose: bool,
 }
 
 #[derive(Deserialize)]
@@ -48,6 +64,12 @@ struct DetectorToml {
     width: Spanned<i64>,
     height: Spanned<i64>,
     pixel_pitch_mm: Spanned<f64>,
+    #[serde(default)]
+    flip_s: bool,
+    #[serde(default)]
+    flip_l: bool,
+    #[serde(default)]
+    transpose: bool,
 }
 
 #[derive(Deserialize)]
@@ -265,11 +287,17 @@ impl CameraFile {
             ctx.finite("yaw_deg", &e.yaw_deg)?,
         );
 
+        let readout = Readout {
+            flip_s: d.flip_s,
+            flip_l: d.flip_l,
+            transpose: d.transpose,
+        };
         let internal = ctx.internal(raw.internal, detector)?;
         Ok(Self {
             detector,
             mounting,
             internal,
+            readout,
         })
     }
 
@@ -315,6 +343,16 @@ impl CameraFile {
         let mut out = String::from("# navcal camera description (docs/spec.md §9)\n\n[detector]\n");
         out += &format!("width = {}\nheight = {}\n", d.width, d.height);
         out += &num("pixel_pitch_mm", d.pixel_pitch_mm)?;
+        // Written only when set, so a plain camera's file is what it always was.
+        for (key, on) in [
+            ("flip_s", self.readout.flip_s),
+            ("flip_l", self.readout.flip_l),
+            ("transpose", self.readout.transpose),
+        ] {
+            if on {
+                out += &format!("{key} = true\n");
+            }
+        }
         out += "\n[external]\n";
         out += &num("pitch_deg", p)?;
         out += &num("roll_deg", r)?;

@@ -579,6 +579,7 @@ fn camera_file_round_trip_is_exact() {
                 rng.gen_range(-3.0..3.0),
             ),
             internal,
+            readout: Default::default(),
         };
         let p = dir.path().join("camera.toml");
         cam.write(&p).unwrap();
@@ -604,6 +605,7 @@ fn camera_file_round_trip_is_exact() {
         detector: det(),
         mounting: Mounting::default(),
         internal: Box::new(PointingPolynomial::new(det(), 3).unwrap()),
+        readout: Default::default(),
     };
     assert!(poly.to_toml_string().is_err());
 }

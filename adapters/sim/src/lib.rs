@@ -9,5 +9,6 @@
 pub mod crb;
 pub mod evaluate;
 pub mod generator;
+pub mod render_section;
 pub mod scenario;
 pub mod simulate;

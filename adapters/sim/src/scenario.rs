@@ -16,6 +16,8 @@ use navcal_catalogs::{CatalogError, SyntheticCatalog};
 use navcal_io::camera_file::CameraFile;
 use navcal_models::aberration::SPEED_OF_LIGHT_KMS;
 
+use crate::render_section::RenderSection;
+
 /// Errors of reading, writing or validating a scenario.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
@@ -255,6 +257,7 @@ impl GroundCamera {
             detector: self.detector,
             mounting: self.mounting(),
             internal: self.model(),
+            readout: Default::default(),
         }
     }
 }
@@ -418,6 +421,8 @@ pub struct Scenario {
     /// catalog star within `wrong_star_radius_deg` (misidentifications, for robust tests).
     pub wrong_star_fraction: f64,
     pub wrong_star_radius_deg: f64,
+    /// `[render]`: the image rendering of `navcal render` (docs/spec.md §14.2).
+    pub render: RenderSection,
 }
 
 impl Default for Scenario {
@@ -434,6 +439,7 @@ impl Default for Scenario {
             velocity_kms: None,
             wrong_star_fraction: 0.0,
             wrong_star_radius_deg: 1.0,
+            render: RenderSection::default(),
         }
     }
 }
@@ -580,6 +586,9 @@ impl Scenario {
         if self.wrong_star_radius_deg <= 0.0 || self.wrong_star_radius_deg > 90.0 {
             return Err(invalid("wrong_star_radius_deg", "must be in (0°, 90°]"));
         }
+        self.render
+            .validate()
+            .map_err(|(key, message)| invalid(key, message))?;
         if self.catalog.count == 0 {
             return Err(invalid("catalog.count", "must be > 0"));
         }

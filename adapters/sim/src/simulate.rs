@@ -211,6 +211,15 @@ impl Truth {
             .map(|q| Attitude::new(*q))
     }
 
+    /// Reported attitude of a calibration image (its true attitude with the drawn error),
+    /// the quaternion every row of the image carries.
+    pub fn reported_attitude(&self, image: u64) -> Option<Attitude> {
+        let a = self.true_attitude(image)?;
+        let eps = self.attitude_errors_arcsec.get(image as usize)?;
+        let eps = Vector3::from(*eps) * ARCSEC;
+        Some(Attitude::from_matrix(&reported_attitude(&a.matrix(), &eps)))
+    }
+
     /// Line numbers of the misidentified rows in the calibration CSV.
     pub fn misidentified_lines(&self) -> Vec<u64> {
         self.misidentified.iter().map(|m| m.line).collect()
@@ -270,7 +279,9 @@ impl Simulation {
     }
 }
 
-fn rng_for(seed: u64, purpose: u64, image: u64) -> ChaCha8Rng {
+/// The RNG of one (purpose, image): the scenario seed on stream `purpose << 32 | image`.
+/// The simulation uses purposes 1–3; the renderer (navcal-images) its own from 16 on.
+pub fn rng_for(seed: u64, purpose: u64, image: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream((purpose << 32) | (image & 0xffff_ffff));
     rng
@@ -311,13 +322,22 @@ pub fn sequence_attitudes(scenario: &Scenario) -> Vec<Matrix3<f64>> {
         a.initial_roll_deg.to_radians(),
     );
     let a0 = m.transpose() * c0;
+    let step = sequence_step(scenario);
+    (0..scenario.images)
+        .map(|k| exp_so3(&(-(k as f64) * step)) * a0)
+        .collect()
+}
+
+/// The body-frame rotation vector (rad) of one step of the sequence: image `k` is
+/// `exp(−[k·w]×)·A₀`, so the attitude a fraction `f` of a step after image `k` is
+/// `exp(−[f·w]×)·A_k` (one fixed axis) — the body rate times the frame interval.
+pub fn sequence_step(scenario: &Scenario) -> Vector3<f64> {
+    let a = &scenario.attitude;
+    let m = scenario.true_mounting().matrix();
     let (so, co) = a.axis_from_boresight_deg.to_radians().sin_cos();
     let (sz, cz) = a.axis_azimuth_deg.to_radians().sin_cos();
     let axis_body = m.transpose() * Vector3::new(so * cz, so * sz, co);
-    let theta = a.rotation_per_image_rad();
-    (0..scenario.images)
-        .map(|k| exp_so3(&(-(k as f64) * theta * axis_body)) * a0)
-        .collect()
+    a.rotation_per_image_rad() * axis_body
 }
 
 /// Largest angle between the boresight (+z) and the line of sight of any detector border
@@ -471,6 +491,12 @@ impl Renderer<'_> {
     }
 }
 
+/// The attitude the ADCS reports for the true attitude `a_true` with error ε (rad):
+/// `exp(−[ε]×)·A_true`.
+pub fn reported_attitude(a_true: &Matrix3<f64>, eps: &Vector3<f64>) -> Matrix3<f64> {
+    exp_so3(&(-eps)) * a_true
+}
+
 /// A uniformly distributed random attitude (normalised 4-D Gaussian quaternion).
 fn random_attitude(rng: &mut ChaCha8Rng) -> Matrix3<f64> {
     loop {
@@ -515,7 +541,7 @@ pub fn simulate(scenario: &Scenario, catalog: &dyn Catalog) -> Result<Simulation
         .map(|(k, a_true)| {
             let mut rng = rng_for(seed, STREAM_NOISE, k as u64);
             let eps = sigma_att * normal3(&mut rng);
-            let a_rep = exp_so3(&(-eps)) * a_true;
+            let a_rep = reported_attitude(a_true, &eps);
             let mut wrong = with_wrong.then(|| rng_for(seed, STREAM_WRONG_STAR, k as u64));
             let out = renderer.render(
                 "calibration",

@@ -1,0 +1,285 @@
+//! Image files (docs/spec.md §14.1): which format a file is (magic bytes first, the file
+//! extension only to choose a writer), reading it into an [`Image`] with the camera's readout
+//! orientation applied, writing an [`Image`], and reading a batch that reports and skips a
+//! bad file. One submodule per format: [`fits`] (navcal's own reader and writer), [`tiff`]
+//! and [`png`] (the image-rs codecs).
+//!
+//! The pixel convention is the one of the observation files and camera models: column index
+//! = s, row index = l, pixel centres at integers, the first stored row is l = 0 (FITS: NAXIS1
+//! runs along s).
+
+pub mod fits;
+pub mod png;
+pub mod readout;
+pub mod tiff;
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use crate::raster::Image;
+pub use navcal_io::camera_file::Readout;
+
+/// Why an image file could not be read or written.
+#[derive(Debug)]
+pub enum ImageErrorKind {
+    Io(std::io::Error),
+    /// Neither FITS, TIFF nor PNG by its first bytes.
+    NotAnImage,
+    /// The file ends before the data its header announces.
+    Truncated(String),
+    /// A valid file of a kind navcal does not read (colour, a BITPIX, a bit depth).
+    Unsupported(String),
+    /// A header or data that contradicts itself.
+    Malformed(String),
+    /// The image does not fit the camera's detector.
+    WrongSize(String),
+}
+
+impl fmt::Display for ImageErrorKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Io(e) => write!(f, "{e}"),
+            Self::NotAnImage => {
+                f.write_str("not an image file (neither FITS, TIFF nor PNG by its first bytes)")
+            }
+            Self::Truncated(m) => write!(f, "truncated: {m}"),
+            Self::Unsupported(m) => write!(f, "unsupported: {m}"),
+            Self::Malformed(m) => write!(f, "malformed: {m}"),
+            Self::WrongSize(m) => write!(f, "wrong size: {m}"),
+        }
+    }
+}
+
+/// An image file error, naming the file.
+#[derive(Debug, thiserror::Error)]
+#[error("image `{}`: {kind}", path.display())]
+pub struct ImageFileError {
+    pub path: PathBuf,
+    pub kind: ImageErrorKind,
+}
+
+impl ImageFileError {
+    pub fn new(path: impl AsRef<Path>, kind: ImageErrorKind) -> Self {
+        Self {
+            path: path.as_ref().to_path_buf(),
+            kind,
+        }
+    }
+}
+
+/// The image file formats navcal reads and writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Format {
+    Fits,
+    Tiff,
+    Png,
+}
+
+impl Format {
+    pub const ALL: [Format; 3] = [Format::Fits, Format::Tiff, Format::Png];
+
+    /// The format whose magic bytes `head` starts with.
+    pub fn from_magic(head: &[u8]) -> Option<Format> {
+        if head.starts_with(b"SIMPLE  =") {
+            Some(Format::Fits)
+        } else if head.starts_with(b"II*\0")
+            || head.starts_with(b"MM\0*")
+            || head.starts_with(b"II+\0")
+            || head.starts_with(b"MM\0+")
+        {
+            Some(Format::Tiff)
+        } else if head.starts_with(b"\x89PNG\r\n\x1a\n") {
+            Some(Format::Png)
+        } else {
+            None
+        }
+    }
+
+    /// The format a file name's extension names (case-insensitive).
+    pub fn from_extension(path: &Path) -> Option<Format> {
+        let ext = path.extension()?.to_str()?.to_ascii_lowercase();
+        match ext.as_str() {
+            "fits" | "fit" | "fts" => Some(Format::Fits),
+            "tif" | "tiff" => Some(Format::Tiff),
+            "png" => Some(Format::Png),
+            _ => None,
+        }
+    }
+
+    /// The extension navcal writes.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Format::Fits => "fits",
+            Format::Tiff => "tiff",
+            Format::Png => "png",
+        }
+    }
+
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        self.extension()
+    }
+
+    pub fn from_name(name: &str) -> Option<Format> {
+        match name.to_ascii_lowercase().as_str() {
+            "fits" => Some(Format::Fits),
+            "tiff" | "tif" => Some(Format::Tiff),
+            "png" => Some(Format::Png),
+            _ => None,
+        }
+    }
+}
+
+/// Sample type of a written file. TIFF and PNG take `U8` and `U16`; FITS takes all
+/// (`U16` as BITPIX 16 with BZERO = 32768, the FITS convention for unsigned 16-bit).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SampleType {
+    U8,
+    U16,
+    I16,
+    I32,
+    F32,
+    F64,
+}
+
+/// A FITS header value written by [`write_image`] (other formats ignore the keywords).
+#[derive(Clone, Debug, PartialEq)]
+pub enum HeaderValue {
+    Int(i64),
+    Float(f64),
+    Text(String),
+    Bool(bool),
+}
+
+/// One extra header card: keyword (≤ 8 characters, upper case), value, comment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HeaderCard {
+    pub key: String,
+    pub value: HeaderValue,
+    pub comment: String,
+}
+
+impl HeaderCard {
+    pub fn new(key: &str, value: HeaderValue, comment: &str) -> Self {
+        Self {
+            key: key.to_string(),
+            value,
+            comment: comment.to_string(),
+        }
+    }
+}
+
+/// How [`write_image`] stores an image.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WriteOptions {
+    pub sample: SampleType,
+    /// TIFF compression.
+    pub tiff_compression: tiff::TiffCompression,
+    /// Extra FITS header cards.
+    pub fits_header: Vec<HeaderCard>,
+}
+
+impl WriteOptions {
+    pub fn new(sample: SampleType) -> Self {
+        Self {
+            sample,
+            tiff_compression: tiff::TiffCompression::None,
+            fits_header: Vec::new(),
+        }
+    }
+}
+
+/// Pixel values as stored: rounded to the nearest integer and clamped to the type's range
+/// for the integer types (the caller decides the scaling; a renderer's ADU already are).
+pub(crate) fn to_u16(v: f32) -> u16 {
+    v.round().clamp(0.0, u16::MAX as f32) as u16
+}
+
+pub(crate) fn to_u8(v: f32) -> u8 {
+    v.round().clamp(0.0, u8::MAX as f32) as u8
+}
+
+/// Reads an image file of any supported format (recognised by its magic bytes, whatever
+/// its extension), with no readout transform (the file's raster as stored).
+pub fn read_raw(path: impl AsRef<Path>) -> Result<Image, ImageFileError> {
+    let path = path.as_ref();
+    let bytes =
+        std::fs::read(path).map_err(|e| ImageFileError::new(path, ImageErrorKind::Io(e)))?;
+    let err = |kind| ImageFileError::new(path, kind);
+    match Format::from_magic(&bytes) {
+        Some(Format::Fits) => fits::decode(&bytes).map_err(err),
+        Some(Format::Tiff) => tiff::decode(&bytes).map_err(err),
+        Some(Format::Png) => png::decode(&bytes).map_err(err),
+        None => Err(err(ImageErrorKind::NotAnImage)),
+    }
+}
+
+/// Reads an image file and applies the camera's readout orientation, so the result is in
+/// detector coordinates (s, l).
+pub fn read_image(path: impl AsRef<Path>, readout: Readout) -> Result<Image, ImageFileError> {
+    Ok(readout::apply(readout, read_raw(path)?))
+}
+
+/// Reads an image file as [`read_image`] does and checks it is `width` x `height` (the
+/// camera's detector) after the readout orientation.
+pub fn read_image_for(
+    path: impl AsRef<Path>,
+    readout: Readout,
+    width: usize,
+    height: usize,
+) -> Result<Image, ImageFileError> {
+    let path = path.as_ref();
+    let img = read_image(path, readout)?;
+    if img.width() != width || img.height() != height {
+        return Err(ImageFileError::new(
+            path,
+            ImageErrorKind::WrongSize(format!(
+                "{} x {} pixels (after the readout orientation), the camera's detector is {width} x {height}",
+                img.width(),
+                img.height()
+            )),
+        ));
+    }
+    Ok(img)
+}
+
+/// Reads a batch of files one at a time (constant memory): each good image is handed to
+/// `each` with its path; a bad file is handed to `bad` and skipped, the batch goes on.
+/// Returns the number of images read.
+pub fn read_batch<P: AsRef<Path>>(
+    paths: &[P],
+    readout: Readout,
+    mut each: impl FnMut(&Path, Image),
+    mut bad: impl FnMut(ImageFileError),
+) -> usize {
+    let mut n = 0;
+    for p in paths {
+        match read_image(p, readout) {
+            Ok(img) => {
+                n += 1;
+                each(p.as_ref(), img);
+            }
+            Err(e) => bad(e),
+        }
+    }
+    n
+}
+
+/// Writes `image` to `path` in `format` (atomically: a partly written file never has the
+/// final name).
+pub fn write_image(
+    path: impl AsRef<Path>,
+    image: &Image,
+    format: Format,
+    options: &WriteOptions,
+) -> Result<(), ImageFileError> {
+    let path = path.as_ref();
+    let err = |kind| ImageFileError::new(path, kind);
+    let bytes = match format {
+        Format::Fits => fits::encode(image, options.sample, &options.fits_header),
+        Format::Tiff => tiff::encode(image, options.sample, options.tiff_compression),
+        Format::Png => png::encode(image, options.sample),
+    }
+    .map_err(err)?;
+    navcal_io::atomic::write_atomic(path, bytes).map_err(|e| err(ImageErrorKind::Io(e)))
+}

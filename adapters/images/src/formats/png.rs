@@ -1,0 +1,96 @@
+//! PNG images (docs/spec.md §14.1) through the image-rs `png` crate: 8- and 16-bit greyscale
+//! (16-bit PNG samples are big-endian). The first row is l = 0. Colour, palette, alpha and
+//! sub-byte greyscale images are refused.
+
+use std::io::Cursor;
+
+use png::{BitDepth, ColorType, Decoder, Encoder, Transformations};
+
+use super::{to_u16, to_u8, ImageErrorKind, SampleType};
+use crate::raster::Image;
+
+fn decode_err(e: png::DecodingError) -> ImageErrorKind {
+    match e {
+        png::DecodingError::IoError(io) if io.kind() == std::io::ErrorKind::UnexpectedEof => {
+            ImageErrorKind::Truncated(format!("the PNG data ends early ({io})"))
+        }
+        other => ImageErrorKind::Malformed(format!("PNG: {other}")),
+    }
+}
+
+/// Decodes a greyscale PNG.
+pub fn decode(bytes: &[u8]) -> Result<Image, ImageErrorKind> {
+    let mut dec = Decoder::new(Cursor::new(bytes));
+    // Keep the stored samples: no expansion to 8 bits, no palette lookup.
+    dec.set_transformations(Transformations::IDENTITY);
+    let mut reader = dec.read_info().map_err(decode_err)?;
+    let info = reader.info();
+    let (w, h, colour, depth) = (info.width, info.height, info.color_type, info.bit_depth);
+    if colour != ColorType::Grayscale {
+        return Err(ImageErrorKind::Unsupported(format!(
+            "colour PNG ({colour:?}); navcal reads 8- and 16-bit greyscale"
+        )));
+    }
+    if depth != BitDepth::Eight && depth != BitDepth::Sixteen {
+        return Err(ImageErrorKind::Unsupported(format!(
+            "{}-bit greyscale PNG; navcal reads 8- and 16-bit greyscale",
+            depth as u8
+        )));
+    }
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| ImageErrorKind::Malformed(format!("PNG of {w} x {h} is too large")))?;
+    let mut buf = vec![0u8; size];
+    let out = reader.next_frame(&mut buf).map_err(decode_err)?;
+    let data = &buf[..out.buffer_size()];
+    let line = out.line_size;
+    let mut pixels = Vec::with_capacity(w as usize * h as usize);
+    for row in data.chunks_exact(line).take(h as usize) {
+        match depth {
+            BitDepth::Eight => pixels.extend(row[..w as usize].iter().map(|&b| f32::from(b))),
+            _ => pixels.extend(
+                row[..2 * w as usize]
+                    .chunks_exact(2)
+                    .map(|c| f32::from(u16::from_be_bytes([c[0], c[1]]))),
+            ),
+        }
+    }
+    Image::new(w as usize, h as usize, pixels).map_err(|e| {
+        ImageErrorKind::Truncated(format!("PNG of {w} x {h} pixels has too little data: {e}"))
+    })
+}
+
+/// Encodes a greyscale PNG (`U8` or `U16`).
+pub fn encode(image: &Image, sample: SampleType) -> Result<Vec<u8>, ImageErrorKind> {
+    let (w, h) = (image.width() as u32, image.height() as u32);
+    let (depth, data): (BitDepth, Vec<u8>) = match sample {
+        SampleType::U8 => (
+            BitDepth::Eight,
+            image.pixels().iter().map(|&v| to_u8(v)).collect(),
+        ),
+        SampleType::U16 => (
+            BitDepth::Sixteen,
+            image
+                .pixels()
+                .iter()
+                .flat_map(|&v| to_u16(v).to_be_bytes())
+                .collect(),
+        ),
+        other => {
+            return Err(ImageErrorKind::Unsupported(format!(
+                "PNG output of {other:?} samples; navcal writes 8- and 16-bit greyscale PNG"
+            )))
+        }
+    };
+    let mut out = Vec::new();
+    let err = |e: png::EncodingError| ImageErrorKind::Malformed(format!("PNG encoder: {e}"));
+    {
+        let mut enc = Encoder::new(&mut out, w, h);
+        enc.set_color(ColorType::Grayscale);
+        enc.set_depth(depth);
+        let mut writer = enc.write_header().map_err(err)?;
+        writer.write_image_data(&data).map_err(err)?;
+        writer.finish().map_err(err)?;
+    }
+    Ok(out)
+}
