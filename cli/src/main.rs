@@ -6,6 +6,7 @@
 mod bench;
 mod calibrate;
 mod compare;
+mod render;
 mod report;
 mod sim;
 mod study;
@@ -48,6 +49,8 @@ enum Command {
     Study(study::StudyArgs),
     /// Performance measurements: fold throughput, end-to-end calibrate, peak memory, threads.
     Bench(bench::BenchArgs),
+    /// Render a scenario's sky as star images (docs/spec.md §14.2): images, attitude.csv, stars_truth.csv.
+    Render(render::RenderArgs),
     /// Convert an observation CSV to the binary Arrow IPC format `calibrate` also reads.
     Convert(calibrate::ConvertArgs),
 }
@@ -73,6 +76,7 @@ fn main() -> ExitCode {
         Command::Study(a) => study::study_cmd(a),
         Command::Bench(a) => bench::bench_cmd(a),
         Command::Convert(a) => calibrate::convert(a),
+        Command::Render(a) => render::render_cmd(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

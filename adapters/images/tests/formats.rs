@@ -370,6 +370,14 @@ fn bad_files_get_clear_errors() {
         "{m}"
     );
 
+    // Axes whose product overflows are an error, not a panic.
+    let mut huge = fits.clone();
+    let at2 = text.find("NAXIS2").unwrap();
+    huge[at..at + 30].copy_from_slice(format!("{:<8}= {:>20}", "NAXIS1", i64::MAX).as_bytes());
+    huge[at2..at2 + 30].copy_from_slice(format!("{:<8}= {:>20}", "NAXIS2", i64::MAX).as_bytes());
+    let m = err_of(&write_bytes(d, "huge.fits", &huge));
+    assert!(m.contains("overflows"), "{m}");
+
     // Unsupported BITPIX.
     let mut b = fits.clone();
     let at = text.find("BITPIX").unwrap();

@@ -135,13 +135,22 @@ impl Header {
     /// Bytes of data after the header (before padding to a block).
     fn data_len(&self) -> Result<usize, ImageErrorKind> {
         let per = self.bytes_per_value()? as u64;
+        let overflow = || malformed(format!("data size of axes {:?} overflows", self.naxis));
         let n: u64 = if self.naxis.is_empty() {
             0
         } else {
-            self.naxis.iter().product()
+            self.naxis
+                .iter()
+                .try_fold(1u64, |acc, &a| acc.checked_mul(a))
+                .ok_or_else(overflow)?
         };
-        let total = per * self.gcount * (self.pcount + n);
-        usize::try_from(total).map_err(|_| malformed("data size overflows"))
+        let total = self
+            .pcount
+            .checked_add(n)
+            .and_then(|v| v.checked_mul(self.gcount))
+            .and_then(|v| v.checked_mul(per))
+            .ok_or_else(overflow)?;
+        usize::try_from(total).map_err(|_| overflow())
     }
 }
 
@@ -190,6 +199,7 @@ fn decode_data(h: &Header, data: &[u8], start: usize) -> Result<Image, ImageErro
     }
     let (w, hh) = (h.naxis[0] as usize, h.naxis[1] as usize);
     let per = h.bytes_per_value()?;
+    // Cannot overflow: data_len() checked the product of the axes.
     let need = w * hh * per;
     if data.len() < need {
         return Err(ImageErrorKind::Truncated(format!(
