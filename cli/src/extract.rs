@@ -1,20 +1,23 @@
 //! `navcal extract` (docs/spec.md §14.3): star images in, `STARS.csv` out. Parses the flags,
 //! lists the images (files, or the image files of a directory in name order), reads each,
-//! hands it to `navcal_images::extract` and writes the rows; a bad image is reported and
+//! (any format of docs/spec.md §14.1, in the camera's readout orientation), hands it to
+//! `navcal_images::extract` and writes the rows; a bad image is reported and
 //! skipped, the batch goes on.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use navcal_images::extract::{extract, Centroider, ExtractOptions, StarRow, StarsWriter};
-use navcal_images::Image;
+use navcal_images::formats::read_image_for;
 
 #[derive(Args, Debug)]
-#[command(after_help = "Examples:
-  navcal extract --camera camera.toml --out stars.csv images/
-  navcal extract --camera camera.toml --out stars.csv img_000.pgm img_001.pgm --psf-sigma-px 1.2
-  navcal extract --camera camera.toml --out stars.csv images/ --centroider weighted --saturation 65535 --gain 2.1")]
+#[command(
+    after_help = "Examples (on the images of `navcal render adapters/images/configs/render-small.toml --out render/`):
+  navcal extract --camera render/camera.toml --out stars.csv render/
+  navcal extract --camera render/camera.toml --out stars.csv render/image_00000.fits render/image_00001.fits --psf-sigma-px 1.2
+  navcal extract --camera render/camera.toml --out stars.csv render/ --centroider weighted --saturation 4095 --gain 2.1"
+)]
 pub struct ExtractArgs {
     /// Camera file (docs/spec.md §8.3): every image must have its detector's size.
     #[arg(long)]
@@ -54,7 +57,7 @@ fn parse_centroider(s: &str) -> Result<Centroider, String> {
 }
 
 /// File extensions taken from a directory.
-const IMAGE_EXTENSIONS: [&str; 7] = ["pgm", "fits", "fit", "fts", "tif", "tiff", "png"];
+const IMAGE_EXTENSIONS: [&str; 6] = ["fits", "fit", "fts", "tif", "tiff", "png"];
 
 fn list_images(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
@@ -104,19 +107,9 @@ pub fn extract_cmd(a: ExtractArgs) -> Result<()> {
     let mut writer = StarsWriter::create(&a.out)?;
     let (mut done, mut skipped) = (0usize, 0usize);
     for (i, path) in images.iter().enumerate() {
-        let result = read_image(path).and_then(|img| {
-            if img.width() != d.width as usize || img.height() != d.height as usize {
-                bail!(
-                    "{}: image is {} x {} pixels, the camera's detector {} x {}",
-                    path.display(),
-                    img.width(),
-                    img.height(),
-                    d.width,
-                    d.height
-                );
-            }
-            Ok(extract(&img, &opts)?)
-        });
+        let result = read_image_for(path, camera.readout, d.width as usize, d.height as usize)
+            .map_err(anyhow::Error::from)
+            .and_then(|img| Ok(extract(&img, &opts)?));
         match result {
             Ok(ex) => {
                 for star in ex.stars {
@@ -153,63 +146,4 @@ pub fn extract_cmd(a: ExtractArgs) -> Result<()> {
         a.out.display()
     );
     Ok(())
-}
-
-/// Reads one image. TEMPORARY GLUE: this reads binary PGM (P5, 8- or 16-bit) only, so that
-/// `extract` works before the image-file readers (FITS/TIFF/PNG, docs/spec.md §14.1) land;
-/// the coordinator replaces this body with the call to `navcal_images::formats`.
-pub fn read_image(path: &Path) -> Result<Image> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let bad = |why: &str| anyhow::anyhow!("{}: not a readable image: {why}", path.display());
-    if !bytes.starts_with(b"P5") {
-        return Err(bad("only binary PGM (P5) is read for now"));
-    }
-    // Header: magic, width, height, maxval, separated by whitespace and `#` comments, then
-    // exactly one whitespace byte before the pixels.
-    let mut pos = 2;
-    let mut fields = [0usize; 3];
-    for f in fields.iter_mut() {
-        loop {
-            match bytes.get(pos) {
-                Some(b'#') => {
-                    while bytes.get(pos).is_some_and(|&b| b != b'\n') {
-                        pos += 1;
-                    }
-                }
-                Some(b) if b.is_ascii_whitespace() => pos += 1,
-                _ => break,
-            }
-        }
-        let start = pos;
-        while bytes.get(pos).is_some_and(u8::is_ascii_digit) {
-            pos += 1;
-        }
-        *f = std::str::from_utf8(&bytes[start..pos])
-            .ok()
-            .and_then(|t| t.parse().ok())
-            .ok_or_else(|| bad("PGM header is not `P5 width height maxval`"))?;
-    }
-    let [w, h, maxval] = fields;
-    if !(1..=65535).contains(&maxval) || w == 0 || h == 0 {
-        return Err(bad("PGM size or maxval out of range"));
-    }
-    pos += 1;
-    let depth = if maxval < 256 { 1 } else { 2 };
-    let need = w
-        .checked_mul(h)
-        .and_then(|n| n.checked_mul(depth))
-        .ok_or_else(|| bad("PGM size overflows"))?;
-    let data = bytes
-        .get(pos..)
-        .filter(|d| d.len() >= need)
-        .ok_or_else(|| bad(&format!("truncated: {w} x {h} pixels need {need} bytes")))?;
-    let pixels: Vec<f32> = if depth == 1 {
-        data[..need].iter().map(|&b| b as f32).collect()
-    } else {
-        data[..need]
-            .chunks_exact(2)
-            .map(|c| u16::from_be_bytes([c[0], c[1]]) as f32)
-            .collect()
-    };
-    Ok(Image::new(w, h, pixels)?)
 }

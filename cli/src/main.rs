@@ -7,6 +7,7 @@ mod bench;
 mod calibrate;
 mod compare;
 mod extract;
+mod render;
 mod report;
 mod sim;
 mod study;
@@ -51,6 +52,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Extract stars from images: background, detection, centroids (docs/spec.md §14.3).
     Extract(extract::ExtractArgs),
+    /// Render a scenario's sky as star images (docs/spec.md §14.2): images, attitude.csv, stars_truth.csv.
+    Render(render::RenderArgs),
     /// Convert an observation CSV to the binary Arrow IPC format `calibrate` also reads.
     Convert(calibrate::ConvertArgs),
 }
@@ -77,6 +80,7 @@ fn main() -> ExitCode {
         Command::Bench(a) => bench::bench_cmd(a),
         Command::Convert(a) => calibrate::convert(a),
         Command::Extract(a) => extract::extract_cmd(a),
+        Command::Render(a) => render::render_cmd(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

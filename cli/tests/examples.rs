@@ -136,10 +136,13 @@ fn code_lines(file: &Path, section: Option<&str>) -> Vec<Example> {
     out
 }
 
-/// A scratch directory for running examples, with the repository's `docs/` in it.
+/// A scratch directory for running examples, with the repository's `docs/` and `adapters/`
+/// (the configs the examples name) in it.
 fn scratch() -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
-    std::os::unix::fs::symlink(repo().join("docs"), dir.path().join("docs")).unwrap();
+    for d in ["docs", "adapters"] {
+        std::os::unix::fs::symlink(repo().join(d), dir.path().join(d)).unwrap();
+    }
     dir
 }
 
@@ -167,8 +170,19 @@ fn run(dir: &Path, ex: &Example) {
 }
 
 /// The files the help examples name (`camera.toml`, `obs.csv`, …), from a small simulation,
-/// so each example runs as written.
+/// and the images of the small rendering (`render/`), so each example runs as written.
 fn help_fixtures(dir: &Path) {
+    let o = Command::new(env!("CARGO_BIN_EXE_navcal"))
+        .args([
+            "render",
+            "adapters/images/configs/render-small.toml",
+            "--out",
+            "render",
+        ])
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let sim = dir.join("fixture-sim");
     let o = Command::new(env!("CARGO_BIN_EXE_navcal"))
         .args(["simulate", "--out"])

@@ -1,4 +1,4 @@
-//! `navcal extract` through the real binary (docs/spec.md §14.3): a PGM with known stars
+//! `navcal extract` through the real binary (docs/spec.md §14.3): a PNG with known stars
 //! gives their rows in STARS.csv and exit 0; a bad file is exit 1 naming it; in a directory
 //! a bad image is reported and skipped while the others are extracted.
 
@@ -7,6 +7,7 @@ use std::process::{Command, Output};
 
 use navcal_images::extract::psf::pixel_fraction;
 use navcal_images::extract::read_stars;
+use navcal_images::formats::{write_image, Format, SampleType, WriteOptions};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -43,29 +44,30 @@ fn camera(dir: &Path) -> String {
     p.to_str().unwrap().to_string()
 }
 
-/// A 16-bit binary PGM of the three stars with seeded Gaussian noise.
-fn pgm(path: &Path, seed: u64) {
+/// A 16-bit PNG of the three stars with seeded Gaussian noise.
+fn star_image(path: &Path, seed: u64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let noise = Normal::new(0.0, 8.0).unwrap();
-    let mut bytes = format!("P5\n# navcal test\n{W} {H}\n65535\n").into_bytes();
+    let mut px = Vec::with_capacity(W * H);
     for l in 0..H {
         for s in 0..W {
             let mut v = 1000.0 + noise.sample(&mut rng);
             for (s0, l0, f) in STARS {
                 v += f * pixel_fraction(s as f64, l as f64, s0, l0, 1.2);
             }
-            bytes.extend_from_slice(&(v.round().clamp(0.0, 65535.0) as u16).to_be_bytes());
+            px.push(v.round().clamp(0.0, 65535.0) as f32);
         }
     }
-    std::fs::write(path, bytes).unwrap();
+    let img = navcal_images::Image::new(W, H, px).unwrap();
+    write_image(path, &img, Format::Png, &WriteOptions::new(SampleType::U16)).unwrap();
 }
 
 #[test]
-fn a_pgm_with_known_stars_gives_their_rows() {
+fn a_png_with_known_stars_gives_their_rows() {
     let dir = tempfile::tempdir().unwrap();
     let cam = camera(dir.path());
-    let img = dir.path().join("a.pgm");
-    pgm(&img, 1);
+    let img = dir.path().join("a.png");
+    star_image(&img, 1);
     let out = dir.path().join("stars.csv");
     let o = run(&[
         "extract",
@@ -83,7 +85,7 @@ fn a_pgm_with_known_stars_gives_their_rows() {
     // Brightest first, each within 0.05 px (the fit's σ here is ~0.005-0.02 px).
     for (r, (s0, l0, f)) in rows.iter().zip(STARS) {
         assert_eq!(r.image, 0);
-        assert!(r.file.ends_with("a.pgm"));
+        assert!(r.file.ends_with("a.png"));
         let d = (r.star.s - s0).hypot(r.star.l - l0);
         assert!(d < 0.05, "{r:?} vs ({s0}, {l0})");
         assert!(
@@ -104,8 +106,8 @@ fn a_pgm_with_known_stars_gives_their_rows() {
 fn a_bad_file_is_exit_1_naming_it() {
     let dir = tempfile::tempdir().unwrap();
     let cam = camera(dir.path());
-    let bad = dir.path().join("broken.pgm");
-    std::fs::write(&bad, b"P5\n96 80\n255\nshort").unwrap();
+    let bad = dir.path().join("broken.fits");
+    std::fs::write(&bad, b"SIMPLE  =                    T").unwrap();
     let out = dir.path().join("stars.csv");
     let o = run(&[
         "extract",
@@ -118,7 +120,7 @@ fn a_bad_file_is_exit_1_naming_it() {
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(
-        err.contains("broken.pgm") && err.contains("truncated"),
+        err.contains("broken.fits") && err.contains("truncated"),
         "{err}"
     );
     assert!(!err.contains("panicked"), "{err}");
@@ -131,9 +133,9 @@ fn a_bad_image_in_a_directory_is_reported_and_skipped() {
     let cam = camera(dir.path());
     let images = dir.path().join("images");
     std::fs::create_dir(&images).unwrap();
-    pgm(&images.join("img_000.pgm"), 1);
-    std::fs::write(images.join("img_001.pgm"), b"P6\n96 80\n255\n").unwrap();
-    pgm(&images.join("img_002.pgm"), 2);
+    star_image(&images.join("img_000.png"), 1);
+    std::fs::write(images.join("img_001.png"), b"\x89PNG\r\n\x1a\n").unwrap();
+    star_image(&images.join("img_002.png"), 2);
     std::fs::write(images.join("notes.txt"), b"not an image").unwrap();
     let out = dir.path().join("stars.csv");
     let o = run(&[
@@ -147,7 +149,7 @@ fn a_bad_image_in_a_directory_is_reported_and_skipped() {
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
     assert!(
-        err.contains("skipped image 1") && err.contains("img_001.pgm"),
+        err.contains("skipped image 1") && err.contains("img_001.png"),
         "{err}"
     );
     let rows = read_stars(&out).unwrap();

@@ -7,6 +7,8 @@
 //! simulation); the pipeline, the lab and the CLI may use it, never the other way round.
 
 pub mod extract;
+pub mod formats;
 pub mod raster;
+pub mod render;
 
 pub use raster::{Image, RasterError};
