@@ -19,6 +19,7 @@ fn generate(path: &std::path::Path, rows: usize, velocity: bool) {
         velocity,
         star_id: true,
         mag: true,
+        centroid_sigma: false,
     };
     let mut w = ObservationWriter::create(path, columns).unwrap();
     let mut image = 0;
@@ -39,6 +40,7 @@ fn generate(path: &std::path::Path, rows: usize, velocity: bool) {
                 velocity_kms: vel,
                 star_id: Some(rng.gen_range(0..2_500_000)),
                 mag: Some(rng.gen_range(-1.0..12.0)),
+                centroid_sigma_px: None,
             })
             .unwrap();
             written += 1;

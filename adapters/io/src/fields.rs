@@ -1,5 +1,6 @@
 //! Byte-level line reading and field parsing shared by the CSV readers (observations,
-//! pixels/LOS): one reusable buffer, CR/LF handling, trimming, strict number parsing.
+//! pixels/LOS, and navcal-images' stars and attitude files): one reusable buffer, CR/LF
+//! handling, trimming, strict number parsing.
 
 use std::io::{self, Read};
 
@@ -9,10 +10,10 @@ use crate::error::FileErrorKind;
 
 const READ_BUFFER: usize = 1 << 20;
 /// Longest accepted line: a longer one is an error, not an unbounded buffer.
-pub(crate) const MAX_LINE: usize = 1 << 26;
+pub const MAX_LINE: usize = 1 << 26;
 
 /// Reads a file line by line through one reusable buffer.
-pub(crate) struct LineReader<R> {
+pub struct LineReader<R> {
     input: R,
     buf: Vec<u8>,
     start: usize,
@@ -92,7 +93,7 @@ fn strip_cr(buf: &[u8], a: usize, b: usize) -> usize {
 }
 
 #[inline]
-pub(crate) fn trim(mut f: &[u8]) -> &[u8] {
+pub fn trim(mut f: &[u8]) -> &[u8] {
     while let [first, rest @ ..] = f {
         if first.is_ascii_whitespace() {
             f = rest;
@@ -110,12 +111,12 @@ pub(crate) fn trim(mut f: &[u8]) -> &[u8] {
     f
 }
 
-pub(crate) fn is_blank(line: &[u8]) -> bool {
+pub fn is_blank(line: &[u8]) -> bool {
     line.iter().all(|b| b.is_ascii_whitespace())
 }
 
 /// Header names of a CSV line (a UTF-8 byte-order mark before the first is dropped).
-pub(crate) fn header_names(line: &[u8]) -> Vec<String> {
+pub fn header_names(line: &[u8]) -> Vec<String> {
     let line = line.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(line);
     line.split(|&b| b == b',')
         .map(|f| String::from_utf8_lossy(trim(f)).into_owned())
@@ -123,13 +124,13 @@ pub(crate) fn header_names(line: &[u8]) -> Vec<String> {
 }
 
 /// Number of fields of a CSV line.
-pub(crate) fn field_count(line: &[u8]) -> usize {
+pub fn field_count(line: &[u8]) -> usize {
     memchr::memchr_iter(b',', line).count() + 1
 }
 
 /// Parse a float field; errors carry no location (the caller adds it).
 #[inline]
-pub(crate) fn parse_f64(field: &[u8]) -> Result<f64, FileErrorKind> {
+pub fn parse_f64(field: &[u8]) -> Result<f64, FileErrorKind> {
     let f = trim(field);
     match fast_float2::parse::<f64, _>(f) {
         Ok(x) if x.is_finite() => Ok(x),
@@ -139,7 +140,7 @@ pub(crate) fn parse_f64(field: &[u8]) -> Result<f64, FileErrorKind> {
 }
 
 #[inline]
-pub(crate) fn parse_u64(field: &[u8]) -> Result<u64, FileErrorKind> {
+pub fn parse_u64(field: &[u8]) -> Result<u64, FileErrorKind> {
     let f = trim(field);
     let digits = f.strip_prefix(b"+").unwrap_or(f);
     if digits.is_empty() || digits.len() > 20 {

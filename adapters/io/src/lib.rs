@@ -10,7 +10,7 @@ pub mod calib_file;
 pub mod camera_file;
 pub mod checkpoint;
 pub mod error;
-mod fields;
+pub mod fields;
 pub mod kind;
 pub mod nonfinite;
 pub mod observations;

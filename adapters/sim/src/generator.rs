@@ -101,6 +101,7 @@ impl Synthetic {
                     velocity_kms: velocity,
                     star_id: None,
                     mag: None,
+                    centroid_sigma_px: None,
                 };
                 f(&row)?;
                 written += 1;

@@ -105,6 +105,7 @@ impl SimRow {
             velocity_kms: self.velocity_kms,
             star_id: Some(self.star_id),
             mag: Some(self.mag),
+            centroid_sigma_px: None,
         }
     }
 
@@ -322,7 +323,7 @@ pub fn sequence_attitudes(scenario: &Scenario) -> Vec<Matrix3<f64>> {
 
 /// Largest angle between the boresight (+z) and the line of sight of any detector border
 /// pixel, rad.
-fn field_radius(model: &dyn CameraModel) -> f64 {
+pub fn field_radius(model: &dyn CameraModel) -> f64 {
     let d = *model.detector();
     let (w, h) = (d.width as f64 - 1.0, d.height as f64 - 1.0);
     let z = Vector3::z();
@@ -336,6 +337,23 @@ fn field_radius(model: &dyn CameraModel) -> f64 {
         }
     }
     max
+}
+
+/// Where a star of inertial direction `v` lands on the detector of `model` for the
+/// inertial → camera matrix `c` (`M A`, eq. 10 and 9): `None` when it is behind the camera
+/// or off the pixel centres' area `[0, W−1] × [0, H−1]`; an error when the model cannot
+/// invert it. The one projection path of the simulation and of star identification.
+pub fn project_star(
+    model: &dyn CameraModel,
+    c: &Matrix3<f64>,
+    v: &Vector3<f64>,
+) -> Result<Option<nalgebra::Vector2<f64>>, ModelError> {
+    let u = c * v;
+    if u.z <= 0.0 {
+        return Ok(None);
+    }
+    let p = model.project(&u)?;
+    Ok(model.detector().contains(p.x, p.y).then_some(p))
 }
 
 struct ImageOut {
@@ -400,22 +418,18 @@ impl Renderer<'_> {
                 Some(vel) => aberrate(&v_file, vel),
                 None => v_file,
             };
-            let u = c * v;
-            if u.z <= 0.0 {
-                continue;
-            }
-            let p = self
-                .camera
-                .project(&u)
-                .map_err(|source| SimError::Projection {
-                    set,
-                    image,
-                    star_id: star.id,
-                    source,
-                })?;
-            if !d.contains(p.x, p.y) {
-                continue;
-            }
+            let p = match project_star(&self.camera, &c, &v) {
+                Ok(Some(p)) => p,
+                Ok(None) => continue,
+                Err(source) => {
+                    return Err(SimError::Projection {
+                        set,
+                        image,
+                        star_id: star.id,
+                        source,
+                    })
+                }
+            };
             let (s, l) = match noise.as_deref_mut() {
                 Some(rng) => {
                     let ns: f64 = rng.sample(StandardNormal);

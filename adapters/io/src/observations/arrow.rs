@@ -237,6 +237,7 @@ pub fn convert_csv(
         velocity: file.has_velocity(),
         star_id: file_has_column(csv, "star_id")?,
         mag: file_has_column(csv, "mag")?,
+        centroid_sigma: false,
     };
     let mut w = ArrowObservationWriter::create(arrow, columns)?;
     file.try_for_each_row(&mut |row, _| w.write_row(row))?;
@@ -647,6 +648,8 @@ impl<'b> BatchColumns<'b> {
             velocity_kms: self.has_velocity.then(|| [v[8], v[9], v[10]]),
             star_id: self.star_id.filter(|a| !a.is_null(i)).map(|a| a.value(i)),
             mag: self.mag.filter(|a| !a.is_null(i)).map(|a| a.value(i)),
+            // The Arrow schema (docs/spec.md §8.2) does not carry the centroid σ yet.
+            centroid_sigma_px: None,
         })
     }
 }

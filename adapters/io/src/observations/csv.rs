@@ -56,6 +56,8 @@ enum Role {
     V(usize),
     StarId,
     Mag,
+    /// `sigma_s` (0) or `sigma_l` (1).
+    Sigma(usize),
     Ignored,
 }
 
@@ -81,7 +83,9 @@ pub(crate) fn missing_columns(names: &[String]) -> Vec<String> {
 }
 
 /// The optional columns navcal uses or carries by name (docs/spec.md §8.1).
-pub const OPTIONAL_COLUMNS: [&str; 5] = ["vx_kms", "vy_kms", "vz_kms", "star_id", "mag"];
+pub const OPTIONAL_COLUMNS: [&str; 7] = [
+    "vx_kms", "vy_kms", "vz_kms", "star_id", "mag", "sigma_s", "sigma_l",
+];
 
 /// The known optional column an unrecognised header name was probably meant to be
 /// (`vx_km_s`, `VX_KMS`, `vx_kmss` for `vx_kms`): equal after dropping case and `_`, `-`,
@@ -156,6 +160,8 @@ impl Layout {
                 "vz_kms" => Role::V(2),
                 "star_id" if carry_extras => Role::StarId,
                 "mag" if carry_extras => Role::Mag,
+                "sigma_s" if carry_extras => Role::Sigma(0),
+                "sigma_l" if carry_extras => Role::Sigma(1),
                 _ => Role::Ignored,
             });
         }
@@ -188,7 +194,7 @@ impl Layout {
         self.names
             .iter()
             .zip(&self.roles)
-            .filter(|(_, r)| matches!(r, Role::Ignored | Role::StarId | Role::Mag))
+            .filter(|(_, r)| matches!(r, Role::Ignored | Role::StarId | Role::Mag | Role::Sigma(_)))
             .map(|(n, _)| n.clone())
             .collect()
     }
@@ -517,8 +523,11 @@ fn parse_row(layout: &Layout, line: &[u8]) -> Result<ObsRow, (FileErrorKind, Opt
         velocity_kms: None,
         star_id: None,
         mag: None,
+        centroid_sigma_px: None,
     };
     let mut v = [0.0; 3];
+    // A carried σ counts only when both axes parse.
+    let mut sigma = [None; 2];
     let mut rest = line;
     for (i, role) in layout.roles.iter().enumerate() {
         let field = match memchr(b',', rest) {
@@ -555,8 +564,12 @@ fn parse_row(layout: &Layout, line: &[u8]) -> Result<ObsRow, (FileErrorKind, Opt
             Role::V(k) => v[k] = num(field)?,
             Role::StarId => row.star_id = parse_u64(field).ok(),
             Role::Mag => row.mag = parse_f64(field).ok(),
+            Role::Sigma(k) => sigma[k] = parse_f64(field).ok(),
             Role::Ignored => {}
         }
+    }
+    if let [Some(a), Some(b)] = sigma {
+        row.centroid_sigma_px = Some([a, b]);
     }
     if layout.has_velocity {
         row.velocity_kms = Some(v);

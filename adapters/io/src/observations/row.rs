@@ -22,6 +22,9 @@ pub struct ObsRow {
     pub star_id: Option<u64>,
     /// Carried column `mag`, when present and a number.
     pub mag: Option<f64>,
+    /// Carried columns `sigma_s, sigma_l`: the centroid's standard deviation per axis (px),
+    /// when both are present and numbers (written by `navcal identify`, docs/spec.md §8.1).
+    pub centroid_sigma_px: Option<[f64; 2]>,
 }
 
 impl ObsRow {

@@ -16,6 +16,8 @@ pub struct OutputColumns {
     pub velocity: bool,
     pub star_id: bool,
     pub mag: bool,
+    /// `sigma_s, sigma_l` (the centroid σ, px).
+    pub centroid_sigma: bool,
 }
 
 impl OutputColumns {
@@ -26,6 +28,7 @@ impl OutputColumns {
             velocity: rows.first().is_some_and(|r| r.velocity_kms.is_some()),
             star_id: rows.iter().any(|r| r.star_id.is_some()),
             mag: rows.iter().any(|r| r.mag.is_some()),
+            centroid_sigma: rows.iter().any(|r| r.centroid_sigma_px.is_some()),
         }
     }
 
@@ -39,6 +42,9 @@ impl OutputColumns {
         }
         if self.mag {
             h.push("mag");
+        }
+        if self.centroid_sigma {
+            h.extend(["sigma_s", "sigma_l"]);
         }
         h.join(",")
     }
@@ -149,6 +155,14 @@ impl<W: Write> ObservationWriter<W> {
             line.push(',');
             if let Some(m) = row.mag.filter(|m| m.is_finite()) {
                 line.push_str(self.buf.format_finite(m));
+            }
+        }
+        if self.columns.centroid_sigma {
+            for k in 0..2 {
+                line.push(',');
+                if let Some(sg) = row.centroid_sigma_px.filter(|sg| sg[k].is_finite()) {
+                    line.push_str(self.buf.format_finite(sg[k]));
+                }
             }
         }
         line.push('\n');
