@@ -6,6 +6,7 @@
 mod bench;
 mod calibrate;
 mod compare;
+mod identify;
 mod report;
 mod sim;
 mod study;
@@ -50,6 +51,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Convert an observation CSV to the binary Arrow IPC format `calibrate` also reads.
     Convert(calibrate::ConvertArgs),
+    /// Identify detected stars against a catalog from a prior attitude and mounting (docs/spec.md §14.4).
+    Identify(identify::IdentifyArgs),
 }
 
 fn main() -> ExitCode {
@@ -73,6 +76,7 @@ fn main() -> ExitCode {
         Command::Study(a) => study::study_cmd(a),
         Command::Bench(a) => bench::bench_cmd(a),
         Command::Convert(a) => calibrate::convert(a),
+        Command::Identify(a) => identify::identify_cmd(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

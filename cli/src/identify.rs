@@ -1,0 +1,141 @@
+//! `navcal identify` (docs/spec.md §14.4): reads the camera, stars and attitude files and a
+//! catalog, identifies the stars (navcal_images::identify) and writes the observation file
+//! and the per-image report.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+
+use navcal_images::identify::attitude_input::read_attitudes;
+use navcal_images::identify::catalog_choice::open_catalog;
+use navcal_images::identify::output::{write_observation_file, write_report};
+use navcal_images::identify::stars_input::read_stars;
+use navcal_images::identify::{identify, join_inputs, IdentifyOptions, PriorMode};
+use navcal_io::camera_file::CameraFile;
+
+const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
+
+#[derive(Args, Debug)]
+#[command(after_help = "Examples:
+  navcal identify --camera camera.toml --stars STARS.csv --attitude attitude.csv --catalog synthetic --out obs.csv
+  navcal identify --camera camera.toml --stars STARS.csv --attitude attitude.csv --catalog hip2.dat --mag-limit 7 --prior per-image --out obs.csv --report report.csv
+
+--prior common: the batch shares one error (the mounting is off): each image with enough stars is
+solved on its own, the solutions vote, and the agreed rotation is applied to every image, even one
+with a single star. --prior per-image: each image's attitude is off on its own; an image with fewer
+than --min-stars matched stars is reported unidentified. --prior auto (default): common when at
+least half of the solved images agree, and per image for an image that disagrees; per image when
+they do not agree. The observation file keeps the telemetry attitude; the report gives the
+correction (docs/spec.md §14.4).")]
+pub struct IdentifyArgs {
+    /// Camera description (TOML, docs/spec.md §8.3): detector, mounting and internal model of the prior.
+    #[arg(long)]
+    pub camera: PathBuf,
+    /// Detected stars (`image,file,s,l,sigma_s,sigma_l,flux,snr,...,flags`, docs/spec.md §14.3).
+    #[arg(long)]
+    pub stars: PathBuf,
+    /// Telemetry attitudes (`image,file,q0,q1,q2,q3[,t]`, scalar first, inertial → ADCS).
+    #[arg(long)]
+    pub attitude: PathBuf,
+    /// `synthetic[:SEED[:COUNT[:MAG_LIMIT]]]` (the simulation's catalog; `synthetic` is the
+    /// scenario default) or a catalog file: Tycho-2 `tyc2.dat`, Hipparcos `hip2.dat`, Gaia
+    /// `GDR3` binary, or CSV `ra_deg,dec_deg,mag`.
+    #[arg(long)]
+    pub catalog: String,
+    /// Format of the catalog file (tycho2 | hip2 | gaia | csv; detected when omitted).
+    #[arg(long)]
+    pub catalog_format: Option<String>,
+    /// Observation file to write (CSV, docs/spec.md §8.1, with star_id, mag, sigma_s, sigma_l).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Per-image report CSV (default: the --out path with `.report.csv`).
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// common | per-image | auto
+    #[arg(long, default_value = "auto", value_parser = |s: &str| s.parse::<PriorMode>())]
+    pub prior: PriorMode,
+    /// Faintest catalog magnitude predicted.
+    #[arg(long, default_value_t = 12.0, allow_negative_numbers = true)]
+    pub mag_limit: f64,
+    /// Observation epoch, Julian years (catalog proper motion).
+    #[arg(long, default_value_t = 2016.0)]
+    pub epoch: f64,
+    /// Largest prior error searched, degrees.
+    #[arg(long, default_value_t = 0.6, allow_negative_numbers = true)]
+    pub max_prior_error_deg: f64,
+    /// Match tolerance, px.
+    #[arg(long, default_value_t = 3.0, allow_negative_numbers = true)]
+    pub tolerance_px: f64,
+    /// Matched stars an image needs to be identified on its own.
+    #[arg(long, default_value_t = 4)]
+    pub min_stars: usize,
+    /// Largest |catalog − measured| magnitude after the batch zero point.
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    pub max_mag_diff: f64,
+    /// Detections below this SNR are not used.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub min_snr: f64,
+}
+
+pub fn identify_cmd(a: IdentifyArgs) -> Result<()> {
+    let camera = CameraFile::read(&a.camera)?;
+    let stars = read_stars(&a.stars)?;
+    let attitudes = read_attitudes(&a.attitude)?;
+    let images = join_inputs(&stars, &a.stars, &attitudes)?;
+    let catalog = open_catalog(&a.catalog, a.catalog_format.as_deref())
+        .with_context(|| format!("catalog {}", a.catalog))?;
+    let opts = IdentifyOptions {
+        mode: a.prior,
+        mag_limit: a.mag_limit,
+        epoch_jyear: a.epoch,
+        max_prior_error_deg: a.max_prior_error_deg,
+        tolerance_px: a.tolerance_px,
+        min_stars: a.min_stars,
+        max_mag_diff: a.max_mag_diff,
+        min_snr: a.min_snr,
+        ..IdentifyOptions::default()
+    };
+    let id = identify(&camera, catalog.as_ref(), &images, &opts)?;
+    let report = a.report.clone().unwrap_or_else(|| {
+        let mut p = a.out.clone().into_os_string();
+        p.push(".report.csv");
+        PathBuf::from(p)
+    });
+    let rows = write_observation_file(&a.out, &images, &id)?;
+    write_report(&report, &id)?;
+    eprintln!(
+        "navcal: identified {} of {} images, {rows} stars of {} detections (prior {}); report {}",
+        id.identified_images(),
+        id.images.len(),
+        stars.detections.len(),
+        a.prior.name(),
+        report.display()
+    );
+    match &id.common {
+        Some(c) => {
+            let v = c.rotation_vector() / ARCSEC;
+            eprintln!(
+                "navcal: common correction {:.1}\" (camera axes {:.1}, {:.1}, {:.1} arcsec), agreed by {} of {} solved images",
+                v.norm(),
+                v.x,
+                v.y,
+                v.z,
+                c.images_agreeing,
+                c.images_solved
+            );
+            if let Some(m) = c.mounting {
+                let [p, r, y] = m.degrees();
+                eprintln!("navcal: mounting implied: pitch {p:.6} roll {r:.6} yaw {y:.6} deg");
+            }
+        }
+        None => eprintln!("navcal: no common correction; images corrected one by one"),
+    }
+    if let Some(zp) = id.zero_point {
+        eprintln!(
+            "navcal: magnitude zero point {zp:.3}; {} matches rejected beyond {} mag",
+            id.rejected_by_magnitude, a.max_mag_diff
+        );
+    }
+    Ok(())
+}
