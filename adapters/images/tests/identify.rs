@@ -237,6 +237,12 @@ magnitude; {elapsed:?}",
             (1..=2).contains(&i.detections.len()) && matches!(x.status, ImageStatus::Identified(_))
         })
         .count();
+    let small_all = b
+        .images
+        .iter()
+        .filter(|i| (1..=2).contains(&i.detections.len()))
+        .count();
+    eprintln!("images with 1–2 detections: {small} of {small_all} identified");
     assert!(small > 20, "{small} images with 1–2 detections identified");
 }
 

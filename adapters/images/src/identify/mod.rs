@@ -17,7 +17,10 @@
 //!    and corrects on its own every image whose solution disagrees; otherwise it works per
 //!    image. `per-image`: each image's own rotation; an image that cannot be solved is
 //!    reported unidentified, never guessed;
-//! 3. final assignment in pixels and magnitude consistency (`assign`).
+//! 3. final assignment in pixels (within twice the tolerance under the common rotation,
+//!    which leaves each image its attitude error), a refit of the image's rotation to its
+//!    pairs (in tilt only under the common rotation) and a second assignment, then magnitude
+//!    consistency over the batch (`assign`).
 //!
 //! The correction reported for an image is `ε` in ADCS axes, `A_corrected = exp([ε]×) A`
 //! (the sign of docs/spec.md §11.1's ε), from `E = Mᵀ R M`. The observation file keeps the

@@ -6,8 +6,8 @@
 //! estimator's Wahba solver. A rotation is scored by how many detections then land within
 //! the tolerance of a catalog star (uniquely), refined by Wahba over those matches and
 //! scored again. The best rotation is accepted only when it matches at least `min_stars`
-//! detections and no rotation distinct from it matches as many; otherwise the image is not
-//! identified — never guessed.
+//! detections and no other solution (sharing fewer than two identities with it) matches as
+//! many; otherwise the image is not identified — never guessed.
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use navcal_catalogs::angular_separation;
