@@ -7,6 +7,7 @@ mod bench;
 mod calibrate;
 mod compare;
 mod extract;
+mod identify;
 mod render;
 mod report;
 mod sim;
@@ -56,6 +57,8 @@ enum Command {
     Render(render::RenderArgs),
     /// Convert an observation CSV to the binary Arrow IPC format `calibrate` also reads.
     Convert(calibrate::ConvertArgs),
+    /// Identify detected stars against a catalog from a prior attitude and mounting (docs/spec.md §14.4).
+    Identify(identify::IdentifyArgs),
 }
 
 fn main() -> ExitCode {
@@ -81,6 +84,7 @@ fn main() -> ExitCode {
         Command::Convert(a) => calibrate::convert(a),
         Command::Extract(a) => extract::extract_cmd(a),
         Command::Render(a) => render::render_cmd(a),
+        Command::Identify(a) => identify::identify_cmd(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -8,6 +8,7 @@
 
 pub mod extract;
 pub mod formats;
+pub mod identify;
 pub mod raster;
 pub mod render;
 

@@ -1,6 +1,6 @@
 //! Byte-level line reading and field parsing shared by the CSV readers (observations,
-//! pixels/LOS, and the stars file of navcal-images): one reusable buffer, CR/LF handling,
-//! trimming, strict number parsing.
+//! pixels/LOS, and navcal-images' stars and attitude files): one reusable buffer, CR/LF
+//! handling, trimming, strict number parsing.
 
 use std::io::{self, Read};
 
@@ -10,7 +10,7 @@ use crate::error::FileErrorKind;
 
 const READ_BUFFER: usize = 1 << 20;
 /// Longest accepted line: a longer one is an error, not an unbounded buffer.
-pub(crate) const MAX_LINE: usize = 1 << 26;
+pub const MAX_LINE: usize = 1 << 26;
 
 /// Reads a file line by line through one reusable buffer.
 pub struct LineReader<R> {

@@ -19,7 +19,7 @@ use std::ops::BitOr;
 use std::str::FromStr;
 
 pub use background::Background;
-pub use stars_file::{read_stars, StarRow, StarsWriter, STARS_COLUMNS};
+pub use stars_file::{read_stars, read_stars_with_lines, StarRow, StarsWriter, STARS_COLUMNS};
 
 use crate::raster::Image;
 use centroid::{weighted_centroid, WindowPixel};

@@ -95,6 +95,15 @@ impl StarsWriter {
 
 /// Reads every row of a stars file.
 pub fn read_stars(path: impl AsRef<Path>) -> Result<Vec<StarRow>, FileError> {
+    Ok(read_stars_with_lines(path)?
+        .into_iter()
+        .map(|(_, r)| r)
+        .collect())
+}
+
+/// Reads every row of a stars file with its file line (the header is line 1), for readers
+/// that report rows by line (identification).
+pub fn read_stars_with_lines(path: impl AsRef<Path>) -> Result<Vec<(u64, StarRow)>, FileError> {
     let path = path.as_ref();
     let file = File::open(path).map_err(|e| FileError::io(path, e))?;
     let mut reader = LineReader::new(file);
@@ -200,11 +209,14 @@ pub fn read_stars(path: impl AsRef<Path>) -> Result<Vec<StarRow>, FileError> {
                 FileErrorKind::Invalid("a centroid σ cannot be negative".into()),
             ));
         }
-        rows.push(StarRow {
-            image: int(0)?,
-            file: String::from_utf8_lossy(fields[col[1]]).trim().to_string(),
-            star,
-        });
+        rows.push((
+            line_no,
+            StarRow {
+                image: int(0)?,
+                file: String::from_utf8_lossy(fields[col[1]]).trim().to_string(),
+                star,
+            },
+        ));
     }
     Ok(rows)
 }
