@@ -17,9 +17,13 @@ use navcal_io::camera_file::CameraFile;
 const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 
 #[derive(Args, Debug)]
-#[command(after_help = "Examples:
-  navcal identify --camera camera.toml --stars STARS.csv --attitude attitude.csv --catalog synthetic --out obs.csv
-  navcal identify --camera camera.toml --stars STARS.csv --attitude attitude.csv --catalog hip2.dat --mag-limit 7 --prior per-image --out obs.csv --report report.csv
+#[command(
+    after_help = "Examples (on the stars of `navcal extract --camera render/camera.toml --out stars.csv render/`,
+after `navcal render adapters/images/configs/render-small.toml --out render/`):
+  navcal identify --camera render/camera.toml --stars stars.csv --attitude render/attitude.csv --catalog synthetic --out ident.csv
+  navcal identify --camera render/camera.toml --stars stars.csv --attitude render/attitude.csv --catalog synthetic --prior per-image --out ident.csv --report ident-report.csv
+With a catalog file: --catalog hip2.dat --mag-limit 7 (Tycho-2, Hipparcos, Gaia or CSV; --catalog-format when
+the kind is not detected).
 
 --prior common: the batch shares one error (the mounting is off): each image with enough stars is
 solved on its own, the solutions vote, and the agreed rotation is applied to every image, even one
@@ -27,7 +31,8 @@ with a single star. --prior per-image: each image's attitude is off on its own; 
 than --min-stars matched stars is reported unidentified. --prior auto (default): common when at
 least half of the solved images agree, and per image for an image that disagrees; per image when
 they do not agree. The observation file keeps the telemetry attitude; the report gives the
-correction (docs/spec.md §14.4).")]
+correction (docs/spec.md §14.4)."
+)]
 pub struct IdentifyArgs {
     /// Camera description (TOML, docs/spec.md §8.3): detector, mounting and internal model of the prior.
     #[arg(long)]

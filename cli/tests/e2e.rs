@@ -516,7 +516,8 @@ tag = "table-1 set"
         out.to_str().unwrap(),
     ]);
     let report: navcal_lab::compare::CompareReport =
-        serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
+        navcal_io::nonfinite::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap())
+            .unwrap();
     let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
     assert!(md.contains("pitch~x0") && md.contains("roll~y0"), "{md}");
     let kappa = |label: &str| {

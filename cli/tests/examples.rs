@@ -170,7 +170,8 @@ fn run(dir: &Path, ex: &Example) {
 }
 
 /// The files the help examples name (`camera.toml`, `obs.csv`, …), from a small simulation,
-/// and the images of the small rendering (`render/`), so each example runs as written.
+/// and the images of the small rendering (`render/`) and their stars (`stars.csv`), so each
+/// example runs as written.
 fn help_fixtures(dir: &Path) {
     let o = Command::new(env!("CARGO_BIN_EXE_navcal"))
         .args([
@@ -178,6 +179,19 @@ fn help_fixtures(dir: &Path) {
             "adapters/images/configs/render-small.toml",
             "--out",
             "render",
+        ])
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new(env!("CARGO_BIN_EXE_navcal"))
+        .args([
+            "extract",
+            "--camera",
+            "render/camera.toml",
+            "--out",
+            "stars.csv",
+            "render/",
         ])
         .current_dir(dir)
         .output()
