@@ -15,12 +15,9 @@ use navcal_io::observations::csv::near_miss;
 use navcal_io::observations::skipped::{BadRows, SkippedRows};
 use navcal_io::pixels::{run_los, Frame};
 use navcal_models::camera::registry;
-use navcal_models::problems::{AttitudeCorrection, CalibrationProblem};
-use navcal_models::schemes;
-use navcal_pipeline::{
-    self as pipeline, self, robust_by_name, solver_by_name, starting_camera, CalibrateConfig,
-    ModelChoice,
-};
+use navcal_models::problems::AttitudeCorrection;
+use navcal_pipeline::request::CalibrationRequest;
+use navcal_pipeline::{self as pipeline};
 
 #[derive(Args, Debug)]
 #[command(after_help = "Examples:
@@ -151,105 +148,43 @@ fn model_name(s: &str) -> Result<String, String> {
 }
 
 /// `--degree` when a model that takes one is given none.
-const DEFAULT_DEGREE: u32 = 3;
+const DEFAULT_DEGREE: u32 = navcal_pipeline::request::DEFAULT_DEGREE;
 
-/// `--robust-k` when `--robust` is given without it.
-const DEFAULT_ROBUST_K: f64 = 5.0;
-
-/// The flag values `calibrate` runs with, after the checks docs/spec.md §9 makes on their
-/// values and combinations: a value out of range or a flag that the others make meaningless
-/// is an error, never silently ignored.
-fn checked_flags(a: &CalibrateArgs) -> Result<(u32, f64)> {
-    let positive = |flag: &str, v: Option<f64>, unit: &str| -> Result<()> {
-        match v {
-            Some(x) if !(x.is_finite() && x > 0.0) => {
-                bail!("{flag} {x}: must be a positive number of {unit}")
-            }
-            _ => Ok(()),
+impl CalibrateArgs {
+    /// The flags that choose how to calibrate, for the pipeline's request.
+    fn request(&self) -> CalibrationRequest {
+        CalibrationRequest {
+            scheme: self.scheme.clone(),
+            model: self.model.clone(),
+            degree: self.degree,
+            solver: self.solver.clone(),
+            centroid_sigma_px: self.centroid_sigma_px,
+            attitude_sigma_arcsec: self.attitude_sigma_arcsec,
+            robust: self.robust.clone(),
+            robust_k: self.robust_k,
+            fix: self.fix.clone(),
+            free: self.free.clone(),
+            threads: self.threads,
         }
-    };
-    positive("--centroid-sigma-px", a.centroid_sigma_px, "pixels")?;
-    positive(
-        "--attitude-sigma-arcsec",
-        a.attitude_sigma_arcsec,
-        "arcseconds",
-    )?;
-    positive("--robust-k", a.robust_k, "robust standard deviations")?;
-    if a.attitude_out.is_some() && a.attitude_sigma_arcsec.is_none() {
-        bail!("--attitude-out needs --attitude-sigma-arcsec: the per-image attitude corrections are estimated only when the attitude error is modelled (give its σ per axis in arcseconds)");
     }
-    if a.robust_k.is_some() && a.robust == "none" {
-        bail!("--robust-k has no effect without a robust loss: add --robust huber|cauchy|clip, or drop --robust-k");
-    }
-    let kind = registry::kind(&a.model)?;
-    if let (Some(d), None) = (a.degree, &kind.degrees) {
-        bail!(
-            "--degree {d}: model `{}` has no degree (models with one: {})",
-            kind.name,
-            registry::kinds()
-                .iter()
-                .filter(|k| k.degrees.is_some())
-                .map(|k| k.name)
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
-    }
-    Ok((
-        a.degree.unwrap_or(DEFAULT_DEGREE),
-        a.robust_k.unwrap_or(DEFAULT_ROBUST_K),
-    ))
 }
 
 pub fn calibrate(a: CalibrateArgs) -> Result<()> {
-    let (degree, robust_k) = checked_flags(&a)?;
-    let camera = CameraFile::read(&a.camera)?;
-    let mut scheme = navcal_models::schemes::by_name(&a.scheme)?;
-    scheme.name = a.scheme.clone();
-    let model = ModelChoice::from_cli(&a.model, degree)
-        .map_err(|e| anyhow::anyhow!("--model {} --degree {degree}: {e}", a.model))?;
-    let (mounting0, internal0) = match &a.from {
-        Some(p) => {
-            let c = Calibration::read(p)?;
-            if c.internal.detector() != &camera.detector {
-                bail!(
-                    "{}: its detector {:?} differs from the camera file's {:?}",
-                    p.display(),
-                    c.internal.detector(),
-                    camera.detector
-                );
-            }
-            (c.mounting(), c.internal)
-        }
-        None => (camera.mounting, camera.internal.clone()),
-    };
-    let start = starting_camera(internal0.as_ref(), model)
-        .context("building the starting internal model")?;
-    let params = CalibrationProblem::new(start.as_ref(), 1.0).parameters_owned();
-    if let Some(both) = a.fix.iter().find(|n| a.free.contains(n)) {
-        bail!("--fix and --free both name `{both}`");
+    let request = a.request();
+    // The request checks the flags again in `prepare`; checking first keeps a bad flag
+    // reported before any file is read.
+    request.checked()?;
+    if a.attitude_out.is_some() && a.attitude_sigma_arcsec.is_none() {
+        bail!("--attitude-out needs --attitude-sigma-arcsec: the per-image attitude corrections are estimated only when the attitude error is modelled (give its σ per axis in arcseconds)");
     }
-    let fixed: Vec<String> = model
-        .kind()
-        .default_fixed
-        .iter()
-        .map(|n| n.to_string())
-        .filter(|n| !a.free.contains(n))
-        .chain(a.fix.iter().cloned())
-        .collect();
-    let scheme_name = scheme.name.clone();
-    let mut scheme = schemes::with_fixed_and_freed(scheme, &params, &fixed, &a.free)
-        .map_err(|e| anyhow::anyhow!("--fix/--free: {e}"))?;
-    // The JSON's `scheme` stays the `--scheme` name; the free sets are in each stage.
-    scheme.name = scheme_name;
-    let cfg = CalibrateConfig {
-        scheme,
-        model,
-        solver: solver_by_name(&a.solver)?,
-        centroid_sigma_px: a.centroid_sigma_px,
-        attitude_sigma_arcsec: a.attitude_sigma_arcsec,
-        robust: robust_by_name(&a.robust, robust_k)?,
-        screen: true,
+    let camera = CameraFile::read(&a.camera)?;
+    let from = match &a.from {
+        Some(p) => Some((p.as_path(), Calibration::read(p)?)),
+        None => None,
     };
+    let prepared = request.prepare(&camera, from.as_ref().map(|(p, c)| (*p, c)))?;
+    let (degree, robust_k) = (prepared.degree, prepared.robust_k);
+    let cfg = &prepared.cfg;
     let mut file = ObservationInput::open(&a.obs, camera.detector)?
         .with_bad_rows(bad_rows_policy(a.skip_bad_rows));
     let stats = file.scan(!a.no_spill, a.scratch_dir.as_deref())?;
@@ -274,27 +209,7 @@ grouped by image through the scratch file for the per-image attitude term",
             );
         }
     }
-    let threads = a.threads;
-    let free = cfg
-        .scheme
-        .stages
-        .iter()
-        .map(|st| {
-            navcal_estimator::Mask::from_selectors(&params, &st.free)
-                .map(|m| m.n_free())
-                .unwrap_or(0)
-        })
-        .max()
-        .unwrap_or(0);
-    if (stats.rows as usize) * 2 < free + 1 {
-        bail!(
-            "{}: too few observations: {} rows give {} residuals for {} free parameters",
-            a.obs.display(),
-            stats.rows,
-            stats.rows * 2,
-            free
-        );
-    }
+    prepared.check_rows(&a.obs.display().to_string(), stats.rows)?;
     let mut attitude_file = match &a.attitude_out {
         Some(p) => Some(AttitudeWriter::create(p)?),
         None => None,
@@ -310,16 +225,7 @@ grouped by image through the scratch file for the per-image attitude term",
         None => None,
     };
     let run = match &a.checkpoint {
-        None => pipeline::calibrate_resumable_threads(
-            &mounting0,
-            start.as_ref(),
-            file,
-            &cfg,
-            threads,
-            None,
-            &mut |_| Ok(()),
-            attitudes,
-        ),
+        None => prepared.run(file, None, &mut |_| Ok(()), attitudes),
         Some(dir) => {
             let mut fp = Fingerprint::new();
             fp.file(&a.obs)?;
@@ -345,10 +251,10 @@ grouped by image through the scratch file for the per-image attitude term",
             ));
             // The thread count changes the rounding of the merged sums; a resumed run must
             // use the one it started with to give the identical result.
-            let resolved = if threads == 0 {
+            let resolved = if a.threads == 0 {
                 rayon::current_num_threads()
             } else {
-                threads
+                a.threads
             };
             if resolved != 1 {
                 fp.text(&format!("threads={resolved}"));
@@ -357,22 +263,12 @@ grouped by image through the scratch file for the per-image attitude term",
             if resume.is_some() {
                 eprintln!("navcal: resuming from {}", dir.join("state.json").display());
             }
-            pipeline::calibrate_resumable_threads(
-                &mounting0,
-                start.as_ref(),
-                file,
-                &cfg,
-                threads,
-                resume,
-                &mut |st| store.save(st),
-                attitudes,
-            )
+            prepared.run(file, resume, &mut |st| store.save(st), attitudes)
         }
     }
     .with_context(|| format!("calibrating from {}", a.obs.display()))?;
-    let calib = pipeline::to_calibration(
+    let calib = prepared.finish(
         &run,
-        &cfg,
         InputInfo {
             obs_file: a.obs.display().to_string(),
             rows: stats.rows,
@@ -426,7 +322,7 @@ grouped by image through the scratch file for the per-image attitude term",
             a.out.display()
         );
     }
-    crate::report::print_outcome(&run, &cfg, start.focal_px());
+    crate::report::print_outcome(&run, cfg, prepared.start.focal_px());
     if !calib.flagged.is_empty() {
         eprintln!(
             "navcal: robust loss flagged {} of {} rows (listed in {})",

@@ -1,0 +1,261 @@
+//! A calibration asked for by the names and values of the `calibrate` flags (docs/spec.md §9):
+//! the checks on their values and combinations, the model chosen by (name, degree), the
+//! starting camera (camera file, or an earlier calibration), the model kind's default-fixed
+//! parameters merged with `--fix`/`--free`, the scheme, solver and robust loss by name, the
+//! too-few-rows check, the run and its calibration file with the verdict. `navcal calibrate`
+//! and the Python package both call it, so they calibrate the same way.
+
+use std::path::Path;
+
+use navcal_estimator::{EstimationError, Mask, ObservationSource, Parameter, SchemeState};
+use navcal_io::calib_file::{Calibration, InputInfo};
+use navcal_io::camera_file::CameraFile;
+use navcal_models::camera::{registry, CameraModel};
+use navcal_models::frames::Mounting;
+use navcal_models::problems::CalibrationProblem;
+use navcal_models::{schemes, Observation};
+
+use crate::{
+    calibrate_resumable_threads, robust_by_name, solver_by_name, starting_camera, to_calibration,
+    AttitudeSink, CalibrateConfig, CalibrationRun, ModelChoice, PipelineError,
+};
+
+/// `--degree` when a model that takes one is given none.
+pub const DEFAULT_DEGREE: u32 = 3;
+
+/// `--robust-k` when `--robust` is given without it.
+pub const DEFAULT_ROBUST_K: f64 = 5.0;
+
+/// The `calibrate` flags that choose how to calibrate, as given (docs/spec.md §9).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CalibrationRequest {
+    pub scheme: String,
+    pub model: String,
+    pub degree: Option<u32>,
+    pub solver: String,
+    pub centroid_sigma_px: Option<f64>,
+    pub attitude_sigma_arcsec: Option<f64>,
+    pub robust: String,
+    pub robust_k: Option<f64>,
+    pub fix: Vec<String>,
+    pub free: Vec<String>,
+    /// Threads that fold each pass (0: one per core).
+    pub threads: usize,
+}
+
+impl Default for CalibrationRequest {
+    /// The flags' defaults: stepwise, cubic polynomial, Gauss-Newton, unit weights.
+    fn default() -> Self {
+        Self {
+            scheme: "stepwise".into(),
+            model: "polynomial".into(),
+            degree: None,
+            solver: "gauss-newton".into(),
+            centroid_sigma_px: None,
+            attitude_sigma_arcsec: None,
+            robust: "none".into(),
+            robust_k: None,
+            fix: Vec::new(),
+            free: Vec::new(),
+            threads: 0,
+        }
+    }
+}
+
+fn config(msg: String) -> PipelineError {
+    PipelineError::Config(msg)
+}
+
+impl CalibrationRequest {
+    /// The degree and robust threshold the request runs with, after the checks of
+    /// docs/spec.md §9: a value out of range or a flag the others make meaningless is an
+    /// error, never silently ignored.
+    pub fn checked(&self) -> Result<(u32, f64), PipelineError> {
+        let positive = |flag: &str, v: Option<f64>, unit: &str| match v {
+            Some(x) if !(x.is_finite() && x > 0.0) => Err(config(format!(
+                "{flag} {x}: must be a positive number of {unit}"
+            ))),
+            _ => Ok(()),
+        };
+        positive("--centroid-sigma-px", self.centroid_sigma_px, "pixels")?;
+        positive(
+            "--attitude-sigma-arcsec",
+            self.attitude_sigma_arcsec,
+            "arcseconds",
+        )?;
+        positive("--robust-k", self.robust_k, "robust standard deviations")?;
+        if self.robust_k.is_some() && self.robust == "none" {
+            return Err(config("--robust-k has no effect without a robust loss: add --robust huber|cauchy|clip, or drop --robust-k".into()));
+        }
+        let kind = registry::kind(&self.model)?;
+        if let (Some(d), None) = (self.degree, &kind.degrees) {
+            return Err(config(format!(
+                "--degree {d}: model `{}` has no degree (models with one: {})",
+                kind.name,
+                registry::kinds()
+                    .iter()
+                    .filter(|k| k.degrees.is_some())
+                    .map(|k| k.name)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
+        Ok((
+            self.degree.unwrap_or(DEFAULT_DEGREE),
+            self.robust_k.unwrap_or(DEFAULT_ROBUST_K),
+        ))
+    }
+
+    /// Everything the run needs before the observations: the checked flags, the starting
+    /// camera from `camera` or from the earlier calibration `from` (its origin names it in
+    /// errors), the stages with their free sets, solver and robust loss.
+    pub fn prepare(
+        &self,
+        camera: &CameraFile,
+        from: Option<(&Path, &Calibration)>,
+    ) -> Result<Prepared, PipelineError> {
+        let (degree, robust_k) = self.checked()?;
+        let mut scheme = schemes::by_name(&self.scheme).map_err(|e| config(e.to_string()))?;
+        scheme.name = self.scheme.clone();
+        let model = ModelChoice::from_cli(&self.model, degree)
+            .map_err(|e| config(format!("--model {} --degree {degree}: {e}", self.model)))?;
+        let (mounting0, internal0) = match from {
+            Some((p, c)) => {
+                if c.internal.detector() != &camera.detector {
+                    return Err(config(format!(
+                        "{}: its detector {:?} differs from the camera file's {:?}",
+                        p.display(),
+                        c.internal.detector(),
+                        camera.detector
+                    )));
+                }
+                (c.mounting(), c.internal.clone())
+            }
+            None => (camera.mounting, camera.internal.clone()),
+        };
+        let start = starting_camera(internal0.as_ref(), model)
+            .map_err(|e| config(format!("building the starting internal model: {e}")))?;
+        let params = CalibrationProblem::new(start.as_ref(), 1.0).parameters_owned();
+        if let Some(both) = self.fix.iter().find(|n| self.free.contains(n)) {
+            return Err(config(format!("--fix and --free both name `{both}`")));
+        }
+        let fixed: Vec<String> = model
+            .kind()
+            .default_fixed
+            .iter()
+            .map(|n| n.to_string())
+            .filter(|n| !self.free.contains(n))
+            .chain(self.fix.iter().cloned())
+            .collect();
+        let scheme_name = scheme.name.clone();
+        let mut scheme = schemes::with_fixed_and_freed(scheme, &params, &fixed, &self.free)
+            .map_err(|e| config(format!("--fix/--free: {e}")))?;
+        // The JSON's `scheme` stays the `--scheme` name; the free sets are in each stage.
+        scheme.name = scheme_name;
+        let cfg = CalibrateConfig {
+            scheme,
+            model,
+            solver: solver_by_name(&self.solver)?,
+            centroid_sigma_px: self.centroid_sigma_px,
+            attitude_sigma_arcsec: self.attitude_sigma_arcsec,
+            robust: robust_by_name(&self.robust, robust_k)?,
+            screen: true,
+        };
+        Ok(Prepared {
+            cfg,
+            mounting0,
+            start,
+            params,
+            degree,
+            robust_k,
+            threads: self.threads,
+        })
+    }
+}
+
+/// A checked request with its starting point: what [`Prepared::run`] solves from.
+#[derive(Debug)]
+pub struct Prepared {
+    pub cfg: CalibrateConfig,
+    pub mounting0: Mounting,
+    /// The starting internal model, of the kind to estimate.
+    pub start: Box<dyn CameraModel>,
+    /// The parameters of the problem, mounting angles first.
+    pub params: Vec<Parameter>,
+    pub degree: u32,
+    pub robust_k: f64,
+    pub threads: usize,
+}
+
+impl Prepared {
+    /// The most parameters any stage frees.
+    pub fn max_free(&self) -> usize {
+        self.cfg
+            .scheme
+            .stages
+            .iter()
+            .map(|st| {
+                Mask::from_selectors(&self.params, &st.free)
+                    .map(|m| m.n_free())
+                    .unwrap_or(0)
+            })
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// The too-few-rows check: `rows` observations of `origin` give two residuals each,
+    /// which must outnumber the free parameters of every stage.
+    pub fn check_rows(&self, origin: &str, rows: u64) -> Result<(), PipelineError> {
+        let free = self.max_free();
+        if (rows as usize) * 2 < free + 1 {
+            return Err(config(format!(
+                "{origin}: too few observations: {rows} rows give {} residuals for {free} free parameters",
+                rows * 2
+            )));
+        }
+        Ok(())
+    }
+
+    /// Runs the scheme over `source` (resuming from `resume`, saving each state through
+    /// `save`; `attitudes` receives the per-image attitude corrections).
+    pub fn run<S: ObservationSource<Observation>>(
+        &self,
+        source: S,
+        resume: Option<SchemeState>,
+        save: &mut dyn FnMut(&SchemeState) -> Result<(), EstimationError>,
+        attitudes: Option<&mut AttitudeSink<'_>>,
+    ) -> Result<CalibrationRun, PipelineError> {
+        calibrate_resumable_threads(
+            &self.mounting0,
+            self.start.as_ref(),
+            source,
+            &self.cfg,
+            self.threads,
+            resume,
+            save,
+            attitudes,
+        )
+    }
+
+    /// The calibration file of a run (with its verdict) from this request.
+    pub fn finish(&self, run: &CalibrationRun, input: InputInfo) -> Calibration {
+        to_calibration(run, &self.cfg, input)
+    }
+}
+
+/// The whole calibration in one call: prepare, check the row count, run, and the
+/// calibration file. `input` describes the observations for the file (its `rows` is the
+/// count the too-few-rows check uses).
+pub fn run<S: ObservationSource<Observation>>(
+    request: &CalibrationRequest,
+    camera: &CameraFile,
+    from: Option<(&Path, &Calibration)>,
+    source: S,
+    input: InputInfo,
+) -> Result<(Calibration, CalibrationRun), PipelineError> {
+    let prepared = request.prepare(camera, from)?;
+    prepared.check_rows(&input.obs_file, input.rows)?;
+    let run = prepared.run(source, None, &mut |_| Ok(()), None)?;
+    let calib = prepared.finish(&run, input);
+    Ok((calib, run))
+}
