@@ -1,8 +1,9 @@
-//! Observation files (docs/spec.md §8): the row type (`row`), the validation every reader applies
+//! Observation files (docs/spec.md §8) and observations in memory as columns (`columns`): the row type (`row`), the validation every reader applies
 //! (`validate`), the bad-row policy (`skipped`), the CSV reader (`csv`) and writer (`writer`), the Arrow IPC reader and
 //! writer (`arrow`), and the spill file of validated observations (`spill`).
 
 pub mod arrow;
+pub mod columns;
 pub mod csv;
 pub mod row;
 pub mod skipped;

@@ -1,0 +1,229 @@
+//! Observations already in memory as columns (docs/spec.md §8.1's names: a DataFrame, an
+//! Arrow table, numpy arrays handed over by the Python package), checked row by row with the
+//! same validation as the file readers. Row `i` is reported as line `i + 2`, as in an Arrow
+//! file (the header would be line 1), and each column by its 1-based position.
+
+use std::path::Path;
+
+use navcal_models::frames::Detector;
+use navcal_models::Observation;
+
+use crate::error::{FileError, FileErrorKind};
+use crate::observations::row::ObsRow;
+use crate::observations::skipped::{BadRows, SkippedRows};
+use crate::observations::validate::{Reappearance, RowField, RowValidator};
+
+/// One column: its 1-based position among the caller's columns, its name, its values.
+#[derive(Clone, Copy, Debug)]
+pub struct Column<'a, T> {
+    pub position: usize,
+    pub name: &'a str,
+    pub values: &'a [T],
+}
+
+/// The image column: unsigned, or signed (a negative id is a bad row).
+#[derive(Clone, Copy, Debug)]
+pub enum ImageIds<'a> {
+    U64(Column<'a, u64>),
+    I64(Column<'a, i64>),
+}
+
+/// The observation columns, borrowed (nothing is copied until the observations are built).
+#[derive(Clone, Copy, Debug)]
+pub struct ObservationColumns<'a> {
+    pub image: ImageIds<'a>,
+    /// `q0..q3, s, l, ra_deg, dec_deg`, in that order.
+    pub required: [Column<'a, f64>; 8],
+    /// `vx_kms, vy_kms, vz_kms`, when given.
+    pub velocity: Option<[Column<'a, f64>; 3]>,
+}
+
+/// What reading the columns found.
+#[derive(Clone, Debug, Default)]
+pub struct ColumnStats {
+    pub rows: u64,
+    pub images: u64,
+    pub first_reappearance: Option<Reappearance>,
+    pub skipped: SkippedRows,
+}
+
+impl ObservationColumns<'_> {
+    /// Number of rows, or an error naming the first column whose length differs.
+    pub fn len(&self, origin: &Path) -> Result<usize, FileError> {
+        let (n, name) = match self.image {
+            ImageIds::U64(c) => (c.values.len(), c.name),
+            ImageIds::I64(c) => (c.values.len(), c.name),
+        };
+        let others = self.required.iter().chain(self.velocity.iter().flatten());
+        for c in others {
+            if c.values.len() != n {
+                return Err(FileError::new(
+                    origin,
+                    FileErrorKind::Invalid(format!(
+                        "column `{}` has {} values, column `{name}` {n}",
+                        c.name,
+                        c.values.len()
+                    )),
+                ));
+            }
+        }
+        Ok(n)
+    }
+
+    /// Validates every row (docs/spec.md §8) and builds its observation; `origin` names the
+    /// data in errors. Bad rows stop the read or are skipped and listed, by `policy`.
+    pub fn read(
+        &self,
+        origin: &Path,
+        detector: Detector,
+        policy: BadRows,
+    ) -> Result<(Vec<Observation>, ColumnStats), FileError> {
+        let n = self.len(origin)?;
+        if n == 0 {
+            return Err(FileError::new(origin, FileErrorKind::NoRows));
+        }
+        let mut validator = RowValidator::new(detector);
+        let mut skipped = SkippedRows::default();
+        let mut out = Vec::with_capacity(n);
+        let at = |kind, line, position: usize, name: &str| {
+            FileError::new(origin, kind)
+                .at_line(line)
+                .at_column(position, name)
+        };
+        'rows: for i in 0..n {
+            let line = i as u64 + 2;
+            let image = match self.image {
+                ImageIds::U64(c) => c.values[i],
+                ImageIds::I64(c) => match u64::try_from(c.values[i]) {
+                    Ok(v) => v,
+                    Err(_) => {
+                        let e = at(
+                            FileErrorKind::NotAnInteger(c.values[i].to_string()),
+                            line,
+                            c.position,
+                            c.name,
+                        );
+                        skipped.take(policy, e)?;
+                        continue;
+                    }
+                },
+            };
+            for c in self.required.iter().chain(self.velocity.iter().flatten()) {
+                let x = c.values[i];
+                if !x.is_finite() {
+                    let e = at(
+                        FileErrorKind::NotFinite(x.to_string()),
+                        line,
+                        c.position,
+                        c.name,
+                    );
+                    skipped.take(policy, e)?;
+                    continue 'rows;
+                }
+            }
+            let r = |k: usize| self.required[k].values[i];
+            let row = ObsRow {
+                image,
+                q: [r(0), r(1), r(2), r(3)],
+                s: r(4),
+                l: r(5),
+                ra_deg: r(6),
+                dec_deg: r(7),
+                velocity_kms: self
+                    .velocity
+                    .map(|v| [v[0].values[i], v[1].values[i], v[2].values[i]]),
+                star_id: None,
+                mag: None,
+            };
+            match validator.check(&row, line) {
+                Ok(obs) => out.push(obs),
+                Err((kind, field)) => {
+                    let c = match field {
+                        RowField::Q(k) => self.required[k],
+                        RowField::S => self.required[4],
+                        RowField::L => self.required[5],
+                        RowField::Dec => self.required[7],
+                    };
+                    skipped.take(policy, at(kind, line, c.position, c.name))?;
+                }
+            }
+        }
+        let totals = validator.finish();
+        if totals.rows == 0 {
+            return Err(FileError::new(origin, FileErrorKind::NoRows));
+        }
+        Ok((
+            out,
+            ColumnStats {
+                rows: totals.rows,
+                images: totals.images,
+                first_reappearance: totals.first_reappearance,
+                skipped,
+            },
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DET: Detector = Detector {
+        width: 512,
+        height: 512,
+        pixel_pitch_mm: 0.021,
+    };
+
+    fn col<'a>(position: usize, name: &'a str, values: &'a [f64]) -> Column<'a, f64> {
+        Column {
+            position,
+            name,
+            values,
+        }
+    }
+
+    /// Two good rows read back as observations; a centroid off the detector is an error at
+    /// line 3 (second row), column `s` (position 6), or a skipped row under the skip policy.
+    #[test]
+    fn rows_are_validated_with_line_and_column() {
+        let one = [1.0, 1.0];
+        let zero = [0.0, 0.0];
+        let s = [100.0, 600.0];
+        let l = [200.0, 200.0];
+        let ra = [10.0, 11.0];
+        let dec = [5.0, 6.0];
+        let image = [7u64, 7];
+        let cols = ObservationColumns {
+            image: ImageIds::U64(Column {
+                position: 1,
+                name: "image",
+                values: &image,
+            }),
+            required: [
+                col(2, "q0", &one),
+                col(3, "q1", &zero),
+                col(4, "q2", &zero),
+                col(5, "q3", &zero),
+                col(6, "s", &s),
+                col(7, "l", &l),
+                col(8, "ra_deg", &ra),
+                col(9, "dec_deg", &dec),
+            ],
+            velocity: None,
+        };
+        let origin = Path::new("<dict>");
+        let e = cols.read(origin, DET, BadRows::Fail).unwrap_err();
+        assert_eq!(e.line, Some(3));
+        assert_eq!(e.column, Some(6));
+        assert!(
+            e.to_string()
+                .starts_with("<dict>:3:6 (column `s`): centroid"),
+            "{e}"
+        );
+        let (obs, stats) = cols.read(origin, DET, BadRows::Skip).unwrap();
+        assert_eq!(obs.len(), 1);
+        assert_eq!((stats.rows, stats.images, stats.skipped.count), (1, 1, 1));
+        assert_eq!(obs[0].line, 2);
+        assert!((obs[0].s - 100.0).abs() < 1e-15);
+    }
+}
