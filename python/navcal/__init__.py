@@ -1,0 +1,249 @@
+"""navcal: on-orbit geometric calibration of optical navigation cameras and star trackers.
+
+The same engine as the ``navcal`` CLI (docs/spec.md): :func:`calibrate` runs the calibration
+of ``navcal calibrate`` and returns a :class:`Calibration` whose JSON is the CLI's
+(docs/spec.md §8.4); :class:`Calibration.los` back-projects pixels (eq. 13).
+
+Observations (docs/spec.md §8.1 columns ``image, q0..q3, s, l, ra_deg, dec_deg`` and optional
+``vx_kms, vy_kms, vz_kms``) may be a path (CSV or Arrow IPC, as ``--obs``), a pandas
+DataFrame, a pyarrow Table or RecordBatch, or a dict of numpy arrays. Float64 columns that
+are contiguous (a numpy array, a pandas float64 column, a single-chunk pyarrow column
+without nulls) are read in place; other columns are converted once (a copy). The validated
+rows are then built into the solver's row type (one copy, 88 bytes a row).
+"""
+
+import json
+import os
+
+import numpy as np
+
+from navcal import _navcal
+from navcal._errors import ConfigError, InputError, NavcalError, NotConverged, SolveError
+
+__all__ = [
+    "Calibration",
+    "ConfigError",
+    "InputError",
+    "NavcalError",
+    "NotConverged",
+    "SolveError",
+    "calibrate",
+    "observation_columns",
+]
+__version__ = _navcal.__version__
+
+REQUIRED_COLUMNS = ("image", "q0", "q1", "q2", "q3", "s", "l", "ra_deg", "dec_deg")
+VELOCITY_COLUMNS = ("vx_kms", "vy_kms", "vz_kms")
+
+
+def _column(values):
+    """One column as a contiguous 1-D numpy array: float64 for numbers, int64/uint64 for
+    ``image``; no copy when it already is one."""
+    a = np.asarray(values)
+    if a.dtype.kind in "iu":
+        if a.dtype != np.uint64:
+            a = a.astype(np.int64, copy=False)
+    elif a.dtype != np.float64:
+        a = a.astype(np.float64)
+    return np.ascontiguousarray(a)
+
+
+def observation_columns(obs):
+    """``(columns, origin)``: the observation columns of a pandas DataFrame, a pyarrow Table
+    or RecordBatch, or a dict of arrays, as a dict of numpy arrays in the given column order
+    (the order column numbers in error messages count), and the name errors give the data."""
+    cls = type(obs)
+    kind = f"{cls.__module__.split('.')[0]}.{cls.__name__}"
+    if isinstance(obs, dict):
+        items, origin = list(obs.items()), "<dict>"
+    elif kind.startswith("pandas."):
+        items, origin = [(str(c), obs[c].to_numpy()) for c in obs.columns], "<DataFrame>"
+    elif kind.startswith("pyarrow."):
+        items = []
+        for name, col in zip(obs.schema.names, obs.columns):
+            # A ChunkedArray of one chunk without nulls converts without a copy.
+            items.append((name, col.to_numpy()))
+        origin = f"<pyarrow {cls.__name__}>"
+    else:
+        raise InputError(
+            f"observations of type {cls.__module__}.{cls.__name__}: give a path, a pandas "
+            "DataFrame, a pyarrow Table or RecordBatch, or a dict of numpy arrays"
+        )
+    used = set(REQUIRED_COLUMNS + VELOCITY_COLUMNS)
+    # Every column keeps its place (error messages count columns), the unused ones as
+    # empty placeholders that are never read.
+    cols = {}
+    for name, values in items:
+        cols[name] = _column(values) if name in used else np.empty(0)
+    return cols, origin
+
+
+def _camera_args(camera):
+    if isinstance(camera, dict):
+        return {"camera_json": json.dumps(camera)}
+    return {"camera_path": os.fspath(camera)}
+
+
+class Calibration:
+    """A calibration (docs/spec.md §8.4): the result of :func:`calibrate`, or read with
+    :meth:`from_json` / :meth:`read`. Its JSON is the CLI's calibration file."""
+
+    def __init__(self, core):
+        self._core = core
+        self._doc = json.loads(core.to_json())
+
+    @classmethod
+    def from_json(cls, text, origin="<json>"):
+        """Parses calibration JSON text (errors name ``origin``, line and column)."""
+        return cls(_navcal.CalibrationCore.from_json(text, origin))
+
+    @classmethod
+    def read(cls, path):
+        """Reads a calibration file."""
+        return cls(_navcal.CalibrationCore.read(os.fspath(path)))
+
+    def to_json(self):
+        """The calibration JSON text, as ``navcal calibrate --out`` writes it."""
+        return self._core.to_json()
+
+    def write(self, path):
+        """Writes the calibration JSON to ``path``."""
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(self.to_json())
+
+    def los(self, s, l, frame="adcs", q=None):
+        """Unit lines of sight (n × 3) of pixels ``(s, l)`` (eq. 13): in the ADCS frame, or
+        with ``frame="inertial"`` for the attitudes ``q`` (n × 4, scalar first)."""
+        s = np.ascontiguousarray(np.atleast_1d(s), dtype=np.float64)
+        l = np.ascontiguousarray(np.atleast_1d(l), dtype=np.float64)
+        if q is not None:
+            q = np.ascontiguousarray(np.atleast_2d(q), dtype=np.float64)
+        return self._core.los(s, l, frame, q)
+
+    @property
+    def external(self):
+        """Mounting angles, degrees: ``{"pitch_deg", "roll_deg", "yaw_deg"}``."""
+        return dict(self._doc["external"])
+
+    @property
+    def internal(self):
+        """The internal model as the JSON has it (``model``, ``detector``, parameters)."""
+        return dict(self._doc["internal"])
+
+    @property
+    def summary(self):
+        """Per stage: termination, iterations, cost, residual rms, free parameters …"""
+        return list(self._doc["stages"])
+
+    @property
+    def verdict(self):
+        """``{"status": "converged" | "not_converged", "stage", "message"}``."""
+        return self._doc.get("verdict")
+
+    @property
+    def formal(self):
+        """The formal 1-σ of each estimated parameter (JSON units)."""
+        return self._doc.get("formal")
+
+    @property
+    def screening(self):
+        """The residual screening at the solution (rows beyond 5 robust σ)."""
+        return self._doc.get("screening")
+
+    @property
+    def flagged(self):
+        """Rows a robust loss down-weighted or that could not be evaluated."""
+        return list(self._doc.get("flagged", []))
+
+    @property
+    def input(self):
+        """What was read: rows, images, skipped rows."""
+        return dict(self._doc["input"])
+
+    @property
+    def covariances(self):
+        """``{stage: (parameter names, covariance n × n)}`` of each solved stage, internal
+        units (radians for the angles); empty for a calibration read from JSON."""
+        return {stage: (names, cov) for stage, names, cov in self._core.covariances()}
+
+    @property
+    def covariance(self):
+        """The last solved stage's covariance (numpy n × n; ``covariance_parameters`` names
+        its rows), or None for a calibration read from JSON."""
+        c = self._core.covariances()
+        return c[-1][2] if c else None
+
+    @property
+    def covariance_parameters(self):
+        """The parameter names of :attr:`covariance`'s rows and columns."""
+        c = self._core.covariances()
+        return c[-1][1] if c else None
+
+    def __repr__(self):
+        e = self.external
+        return (
+            f"<navcal.Calibration {self.internal['model']} pitch={e['pitch_deg']:.6f}° "
+            f"roll={e['roll_deg']:.6f}° yaw={e['yaw_deg']:.6f}° "
+            f"{(self.verdict or {}).get('status', '')}>"
+        )
+
+
+def calibrate(
+    obs,
+    camera,
+    scheme="stepwise",
+    model="polynomial",
+    degree=None,
+    solver="gauss-newton",
+    centroid_sigma_px=None,
+    attitude_sigma_arcsec=None,
+    robust="none",
+    robust_k=None,
+    fix=(),
+    free=(),
+    from_=None,
+    threads=0,
+    skip_bad_rows=False,
+    spill=True,
+    allow_unconverged=False,
+):
+    """Calibrate a camera from identified stars, as ``navcal calibrate`` does (docs/spec.md
+    §9: the arguments are its flags, same names, same defaults, same checks).
+
+    ``obs``: a path (CSV or Arrow IPC), a pandas DataFrame, a pyarrow Table/RecordBatch or a
+    dict of numpy arrays. ``camera``: a camera TOML path, or a dict of its structure.
+    ``degree`` defaults to 3 for the models that take one. ``robust`` is none | huber |
+    cauchy | clip. ``from_``: an earlier calibration file to start from.
+
+    Raises :class:`InputError` (bad data, naming file/line/column), :class:`ConfigError`,
+    :class:`SolveError`, or :class:`NotConverged` (carrying the verdict and the result)
+    unless ``allow_unconverged``.
+    """
+    if robust is None:
+        robust = "none"
+    kw = dict(
+        scheme=scheme,
+        model=model,
+        degree=degree,
+        solver=solver,
+        centroid_sigma_px=centroid_sigma_px,
+        attitude_sigma_arcsec=attitude_sigma_arcsec,
+        robust=robust,
+        robust_k=robust_k,
+        fix=[fix] if isinstance(fix, str) else list(fix),
+        free=[free] if isinstance(free, str) else list(free),
+        threads=threads,
+        skip_bad_rows=skip_bad_rows,
+        spill=spill,
+        allow_unconverged=allow_unconverged,
+        **_camera_args(camera),
+    )
+    if from_ is not None:
+        kw["from_path"] = os.fspath(from_)
+    if isinstance(obs, (str, os.PathLike)):
+        path = os.fspath(obs)
+        core = _navcal.calibrate(obs_path=path, origin=path, **kw)
+    else:
+        cols, origin = observation_columns(obs)
+        core = _navcal.calibrate(obs_columns=cols, origin=origin, **kw)
+    return Calibration(core)

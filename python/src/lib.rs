@@ -1,0 +1,466 @@
+//! The native half of the Python package `navcal` (issue 14): `navcal._navcal`, wrapped by the
+//! pure-Python `python/navcal/__init__.py`. It owns no algorithm: a calibration is the
+//! pipeline's request (`navcal_pipeline::request`, the flags of docs/spec.md §9), observations
+//! are read by navcal-io (files, or borrowed numpy columns: `observations::columns`), lines
+//! of sight are the calibration file's back-projection (eq. 13, docs/spec.md §8.4), and the
+//! accumulator is the estimator's `NormalEquations` folded by the models' problem
+//! (`Accumulator`). No library crate depends on this one.
+
+mod errors;
+
+use std::path::{Path, PathBuf};
+
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use navcal_estimator::SliceSource;
+use navcal_io::calib_file::{Calibration, InputInfo, SKIPPED_ROWS_IN_JSON};
+use navcal_io::camera_file::CameraFile;
+use navcal_io::observations::arrow::ObservationInput;
+use navcal_io::observations::columns::{Column, ColumnStats, ImageIds, ObservationColumns};
+use navcal_io::observations::skipped::BadRows;
+use navcal_models::frames::Attitude;
+use navcal_models::Observation;
+use navcal_pipeline::request::CalibrationRequest;
+use navcal_pipeline::CalibrationRun;
+
+use errors::{file_error, pipeline_error, raise};
+
+/// The required observation columns after `image` (docs/spec.md §8.1), in the pipeline's order.
+const REQUIRED: [&str; 8] = ["q0", "q1", "q2", "q3", "s", "l", "ra_deg", "dec_deg"];
+const VELOCITY: [&str; 3] = ["vx_kms", "vy_kms", "vz_kms"];
+
+/// A camera given as a path to its TOML file or as a dict of the file's structure (handed
+/// over as JSON text by the Python side and checked by the same parser, docs/spec.md §9).
+pub(crate) fn read_camera(path: Option<PathBuf>, json: Option<&str>) -> PyResult<CameraFile> {
+    match (path, json) {
+        (Some(p), _) => CameraFile::read(&p).map_err(|e| file_error(&e)),
+        (None, Some(text)) => {
+            let value: serde_json::Value = serde_json::from_str(text)
+                .map_err(|e| raise("InputError", format!("<camera dict>: {e}")))?;
+            let toml_text = toml::to_string(&value).map_err(|e| {
+                raise(
+                    "InputError",
+                    format!("<camera dict>: not a camera file's structure: {e}"),
+                )
+            })?;
+            CameraFile::parse(&toml_text, "<camera dict>").map_err(|e| file_error(&e))
+        }
+        (None, None) => Err(raise("InputError", "no camera given".to_string())),
+    }
+}
+
+/// The numpy columns of a dict (already float64/integer, contiguous: the Python side makes
+/// them so, copying only what is not), borrowed for the read.
+struct BorrowedColumns<'py> {
+    image_u: Option<PyReadonlyArray1<'py, u64>>,
+    image_i: Option<PyReadonlyArray1<'py, i64>>,
+    required: Vec<PyReadonlyArray1<'py, f64>>,
+    velocity: Option<Vec<PyReadonlyArray1<'py, f64>>>,
+    positions: Vec<usize>,
+}
+
+impl<'py> BorrowedColumns<'py> {
+    fn new(cols: &Bound<'py, PyDict>, origin: &str) -> PyResult<Self> {
+        let names: Vec<String> = cols
+            .keys()
+            .iter()
+            .map(|k| k.extract::<String>())
+            .collect::<PyResult<_>>()?;
+        let position = |n: &str| names.iter().position(|c| c == n).map(|p| p + 1);
+        let missing: Vec<&str> = std::iter::once("image")
+            .chain(REQUIRED)
+            .filter(|n| position(n).is_none())
+            .collect();
+        if !missing.is_empty() {
+            return Err(raise(
+                "InputError",
+                format!(
+                    "{origin}: missing required column{} {} (docs/spec.md §8.1)",
+                    if missing.len() == 1 { "" } else { "s" },
+                    missing
+                        .iter()
+                        .map(|c| format!("`{c}`"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ));
+        }
+        let get = |n: &str| -> PyResult<PyReadonlyArray1<'py, f64>> {
+            let v = cols.get_item(n)?.expect("checked above");
+            v.extract().map_err(|_| {
+                raise(
+                    "InputError",
+                    format!("{origin}: column `{n}` is not a one-dimensional float64 array"),
+                )
+            })
+        };
+        let image = cols.get_item("image")?.expect("checked above");
+        let (image_u, image_i) = match image.extract::<PyReadonlyArray1<'py, u64>>() {
+            Ok(a) => (Some(a), None),
+            Err(_) => (
+                None,
+                Some(image.extract::<PyReadonlyArray1<'py, i64>>().map_err(|_| {
+                    raise(
+                        "InputError",
+                        format!("{origin}: column `image` is not a one-dimensional integer array"),
+                    )
+                })?),
+            ),
+        };
+        let required = REQUIRED.iter().map(|n| get(n)).collect::<PyResult<_>>()?;
+        let given = VELOCITY.iter().filter(|n| position(n).is_some()).count();
+        let velocity = match given {
+            0 => None,
+            3 => Some(VELOCITY.iter().map(|n| get(n)).collect::<PyResult<_>>()?),
+            _ => {
+                return Err(raise(
+                    "InputError",
+                    format!("{origin}: the velocity columns come together: give all of vx_kms, vy_kms, vz_kms or none"),
+                ))
+            }
+        };
+        let positions = std::iter::once("image")
+            .chain(REQUIRED)
+            .chain(VELOCITY)
+            .map(|n| position(n).unwrap_or(0))
+            .collect();
+        Ok(Self {
+            image_u,
+            image_i,
+            required,
+            velocity,
+            positions,
+        })
+    }
+
+    /// Validated observations of the rows (the one copy: the solver's row type).
+    fn read<'c>(
+        &'c self,
+        origin: &str,
+        detector: navcal_models::frames::Detector,
+        policy: BadRows,
+    ) -> PyResult<(Vec<Observation>, ColumnStats)> {
+        let mut req: Vec<&'c [f64]> = Vec::with_capacity(8);
+        for a in &self.required {
+            req.push(a.as_slice()?);
+        }
+        let col = |k: usize, name: &'static str, values: &'c [f64]| Column {
+            position: self.positions[k],
+            name,
+            values,
+        };
+        let image = match (&self.image_u, &self.image_i) {
+            (Some(a), _) => ImageIds::U64(Column {
+                position: self.positions[0],
+                name: "image",
+                values: a.as_slice()?,
+            }),
+            (None, Some(a)) => ImageIds::I64(Column {
+                position: self.positions[0],
+                name: "image",
+                values: a.as_slice()?,
+            }),
+            (None, None) => unreachable!("one of the two is set in new"),
+        };
+        let velocity = match &self.velocity {
+            Some(v) => Some([
+                col(9, VELOCITY[0], v[0].as_slice()?),
+                col(10, VELOCITY[1], v[1].as_slice()?),
+                col(11, VELOCITY[2], v[2].as_slice()?),
+            ]),
+            None => None,
+        };
+        let columns = ObservationColumns {
+            image,
+            required: std::array::from_fn(|k| col(k + 1, REQUIRED[k], req[k])),
+            velocity,
+        };
+        columns
+            .read(Path::new(origin), detector, policy)
+            .map_err(|e| file_error(&e))
+    }
+}
+
+/// Observations read from what `calibrate` was given, with the counts the JSON records.
+pub(crate) enum Rows {
+    File(Box<ObservationInput>),
+    Memory(Vec<Observation>),
+}
+
+/// Opens a path (CSV or Arrow, as `navcal calibrate --obs`) or reads a dict of numpy columns.
+pub(crate) fn read_observations(
+    obs_path: Option<PathBuf>,
+    obs_columns: Option<&Bound<'_, PyDict>>,
+    origin: &str,
+    camera: &CameraFile,
+    grouped: bool,
+    skip_bad_rows: bool,
+    spill: bool,
+) -> PyResult<(Rows, InputInfo)> {
+    let policy = if skip_bad_rows {
+        BadRows::Skip
+    } else {
+        BadRows::Fail
+    };
+    let info = |rows, images, skipped: &navcal_io::observations::skipped::SkippedRows| InputInfo {
+        obs_file: origin.to_string(),
+        rows,
+        images,
+        skipped_rows: skipped.count,
+        skipped: skipped
+            .listed
+            .iter()
+            .take(SKIPPED_ROWS_IN_JSON)
+            .cloned()
+            .collect(),
+    };
+    match (obs_path, obs_columns) {
+        (Some(p), _) => {
+            let mut file = ObservationInput::open(&p, camera.detector)
+                .map_err(|e| file_error(&e))?
+                .with_bad_rows(policy);
+            let stats = file.scan(spill, None).map_err(|e| file_error(&e))?;
+            if grouped {
+                file.group_by_image().map_err(|e| file_error(&e))?;
+            }
+            let input = info(stats.rows, stats.images, &stats.skipped);
+            Ok((Rows::File(Box::new(file)), input))
+        }
+        (None, Some(cols)) => {
+            let borrowed = BorrowedColumns::new(cols, origin)?;
+            let (mut obs, stats) = borrowed.read(origin, camera.detector, policy)?;
+            if grouped && stats.first_reappearance.is_some() {
+                // The per-image attitude term needs each image's rows together (docs/spec.md
+                // §8.1); a stable sort keeps the rows of an image in their given order.
+                obs.sort_by_key(|o| o.image);
+            }
+            let input = info(stats.rows, stats.images, &stats.skipped);
+            Ok((Rows::Memory(obs), input))
+        }
+        (None, None) => Err(raise("InputError", "no observations given".to_string())),
+    }
+}
+
+/// A calibration: the file of docs/spec.md §8.4 and, when this process solved it, the
+/// stages' covariances.
+#[pyclass(module = "navcal._navcal", name = "CalibrationCore", frozen)]
+struct CalibrationCore {
+    calib: Calibration,
+    /// Per stage: its name, the free parameters' names and their covariance (row-major).
+    covariances: Vec<(String, Vec<String>, Vec<f64>)>,
+}
+
+fn covariances(run: &CalibrationRun) -> Vec<(String, Vec<String>, Vec<f64>)> {
+    run.summary
+        .stages
+        .iter()
+        .filter_map(|(name, s)| {
+            let d = s.diagnostics.as_ref()?;
+            Some((name.clone(), d.parameters.clone(), d.covariance.clone()))
+        })
+        .collect()
+}
+
+#[pymethods]
+impl CalibrationCore {
+    /// The calibration JSON text (docs/spec.md §8.4), as `navcal calibrate` writes it.
+    fn to_json(&self) -> PyResult<String> {
+        let mut text = self.calib.to_json_string().map_err(|e| file_error(&e))?;
+        text.push('\n');
+        Ok(text)
+    }
+
+    /// Parses calibration JSON; `origin` names it in errors.
+    #[staticmethod]
+    #[pyo3(signature = (text, origin="<json>"))]
+    fn from_json(text: &str, origin: &str) -> PyResult<Self> {
+        let calib = Calibration::parse(text, origin).map_err(|e| file_error(&e))?;
+        Ok(Self {
+            calib,
+            covariances: Vec::new(),
+        })
+    }
+
+    /// Reads a calibration file.
+    #[staticmethod]
+    fn read(path: PathBuf) -> PyResult<Self> {
+        let calib = Calibration::read(&path).map_err(|e| file_error(&e))?;
+        Ok(Self {
+            calib,
+            covariances: Vec::new(),
+        })
+    }
+
+    /// Unit lines of sight (n × 3) of pixels `(s, l)`: in the ADCS frame, or in the
+    /// inertial frame for the attitudes `q` (n × 4, scalar first), eq. 13.
+    #[pyo3(signature = (s, l, frame="adcs", q=None))]
+    fn los<'py>(
+        &self,
+        py: Python<'py>,
+        s: PyReadonlyArray1<'py, f64>,
+        l: PyReadonlyArray1<'py, f64>,
+        frame: &str,
+        q: Option<numpy::PyReadonlyArray2<'py, f64>>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let frame: navcal_io::pixels::Frame =
+            frame.parse().map_err(|e: String| raise("ConfigError", e))?;
+        let (s, l) = (s.as_slice()?, l.as_slice()?);
+        if s.len() != l.len() {
+            return Err(raise(
+                "InputError",
+                format!("s has {} values, l {}", s.len(), l.len()),
+            ));
+        }
+        let q = match (frame, q) {
+            (navcal_io::pixels::Frame::Inertial, None) => {
+                return Err(raise(
+                    "InputError",
+                    "frame=\"inertial\" needs the attitudes q (n × 4, scalar first)".into(),
+                ))
+            }
+            (navcal_io::pixels::Frame::Inertial, Some(q)) => {
+                let a = q.as_array();
+                if a.shape() != [s.len(), 4] {
+                    return Err(raise(
+                        "InputError",
+                        format!("q has shape {:?}, expected ({}, 4)", a.shape(), s.len()),
+                    ));
+                }
+                Some(a.to_owned())
+            }
+            (navcal_io::pixels::Frame::Adcs, _) => None,
+        };
+        let calib = &self.calib;
+        let mut out = Vec::with_capacity(3 * s.len());
+        for i in 0..s.len() {
+            let v = match &q {
+                Some(q) => calib.line_of_sight_inertial(
+                    s[i],
+                    l[i],
+                    &Attitude::new([q[[i, 0]], q[[i, 1]], q[[i, 2]], q[[i, 3]]]),
+                ),
+                None => calib.line_of_sight_adcs(s[i], l[i]),
+            };
+            out.extend_from_slice(&[v.x, v.y, v.z]);
+        }
+        let a = Array2::from_shape_vec((s.len(), 3), out).expect("n × 3 values");
+        Ok(a.into_pyarray(py))
+    }
+
+    /// `(stage, parameter names, covariance n × n)` of each solved stage (empty for a
+    /// calibration read from JSON: the file keeps the formal σ only).
+    fn covariances<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> Vec<(String, Vec<String>, Bound<'py, PyArray2<f64>>)> {
+        self.covariances
+            .iter()
+            .map(|(stage, names, cov)| {
+                let n = names.len();
+                let a = Array2::from_shape_vec((n, n), cov.clone()).expect("n × n");
+                (stage.clone(), names.clone(), a.into_pyarray(py))
+            })
+            .collect()
+    }
+}
+
+/// Runs one calibration (the flags of `navcal calibrate`, docs/spec.md §9) and returns it,
+/// or raises `NotConverged` carrying it when a stage stopped at its iteration cap.
+#[pyfunction]
+#[pyo3(signature = (*, obs_path=None, obs_columns=None, origin, camera_path=None,
+    camera_json=None, from_path=None, scheme, model, degree=None, solver, centroid_sigma_px=None,
+    attitude_sigma_arcsec=None, robust, robust_k=None, fix=Vec::new(), free=Vec::new(),
+    threads=0, skip_bad_rows=false, spill=true, allow_unconverged=false))]
+#[allow(clippy::too_many_arguments)]
+fn calibrate(
+    py: Python<'_>,
+    obs_path: Option<PathBuf>,
+    obs_columns: Option<Bound<'_, PyDict>>,
+    origin: String,
+    camera_path: Option<PathBuf>,
+    camera_json: Option<String>,
+    from_path: Option<PathBuf>,
+    scheme: String,
+    model: String,
+    degree: Option<u32>,
+    solver: String,
+    centroid_sigma_px: Option<f64>,
+    attitude_sigma_arcsec: Option<f64>,
+    robust: String,
+    robust_k: Option<f64>,
+    fix: Vec<String>,
+    free: Vec<String>,
+    threads: usize,
+    skip_bad_rows: bool,
+    spill: bool,
+    allow_unconverged: bool,
+) -> PyResult<CalibrationCore> {
+    let request = CalibrationRequest {
+        scheme,
+        model,
+        degree,
+        solver,
+        centroid_sigma_px,
+        attitude_sigma_arcsec,
+        robust,
+        robust_k,
+        fix,
+        free,
+        threads,
+    };
+    request.checked().map_err(|e| pipeline_error(&e, None))?;
+    let camera = read_camera(camera_path, camera_json.as_deref())?;
+    let from = match &from_path {
+        Some(p) => Some((
+            p.as_path(),
+            Calibration::read(p).map_err(|e| file_error(&e))?,
+        )),
+        None => None,
+    };
+    let (rows, input) = read_observations(
+        obs_path,
+        obs_columns.as_ref(),
+        &origin,
+        &camera,
+        attitude_sigma_arcsec.is_some(),
+        skip_bad_rows,
+        spill,
+    )?;
+    let from = from.as_ref().map(|(p, c)| (*p, c));
+    // The solve holds no Python object: other Python threads run meanwhile.
+    let result = py.detach(|| match rows {
+        Rows::File(f) => navcal_pipeline::request::run(&request, &camera, from, *f, input),
+        Rows::Memory(obs) => {
+            navcal_pipeline::request::run(&request, &camera, from, SliceSource::new(&obs), input)
+        }
+    });
+    let (calib, run) = result.map_err(|e| pipeline_error(&e, Some(&origin)))?;
+    let verdict = calib
+        .verdict
+        .clone()
+        .expect("to_calibration gives a verdict");
+    let core = CalibrationCore {
+        calib,
+        covariances: covariances(&run),
+    };
+    if verdict.status != "converged" && !allow_unconverged {
+        let message = format!(
+            "{} (allow_unconverged=True returns the calibration anyway)",
+            verdict.message.unwrap_or_default()
+        );
+        return Err(errors::not_converged(py, message, core)?);
+    }
+    Ok(core)
+}
+
+#[pymodule]
+fn _navcal(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<CalibrationCore>()?;
+
+    m.add_function(wrap_pyfunction!(calibrate, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
