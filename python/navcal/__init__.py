@@ -21,6 +21,7 @@ from navcal import _navcal
 from navcal._errors import ConfigError, InputError, NavcalError, NotConverged, SolveError
 
 __all__ = [
+    "Accumulator",
     "Calibration",
     "ConfigError",
     "InputError",
@@ -247,3 +248,110 @@ def calibrate(
         cols, origin = observation_columns(obs)
         core = _navcal.calibrate(obs_columns=cols, origin=origin, **kw)
     return Calibration(core)
+
+
+class Accumulator:
+    """One Gauss-Newton pass of one stage at one parameter point, streamed: :meth:`fold`
+    batches (a pyarrow RecordBatch/Table, a DataFrame or a dict of numpy arrays), :meth:`merge`
+    accumulators folded elsewhere (they pickle, or :meth:`to_bytes`), then :meth:`solve` for
+    the step and the new parameters; :meth:`at` gives the next pass's empty accumulator. The
+    same normal equations and step as :func:`calibrate`'s Gauss-Newton solver, so a Dask,
+    Ray or Spark user can map-reduce each pass.
+
+    ``x`` (mounting angles in radians, then the internal parameters; names in
+    :attr:`parameters`) defaults to the start point: the camera file's, or ``calibration``'s.
+    Weighted least squares only (no robust loss, no per-image attitude term).
+    """
+
+    def __init__(
+        self,
+        camera,
+        calibration=None,
+        x=None,
+        stage="external",
+        scheme="stepwise",
+        model="polynomial",
+        degree=None,
+        centroid_sigma_px=None,
+        fix=(),
+        free=(),
+        _core=None,
+    ):
+        if _core is not None:
+            self._core = _core
+            return
+        kw = _camera_args(camera)
+        if calibration is not None:
+            kw["from_json"] = (
+                calibration.to_json() if isinstance(calibration, Calibration) else calibration
+            )
+        self._core = _navcal.AccumulatorCore(
+            x=None if x is None else [float(v) for v in x],
+            stage=stage,
+            scheme=scheme,
+            model=model,
+            degree=degree,
+            centroid_sigma_px=centroid_sigma_px,
+            fix=[fix] if isinstance(fix, str) else list(fix),
+            free=[free] if isinstance(free, str) else list(free),
+            **kw,
+        )
+
+    def fold(self, batch):
+        """Folds a batch of observations into this pass."""
+        cols, origin = observation_columns(batch)
+        self._core.fold(cols, origin)
+        return self
+
+    def merge(self, other):
+        """Adds an accumulator of the same stage and point (folded on other data)."""
+        self._core.merge(other._core)
+        return self
+
+    def solve(self):
+        """``{"step", "x", "scaled_step", "cost", "rows"}``: the Gauss-Newton step over the
+        free parameters, the new parameter vector, the largest step in units of the
+        parameters' scales (the solver stops below 1e-9), Σ w r² and the rows folded."""
+        step, x, size, cost, rows = self._core.solve()
+        return {"step": step, "x": x, "scaled_step": size, "cost": cost, "rows": rows}
+
+    def at(self, x):
+        """An empty accumulator of the same stage at ``x`` (the next pass)."""
+        return Accumulator(None, _core=self._core.at(np.ascontiguousarray(x, dtype=np.float64)))
+
+    @property
+    def x(self):
+        return self._core.x
+
+    @property
+    def stage(self):
+        return self._core.stage
+
+    @property
+    def parameters(self):
+        return self._core.parameters
+
+    @property
+    def free_parameters(self):
+        return self._core.free_parameters
+
+    @property
+    def rows(self):
+        return self._core.rows
+
+    def normal_matrix(self):
+        return self._core.normal_matrix()
+
+    def rhs(self):
+        return self._core.rhs()
+
+    def to_bytes(self):
+        """The accumulator as bytes (exact)."""
+        return self._core.to_bytes()
+
+    @classmethod
+    def from_bytes(cls, data):
+        return cls(None, _core=_navcal.AccumulatorCore.from_bytes(data))
+
+    def __reduce__(self):
+        return (Accumulator.from_bytes, (self.to_bytes(),))

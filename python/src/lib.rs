@@ -6,6 +6,7 @@
 //! accumulator is the estimator's `NormalEquations` folded by the models' problem
 //! (`Accumulator`). No library crate depends on this one.
 
+mod accumulator;
 mod errors;
 
 use std::path::{Path, PathBuf};
@@ -54,7 +55,7 @@ pub(crate) fn read_camera(path: Option<PathBuf>, json: Option<&str>) -> PyResult
 
 /// The numpy columns of a dict (already float64/integer, contiguous: the Python side makes
 /// them so, copying only what is not), borrowed for the read.
-struct BorrowedColumns<'py> {
+pub(crate) struct BorrowedColumns<'py> {
     image_u: Option<PyReadonlyArray1<'py, u64>>,
     image_i: Option<PyReadonlyArray1<'py, i64>>,
     required: Vec<PyReadonlyArray1<'py, f64>>,
@@ -63,7 +64,7 @@ struct BorrowedColumns<'py> {
 }
 
 impl<'py> BorrowedColumns<'py> {
-    fn new(cols: &Bound<'py, PyDict>, origin: &str) -> PyResult<Self> {
+    pub(crate) fn new(cols: &Bound<'py, PyDict>, origin: &str) -> PyResult<Self> {
         let names: Vec<String> = cols
             .keys()
             .iter()
@@ -137,7 +138,7 @@ impl<'py> BorrowedColumns<'py> {
     }
 
     /// Validated observations of the rows (the one copy: the solver's row type).
-    fn read<'c>(
+    pub(crate) fn read<'c>(
         &'c self,
         origin: &str,
         detector: navcal_models::frames::Detector,
@@ -459,6 +460,7 @@ fn calibrate(
 #[pymodule]
 fn _navcal(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<CalibrationCore>()?;
+    m.add_class::<accumulator::Accumulator>()?;
 
     m.add_function(wrap_pyfunction!(calibrate, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
