@@ -14,6 +14,11 @@
 # 3. With the catalogs installed, the real-catalog tests run with `--ignored`.
 # 4. The heavy examples of the help texts and docs (`#[ignore]`d in cli/tests/examples.rs:
 #    a 1.6 GB CSV, a minutes-long comparison) run with `--ignored`: never skipped.
+# 5. The Python package (python/): a virtual environment in target/py-venv gets maturin,
+#    pytest, numpy, pandas and pyarrow from PyPI, `maturin develop` builds the package into it,
+#    and pytest runs python/tests against the CLI binary (NAVCAL_BIN). Without python3, venv,
+#    pip or the network, each Python test is reported as skipped by name — unless
+#    NAVCAL_REQUIRE_PYTHON=1, when that fails the run.
 # The last lines say which tests were skipped, by name, and why.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -22,6 +27,7 @@ cd "$(dirname "$0")/.."
 CATALOG_TESTS=(-p navcal-catalogs --test catalogs)
 
 skipped=()
+reasons=()
 catalogs=0
 if env_lines="$(bash scripts/fetch-test-catalogs.sh)"; then
     eval "$env_lines"
@@ -40,13 +46,39 @@ else
     while IFS= read -r line; do
         [[ "$line" == *": test" ]] && skipped+=("catalogs::${line%: test}")
     done < <(cargo test -q "${CATALOG_TESTS[@]}" -- --ignored --list 2>/dev/null)
-    reason="the real catalogs could not be installed (scripts/fetch-test-catalogs.sh)"
+    reasons+=("catalogs: the real catalogs could not be installed (scripts/fetch-test-catalogs.sh)")
+fi
+
+# The Python package: build it into a venv and run its tests, or name each as skipped.
+venv=target/py-venv
+# What the machine or the network may lack (then: skipped); the build itself must work.
+python_ready() {
+    command -v python3 >/dev/null &&
+        { [[ -x $venv/bin/python ]] || python3 -m venv "$venv"; } &&
+        "$venv/bin/python" -m pip install -q maturin pytest numpy pandas pyarrow
+}
+if python_ready; then
+    (cd python && VIRTUAL_ENV="$PWD/../$venv" PATH="$PWD/../$venv/bin:$PATH" \
+        "../$venv/bin/maturin" develop -q)
+    [[ -x target/debug/navcal ]] || cargo build -p navcal
+    NAVCAL_BIN="$PWD/target/debug/navcal" "$venv/bin/python" -m pytest -q python/tests
+elif [[ "${NAVCAL_REQUIRE_PYTHON:-}" == "1" ]]; then
+    echo "test.sh: the Python package could not be built and tested and NAVCAL_REQUIRE_PYTHON=1" >&2
+    exit 1
+else
+    for f in python/tests/test_*.py; do
+        while IFS= read -r name; do
+            skipped+=("python::$(basename "$f" .py)::$name")
+        done < <(sed -n 's/^def \(test_[A-Za-z0-9_]*\).*/\1/p' "$f")
+    done
+    reasons+=("python: python3 with venv and pip, or PyPI, was not available")
 fi
 
 echo
 if [[ ${#skipped[@]} -eq 0 ]]; then
     echo "test.sh: every test ran; none skipped"
 else
-    echo "test.sh: ${#skipped[@]} tests skipped, not run, because $reason:"
+    echo "test.sh: ${#skipped[@]} tests skipped, not run, because"
+    printf '  %s\n' "${reasons[@]}"
     printf '  skipped: %s\n' "${skipped[@]}"
 fi

@@ -5,7 +5,6 @@ and the streaming accumulator against one fold and against ``calibrate``."""
 import json
 import math
 import pickle
-import tomllib
 
 import numpy as np
 import pandas as pd
@@ -98,6 +97,7 @@ def test_every_obs_kind_equals_cli(sim, tmp_path, kind):
 
 
 def test_camera_as_dict(sim, tmp_path):
+    tomllib = pytest.importorskip("tomllib", reason="tomllib is Python >= 3.11")
     cli = cli_json(sim, tmp_path)
     camera = tomllib.loads((sim / "camera.toml").read_text())
     py = navcal.calibrate(sim / "obs.csv", camera, threads=1)
