@@ -134,6 +134,8 @@ impl ObservationColumns<'_> {
                     .map(|v| [v[0].values[i], v[1].values[i], v[2].values[i]]),
                 star_id: None,
                 mag: None,
+                // In-memory columns do not carry sigma_s/sigma_l yet (docs/spec.md §8.1).
+                centroid_sigma_px: None,
             };
             match validator.check(&row, line) {
                 Ok(obs) => out.push(obs),
