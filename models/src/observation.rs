@@ -1,5 +1,6 @@
 //! One identified star (docs/spec.md §8): its image, the reported attitude, the centroid and the
-//! catalog direction (already propagated and corrected for aberration by the reader).
+//! catalog direction (already propagated and corrected for aberration by the reader), and the
+//! centroid's own σ when the row carries one (docs/spec.md §8.1 `sigma_s, sigma_l`).
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -21,6 +22,10 @@ pub struct Observation {
     pub star: Vector3<f64>,
     /// Line in the source file (1-based, header is line 1), 0 when not from a file.
     pub line: u64,
+    /// The centroid's standard deviation per axis `[σ_s, σ_l]`, px, when the row carries
+    /// one; what `--centroid-sigma-from-file` weights the row by (docs/spec.md §4 "Weights").
+    #[serde(default)]
+    pub centroid_sigma_px: Option<[f64; 2]>,
 }
 
 impl Observation {

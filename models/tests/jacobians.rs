@@ -18,7 +18,9 @@ use navcal_estimator::{
 };
 use navcal_models::camera::{fit_polynomial, CameraModel};
 use navcal_models::frames::{exp_so3, paper_detector, Attitude, Mounting};
-use navcal_models::problems::{AttitudeNuisance, CalibrationLinearization, CalibrationProblem};
+use navcal_models::problems::{
+    AttitudeNuisance, CalibrationLinearization, CalibrationProblem, Whitening,
+};
 use navcal_models::{Observation, Pinhole, StrictCamera};
 
 /// Noise-free observations of `camera` mounted at `mounting` (random pixels and attitudes,
@@ -54,6 +56,7 @@ fn synthetic(
                 l,
                 star: v,
                 line: out.len() as u64 + 2,
+                centroid_sigma_px: None,
             });
         }
     }
@@ -209,14 +212,83 @@ fn every_path_folds_the_normals_of_the_finite_difference_jacobian() {
         let sigma_t = 0.3 / truth.focal_px();
         let problem = CalibrationProblem::new(start.as_ref(), sigma_t);
         let local = AttitudeNuisance::new(3.0, sigma_t);
+        assert_folds_fd_normals(&name, &problem, &obs, &local, &m0, start.as_ref());
+    }
+}
+
+/// Per-row weights (`--centroid-sigma-from-file`, docs/spec.md §4 "Weights"): rows with
+/// their own σ_s ≠ σ_l drawn from 0.1–1.0 px, every third row without one (the 0.3 px
+/// fallback). Every fold equals the normals of the finite-difference Jacobian of the
+/// whitened residuals, and the attitude nuisance's Jacobian is whitened the same way.
+#[test]
+fn per_row_sigmas_whiten_every_path_as_the_finite_difference_jacobian() {
+    let mut rng = ChaCha8Rng::seed_from_u64(41);
+    for (name, truth) in cases() {
+        let (start, m0) = perturbed(truth.as_ref(), 21);
+        let mut obs = synthetic(truth.as_ref(), &truth_mounting(), 6, 5, 22);
+        for (k, o) in obs.iter_mut().enumerate() {
+            o.centroid_sigma_px =
+                (k % 3 != 0).then(|| [rng.gen_range(0.1..1.0), rng.gen_range(0.1..1.0)]);
+        }
+        let f = truth.focal_px();
+        let whitening = Whitening::per_row(f, Some(0.3 / f));
+        let problem = CalibrationProblem::whitened(start.as_ref(), whitening);
+        let local = AttitudeNuisance::whitened(3.0, whitening);
         let x = CalibrationProblem::start(&m0, start.as_ref());
+        // The whitened residual is the unit-weight one over the row's tangent σ.
+        let unit = CalibrationProblem::new(start.as_ref(), 1.0);
+        let unit_local = AttitudeNuisance::new(3.0, 1.0);
+        for o in &obs {
+            let (mut r, mut r1) = ([0.0; 2], [0.0; 2]);
+            problem.residuals(&x, o, &mut r).unwrap();
+            unit.residuals(&x, o, &mut r1).unwrap();
+            let [ss, sl] = o.centroid_sigma_px.unwrap_or([0.3; 2]);
+            for (k, sg) in [ss, sl].into_iter().enumerate() {
+                let want = r1[k] / (sg / f);
+                assert!(
+                    (r[k] - want).abs() <= 1e-12 * want.abs().max(1e-9),
+                    "{name} row {k}: {} vs {want}",
+                    r[k]
+                );
+            }
+            let (mut jl, mut jl1) = ([0.0; 6], [0.0; 6]);
+            local.local_jacobian(&x, o, &mut jl).unwrap();
+            unit_local.local_jacobian(&x, o, &mut jl1).unwrap();
+            for k in 0..6 {
+                let want = jl1[k] * f / [ss, sl][k / 3];
+                assert!((jl[k] - want).abs() <= 1e-12 * want.abs().max(1e-9));
+            }
+        }
+        assert_folds_fd_normals(&name, &problem, &obs, &local, &m0, start.as_ref());
+    }
+    // Without a fallback a row with no σ cannot be evaluated, and says why.
+    let truth = StrictCamera::paper_truth();
+    let obs = synthetic(&truth, &truth_mounting(), 1, 1, 3);
+    let problem = CalibrationProblem::whitened(&truth, Whitening::per_row(2000.0, None));
+    let x = CalibrationProblem::start(&truth_mounting(), &truth);
+    let err = problem.residuals(&x, &obs[0], &mut [0.0; 2]).unwrap_err();
+    assert!(err.0.contains("sigma_s, sigma_l"), "{}", err.0);
+}
+
+/// Every path's normals (external, internal, all free) equal the ones built from the
+/// finite-difference Jacobian of `problem`'s whitened residuals.
+fn assert_folds_fd_normals(
+    name: &str,
+    problem: &CalibrationProblem,
+    obs: &[Observation],
+    local: &AttitudeNuisance,
+    m0: &Mounting,
+    start: &dyn CameraModel,
+) {
+    {
+        let x = CalibrationProblem::start(m0, start);
         let np = x.len();
         let fd: Vec<(Vec<f64>, [f64; 2])> = obs
             .iter()
             .map(|o| {
                 let mut r = [0.0; 2];
                 problem.residuals(&x, o, &mut r).unwrap();
-                (fd_jacobian(&problem, &x, o), r)
+                (fd_jacobian(problem, &x, o), r)
             })
             .collect();
         let external: Vec<usize> = (0..3).collect();
@@ -226,7 +298,7 @@ fn every_path_folds_the_normals_of_the_finite_difference_jacobian() {
         // its Jacobian is checked above and its solve below.
         for path in [Path::Fast, Path::General, Path::Robust] {
             for free in [&external, &internal, &all] {
-                let mut lin = linearization(&problem, &obs, &local, path);
+                let mut lin = linearization(problem, obs, local, path);
                 let ne = lin.normals(&x, free).unwrap();
                 let nf = free.len();
                 let mut n = vec![0.0; nf * nf];

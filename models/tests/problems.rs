@@ -53,6 +53,7 @@ pub fn synthetic(
                 l,
                 star: v,
                 line: out.len() as u64 + 2,
+                centroid_sigma_px: None,
             });
         }
     }

@@ -37,20 +37,28 @@ pub struct AttitudeCorrection {
     pub rows: u64,
 }
 
-use super::N_EXTERNAL;
+use super::{Whitening, N_EXTERNAL};
 
 pub struct AttitudeNuisance {
     /// Prior σ per axis, rad.
     pub sigma_rad: f64,
-    /// Tangent-space σ that whitens the residual rows (the problem's `sigma_t`).
-    pub sigma_t: f64,
+    /// What whitens the residual rows (the problem's).
+    pub whitening: Whitening,
 }
 
 impl AttitudeNuisance {
+    /// With residual rows whitened by one tangent-space σ `sigma_t`.
     pub fn new(sigma_arcsec: f64, sigma_t: f64) -> Self {
+        Self::whitened(sigma_arcsec, Whitening::constant(sigma_t))
+    }
+
+    /// With residual rows whitened as the problem's are ([`CalibrationProblem::whitening`]).
+    ///
+    /// [`CalibrationProblem::whitening`]: super::CalibrationProblem::whitening
+    pub fn whitened(sigma_arcsec: f64, whitening: Whitening) -> Self {
         Self {
             sigma_rad: (sigma_arcsec / 3600.0).to_radians(),
-            sigma_t,
+            whitening,
         }
     }
 }
@@ -98,11 +106,11 @@ impl LocalParameters<Observation> for AttitudeNuisance {
         }
         let du = -(m * skew(&w)); // 3×3: column k = ∂u/∂ε_k
         let iz = 1.0 / u.z;
-        let inv = 1.0 / self.sigma_t;
+        let [ix, iy] = self.whitening.inverse(obs)?;
         for k in 0..3 {
             let d = du.column(k);
-            jl[k] = -(d.x - u.x * iz * d.z) * iz * inv;
-            jl[3 + k] = -(d.y - u.y * iz * d.z) * iz * inv;
+            jl[k] = -(d.x - u.x * iz * d.z) * iz * ix;
+            jl[3 + k] = -(d.y - u.y * iz * d.z) * iz * iy;
         }
         Ok(())
     }

@@ -15,7 +15,7 @@
 use nalgebra::Matrix3;
 use navcal_estimator::{EstimationError, NormalEquations, Problem};
 
-use super::{predicted, CalibrationProblem, N_EXTERNAL};
+use super::{predicted, CalibrationProblem, Whitening, N_EXTERNAL};
 use crate::camera::polynomial::monomials_scaled;
 use crate::camera::{CameraModel, PointingPolynomial};
 use crate::frames::Mounting;
@@ -26,7 +26,7 @@ use crate::observation::Observation;
 pub struct ExternalFrame {
     m: Matrix3<f64>,
     d: [Matrix3<f64>; 3],
-    sigma_t: f64,
+    whitening: Whitening,
     camera: Box<dyn CameraModel>,
 }
 
@@ -46,7 +46,7 @@ impl ExternalFrame {
         Ok(Self {
             m: mounting.matrix(),
             d: mounting.derivatives(),
-            sigma_t: problem.sigma_t(),
+            whitening: problem.whitening(),
             camera,
         })
     }
@@ -83,7 +83,6 @@ impl ExternalSums {
             .downcast_ref::<PointingPolynomial>()
             .filter(|p| p.degree == 3)
             .map(Cubic::new);
-        let inv = 1.0 / frame.sigma_t;
         let (m, d) = (&frame.m, &frame.d);
         let [mut n00, mut n01, mut n02, mut n11, mut n12, mut n22] = self.n;
         let [mut b0, mut b1, mut b2] = self.b;
@@ -111,8 +110,15 @@ impl ExternalSums {
                 Some(c) => c.tangents(o.s, o.l),
                 None => cam.tangents(o.s, o.l),
             };
-            let r0 = (px - t.x) * inv;
-            let r1 = (py - t.y) * inv;
+            let [ix, iy] = frame
+                .whitening
+                .inverse(o)
+                .map_err(|e| EstimationError::Evaluation {
+                    index: problem.label(o).unwrap_or(first_index + k as u64),
+                    reason: e.0,
+                })?;
+            let r0 = (px - t.x) * ix;
+            let r1 = (py - t.y) * iy;
             rtr += r0 * r0 + r1 * r1;
             if jacobian {
                 // ∂(−u1/u3)/∂θ = −(u1' u3 − u1 u3')/u3², u' = (∂M/∂θ) A v: as the general path.
@@ -121,8 +127,8 @@ impl ExternalSums {
                 let mut j1 = [0.0; 3];
                 for c in 0..3 {
                     let du = da[c] * o.star;
-                    j0[c] = -(du.x - u.x * iz * du.z) * iz * inv;
-                    j1[c] = -(du.y - u.y * iz * du.z) * iz * inv;
+                    j0[c] = -(du.x - u.x * iz * du.z) * iz * ix;
+                    j1[c] = -(du.y - u.y * iz * du.z) * iz * iy;
                 }
                 n00 += j0[0] * j0[0] + j1[0] * j1[0];
                 n01 += j0[0] * j0[1] + j1[0] * j1[1];

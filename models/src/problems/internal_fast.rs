@@ -44,7 +44,10 @@ pub struct CalibrationLinearization<'a, S: ObservationSource<Observation>> {
 
 impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
     pub fn new(problem: &'a CalibrationProblem, source: S) -> Self {
-        let linear = problem.camera().linear_design().is_some();
+        // Rows of their own σ weight the two tangents differently, so the two blocks of the
+        // linear internal step are no longer one shared block: the general path then.
+        let linear =
+            problem.camera().linear_design().is_some() && !problem.whitening().is_per_row();
         Self {
             problem,
             inner: StreamingLinearization::new(problem, source),

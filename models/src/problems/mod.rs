@@ -6,7 +6,8 @@
 //! joint solve frees both. The residual of one star is its predicted tangents from the
 //! mounting minus the tangents the internal model gives its centroid:
 //! `F = −u1/u3 − tx(s,l)`, `G = −u2/u3 − ty(s,l)`, `u = M(θE) A(q) v`, divided by the
-//! tangent-space noise σ_t when weights are given.
+//! tangent-space noise σ_t when weights are given: one σ_t for every row, or each row's own
+//! centroid σ ([`Whitening`], docs/spec.md §4 "Weights").
 
 pub mod attitude;
 pub mod external_fast;
@@ -26,11 +27,69 @@ pub use internal_fast::CalibrationLinearization;
 /// Number of external parameters at the head of the vector.
 pub const N_EXTERNAL: usize = 3;
 
+/// How the two residual rows of a star are whitened (docs/spec.md §4 "Weights"): divided
+/// by one tangent-space σ_t, or by the row's own centroid σ per axis converted to tangent
+/// units as the constant one is (`σ_s/F₀` for the x tangent, `σ_l/F₀` for y: the tangents
+/// run along s and l), with σ_t for rows that carry none. The one place the problem, its
+/// specialised folds and the attitude nuisance take their weights from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Whitening {
+    /// Tangent σ of every row, or of the rows without their own σ when `per_row` is set.
+    sigma_t: f64,
+    /// Per-row weights: the focal length F₀ (px) converting a row's σ to tangent units,
+    /// and whether rows without one fall back to `sigma_t` (else they cannot be evaluated).
+    per_row: Option<(f64, bool)>,
+}
+
+impl Whitening {
+    /// One σ_t for every row (1 = unit weights).
+    pub fn constant(sigma_t: f64) -> Self {
+        Self {
+            sigma_t,
+            per_row: None,
+        }
+    }
+
+    /// Each row by its own centroid σ over `focal_px`; rows without one by `fallback_t`
+    /// (tangent units), or an evaluation error without it.
+    pub fn per_row(focal_px: f64, fallback_t: Option<f64>) -> Self {
+        Self {
+            sigma_t: fallback_t.unwrap_or(f64::NAN),
+            per_row: Some((focal_px, fallback_t.is_some())),
+        }
+    }
+
+    /// Whether rows are weighted by their own σ.
+    pub fn is_per_row(&self) -> bool {
+        self.per_row.is_some()
+    }
+
+    /// The constant σ_t (the fallback's with per-row weights; NaN when there is none).
+    pub fn sigma_t(&self) -> f64 {
+        self.sigma_t
+    }
+
+    /// `[1/σ_x, 1/σ_y]` in tangent units for `obs`.
+    #[inline]
+    pub fn inverse(&self, obs: &Observation) -> Result<[f64; 2], EvalError> {
+        match (self.per_row, obs.centroid_sigma_px) {
+            (Some((f, _)), Some([ss, sl])) => Ok([f / ss, f / sl]),
+            (Some((_, false)), None) => Err(EvalError(
+                "the row has no sigma_s, sigma_l to weight it by (give --centroid-sigma-px as the fallback)".into(),
+            )),
+            _ => {
+                let inv = 1.0 / self.sigma_t;
+                Ok([inv, inv])
+            }
+        }
+    }
+}
+
 /// Star-calibration problem: external angles and an internal camera model.
 pub struct CalibrationProblem {
     params: Vec<Parameter>,
-    /// Tangent-space standard deviation that whitens residuals (1 = unit weights).
-    sigma_t: f64,
+    /// What whitens the residuals.
+    whitening: Whitening,
     /// The model whose parameter values the internal part of `x` replaces.
     camera: Box<dyn CameraModel>,
 }
@@ -38,6 +97,11 @@ pub struct CalibrationProblem {
 impl CalibrationProblem {
     /// A problem over `[mounting | camera]`, with residuals divided by `sigma_t`.
     pub fn new(camera: &dyn CameraModel, sigma_t: f64) -> Self {
+        Self::whitened(camera, Whitening::constant(sigma_t))
+    }
+
+    /// A problem over `[mounting | camera]`, with residuals whitened by `whitening`.
+    pub fn whitened(camera: &dyn CameraModel, whitening: Whitening) -> Self {
         let mut params = vec![
             Parameter::new("pitch", "rad", 1e-5, "external"),
             Parameter::new("roll", "rad", 1e-5, "external"),
@@ -46,7 +110,7 @@ impl CalibrationProblem {
         params.extend(camera.parameters());
         Self {
             params,
-            sigma_t,
+            whitening,
             camera: camera.clone_box(),
         }
     }
@@ -80,8 +144,13 @@ impl CalibrationProblem {
         self.camera.as_ref()
     }
 
+    /// The constant σ_t (see [`Whitening::sigma_t`]).
     pub fn sigma_t(&self) -> f64 {
-        self.sigma_t
+        self.whitening.sigma_t()
+    }
+
+    pub fn whitening(&self) -> Whitening {
+        self.whitening
     }
 
     /// The camera model with the internal part of `x`.
@@ -100,7 +169,7 @@ pub struct CalibrationEvaluator {
     camera: Box<dyn CameraModel>,
     m: Matrix3<f64>,
     d: [Matrix3<f64>; 3],
-    sigma_t: f64,
+    whitening: Whitening,
     n_params: usize,
     /// `2 × n_internal`, row-major: `∂t/∂p` of the current star.
     jt: Vec<f64>,
@@ -152,7 +221,7 @@ impl Problem for CalibrationProblem {
             camera: self.camera_at(x)?,
             m: mounting.matrix(),
             d: mounting.derivatives(),
-            sigma_t: self.sigma_t,
+            whitening: self.whitening,
             n_params: self.params.len(),
             jt: vec![0.0; 2 * (self.params.len() - N_EXTERNAL)],
         })
@@ -168,8 +237,9 @@ impl Evaluator<Observation> for CalibrationEvaluator {
         let (u, _) = self.star_camera(obs);
         let (px, py) = predicted(&u)?;
         let t = self.camera.tangents(obs.s, obs.l);
-        r[0] = (px - t.x) / self.sigma_t;
-        r[1] = (py - t.y) / self.sigma_t;
+        let [ix, iy] = self.whitening.inverse(obs)?;
+        r[0] = (px - t.x) * ix;
+        r[1] = (py - t.y) * iy;
         Ok(())
     }
 
@@ -186,19 +256,19 @@ impl Evaluator<Observation> for CalibrationEvaluator {
         // Internal part: −∂t/∂p, copied into the Jacobian rows.
         let jt = &mut self.jt[..];
         let t = self.camera.tangents_with_jacobian(obs.s, obs.l, jt);
-        r[0] = (px - t.x) / self.sigma_t;
-        r[1] = (py - t.y) / self.sigma_t;
-        let inv = 1.0 / self.sigma_t;
+        let [ix, iy] = self.whitening.inverse(obs)?;
+        r[0] = (px - t.x) * ix;
+        r[1] = (py - t.y) * iy;
         // External part: ∂(−u1/u3)/∂θ = −(u1' u3 − u1 u3')/u3², u' = (∂M/∂θ) w.
         let iz = 1.0 / u.z;
         for k in 0..N_EXTERNAL {
             let du = self.d[k] * w;
-            jac[k] = -(du.x - u.x * iz * du.z) * iz * inv;
-            jac[np + k] = -(du.y - u.y * iz * du.z) * iz * inv;
+            jac[k] = -(du.x - u.x * iz * du.z) * iz * ix;
+            jac[np + k] = -(du.y - u.y * iz * du.z) * iz * iy;
         }
         for p in 0..ni {
-            jac[N_EXTERNAL + p] = -jt[p] * inv;
-            jac[np + N_EXTERNAL + p] = -jt[ni + p] * inv;
+            jac[N_EXTERNAL + p] = -jt[p] * ix;
+            jac[np + N_EXTERNAL + p] = -jt[ni + p] * iy;
         }
         Ok(())
     }

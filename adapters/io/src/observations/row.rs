@@ -46,6 +46,7 @@ impl ObsRow {
             l: self.l,
             star: self.star_direction(),
             line,
+            centroid_sigma_px: self.centroid_sigma_px,
         }
     }
 }

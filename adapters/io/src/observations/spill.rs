@@ -16,8 +16,9 @@ use navcal_models::Observation;
 use crate::error::{FileError, FileErrorKind};
 
 /// Bytes of one observation in a scratch file: image, attitude quaternion (normalised),
-/// s, l, star direction, file line — eleven little-endian 8-byte words.
-pub const SPILL_RECORD_BYTES: usize = 88;
+/// s, l, star direction, file line, centroid σ_s, σ_l (NaN bits when the row has none) —
+/// thirteen little-endian 8-byte words.
+pub const SPILL_RECORD_BYTES: usize = 104;
 
 /// Records sorted in memory at a time when grouping by image: 23 MB of records, so the
 /// sort's memory is fixed whatever the number of rows.
@@ -57,7 +58,8 @@ impl ObservationSpill {
     /// Appends one observation.
     pub fn push(&mut self, o: &Observation) -> Result<(), FileError> {
         let mut rec = [0u8; SPILL_RECORD_BYTES];
-        let words: [u64; 11] = [
+        let [ss, sl] = o.centroid_sigma_px.unwrap_or([f64::NAN; 2]);
+        let words: [u64; 13] = [
             o.image,
             o.attitude.q[0].to_bits(),
             o.attitude.q[1].to_bits(),
@@ -69,6 +71,8 @@ impl ObservationSpill {
             o.star.y.to_bits(),
             o.star.z.to_bits(),
             o.line,
+            ss.to_bits(),
+            sl.to_bits(),
         ];
         for (dst, w) in rec.chunks_exact_mut(8).zip(words) {
             dst.copy_from_slice(&w.to_le_bytes());
@@ -220,6 +224,9 @@ fn decode_record(rec: &[u8]) -> Observation {
         l: f(6),
         star: Vector3::new(f(7), f(8), f(9)),
         line: w(10),
+        // Written as NaN for a row without σ; a row's own σ is never NaN (the reader keeps
+        // only numbers, and NaN would not survive as a σ anyway).
+        centroid_sigma_px: Some([f(11), f(12)]).filter(|s| !s[0].is_nan()),
     }
 }
 
@@ -237,6 +244,7 @@ mod tests {
             l: image as f64 + 0.25,
             star: Vector3::new(0.0, 0.0, 1.0),
             line,
+            centroid_sigma_px: (line % 2 == 0).then_some([0.25, line as f64]),
         }
     }
 

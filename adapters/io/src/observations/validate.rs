@@ -198,6 +198,7 @@ impl RowValidator {
             l: row.l,
             star: row.star_direction(),
             line,
+            centroid_sigma_px: row.centroid_sigma_px,
         })
     }
 
