@@ -28,7 +28,8 @@ use navcal_pipeline::{
   navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --scheme joint --model strict --solver lm
   navcal calibrate --camera camera.toml --obs obs2.csv --out calib2.json --scheme external-only --from calib.json
   navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --attitude-sigma-arcsec 3 --centroid-sigma-px 0.3
-  navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --attitude-sigma-arcsec 3 --centroid-sigma-px 0.3 --attitude-out attitude.csv")]
+  navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --attitude-sigma-arcsec 3 --centroid-sigma-px 0.3 --attitude-out attitude.csv
+  navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --centroid-sigma-from-file --centroid-sigma-px 0.3")]
 pub struct CalibrateArgs {
     /// Camera description (TOML, docs/spec.md §9): detector, initial external and internal parameters.
     #[arg(long)]
@@ -56,6 +57,11 @@ pub struct CalibrateArgs {
     /// Centroid noise σ per axis, px (sets the weights).
     #[arg(long, allow_negative_numbers = true)]
     pub centroid_sigma_px: Option<f64>,
+    /// Weight each row by its own centroid σ, the observation file's `sigma_s, sigma_l`
+    /// columns (px, as `navcal identify` writes them); rows without them by
+    /// --centroid-sigma-px, which without it is an error naming the first such line.
+    #[arg(long)]
+    pub centroid_sigma_from_file: bool,
     /// Attitude error σ per axis, arcsec: one nuisance rotation per image, eliminated image by
     /// image (rows of an image that are not together are grouped through the scratch file
     /// first; with --no-spill that is an error, docs/spec.md §8.1).
@@ -80,7 +86,7 @@ pub struct CalibrateArgs {
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
     /// Re-read the observation file on every solver pass instead of spilling the validated
-    /// observations once to a binary scratch file (88 bytes a row, in $TMPDIR or
+    /// observations once to a binary scratch file (104 bytes a row, in $TMPDIR or
     /// --scratch-dir). Either way memory stays constant in the number of rows.
     #[arg(long)]
     pub no_spill: bool,
@@ -246,6 +252,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
         model,
         solver: solver_by_name(&a.solver)?,
         centroid_sigma_px: a.centroid_sigma_px,
+        centroid_sigma_from_file: a.centroid_sigma_from_file,
         attitude_sigma_arcsec: a.attitude_sigma_arcsec,
         robust: robust_by_name(&a.robust, robust_k)?,
         screen: true,
@@ -328,12 +335,17 @@ grouped by image through the scratch file for the per-image attitude term",
                 fp.file(f)?;
             }
             fp.text(&format!(
-                "{}|{}|{}|{}|{:?}|{:?}|{}|{}{}",
+                "{}|{}|{}|{}|{:?}{}|{:?}|{}|{}{}",
                 a.scheme,
                 a.model,
                 degree,
                 a.solver,
                 a.centroid_sigma_px,
+                if a.centroid_sigma_from_file {
+                    "|per-row"
+                } else {
+                    ""
+                },
                 a.attitude_sigma_arcsec,
                 a.robust,
                 robust_k,

@@ -46,9 +46,15 @@ pub fn stage_lines(run: &CalibrationRun, cfg: &CalibrateConfig, focal_px: f64) -
             } else {
                 format!("{} iterations", s.iterations)
             };
+            // Rows of their own σ: only the whitened RMS means one number.
+            let physical = if rms.px.is_finite() {
+                format!(" {:.4} px = {:.4} arcsec", rms.px, rms.arcsec)
+            } else {
+                " (each row whitened by its own σ)".into()
+            };
             format!(
-                "stage {name}: {} after {iterations}; residual rms per axis{after} {:.4} px = {:.4} arcsec{whitened}; scaled condition number {cond}",
-                s.termination, rms.px, rms.arcsec
+                "stage {name}: {} after {iterations}; residual rms per axis{after}{physical}{whitened}; scaled condition number {cond}",
+                s.termination
             )
         })
         .collect()

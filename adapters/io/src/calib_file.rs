@@ -62,6 +62,10 @@ impl ExternalAngles {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CalibrationOptions {
     pub centroid_sigma_px: Option<f64>,
+    /// Each row weighted by its own `sigma_s, sigma_l` (`--centroid-sigma-from-file`);
+    /// absent in files written before it (false).
+    #[serde(default)]
+    pub centroid_sigma_from_file: bool,
     pub attitude_sigma_arcsec: Option<f64>,
     /// `none`, `huber`, `cauchy` or `clip`.
     pub robust: String,

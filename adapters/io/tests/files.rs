@@ -850,6 +850,7 @@ fn calibration(internal: Box<dyn CameraModel>) -> Calibration {
         solver: serde_json::json!({"solver": "gauss-newton", "max_iterations": 20}),
         options: CalibrationOptions {
             centroid_sigma_px: Some(0.3),
+            centroid_sigma_from_file: false,
             attitude_sigma_arcsec: None,
             robust: "huber".into(),
             robust_k: 5.0,

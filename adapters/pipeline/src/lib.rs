@@ -17,7 +17,7 @@ use navcal_estimator::{
 use navcal_models::camera::CameraModel;
 use navcal_models::frames::Mounting;
 use navcal_models::problems::{
-    AttitudeCorrection, AttitudeNuisance, CalibrationLinearization, CalibrationProblem,
+    AttitudeCorrection, AttitudeNuisance, CalibrationLinearization, CalibrationProblem, Whitening,
 };
 use navcal_models::Observation;
 
@@ -52,6 +52,8 @@ pub enum PipelineError {
     Unevaluable { line: u64, reason: String },
     #[error(transparent)]
     Model(#[from] navcal_models::ModelError),
+    #[error("line {line}: {reason}")]
+    RowSigma { line: u64, reason: String },
 }
 
 /// The internal model to estimate (`--model`, `--degree`): data over the models' registry.
@@ -64,6 +66,9 @@ pub struct CalibrateConfig {
     pub model: ModelChoice,
     pub solver: Box<dyn Solver>,
     pub centroid_sigma_px: Option<f64>,
+    /// Weight each row by its own `sigma_s, sigma_l` (`--centroid-sigma-from-file`), rows
+    /// without them by [`CalibrateConfig::centroid_sigma_px`] (docs/spec.md §4 "Weights").
+    pub centroid_sigma_from_file: bool,
     pub attitude_sigma_arcsec: Option<f64>,
     pub robust: RobustLoss,
     /// Screen the residuals at the solution ([`navcal_estimator::screen`], two extra passes).
@@ -78,6 +83,7 @@ impl CalibrateConfig {
             model: ModelChoice::polynomial(3),
             solver: Box::new(GaussNewton::default()),
             centroid_sigma_px: None,
+            centroid_sigma_from_file: false,
             attitude_sigma_arcsec: None,
             robust: RobustLoss::None,
             screen: false,
@@ -201,9 +207,16 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
             )));
         }
     }
-    let problem = CalibrationProblem::new(camera0, sigma_t);
+    let mut source = source;
+    let whitening = if cfg.centroid_sigma_from_file {
+        check_row_sigmas(&mut source, cfg.centroid_sigma_px.is_some())?;
+        Whitening::per_row(f_px, cfg.centroid_sigma_px.map(|_| sigma_t))
+    } else {
+        Whitening::constant(sigma_t)
+    };
+    let problem = CalibrationProblem::whitened(camera0, whitening);
     let local = match cfg.attitude_sigma_arcsec {
-        Some(s) if s.is_finite() && s > 0.0 => Some(AttitudeNuisance::new(s, sigma_t)),
+        Some(s) if s.is_finite() && s > 0.0 => Some(AttitudeNuisance::whitened(s, whitening)),
         Some(s) => {
             return Err(PipelineError::Config(format!(
                 "--attitude-sigma-arcsec must be > 0, got {s}"
@@ -288,6 +301,42 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
         summary,
         screening,
     })
+}
+
+/// Before a run weighted by each row's own σ (one pass): every row's `sigma_s, sigma_l` must
+/// be finite and > 0, and a row without them needs the `--centroid-sigma-px` fallback; the
+/// first row that breaks either is the error, named by its line.
+fn check_row_sigmas<S: ObservationSource<Observation>>(
+    source: &mut S,
+    fallback: bool,
+) -> Result<(), PipelineError> {
+    let mut bad: Option<(u64, String)> = None;
+    let mut index = 0u64;
+    source.pass(&mut |chunk| {
+        for o in chunk {
+            index += 1;
+            if bad.is_some() {
+                return Ok(());
+            }
+            let line = if o.line > 0 { o.line } else { index };
+            bad = match o.centroid_sigma_px {
+                Some([a, b]) if !(a.is_finite() && a > 0.0 && b.is_finite() && b > 0.0) => Some((
+                    line,
+                    format!("sigma_s, sigma_l = {a}, {b} px cannot weight the row (--centroid-sigma-from-file): both must be > 0"),
+                )),
+                None if !fallback => Some((
+                    line,
+                    "the row has no sigma_s, sigma_l to weight it by (--centroid-sigma-from-file); give --centroid-sigma-px S to weight rows without them by S".into(),
+                )),
+                _ => None,
+            };
+        }
+        Ok(())
+    })?;
+    match bad {
+        Some((line, reason)) => Err(PipelineError::RowSigma { line, reason }),
+        None => Ok(()),
+    }
 }
 
 /// When a stage's normal matrix is ill-conditioned: which parameters the data cannot
@@ -459,6 +508,7 @@ pub fn to_calibration(
         model: cfg.model.name().into(),
         options: CalibrationOptions {
             centroid_sigma_px: cfg.centroid_sigma_px,
+            centroid_sigma_from_file: cfg.centroid_sigma_from_file,
             attitude_sigma_arcsec: cfg.attitude_sigma_arcsec,
             robust: robust.into(),
             robust_k,

@@ -17,12 +17,15 @@ const DEFAULT_CENTROID_SIGMA_PX: f64 = 0.3;
 
 /// Whether the run is weighted by σ's (docs/spec.md §4 "Weights").
 pub fn weighted(cfg: &CalibrateConfig) -> bool {
-    cfg.centroid_sigma_px.is_some() || cfg.attitude_sigma_arcsec.is_some()
+    cfg.centroid_sigma_px.is_some()
+        || cfg.centroid_sigma_from_file
+        || cfg.attitude_sigma_arcsec.is_some()
 }
 
 /// σ_t, the tangent-unit σ the residuals are divided by: a centroid σ in px maps to σ/F;
 /// unit weights (the paper) keep σ_t = 1. With an attitude prior but no centroid σ, the
-/// paper's centroid noise sets the relative weight.
+/// paper's centroid noise sets the relative weight. With each row's own σ
+/// (`--centroid-sigma-from-file`) it is the σ_t of the rows without one.
 pub fn tangent_sigma(cfg: &CalibrateConfig, focal_px: f64) -> f64 {
     if weighted(cfg) {
         cfg.centroid_sigma_px.unwrap_or(DEFAULT_CENTROID_SIGMA_PX) / focal_px
@@ -34,9 +37,10 @@ pub fn tangent_sigma(cfg: &CalibrateConfig, focal_px: f64) -> f64 {
 /// A stage's residual RMS per axis, in the units a person checks it in.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ResidualRms {
-    /// On the detector, px.
+    /// On the detector, px (NaN when each row has its own σ: the whitened RMS then does
+    /// not give the physical one).
     pub px: f64,
-    /// On the sky, arcsec.
+    /// On the sky, arcsec (NaN as `px`).
     pub arcsec: f64,
     /// The whitened RMS (residual / σ, 1 when the σ's are right), when σ's weight the run.
     pub whitened: Option<f64>,
@@ -47,7 +51,11 @@ impl ResidualRms {
     /// `focal_px` (the focal length σ_t was set with). With a robust loss it is the
     /// robust-weighted RMS the solver minimised.
     pub fn of(stage: &SolveSummary, cfg: &CalibrateConfig, focal_px: f64) -> Self {
-        let tangent = stage.rms * tangent_sigma(cfg, focal_px);
+        let tangent = if cfg.centroid_sigma_from_file {
+            f64::NAN
+        } else {
+            stage.rms * tangent_sigma(cfg, focal_px)
+        };
         Self {
             px: tangent * focal_px,
             arcsec: tangent * ARCSEC_PER_RAD,

@@ -83,6 +83,7 @@ impl Weighting {
             model: ModelChoice::polynomial(degree),
             solver: Box::new(GaussNewton::default()),
             centroid_sigma_px: c,
+            centroid_sigma_from_file: false,
             attitude_sigma_arcsec: a,
             robust,
             screen: false,
