@@ -23,6 +23,7 @@ fn bits(o: &Observation) -> Vec<u64> {
     let mut v = vec![o.image, o.line, o.s.to_bits(), o.l.to_bits()];
     v.extend(o.attitude.q.iter().map(|x| x.to_bits()));
     v.extend(o.star.iter().map(|x| x.to_bits()));
+    v.extend(o.centroid_sigma_px.iter().flatten().map(|x| x.to_bits()));
     v
 }
 
@@ -32,6 +33,8 @@ fn row_bits(r: &ObsRow) -> Vec<u64> {
     v.extend([r.s, r.l, r.ra_deg, r.dec_deg].iter().map(|x| x.to_bits()));
     v.extend(r.velocity_kms.iter().flatten().map(|x| x.to_bits()));
     v.push(r.mag.map_or(u64::MAX, f64::to_bits));
+    v.push(r.centroid_sigma_px.is_some() as u64);
+    v.extend(r.centroid_sigma_px.iter().flatten().map(|x| x.to_bits()));
     v
 }
 
@@ -49,6 +52,13 @@ fn csv_to_arrow_round_trip_is_bit_identical() {
                 let k = rows.len() as u64;
                 r.star_id = (!k.is_multiple_of(7)).then_some(1000 + k);
                 r.mag = (!k.is_multiple_of(5)).then_some(0.1 * k as f64 - 3.0);
+                // Full-precision σ's, so the round trip is checked bit for bit.
+                r.centroid_sigma_px = (!k.is_multiple_of(3)).then(|| {
+                    [
+                        0.1 + 0.9 / (k as f64 + 1.7),
+                        0.123_456_789_012_345_6 * (1.0 + k as f64).sqrt(),
+                    ]
+                });
                 rows.push(r);
                 Ok(())
             })
@@ -71,6 +81,13 @@ fn csv_to_arrow_round_trip_is_bit_identical() {
         for (x, y) in a.iter().zip(&b) {
             assert_eq!(row_bits(x), row_bits(y));
         }
+        // The σ columns are carried (docs/spec.md §8.2): 2/3 of the rows have them.
+        assert_eq!(
+            b.iter().filter(|r| r.centroid_sigma_px.is_some()).count(),
+            1_666
+        );
+        assert_eq!(b[1].centroid_sigma_px, rows[1].centroid_sigma_px);
+        assert_eq!(b[0].centroid_sigma_px, None);
         let (a, b) = (csv_file.read_all().unwrap(), arrow_file.read_all().unwrap());
         assert_eq!(a.len(), 2_500);
         for (x, y) in a.iter().zip(&b) {

@@ -1,7 +1,8 @@
 //! The binary observation format (docs/spec.md §8.2): an Apache Arrow IPC file with the columns of
 //! docs/spec.md §8's CSV — `image` (UInt64), `q0..q3, s, l, ra_deg, dec_deg` (Float64), optionally
-//! `vx_kms, vy_kms, vz_kms` (Float64, all three or none) and the carried `star_id` (UInt64)
-//! and `mag` (Float64), which may be null. Other columns are ignored.
+//! `vx_kms, vy_kms, vz_kms` (Float64, all three or none) and the carried `star_id` (UInt64),
+//! `mag` and `sigma_s, sigma_l` (Float64, the centroid σ: a row has one when both are
+//! non-null), which may be null. Other columns are ignored.
 //!
 //! [`ArrowObservationFile`] streams record batches on every pass (one batch in memory at a
 //! time, docs/spec.md §5), or spills once to the scratch file of the CSV reader and applies exactly the CSV reader's checks, so a file converted from a
@@ -42,6 +43,9 @@ use crate::observations::writer::OutputColumns;
 /// Rows per record batch the writer emits.
 pub const DEFAULT_BATCH_ROWS: usize = 16_384;
 
+/// The carried centroid σ columns (docs/spec.md §8.1), in file order.
+pub const SIGMA_COLUMNS: [&str; 2] = ["sigma_s", "sigma_l"];
+
 /// The first bytes of an Arrow IPC file.
 pub const ARROW_MAGIC: &[u8; 6] = b"ARROW1";
 
@@ -66,6 +70,11 @@ pub fn schema(columns: OutputColumns) -> Schema {
     if columns.mag {
         fields.push(Field::new("mag", DataType::Float64, true));
     }
+    if columns.centroid_sigma {
+        for name in SIGMA_COLUMNS {
+            fields.push(Field::new(name, DataType::Float64, true));
+        }
+    }
     Schema::new(fields)
 }
 
@@ -84,6 +93,8 @@ pub struct ArrowObservationWriter {
     floats: Vec<Vec<f64>>,
     star_id: Vec<Option<u64>>,
     mag: Vec<Option<f64>>,
+    /// `sigma_s`, `sigma_l`.
+    sigma: [Vec<Option<f64>>; 2],
     rows: u64,
 }
 
@@ -106,6 +117,7 @@ impl ArrowObservationWriter {
             floats: vec![Vec::new(); nf],
             star_id: Vec::new(),
             mag: Vec::new(),
+            sigma: [Vec::new(), Vec::new()],
             rows: 0,
         })
     }
@@ -166,6 +178,15 @@ impl ArrowObservationWriter {
         if self.columns.mag {
             self.mag.push(row.mag.filter(|m| m.is_finite()));
         }
+        if self.columns.centroid_sigma {
+            for (k, col) in self.sigma.iter_mut().enumerate() {
+                col.push(
+                    row.centroid_sigma_px
+                        .map(|sg| sg[k])
+                        .filter(|v| v.is_finite()),
+                );
+            }
+        }
         self.rows += 1;
         if self.image.len() >= self.batch_rows {
             self.flush()?;
@@ -189,6 +210,11 @@ impl ArrowObservationWriter {
         }
         if self.columns.mag {
             arrays.push(Arc::new(Float64Array::from(std::mem::take(&mut self.mag))));
+        }
+        if self.columns.centroid_sigma {
+            for col in &mut self.sigma {
+                arrays.push(Arc::new(Float64Array::from(std::mem::take(col))));
+            }
         }
         let batch = RecordBatch::try_new(self.schema.clone(), arrays)
             .map_err(|e| invalid(&self.path, format!("cannot build a record batch: {e}")))?;
@@ -249,7 +275,8 @@ pub fn convert_csv_with(
         velocity: file.has_velocity(),
         star_id: file_has_column(csv, "star_id")?,
         mag: file_has_column(csv, "mag")?,
-        centroid_sigma: false,
+        centroid_sigma: file_has_column(csv, SIGMA_COLUMNS[0])?
+            && file_has_column(csv, SIGMA_COLUMNS[1])?,
     };
     let mut w = ArrowObservationWriter::create(arrow, columns)?;
     let skipped = file.try_for_each_row(&mut |row, _| w.write_row(row))?;
@@ -510,6 +537,7 @@ impl ArrowObservationFile {
         let mut row_index = 0u64;
         let star_id_col = layout.names.iter().position(|n| n == "star_id");
         let mag_col = layout.names.iter().position(|n| n == "mag");
+        let sigma_cols = SIGMA_COLUMNS.map(|c| layout.names.iter().position(|n| n == c));
         let mut reader = reader;
         while let Some(batch) = decode(|| reader.next()).unwrap_or_else(|| {
             Some(Err(arrow_schema::ArrowError::IpcError(
@@ -523,7 +551,8 @@ impl ArrowObservationFile {
                 ))
             })?;
             let cols = BatchColumns::new(path, &layout, &batch, row_index, star_id_col, mag_col)
-                .map_err(wrap)?;
+                .map_err(wrap)?
+                .with_sigma(&batch, sigma_cols);
             for i in 0..batch.num_rows() {
                 let line = row_index + 2;
                 row_index += 1;
@@ -607,6 +636,8 @@ struct BatchColumns<'b> {
     floats: Vec<(&'b Float64Array, usize)>,
     star_id: Option<&'b UInt64Array>,
     mag: Option<&'b Float64Array>,
+    /// `sigma_s`, `sigma_l`, when the file has both as Float64.
+    sigma: Option<[&'b Float64Array; 2]>,
     has_velocity: bool,
 }
 
@@ -658,8 +689,19 @@ impl<'b> BatchColumns<'b> {
             floats,
             star_id: star_id.and_then(|c| batch.column(c).as_any().downcast_ref::<UInt64Array>()),
             mag: mag.and_then(|c| batch.column(c).as_any().downcast_ref::<Float64Array>()),
+            sigma: None,
             has_velocity: layout.velocity.is_some(),
         })
+    }
+
+    /// Carry the centroid σ from the columns at `cols` (a carried column of another type is
+    /// ignored, as `star_id` and `mag` are).
+    fn with_sigma(mut self, batch: &'b RecordBatch, cols: [Option<usize>; 2]) -> Self {
+        let col = |c: Option<usize>| {
+            c.and_then(|c| batch.column(c).as_any().downcast_ref::<Float64Array>())
+        };
+        self.sigma = col(cols[0]).zip(col(cols[1])).map(|(a, b)| [a, b]);
+        self
     }
 
     fn err(&self, kind: FileErrorKind, line: u64, c: usize) -> FileError {
@@ -695,8 +737,9 @@ impl<'b> BatchColumns<'b> {
             velocity_kms: self.has_velocity.then(|| [v[8], v[9], v[10]]),
             star_id: self.star_id.filter(|a| !a.is_null(i)).map(|a| a.value(i)),
             mag: self.mag.filter(|a| !a.is_null(i)).map(|a| a.value(i)),
-            // The Arrow schema (docs/spec.md §8.2) does not carry the centroid σ yet.
-            centroid_sigma_px: None,
+            centroid_sigma_px: self.sigma.and_then(|[a, b]| {
+                (!a.is_null(i) && !b.is_null(i)).then(|| [a.value(i), b.value(i)])
+            }),
         })
     }
 }

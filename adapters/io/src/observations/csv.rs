@@ -161,8 +161,10 @@ impl Layout {
                 "vz_kms" => Role::V(2),
                 "star_id" if carry_extras => Role::StarId,
                 "mag" if carry_extras => Role::Mag,
-                "sigma_s" if carry_extras => Role::Sigma(0),
-                "sigma_l" if carry_extras => Role::Sigma(1),
+                // The centroid σ is data of the observation (the per-row weights of
+                // `--centroid-sigma-from-file`), so every pass reads it.
+                "sigma_s" => Role::Sigma(0),
+                "sigma_l" => Role::Sigma(1),
                 _ => Role::Ignored,
             });
         }
