@@ -244,7 +244,7 @@ mod tests {
             l: image as f64 + 0.25,
             star: Vector3::new(0.0, 0.0, 1.0),
             line,
-            centroid_sigma_px: (line % 2 == 0).then_some([0.25, line as f64]),
+            centroid_sigma_px: line.is_multiple_of(2).then_some([0.25, line as f64]),
         }
     }
 
