@@ -405,6 +405,8 @@ fn calibrate(
         degree,
         solver,
         centroid_sigma_px,
+        // Per-row σ weighting (`--centroid-sigma-from-file`) is not exposed in Python yet.
+        centroid_sigma_from_file: false,
         attitude_sigma_arcsec,
         robust,
         robust_k,
