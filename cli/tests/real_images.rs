@@ -186,7 +186,7 @@ fn real_images_bright_stars_identified() {
         );
         assert!(matched >= 0.95 * (matched + missed), "image {}", r["image"]);
     }
-    // To magnitude 8: 49 of 60 and 52 of 54 (the 40° image looks through more air).
+    // To magnitude 8: 49 of 60 and 52 of 55 (the 40° image looks through more air).
     for r in report(&fh.ident8) {
         let (matched, missed) = (num(&r, "matched"), num(&r, "unmatched_predictions"));
         println!(
