@@ -55,24 +55,16 @@ fn bench(c: &mut Criterion) {
     g.bench_function("background map", |b| {
         b.iter(|| Background::estimate(&img, opts.tile))
     });
+    let settings = DetectSettings {
+        threshold_sigma: opts.threshold_sigma,
+        min_area: opts.min_area,
+        psf_sigma_px: opts.psf_sigma_px,
+        deblend_sigma: opts.deblend_sigma,
+    };
     g.bench_function("detection path", |b| {
         b.iter(|| {
             let bg = Background::estimate(&img, opts.tile);
-            let sub: Vec<f32> = img
-                .pixels()
-                .iter()
-                .zip(bg.level())
-                .map(|(v, b)| v - b)
-                .collect();
-            let mut sub = Image::new(W, H, sub).unwrap();
-            detect::clean_defects(&mut sub, bg.noise(), opts.psf_sigma_px, 5.0);
-            let settings = DetectSettings {
-                threshold_sigma: opts.threshold_sigma,
-                min_area: opts.min_area,
-                psf_sigma_px: opts.psf_sigma_px,
-                deblend_sigma: opts.deblend_sigma,
-            };
-            detect::detect(&sub, bg.noise(), &settings)
+            detect::run(&img, &bg, &settings)
         })
     });
     for centroider in [Centroider::Weighted, Centroider::Psf] {

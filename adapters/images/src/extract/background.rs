@@ -3,23 +3,51 @@
 //! `2.5·median − 1.5·mean` when the clipped histogram is only mildly skewed, the median
 //! otherwise) and of its standard deviation, a 3 × 3 median filter over the tile grid (a
 //! bright star filling one tile must not raise the sky under it), then bilinear
-//! interpolation between tile centres to every pixel.
+//! interpolation between tile centres.
+//!
+//! Speed (docs/benchmarks.md "Star extraction"): the clipping runs on a histogram of the
+//! tile (SEP's way, O(n) instead of a sort per round), and the maps are never materialised:
+//! [`Background::level_row`] and [`Background::noise_row`] evaluate one row of the
+//! interpolation from the tile grid when a pass needs it (linear ramps between tile
+//! centres, which vectorise), [`Background::level_at`] one pixel.
 
 use crate::raster::Image;
 
 /// Clipping at ±3σ about the median, as SExtractor.
-const CLIP_SIGMA: f32 = 3.0;
+const CLIP_SIGMA: f64 = 3.0;
 const CLIP_ITERATIONS: usize = 8;
+/// Histogram bins per σ of the tile (float data): the median and the clipping bounds are
+/// resolved to 1/32 σ, far below a 64 × 64 tile's own statistical error (≈ σ/50).
+const BINS_PER_SIGMA: f64 = 32.0;
+/// Half-width of the histogram, σ: values beyond are dropped before the first round.
+const HIST_HALF_SIGMA: f64 = 6.0;
+/// The histogram is rebuilt about the clipped result when its bins are coarser than
+/// σ/16 (a bright star inflated the first σ), at most this many times.
+const MAX_REBUILDS: usize = 3;
 
-/// Sky level and noise at every pixel (row-major, the image's layout).
+/// Sky level and noise at every pixel, held as tile grids and interpolated on demand.
 #[derive(Debug, Clone)]
 pub struct Background {
     width: usize,
     height: usize,
-    level: Vec<f32>,
-    noise: Vec<f32>,
+    nx: usize,
+    level_grid: Vec<f32>,
+    noise_grid: Vec<f32>,
+    /// Per column: the two bracketing tile columns and the weight of the second.
+    cols: Vec<Bracket>,
+    /// Per row: the two bracketing tile rows and the weight of the second.
+    rows: Vec<Bracket>,
+    /// Runs of columns sharing a bracket: `(first column, end column, left, right tile)`.
+    segments: Vec<(usize, usize, usize, usize)>,
     /// Median of the tile noises after filtering: one number for thresholds that need it.
     global_noise: f32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Bracket {
+    lo: usize,
+    hi: usize,
+    f: f32,
 }
 
 impl Background {
@@ -32,19 +60,16 @@ impl Background {
         let ny = h.div_ceil(tile).max(1);
         let mut levels = vec![0f32; nx * ny];
         let mut noises = vec![0f32; nx * ny];
-        // One scratch buffer for every tile: no allocation per tile.
-        let mut scratch = Vec::with_capacity(tile * tile);
+        // One histogram buffer for every tile: no allocation per tile.
+        let mut hist = Vec::new();
         for ty in 0..ny {
             let l0 = ty * tile;
             let l1 = ((ty + 1) * tile).min(h);
             for tx in 0..nx {
                 let s0 = tx * tile;
                 let s1 = ((tx + 1) * tile).min(w);
-                scratch.clear();
-                for l in l0..l1 {
-                    scratch.extend_from_slice(&image.row(l)[s0..s1]);
-                }
-                let (level, noise) = clipped_mode(&mut scratch);
+                let rows: Vec<&[f32]> = (l0..l1).map(|l| &image.row(l)[s0..s1]).collect();
+                let (level, noise) = clipped_mode(&rows, &mut hist);
                 levels[ty * nx + tx] = level;
                 noises[ty * nx + tx] = noise;
             }
@@ -53,40 +78,119 @@ impl Background {
         let noises = median_filter_3x3(&noises, nx, ny);
         let mut sorted = noises.clone();
         let global_noise = median(&mut sorted);
-        Self {
-            width: w,
-            height: h,
-            level: interpolate(&levels, nx, ny, tile, w, h),
-            noise: interpolate(&noises, nx, ny, tile, w, h),
-            global_noise,
-        }
+        Self::from_grids(w, h, tile, nx, ny, levels, noises, global_noise)
     }
 
     /// A flat background (for tests and for callers that know the sky).
     pub fn flat(width: usize, height: usize, level: f32, noise: f32) -> Self {
+        let tile = width.max(height).max(1);
+        Self::from_grids(width, height, tile, 1, 1, vec![level], vec![noise], noise)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn from_grids(
+        w: usize,
+        h: usize,
+        tile: usize,
+        nx: usize,
+        ny: usize,
+        level_grid: Vec<f32>,
+        noise_grid: Vec<f32>,
+        global_noise: f32,
+    ) -> Self {
+        // Tile centres sit at `(i + ½)·tile − ½` (the last tile's centre at the middle of
+        // its remainder); beyond the outermost centres the nearest two extrapolate.
+        let centres = |n: usize, len: usize| -> Vec<f64> {
+            (0..n)
+                .map(|i| {
+                    let a = (i * tile).min(len) as f64;
+                    let b = ((i + 1) * tile).min(len) as f64;
+                    (a + b) / 2.0 - 0.5
+                })
+                .collect()
+        };
+        let bracket = |c: &[f64], p: f64| -> Bracket {
+            if c.len() == 1 {
+                return Bracket {
+                    lo: 0,
+                    hi: 0,
+                    f: 0.0,
+                };
+            }
+            let i = c.partition_point(|&x| x <= p).clamp(1, c.len() - 1) - 1;
+            Bracket {
+                lo: i,
+                hi: i + 1,
+                f: ((p - c[i]) / (c[i + 1] - c[i])) as f32,
+            }
+        };
+        let cx = centres(nx, w);
+        let cy = centres(ny, h);
+        let cols: Vec<Bracket> = (0..w).map(|s| bracket(&cx, s as f64)).collect();
+        let rows: Vec<Bracket> = (0..h).map(|l| bracket(&cy, l as f64)).collect();
+        let mut segments = Vec::new();
+        let mut s = 0;
+        while s < w {
+            let b = cols[s];
+            let mut e = s + 1;
+            while e < w && cols[e].lo == b.lo && cols[e].hi == b.hi {
+                e += 1;
+            }
+            segments.push((s, e, b.lo, b.hi));
+            s = e;
+        }
         Self {
-            width,
-            height,
-            level: vec![level; width * height],
-            noise: vec![noise; width * height],
-            global_noise: noise,
+            width: w,
+            height: h,
+            nx,
+            level_grid,
+            noise_grid,
+            cols,
+            rows,
+            segments,
+            global_noise,
         }
     }
 
-    pub fn level(&self) -> &[f32] {
-        &self.level
+    /// One row of a grid's interpolation into `out` (the image's width).
+    fn grid_row(&self, grid: &[f32], l: usize, out: &mut [f32]) {
+        assert_eq!(out.len(), self.width, "a row of the image's width");
+        let r = self.rows[l];
+        let nx = self.nx;
+        let at = |x: usize| grid[r.lo * nx + x] + r.f * (grid[r.hi * nx + x] - grid[r.lo * nx + x]);
+        for &(s0, s1, x0, x1) in &self.segments {
+            let (a, b) = (at(x0), at(x1));
+            let d = b - a;
+            for (o, c) in out[s0..s1].iter_mut().zip(&self.cols[s0..s1]) {
+                *o = a + c.f * d;
+            }
+        }
     }
 
-    pub fn noise(&self) -> &[f32] {
-        &self.noise
+    fn grid_at(&self, grid: &[f32], s: usize, l: usize) -> f32 {
+        let (r, c) = (self.rows[l], self.cols[s]);
+        let g = |y: usize, x: usize| grid[y * self.nx + x];
+        let a = g(r.lo, c.lo) + c.f * (g(r.lo, c.hi) - g(r.lo, c.lo));
+        let b = g(r.hi, c.lo) + c.f * (g(r.hi, c.hi) - g(r.hi, c.lo));
+        a + r.f * (b - a)
+    }
+
+    /// The sky level of row `l` into `out` (length: the image's width).
+    pub fn level_row(&self, l: usize, out: &mut [f32]) {
+        self.grid_row(&self.level_grid, l, out)
+    }
+
+    /// The noise σ of row `l` into `out` (length: the image's width).
+    pub fn noise_row(&self, l: usize, out: &mut [f32]) {
+        self.grid_row(&self.noise_grid, l, out)
     }
 
     pub fn level_at(&self, s: usize, l: usize) -> f32 {
-        self.level[l * self.width + s]
+        self.grid_at(&self.level_grid, s, l)
     }
 
     pub fn noise_at(&self, s: usize, l: usize) -> f32 {
-        self.noise[l * self.width + s]
+        self.grid_at(&self.noise_grid, s, l)
     }
 
     pub fn global_noise(&self) -> f32 {
@@ -112,42 +216,202 @@ fn median(v: &mut [f32]) -> f32 {
     *m
 }
 
-/// Sigma-clipped sky estimate of one tile: `(level, σ)`. The values are reordered and
-/// the clipped ones dropped from the front of the buffer's use.
-fn clipped_mode(values: &mut Vec<f32>) -> (f32, f32) {
-    values.retain(|v| v.is_finite());
-    if values.is_empty() {
+/// Lanes of the chunked sums: independent accumulators the compiler keeps in one vector.
+const LANES: usize = 8;
+
+/// Count, mean and standard deviation of the finite values of a tile, and whether they
+/// are all integers (a camera's raw counts).
+fn moments(rows: &[&[f32]]) -> (usize, f64, f64, bool) {
+    let reference = rows
+        .iter()
+        .flat_map(|r| r.iter())
+        .copied()
+        .find(|v| v.is_finite())
+        .unwrap_or(0.0);
+    let (mut n, mut sum, mut sq) = (0usize, 0f64, 0f64);
+    let mut integral = true;
+    for row in rows {
+        // Per row in f32 lanes about a reference value (64 values: no precision lost that
+        // matters for a starting point), then f64 across rows.
+        let (mut c, mut a, mut q) = ([0u32; LANES], [0f32; LANES], [0f32; LANES]);
+        let mut frac = [0f32; LANES];
+        let mut chunks = row.chunks_exact(LANES);
+        for ch in &mut chunks {
+            for i in 0..LANES {
+                let v = ch[i];
+                let ok = v.abs() < f32::INFINITY;
+                let d = if ok { v - reference } else { 0.0 };
+                c[i] += ok as u32;
+                a[i] += d;
+                q[i] += d * d;
+                frac[i] += if ok {
+                    (v - (v as i32) as f32).abs()
+                } else {
+                    0.0
+                };
+            }
+        }
+        for &v in chunks.remainder() {
+            if v.is_finite() {
+                let d = v - reference;
+                n += 1;
+                sum += d as f64;
+                sq += (d * d) as f64;
+                integral &= v == (v as i32) as f32;
+            }
+        }
+        n += c.iter().sum::<u32>() as usize;
+        sum += a.iter().map(|&v| v as f64).sum::<f64>();
+        sq += q.iter().map(|&v| v as f64).sum::<f64>();
+        integral &= frac.iter().all(|&f| f == 0.0);
+    }
+    if n == 0 {
+        return (0, 0.0, 0.0, integral);
+    }
+    let mean = sum / n as f64;
+    let var = ((sq - sum * mean) / (n as f64 - 1.0).max(1.0)).max(0.0);
+    (n, reference as f64 + mean, var.sqrt(), integral)
+}
+
+/// A histogram of a tile: bin `b` (1-based; 0 and `nb + 1` hold what falls below and
+/// above) covers `[lo + (b − 1)·width, lo + b·width)`.
+struct Histogram {
+    lo: f64,
+    width: f64,
+    nb: usize,
+}
+
+impl Histogram {
+    /// Bins about `centre` ± `HIST_HALF_SIGMA`·σ: of σ/32 for float data, and for integer
+    /// data of an odd whole number of counts centred on integers (so a bin's centre is the
+    /// mean of the integers in it).
+    fn new(centre: f64, sigma: f64, integral: bool) -> Self {
+        let half = HIST_HALF_SIGMA * sigma;
+        if integral {
+            let mut width = (sigma / BINS_PER_SIGMA).floor().max(1.0);
+            if (width as u64).is_multiple_of(2) {
+                width += 1.0;
+            }
+            let nb = (2.0 * half / width).ceil() as usize + 1;
+            let first_centre = centre.round() - (nb / 2) as f64 * width;
+            Self {
+                lo: first_centre - 0.5 * width,
+                width,
+                nb,
+            }
+        } else {
+            let width = sigma / BINS_PER_SIGMA;
+            Self {
+                lo: centre - half,
+                width,
+                nb: (2.0 * half / width).ceil() as usize,
+            }
+        }
+    }
+
+    fn centre(&self, b: usize) -> f64 {
+        self.lo + (b as f64 - 0.5) * self.width
+    }
+
+    /// The real bin whose centre is the first at or above `v` (clamped to 1..=nb).
+    fn first_at_or_above(&self, v: f64) -> usize {
+        let b = ((v - self.lo) / self.width + 0.5).ceil();
+        (b.max(1.0) as usize).min(self.nb + 1)
+    }
+
+    fn last_at_or_below(&self, v: f64) -> usize {
+        let b = ((v - self.lo) / self.width + 0.5).floor();
+        (b.max(0.0) as usize).min(self.nb)
+    }
+
+    fn fill(&self, rows: &[&[f32]], counts: &mut Vec<u32>) {
+        counts.clear();
+        counts.resize(self.nb + 2, 0);
+        let (lo, inv, top) = (
+            self.lo as f32,
+            (1.0 / self.width) as f32,
+            (self.nb + 1) as f32,
+        );
+        for row in rows {
+            for &v in *row {
+                // NaN lands in bin 0 (`max` drops it), ±∞ in the outer bins.
+                let x = ((v - lo) * inv + 1.0).max(0.0).min(top);
+                counts[x as usize] += 1;
+            }
+        }
+    }
+}
+
+/// Sigma-clipped sky estimate of one tile (its rows): `(level, σ)`.
+#[allow(clippy::needless_range_loop)] // bins b0..=b1 index counts and centres alike
+fn clipped_mode(rows: &[&[f32]], counts: &mut Vec<u32>) -> (f32, f32) {
+    let (n, mean0, sd0, integral) = moments(rows);
+    if n == 0 {
         return (0.0, 0.0);
     }
-    let mut lo = f32::NEG_INFINITY;
-    let mut hi = f32::INFINITY;
-    let (mut mean, mut sd, mut med) = (0.0f64, 0.0f64, 0.0f32);
-    for _ in 0..CLIP_ITERATIONS {
-        values.retain(|&v| v >= lo && v <= hi);
-        if values.is_empty() {
+    if sd0 == 0.0 {
+        return (mean0 as f32, 0.0);
+    }
+    let mut hist = Histogram::new(mean0, sd0, integral);
+    let (mut mean, mut sd, mut med) = (mean0, sd0, mean0);
+    for build in 0..=MAX_REBUILDS {
+        hist.fill(rows, counts);
+        let (mut b0, mut b1) = (1, hist.nb);
+        let exact = integral && hist.width == 1.0;
+        for _ in 0..CLIP_ITERATIONS {
+            let (mut cnt, mut sum) = (0u64, 0f64);
+            for b in b0..=b1 {
+                cnt += counts[b] as u64;
+                sum += counts[b] as f64 * hist.centre(b);
+            }
+            if cnt == 0 {
+                break;
+            }
+            mean = sum / cnt as f64;
+            let mut ss = 0f64;
+            for b in b0..=b1 {
+                ss += counts[b] as f64 * (hist.centre(b) - mean).powi(2);
+            }
+            sd = (ss / (cnt as f64 - 1.0).max(1.0)).sqrt();
+            // The upper median (element n/2 of the sorted values), as a sort would give:
+            // exact for integer data in bins of one count, interpolated linearly in rank
+            // within its bin otherwise.
+            let k = cnt / 2;
+            let mut cum = 0u64;
+            for b in b0..=b1 {
+                let c = counts[b] as u64;
+                if cum + c > k {
+                    med = if exact {
+                        hist.centre(b)
+                    } else {
+                        let into = (k - cum) as f64 + 0.5;
+                        hist.centre(b) + (into / c as f64 - 0.5) * hist.width
+                    };
+                    break;
+                }
+                cum += c;
+            }
+            let nb0 = b0.max(hist.first_at_or_above(med - CLIP_SIGMA * sd));
+            let nb1 = b1.min(hist.last_at_or_below(med + CLIP_SIGMA * sd));
+            if (nb0, nb1) == (b0, b1) || nb0 > nb1 {
+                break;
+            }
+            (b0, b1) = (nb0, nb1);
+        }
+        let coarse = hist.width > sd / 16.0 && !(integral && hist.width <= 1.0);
+        if !coarse || sd == 0.0 || build == MAX_REBUILDS {
             break;
         }
-        let n = values.len() as f64;
-        let sum: f64 = values.iter().map(|&v| v as f64).sum();
-        mean = sum / n;
-        let ss: f64 = values.iter().map(|&v| (v as f64 - mean).powi(2)).sum();
-        sd = (ss / (n - 1.0).max(1.0)).sqrt();
-        med = median(values);
-        let (nlo, nhi) = (med - CLIP_SIGMA * sd as f32, med + CLIP_SIGMA * sd as f32);
-        if nlo == lo && nhi == hi {
-            break;
-        }
-        lo = nlo;
-        hi = nhi;
+        hist = Histogram::new(med, sd, integral);
     }
     // SExtractor's rule: the mode estimate where the clipped distribution is close to
     // symmetric, the median where a crowded tile skews it.
-    let level = if sd > 0.0 && ((mean - med as f64) / sd).abs() < 0.3 {
-        (2.5 * med as f64 - 1.5 * mean) as f32
+    let level = if sd > 0.0 && ((mean - med) / sd).abs() < 0.3 {
+        2.5 * med - 1.5 * mean
     } else {
         med
     };
-    (level, sd as f32)
+    (level as f32, sd as f32)
 }
 
 /// 3 × 3 median of the tile grid. Beyond the grid's border a tile is extrapolated linearly
@@ -184,42 +448,6 @@ fn median_filter_3x3(grid: &[f32], nx: usize, ny: usize) -> Vec<f32> {
                 }
             }
             out[y * nx + x] = median(&mut window);
-        }
-    }
-    out
-}
-
-/// Bilinear interpolation of a tile grid to pixels; tile centres sit at
-/// `(i + ½)·tile − ½` (the last tile's centre at the middle of its remainder), and
-/// beyond the outermost centres the nearest two extrapolate linearly.
-fn interpolate(grid: &[f32], nx: usize, ny: usize, tile: usize, w: usize, h: usize) -> Vec<f32> {
-    let centre = |i: usize, len: usize| -> f64 {
-        let a = (i * tile) as f64;
-        let b = ((i + 1) * tile).min(len) as f64;
-        (a + b) / 2.0 - 0.5
-    };
-    let cx: Vec<f64> = (0..nx).map(|i| centre(i, w)).collect();
-    let cy: Vec<f64> = (0..ny).map(|i| centre(i, h)).collect();
-    // Column weights once per image: (left tile, right tile, weight of the right one).
-    let bracket = |c: &[f64], p: f64| -> (usize, usize, f32) {
-        if c.len() == 1 {
-            return (0, 0, 0.0);
-        }
-        // Beyond the outer centres (half a tile at most) the nearest pair extrapolates.
-        let i = c.partition_point(|&x| x <= p).clamp(1, c.len() - 1) - 1;
-        (i, i + 1, ((p - c[i]) / (c[i + 1] - c[i])) as f32)
-    };
-    let cols: Vec<(usize, usize, f32)> = (0..w).map(|s| bracket(&cx, s as f64)).collect();
-    let mut out = vec![0f32; w * h];
-    let mut row_grid = vec![0f32; nx];
-    for l in 0..h {
-        let (y0, y1, fy) = bracket(&cy, l as f64);
-        for (x, g) in row_grid.iter_mut().enumerate() {
-            *g = grid[y0 * nx + x] * (1.0 - fy) + grid[y1 * nx + x] * fy;
-        }
-        let row = &mut out[l * w..(l + 1) * w];
-        for (v, &(x0, x1, fx)) in row.iter_mut().zip(&cols) {
-            *v = row_grid[x0] * (1.0 - fx) + row_grid[x1] * fx;
         }
     }
     out

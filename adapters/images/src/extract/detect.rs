@@ -13,6 +13,7 @@
 //! the detection applies it again to each candidate's peak (rejecting what the cleaning left,
 //! e.g. a defect two pixels wide) and flags a peak 3.5 σ below the PSF's ratio suspect.
 
+use super::background::Background;
 use super::psf::neighbour_ratio;
 use crate::raster::Image;
 
@@ -67,25 +68,52 @@ pub fn kernel(sigma: f64) -> Vec<f32> {
     k.iter().map(|v| (v / sum) as f32).collect()
 }
 
-/// Separable convolution of a row-major image with `k` along rows then columns, zero
-/// outside (the image is background-subtracted, so zero is the sky). Both passes run
-/// row-wise over contiguous memory.
+/// One row convolved with the symmetric kernel `k` (zero outside the row) into `dst`. The
+/// interior runs tap by tap over whole slices (pairs of mirrored taps share a multiply),
+/// which vectorises; the `r` pixels at each end are summed directly.
+fn convolve_row(row: &[f32], k: &[f32], dst: &mut [f32]) {
+    let w = row.len();
+    let r = k.len() / 2;
+    let direct = |s: usize| -> f32 {
+        let a = s.saturating_sub(r);
+        let b = (s + r + 1).min(w);
+        row[a..b]
+            .iter()
+            .zip(&k[r + a - s..])
+            .map(|(v, kk)| v * kk)
+            .sum()
+    };
+    if w <= 2 * r {
+        for (s, d) in dst.iter_mut().enumerate() {
+            *d = direct(s);
+        }
+        return;
+    }
+    let n = w - 2 * r;
+    let inner = &mut dst[r..w - r];
+    for (d, v) in inner.iter_mut().zip(&row[r..w - r]) {
+        *d = k[r] * v;
+    }
+    for t in 1..=r {
+        let kk = k[r + t];
+        let (left, right) = (&row[r - t..r - t + n], &row[r + t..r + t + n]);
+        for ((d, a), b) in inner.iter_mut().zip(left).zip(right) {
+            *d += kk * (a + b);
+        }
+    }
+    for s in (0..r).chain(w - r..w) {
+        dst[s] = direct(s);
+    }
+}
+
+/// Separable convolution of a row-major image with the symmetric kernel `k` along rows
+/// then columns, zero outside (the image is background-subtracted, so zero is the sky).
+/// Both passes run over contiguous rows: the column pass adds whole rows scaled by a tap.
 pub fn convolve(src: &[f32], w: usize, h: usize, k: &[f32], out: &mut Vec<f32>) {
     let r = k.len() / 2;
     let mut tmp = vec![0f32; w * h];
-    for l in 0..h {
-        let row = &src[l * w..(l + 1) * w];
-        let dst = &mut tmp[l * w..(l + 1) * w];
-        for (s, d) in dst.iter_mut().enumerate() {
-            let a = s.saturating_sub(r);
-            let b = (s + r + 1).min(w);
-            let k0 = r + a - s;
-            let mut acc = 0f32;
-            for (v, kk) in row[a..b].iter().zip(&k[k0..]) {
-                acc += v * kk;
-            }
-            *d = acc;
-        }
+    for (row, dst) in src.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
+        convolve_row(row, k, dst);
     }
     out.clear();
     out.resize(w * h, 0.0);
@@ -138,13 +166,45 @@ const REJECT_Z: f32 = -5.0;
 /// z-score below which a kept star is flagged suspect.
 const SUSPECT_Z: f32 = -3.5;
 
+/// Noise σ above which a pixel is tested as a possible defect before the filter.
+pub const DEFECT_SIGMA: f32 = 5.0;
+
+/// The columns `s` of `row` with `row[s] > factor·noise[s]`, in order, into `out`. Such
+/// pixels are rare, so chunks are first tested as a whole (a branch-free reduction that
+/// vectorises) and only a chunk with a hit is searched.
+fn above(row: &[f32], noise: &[f32], factor: f32, out: &mut Vec<usize>) {
+    const C: usize = 32;
+    out.clear();
+    let mut s0 = 0;
+    let scan = |rc: &[f32], nc: &[f32], s0: usize, out: &mut Vec<usize>| {
+        let hit = rc
+            .iter()
+            .zip(nc)
+            .fold(false, |a, (v, n)| a | (*v > factor * n));
+        if hit {
+            for (j, (v, n)) in rc.iter().zip(nc).enumerate() {
+                if *v > factor * n {
+                    out.push(s0 + j);
+                }
+            }
+        }
+    };
+    let (rows, noises) = (row.chunks_exact(C), noise.chunks_exact(C));
+    let (rr, nr) = (rows.remainder(), noises.remainder());
+    for (rc, nc) in rows.zip(noises) {
+        scan(rc, nc, s0, out);
+        s0 += C;
+    }
+    scan(rr, nr, s0, out);
+}
+
 /// Finds the hot pixels and cosmic-ray pixels of `sub` (background-subtracted) — pixels
 /// more than `min_sigma` noise σ above the sky and sharper than a PSF of σ allows — and
 /// replaces each with the mean of its non-defect 8-neighbours, so that a defect neither
 /// becomes a detection nor hides a star beside it. Returns the defect mask.
 pub fn clean_defects(
     sub: &mut Image,
-    noise: &[f32],
+    bg: &Background,
     psf_sigma_px: f64,
     min_sigma: f32,
 ) -> Vec<bool> {
@@ -154,15 +214,17 @@ pub fn clean_defects(
     let mut any = Vec::new();
     {
         let p = sub.pixels();
+        let mut noise = vec![0f32; w];
+        let mut hits = Vec::new();
         for l in 0..h {
-            for s in 0..w {
+            bg.noise_row(l, &mut noise);
+            above(&p[l * w..(l + 1) * w], &noise, min_sigma, &mut hits);
+            for &s in &hits {
                 let i = l * w + s;
-                if p[i] > min_sigma * noise[i] {
-                    let (z, below) = sharpness(p, w, h, noise[i], ratio, s, l);
-                    if below && z < REJECT_Z {
-                        defect[i] = true;
-                        any.push(i);
-                    }
+                let (z, below) = sharpness(p, w, h, noise[s], ratio, s, l);
+                if below && z < REJECT_Z {
+                    defect[i] = true;
+                    any.push(i);
                 }
             }
         }
@@ -219,7 +281,7 @@ struct Run {
 /// noise σ.
 pub fn detect(
     sub: &Image,
-    noise: &[f32],
+    bg: &Background,
     settings: &DetectSettings,
 ) -> (Vec<Candidate>, DetectStats) {
     let (w, h) = (sub.width(), sub.height());
@@ -235,31 +297,32 @@ pub fn detect(
     let mut runs: Vec<Run> = Vec::new();
     let mut parent: Vec<u32> = Vec::new();
     let mut prev = 0..0;
+    let mut nrow = vec![0f32; w];
+    let mut hits = Vec::new();
     for l in 0..h {
-        let frow = &filt[l * w..(l + 1) * w];
-        let nrow = &noise[l * w..(l + 1) * w];
+        bg.noise_row(l, &mut nrow);
+        above(&filt[l * w..(l + 1) * w], &nrow, thr, &mut hits);
         let start = runs.len();
-        let mut s = 0;
-        while s < w {
-            if frow[s] > thr * nrow[s] {
-                let s0 = s;
-                while s < w && frow[s] > thr * nrow[s] {
-                    s += 1;
-                }
-                let id = runs.len() as u32;
-                runs.push(Run { l, s0, s1: s });
-                parent.push(id);
-                for p in prev.clone() {
-                    let q: Run = runs[p];
-                    if q.s0 <= s && s0 <= q.s1 {
-                        let (a, b) = (find(&mut parent, id), find(&mut parent, p as u32));
-                        if a != b {
-                            parent[a.max(b) as usize] = a.min(b);
-                        }
+        let mut k = 0;
+        while k < hits.len() {
+            let s0 = hits[k];
+            let mut s = s0 + 1;
+            k += 1;
+            while k < hits.len() && hits[k] == s {
+                s += 1;
+                k += 1;
+            }
+            let id = runs.len() as u32;
+            runs.push(Run { l, s0, s1: s });
+            parent.push(id);
+            for p in prev.clone() {
+                let q: Run = runs[p];
+                if q.s0 <= s && s0 <= q.s1 {
+                    let (a, b) = (find(&mut parent, id), find(&mut parent, p as u32));
+                    if a != b {
+                        parent[a.max(b) as usize] = a.min(b);
                     }
                 }
-            } else {
-                s += 1;
             }
         }
         prev = start..runs.len();
@@ -323,7 +386,7 @@ pub fn detect(
         let mut peaks: Vec<(usize, usize)> = Vec::new();
         for &m in &maxima {
             let vm = filt[idx(m.0, m.1)];
-            let need = settings.deblend_sigma as f32 * knorm * noise[idx(m.0, m.1)];
+            let need = settings.deblend_sigma as f32 * knorm * bg.noise_at(m.0, m.1);
             let separate = peaks.iter().all(|&p| {
                 let saddle = line_min(&filt, w, m, p);
                 vm - saddle >= need
@@ -353,7 +416,7 @@ pub fn detect(
                     }
                 }
             }
-            let (z, below) = sharpness(sub.pixels(), w, h, noise[idx(bs, bl)], ratio, bs, bl);
+            let (z, below) = sharpness(sub.pixels(), w, h, bg.noise_at(bs, bl), ratio, bs, bl);
             if below && z < REJECT_Z {
                 stats.too_sharp += 1;
                 continue;
@@ -379,6 +442,44 @@ pub fn detect(
         }
     }
     (out, stats)
+}
+
+/// What the detection path hands the centroiders: the background-subtracted image with
+/// its defects cleaned, the defect mask, the candidates and the counts.
+#[derive(Debug, Clone)]
+pub struct Detection {
+    pub sub: Image,
+    pub defects: Vec<bool>,
+    pub candidates: Vec<Candidate>,
+    pub stats: DetectStats,
+}
+
+/// The detection path after the background: subtract it (row by row from the tile grid),
+/// clean the defects, filter, threshold, label and deblend.
+pub fn run(image: &Image, bg: &Background, settings: &DetectSettings) -> Detection {
+    let w = image.width();
+    let mut px = vec![0f32; w * image.height()];
+    let mut level = vec![0f32; w];
+    for (l, (dst, src)) in px
+        .chunks_exact_mut(w)
+        .zip(image.pixels().chunks_exact(w))
+        .enumerate()
+    {
+        bg.level_row(l, &mut level);
+        for ((d, v), b) in dst.iter_mut().zip(src).zip(&level) {
+            *d = v - b;
+        }
+    }
+    let mut sub = Image::new(w, image.height(), px).expect("same size as the image");
+    let defects = clean_defects(&mut sub, bg, settings.psf_sigma_px, DEFECT_SIGMA);
+    let (candidates, mut stats) = detect(&sub, bg, settings);
+    stats.defect_pixels = defects.iter().filter(|&&d| d).count();
+    Detection {
+        sub,
+        defects,
+        candidates,
+        stats,
+    }
 }
 
 fn nearest(peaks: &[(usize, usize)], s: usize, l: usize) -> usize {

@@ -236,23 +236,18 @@ pub fn extract_with_background(
     opts: &ExtractOptions,
 ) -> Result<Extraction, ExtractError> {
     opts.validate()?;
-    let (w, h) = (image.width(), image.height());
-    let sub_px: Vec<f32> = image
-        .pixels()
-        .iter()
-        .zip(bg.level())
-        .map(|(v, b)| v - b)
-        .collect();
-    let mut sub = Image::new(w, h, sub_px).expect("same size as the image");
-    let defects = detect::clean_defects(&mut sub, bg.noise(), opts.psf_sigma_px, 5.0);
     let settings = DetectSettings {
         threshold_sigma: opts.threshold_sigma,
         min_area: opts.min_area,
         psf_sigma_px: opts.psf_sigma_px,
         deblend_sigma: opts.deblend_sigma,
     };
-    let (cands, mut stats) = detect::detect(&sub, bg.noise(), &settings);
-    stats.defect_pixels = defects.iter().filter(|&&d| d).count();
+    let detect::Detection {
+        sub,
+        defects,
+        candidates: cands,
+        stats,
+    } = detect::run(image, bg, &settings);
     let ctx = Measure {
         image,
         sub: &sub,
