@@ -2,10 +2,13 @@
 //! the background map alone, the detection path (background, subtraction, defect cleaning,
 //! matched filter, thresholding and connected components — everything before centroiding),
 //! and the whole extraction with either centroider. Throughput is in pixels, so criterion's
-//! "elem/s" is the megapixel rate the targets are stated in.
+//! "elem/s" is the megapixel rate the targets are stated in. Time is the CPU time of the
+//! measuring thread (`CLOCK_THREAD_CPUTIME_ID`), not the wall clock: the machine is shared,
+//! and the CPU time is what one core spends on a frame whatever else runs.
 //!
 //!     cargo bench -p navcal-images --bench extract
 
+use criterion::measurement::{Measurement, ValueFormatter};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use navcal_images::extract::detect::{self, DetectSettings};
 use navcal_images::extract::psf::pixel_fraction;
@@ -43,7 +46,64 @@ fn frame() -> Image {
     Image::new(W, H, px).unwrap()
 }
 
-fn bench(c: &mut Criterion) {
+/// CPU time of the calling thread, ns.
+struct ThreadCpu;
+
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec through a valid pointer.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+impl Measurement for ThreadCpu {
+    type Intermediate = u64;
+    type Value = u64;
+    fn start(&self) -> u64 {
+        thread_cpu_ns()
+    }
+    fn end(&self, i: u64) -> u64 {
+        thread_cpu_ns() - i
+    }
+    fn add(&self, a: &u64, b: &u64) -> u64 {
+        a + b
+    }
+    fn zero(&self) -> u64 {
+        0
+    }
+    fn to_f64(&self, v: &u64) -> f64 {
+        *v as f64
+    }
+    fn formatter(&self) -> &dyn ValueFormatter {
+        &CpuFormatter
+    }
+}
+
+/// Prints CPU nanoseconds as ms, and throughput in Mpx/s of CPU time.
+struct CpuFormatter;
+
+impl ValueFormatter for CpuFormatter {
+    fn scale_values(&self, _typical: f64, values: &mut [f64]) -> &'static str {
+        values.iter_mut().for_each(|v| *v /= 1e6);
+        "ms CPU"
+    }
+    fn scale_throughputs(&self, _typical: f64, t: &Throughput, values: &mut [f64]) -> &'static str {
+        let n = match t {
+            Throughput::Elements(n) | Throughput::Bytes(n) | Throughput::BytesDecimal(n) => *n,
+        };
+        // values are ns per iteration: n / (v·1e-9) / 1e6 elements per CPU second.
+        values.iter_mut().for_each(|v| *v = n as f64 / *v * 1e3);
+        "Mpx/s CPU"
+    }
+    fn scale_for_machines(&self, _values: &mut [f64]) -> &'static str {
+        "ns"
+    }
+}
+
+fn bench(c: &mut Criterion<ThreadCpu>) {
     let img = frame();
     let opts = ExtractOptions {
         psf_sigma_px: 1.2,
@@ -81,5 +141,9 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+criterion_group! {
+    name = benches;
+    config = Criterion::default().with_measurement(ThreadCpu);
+    targets = bench
+}
 criterion_main!(benches);

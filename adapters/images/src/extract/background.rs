@@ -35,6 +35,8 @@ pub struct Background {
     noise_grid: Vec<f32>,
     /// Per column: the two bracketing tile columns and the weight of the second.
     cols: Vec<Bracket>,
+    /// The columns' weights alone, contiguous (the row interpolation streams them).
+    col_f: Vec<f32>,
     /// Per row: the two bracketing tile rows and the weight of the second.
     rows: Vec<Bracket>,
     /// Runs of columns sharing a bracket: `(first column, end column, left, right tile)`.
@@ -145,6 +147,7 @@ impl Background {
             nx,
             level_grid,
             noise_grid,
+            col_f: cols.iter().map(|c| c.f).collect(),
             cols,
             rows,
             segments,
@@ -161,8 +164,8 @@ impl Background {
         for &(s0, s1, x0, x1) in &self.segments {
             let (a, b) = (at(x0), at(x1));
             let d = b - a;
-            for (o, c) in out[s0..s1].iter_mut().zip(&self.cols[s0..s1]) {
-                *o = a + c.f * d;
+            for (o, f) in out[s0..s1].iter_mut().zip(&self.col_f[s0..s1]) {
+                *o = a + f * d;
             }
         }
     }
@@ -216,6 +219,11 @@ fn median(v: &mut [f32]) -> f32 {
     *m
 }
 
+/// 1.5·2²³: adding it to an f32 of magnitude below 2²² rounds it to an integer held in the
+/// low mantissa bits (to-nearest), without the saturating float-to-int conversion's
+/// branches: the integrality test and the histogram's bin index use it.
+const MAGIC: f32 = 12_582_912.0;
+
 /// Lanes of the chunked sums: independent accumulators the compiler keeps in one vector.
 const LANES: usize = 8;
 
@@ -245,7 +253,7 @@ fn moments(rows: &[&[f32]]) -> (usize, f64, f64, bool) {
                 a[i] += d;
                 q[i] += d * d;
                 frac[i] += if ok {
-                    (v - (v as i32) as f32).abs()
+                    ((v + MAGIC) - MAGIC - v).abs()
                 } else {
                     0.0
                 };
@@ -257,7 +265,7 @@ fn moments(rows: &[&[f32]]) -> (usize, f64, f64, bool) {
                 n += 1;
                 sum += d as f64;
                 sq += (d * d) as f64;
-                integral &= v == (v as i32) as f32;
+                integral &= (v + MAGIC) - MAGIC == v;
             }
         }
         n += c.iter().sum::<u32>() as usize;
@@ -332,11 +340,13 @@ impl Histogram {
             (1.0 / self.width) as f32,
             (self.nb + 1) as f32,
         );
+        let base = MAGIC.to_bits();
         for row in rows {
             for &v in *row {
-                // NaN lands in bin 0 (`max` drops it), ±∞ in the outer bins.
-                let x = ((v - lo) * inv + 1.0).max(0.0).min(top);
-                counts[x as usize] += 1;
+                // round(t + ½) = ⌊t⌋ + 1 is the 1-based bin; NaN lands in bin 0 (`max`
+                // drops it), ±∞ in the outer bins.
+                let y = ((v - lo) * inv + 0.5).max(0.0).min(top);
+                counts[((y + MAGIC).to_bits() - base) as usize] += 1;
             }
         }
     }

@@ -108,26 +108,55 @@ fn convolve_row(row: &[f32], k: &[f32], dst: &mut [f32]) {
 
 /// Separable convolution of a row-major image with the symmetric kernel `k` along rows
 /// then columns, zero outside (the image is background-subtracted, so zero is the sky).
-/// Both passes run over contiguous rows: the column pass adds whole rows scaled by a tap.
+/// One pass: the row-filtered rows live in a ring of `k.len()` rows, and each output row
+/// is summed in a row buffer (pairs of mirrored rows share a multiply) before it is
+/// appended, so the only full-frame traffic is reading `src` and writing `out` once.
 pub fn convolve(src: &[f32], w: usize, h: usize, k: &[f32], out: &mut Vec<f32>) {
-    let r = k.len() / 2;
-    let mut tmp = vec![0f32; w * h];
-    for (row, dst) in src.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
-        convolve_row(row, k, dst);
-    }
     out.clear();
-    out.resize(w * h, 0.0);
+    out.reserve(w * h);
+    convolve_rows(src, w, h, k, |_, row| out.extend_from_slice(row));
+}
+
+/// [`convolve`], handing each output row to `each(l, row)` while it is still in cache (the
+/// detection thresholds it there) instead of collecting them.
+fn convolve_rows(src: &[f32], w: usize, h: usize, k: &[f32], mut each: impl FnMut(usize, &[f32])) {
+    let n = k.len();
+    let r = n / 2;
+    let mut ring = vec![0f32; n * w];
+    let mut acc = vec![0f32; w];
+    let mut next = 0;
     for l in 0..h {
-        let a = l.saturating_sub(r);
-        let b = (l + r + 1).min(h);
-        let dst = &mut out[l * w..(l + 1) * w];
-        for (j, ll) in (a..b).enumerate() {
-            let kk = k[r + a + j - l];
-            let srow = &tmp[ll * w..(ll + 1) * w];
-            for (d, v) in dst.iter_mut().zip(srow) {
-                *d += kk * v;
+        while next < (l + r + 1).min(h) {
+            let slot = (next % n) * w;
+            convolve_row(&src[next * w..(next + 1) * w], k, &mut ring[slot..slot + w]);
+            next += 1;
+        }
+        let row = |i: usize| &ring[(i % n) * w..(i % n) * w + w];
+        for (a, v) in acc.iter_mut().zip(row(l)) {
+            *a = k[r] * v;
+        }
+        for t in 1..=r {
+            let kk = k[r + t];
+            match (l.checked_sub(t), l + t < h) {
+                (Some(up), true) => {
+                    for ((a, u), d) in acc.iter_mut().zip(row(up)).zip(row(l + t)) {
+                        *a += kk * (u + d);
+                    }
+                }
+                (Some(i), false) => {
+                    for (a, v) in acc.iter_mut().zip(row(i)) {
+                        *a += kk * v;
+                    }
+                }
+                (None, true) => {
+                    for (a, v) in acc.iter_mut().zip(row(l + t)) {
+                        *a += kk * v;
+                    }
+                }
+                (None, false) => {}
             }
         }
+        each(l, &acc);
     }
 }
 
@@ -198,35 +227,26 @@ fn above(row: &[f32], noise: &[f32], factor: f32, out: &mut Vec<usize>) {
     scan(rr, nr, s0, out);
 }
 
-/// Finds the hot pixels and cosmic-ray pixels of `sub` (background-subtracted) — pixels
-/// more than `min_sigma` noise σ above the sky and sharper than a PSF of σ allows — and
-/// replaces each with the mean of its non-defect 8-neighbours, so that a defect neither
-/// becomes a detection nor hides a star beside it. Returns the defect mask.
+/// Tests the pixels `bright` of `sub` (background-subtracted; pixel index and its noise σ,
+/// the pixels more than [`DEFECT_SIGMA`] σ above the sky) for defects — sharper than a PSF
+/// of σ allows — and replaces each defect with the mean of its non-defect 8-neighbours, so
+/// that a defect neither becomes a detection nor hides a star beside it. Returns the defect
+/// mask and the number of defects.
 pub fn clean_defects(
     sub: &mut Image,
-    bg: &Background,
+    bright: &[(usize, f32)],
     psf_sigma_px: f64,
-    min_sigma: f32,
-) -> Vec<bool> {
+) -> (Vec<bool>, usize) {
     let (w, h) = (sub.width(), sub.height());
     let ratio = neighbour_ratio(psf_sigma_px) as f32;
     let mut defect = vec![false; w * h];
     let mut any = Vec::new();
-    {
-        let p = sub.pixels();
-        let mut noise = vec![0f32; w];
-        let mut hits = Vec::new();
-        for l in 0..h {
-            bg.noise_row(l, &mut noise);
-            above(&p[l * w..(l + 1) * w], &noise, min_sigma, &mut hits);
-            for &s in &hits {
-                let i = l * w + s;
-                let (z, below) = sharpness(p, w, h, noise[s], ratio, s, l);
-                if below && z < REJECT_Z {
-                    defect[i] = true;
-                    any.push(i);
-                }
-            }
+    for &(i, noise) in bright {
+        let (s, l) = (i % w, i / w);
+        let (z, below) = sharpness(sub.pixels(), w, h, noise, ratio, s, l);
+        if below && z < REJECT_Z {
+            defect[i] = true;
+            any.push(i);
         }
     }
     let replacement: Vec<f32> = any
@@ -258,7 +278,8 @@ pub fn clean_defects(
     for (&i, v) in any.iter().zip(replacement) {
         px[i] = v;
     }
-    defect
+    let count = any.len();
+    (defect, count)
 }
 
 /// Union–find over run indices.
@@ -288,20 +309,20 @@ pub fn detect(
     let k = kernel(settings.psf_sigma_px);
     // σ of white noise after the 2-D filter: sqrt(Σ k²) = Σ k1² for a separable kernel.
     let knorm: f32 = k.iter().map(|v| v * v).sum();
-    let mut filt = Vec::new();
-    convolve(sub.pixels(), w, h, &k, &mut filt);
     let thr = settings.threshold_sigma as f32 * knorm;
 
-    // Runs of above-threshold pixels, row by row, joined to the previous row's runs that
-    // touch them (8-connected: overlap widened by one pixel).
+    // Runs of above-threshold pixels, row by row as the filter produces them, joined to the
+    // previous row's runs that touch them (8-connected: overlap widened by one pixel).
+    let mut filt = Vec::with_capacity(w * h);
     let mut runs: Vec<Run> = Vec::new();
     let mut parent: Vec<u32> = Vec::new();
     let mut prev = 0..0;
     let mut nrow = vec![0f32; w];
     let mut hits = Vec::new();
-    for l in 0..h {
+    convolve_rows(sub.pixels(), w, h, &k, |l, frow| {
+        filt.extend_from_slice(frow);
         bg.noise_row(l, &mut nrow);
-        above(&filt[l * w..(l + 1) * w], &nrow, thr, &mut hits);
+        above(frow, &nrow, thr, &mut hits);
         let start = runs.len();
         let mut k = 0;
         while k < hits.len() {
@@ -326,7 +347,7 @@ pub fn detect(
             }
         }
         prev = start..runs.len();
-    }
+    });
     // Group runs by root (runs stay in raster order within a group).
     let mut groups: Vec<Vec<usize>> = Vec::new();
     let mut slot = vec![u32::MAX; runs.len()];
@@ -458,22 +479,21 @@ pub struct Detection {
 /// clean the defects, filter, threshold, label and deblend.
 pub fn run(image: &Image, bg: &Background, settings: &DetectSettings) -> Detection {
     let w = image.width();
-    let mut px = vec![0f32; w * image.height()];
-    let mut level = vec![0f32; w];
-    for (l, (dst, src)) in px
-        .chunks_exact_mut(w)
-        .zip(image.pixels().chunks_exact(w))
-        .enumerate()
-    {
+    let mut px = Vec::with_capacity(w * image.height());
+    let (mut level, mut noise) = (vec![0f32; w], vec![0f32; w]);
+    let (mut hits, mut bright) = (Vec::new(), Vec::new());
+    for (l, src) in image.pixels().chunks_exact(w).enumerate() {
         bg.level_row(l, &mut level);
-        for ((d, v), b) in dst.iter_mut().zip(src).zip(&level) {
-            *d = v - b;
-        }
+        bg.noise_row(l, &mut noise);
+        let start = px.len();
+        px.extend(src.iter().zip(&level).map(|(v, b)| v - b));
+        above(&px[start..], &noise, DEFECT_SIGMA, &mut hits);
+        bright.extend(hits.iter().map(|&s| (start + s, noise[s])));
     }
     let mut sub = Image::new(w, image.height(), px).expect("same size as the image");
-    let defects = clean_defects(&mut sub, bg, settings.psf_sigma_px, DEFECT_SIGMA);
+    let (defects, cleaned) = clean_defects(&mut sub, &bright, settings.psf_sigma_px);
     let (candidates, mut stats) = detect(&sub, bg, settings);
-    stats.defect_pixels = defects.iter().filter(|&&d| d).count();
+    stats.defect_pixels = cleaned;
     Detection {
         sub,
         defects,
