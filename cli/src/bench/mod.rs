@@ -3,6 +3,7 @@
 //! `--generate DIR` to write a seeded data set (obs.csv, camera.toml) for outside tools such
 //! as docs/bench/peer.py. The measurement code lives in `crate::bench::harness`.
 
+mod extract;
 mod harness;
 
 use std::ffi::OsStr;
@@ -24,10 +25,14 @@ use navcal_sim::generator::Synthetic;
   navcal bench                              # the documented run (10^6 rows, memory up to 10^6)
   navcal bench --max-rows 10000000          # memory up to 10^7 rows (writes a ~1.6 GB CSV)
   navcal bench --generate data/ --rows 1000000   # obs.csv + camera.toml for docs/bench/peer.py
+  navcal bench extract --images 2 --reps 1  # star extraction (see `navcal bench extract --help`)
 Fold rates are per CPU second of the measuring thread, so other load on the machine does not
 inflate them; wall-clock figures (threads, end to end) are only meaningful on an idle machine,
 and the table prints the load average next to them.")]
 pub struct BenchArgs {
+    /// A measurement of its own instead of the calibration tables.
+    #[command(subcommand)]
+    pub mode: Option<BenchMode>,
     /// Small sizes and few repetitions: a smoke run in seconds.
     #[arg(long)]
     pub quick: bool,
@@ -68,6 +73,13 @@ pub struct BenchArgs {
     pub measure_child: Option<Vec<String>>,
 }
 
+#[derive(clap::Subcommand, Debug)]
+pub enum BenchMode {
+    /// Star extraction: throughput and accuracy on seeded rendered frames, side by side
+    /// with SEP and photutils (docs/benchmarks.md "Star extraction").
+    Extract(extract::ExtractBenchArgs),
+}
+
 /// Prints the rows of one table.
 struct Table {
     title: String,
@@ -105,6 +117,9 @@ fn load_note() -> String {
 }
 
 pub fn bench_cmd(a: BenchArgs) -> Result<()> {
+    if let Some(BenchMode::Extract(e)) = a.mode {
+        return extract::bench_extract(e);
+    }
     if let Some(args) = &a.measure_child {
         let exe = std::env::current_exe().context("locating the navcal executable")?;
         let args: Vec<&OsStr> = args.iter().map(OsStr::new).collect();
