@@ -73,3 +73,78 @@ fn generate_writes_a_data_set_calibrate_accepts() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// The cells of the rows of `bench extract`'s first table (the one per tool).
+fn extract_rows(stdout: &str) -> Vec<Vec<String>> {
+    stdout
+        .lines()
+        .skip_while(|l| !l.starts_with("### Star extraction"))
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| tool "))
+        .take_while(|l| !l.starts_with("| threads "))
+        .map(|l| {
+            l.trim_matches('|')
+                .split('|')
+                .map(|c| c.trim().to_string())
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn bench_extract_scores_navcal_against_the_rendered_truth() {
+    let out = Command::new(env!("CARGO_BIN_EXE_navcal"))
+        .args(["bench", "extract", "--images", "2", "--reps", "1"])
+        .output()
+        .expect("run navcal bench extract");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}\n{stdout}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows = extract_rows(&stdout);
+    assert_eq!(rows.len(), 2, "two navcal rows:\n{stdout}");
+    for r in &rows {
+        assert_eq!(r.len(), 11, "{r:?}");
+        for c in [1, 2, 3, 4, 5] {
+            let v: f64 = r[c].parse().unwrap();
+            assert!(v.is_finite() && v > 0.0, "{r:?}");
+        }
+        // "99.75 % (390/391)": 2 frames of 196 stars, ~195 of them at SNR ≥ 10 a frame.
+        let pct: f64 = r[6].split_whitespace().next().unwrap().parse().unwrap();
+        assert!(pct >= 99.0, "completeness {r:?}");
+        // "1 in 2 frames": 21 hot pixels and 4 cosmic rays a frame are on.
+        let false_det: usize = r[7].split_whitespace().next().unwrap().parse().unwrap();
+        assert!(false_det <= 2, "false detections {r:?}");
+    }
+    // The PSF fit at SNR ≥ 100 (σ 1.2 px): near its bound, ≈ 0.01 px.
+    let psf_bright: f64 = rows[0][10].parse().unwrap();
+    assert!(psf_bright < 0.02, "{:?}", rows[0]);
+    let weighted_faint: f64 = rows[1][8].parse().unwrap();
+    let psf_faint: f64 = rows[0][8].parse().unwrap();
+    assert!(psf_faint < weighted_faint, "the PSF fit beats the weighted centroid at SNR 10–30");
+    assert!(stdout.contains("| 2 |"), "the threads table:\n{stdout}");
+}
+
+#[test]
+fn bench_extract_peer_without_its_python_fails_fast_with_the_install_command() {
+    let t0 = std::time::Instant::now();
+    let out = Command::new(env!("CARGO_BIN_EXE_navcal"))
+        .args(["bench", "extract", "--peer", "sep,photutils", "--python"])
+        .arg("/nonexistent/python")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("pip install sep photutils astropy numpy"),
+        "{err}"
+    );
+    assert!(t0.elapsed().as_secs_f64() < 5.0, "took {:?}", t0.elapsed());
+    let out = Command::new(env!("CARGO_BIN_EXE_navcal"))
+        .args(["bench", "extract", "--peer", "sextractor"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("the peers are sep and photutils"));
+}

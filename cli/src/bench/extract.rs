@@ -178,27 +178,27 @@ struct Score {
     bright: usize,
     found: usize,
     false_detections: usize,
-    /// Centroid RMS per axis, px, of the found stars at SNR ≥ 10 and ≥ 100.
-    rms_10: f64,
-    rms_100: f64,
+    /// Centroid RMS per axis, px, of the found stars with SNR in [10, 30), [30, 100) and
+    /// ≥ 100 (per band, so a tool that misses faint stars is not flattered).
+    rms: [f64; 3],
 }
+
+/// The SNR bands of the centroid RMS.
+const BANDS: [f64; 3] = [10.0, 30.0, 100.0];
 
 fn score(truths: &[Vec<TrueStar>], found: &[Vec<(f64, f64)>]) -> Score {
     let mut sc = Score::default();
-    let (mut ss10, mut n10, mut ss100, mut n100) = (0.0, 0usize, 0.0, 0usize);
+    let (mut ss, mut nn) = ([0.0f64; 3], [0usize; 3]);
     for (truth, dets) in truths.iter().zip(found) {
         let d2 = |t: &TrueStar, d: &(f64, f64)| (d.0 - t.s).powi(2) + (d.1 - t.l).powi(2);
-        for t in truth.iter().filter(|t| t.snr >= 10.0) {
+        for t in truth.iter().filter(|t| t.snr >= BANDS[0]) {
             sc.bright += 1;
             let best = dets.iter().map(|d| d2(t, d)).fold(f64::INFINITY, f64::min);
             if best <= FOUND_PX * FOUND_PX {
                 sc.found += 1;
-                ss10 += best;
-                n10 += 1;
-                if t.snr >= 100.0 {
-                    ss100 += best;
-                    n100 += 1;
-                }
+                let band = BANDS.iter().rposition(|&b| t.snr >= b).unwrap_or(0);
+                ss[band] += best;
+                nn[band] += 1;
             }
         }
         sc.false_detections += dets
@@ -206,8 +206,9 @@ fn score(truths: &[Vec<TrueStar>], found: &[Vec<(f64, f64)>]) -> Score {
             .filter(|d| truth.iter().all(|t| d2(t, d) > FALSE_PX * FALSE_PX))
             .count();
     }
-    sc.rms_10 = (ss10 / (2.0 * n10.max(1) as f64)).sqrt();
-    sc.rms_100 = (ss100 / (2.0 * n100.max(1) as f64)).sqrt();
+    for b in 0..3 {
+        sc.rms[b] = (ss[b] / (2.0 * nn[b].max(1) as f64)).sqrt();
+    }
     sc
 }
 
@@ -475,13 +476,13 @@ pub fn bench_extract(a: ExtractBenchArgs) -> Result<()> {
     println!(
         "| tool | detection path, Mpx/s CPU | detection, ms CPU/frame | full extraction, Mpx/s CPU \
          | full, ms CPU/frame | full, Mpx/s wall | completeness SNR ≥ 10 | false detections | \
-         centroid RMS SNR ≥ 10, px/axis | centroid RMS SNR ≥ 100, px/axis |"
+         centroid RMS px/axis, SNR 10–30 | SNR 30–100 | SNR ≥ 100 |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
         let sc = r.score;
         println!(
-            "| {} | {:.1} | {:.2} | {:.1} | {:.2} | {:.1} | {:.2} % ({}/{}) | {} in {} frames | {:.4} | {:.4} |",
+            "| {} | {:.1} | {:.2} | {:.1} | {:.2} | {:.1} | {:.2} % ({}/{}) | {} in {} frames | {:.4} | {:.4} | {:.4} |",
             r.tool,
             px / r.detect_cpu_s / 1e6,
             r.detect_cpu_s / n * 1e3,
@@ -493,8 +494,9 @@ pub fn bench_extract(a: ExtractBenchArgs) -> Result<()> {
             sc.bright,
             sc.false_detections,
             a.images,
-            sc.rms_10,
-            sc.rms_100
+            sc.rms[0],
+            sc.rms[1],
+            sc.rms[2]
         );
     }
     if let Some(sep) = rows.iter().find(|r| r.tool == "sep") {

@@ -48,13 +48,18 @@ def run_sep(frames, sigma, threshold, reps):
     import sep
 
     kernel = gaussian_kernel(sigma)
+    # With a scalar err, SEP compares the convolved image with thresh·err, err the noise
+    # of a raw pixel; the convolved noise is err·√Σk². Scaling thresh by √Σk² makes it the
+    # same k·σ of the filtered noise as navcal's --threshold-sigma (with thresh = k alone it
+    # would be ≈ 4× higher, and SEP would miss most stars at SNR 10–30).
+    knorm = float(np.sqrt((kernel.astype(np.float64) ** 2).sum()))
+    thresh = threshold * knorm
 
     def detect(data):
         bkg = sep.Background(data, bw=64, bh=64, fw=3, fh=3)
         sub = data - bkg
         objs = sep.extract(
-            sub, threshold, err=bkg.globalrms, minarea=5, filter_kernel=kernel,
-            filter_type="matched",
+            sub, thresh, err=bkg.globalrms, minarea=5, filter_kernel=kernel,
         )
         return bkg, sub, objs
 
@@ -77,8 +82,9 @@ def run_sep(frames, sigma, threshold, reps):
         if name == "full":
             out = [r.tolist() for r in res]
     settings = (
-        f"sep {sep.__version__}: Background(bw=bh=64, fw=fh=3), extract(thresh={threshold:g}, "
-        f"err=globalrms, minarea=5, Gaussian matched filter σ {sigma:g} px, deblend defaults), "
+        f"sep {sep.__version__}: Background(bw=bh=64, fw=fh=3), extract(thresh={threshold:g}·√Σk² "
+        f"= {thresh:.3f}, err=globalrms, i.e. {threshold:g}σ of the filtered noise; minarea=5, "
+        f"filter_kernel = Gaussian σ {sigma:g} px, radius ⌈2.5σ⌉; deblend defaults), "
         f"winpos(sig={sigma:g})"
     )
     return best, out, settings
@@ -116,7 +122,8 @@ def run_photutils(frames, sigma, threshold, reps):
     settings = (
         f"photutils {photutils.__version__}: Background2D(64×64, filter 3×3, σ-clip 3, "
         f"SExtractorBackground), DAOStarFinder(fwhm={fwhm:.3f}, threshold={threshold:g}× "
-        f"background_rms_median, default sharpness/roundness limits)"
+        f"background_rms_median, which it scales by its kernel's relerr: {threshold:g}σ of the "
+        f"filtered noise; default sharpness/roundness limits)"
     )
     # DAOStarFinder detects and centroids in one call: detection path = whole extraction.
     return {"detect": (cpu, wall), "full": (cpu, wall)}, [r.tolist() for r in res], settings
