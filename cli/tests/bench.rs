@@ -122,7 +122,10 @@ fn bench_extract_scores_navcal_against_the_rendered_truth() {
     assert!(psf_bright < 0.02, "{:?}", rows[0]);
     let weighted_faint: f64 = rows[1][8].parse().unwrap();
     let psf_faint: f64 = rows[0][8].parse().unwrap();
-    assert!(psf_faint < weighted_faint, "the PSF fit beats the weighted centroid at SNR 10–30");
+    assert!(
+        psf_faint < weighted_faint,
+        "the PSF fit beats the weighted centroid at SNR 10–30"
+    );
     assert!(stdout.contains("| 2 |"), "the threads table:\n{stdout}");
 }
 
