@@ -1,6 +1,8 @@
-//! Detection (docs/spec.md §14.3): the background-subtracted image convolved with a
-//! Gaussian of the PSF's σ (the matched filter, separable, two row-wise passes), thresholded
-//! at k·σ of the filtered noise, 8-connected components by runs and union–find, a minimum
+//! Detection (docs/spec.md §14.3); [`run`] is the whole path after the background: the
+//! image minus the background (evaluated row by row from the tile grid), defects cleaned,
+//! convolved with a Gaussian of the PSF's σ (the matched filter, separable, one pass over a
+//! ring of row-filtered rows), each filtered row thresholded at k·σ of the filtered noise as
+//! it is made and its runs joined into 8-connected components by union–find, a minimum
 //! area; components with several significant maxima split by a saddle criterion (deblended,
 //! flagged blended); hot pixels and cosmic rays told from stars by sharpness.
 //!
