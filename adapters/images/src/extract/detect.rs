@@ -1,6 +1,8 @@
-//! Detection (docs/spec.md §14.3): the background-subtracted image convolved with a
-//! Gaussian of the PSF's σ (the matched filter, separable, two row-wise passes), thresholded
-//! at k·σ of the filtered noise, 8-connected components by runs and union–find, a minimum
+//! Detection (docs/spec.md §14.3); [`run`] is the whole path after the background: the
+//! image minus the background (evaluated row by row from the tile grid), defects cleaned,
+//! convolved with a Gaussian of the PSF's σ (the matched filter, separable, one pass over a
+//! ring of row-filtered rows), each filtered row thresholded at k·σ of the filtered noise as
+//! it is made and its runs joined into 8-connected components by union–find, a minimum
 //! area; components with several significant maxima split by a saddle criterion (deblended,
 //! flagged blended); hot pixels and cosmic rays told from stars by sharpness.
 //!
@@ -13,6 +15,7 @@
 //! the detection applies it again to each candidate's peak (rejecting what the cleaning left,
 //! e.g. a defect two pixels wide) and flags a peak 3.5 σ below the PSF's ratio suspect.
 
+use super::background::Background;
 use super::psf::neighbour_ratio;
 use crate::raster::Image;
 
@@ -67,39 +70,95 @@ pub fn kernel(sigma: f64) -> Vec<f32> {
     k.iter().map(|v| (v / sum) as f32).collect()
 }
 
-/// Separable convolution of a row-major image with `k` along rows then columns, zero
-/// outside (the image is background-subtracted, so zero is the sky). Both passes run
-/// row-wise over contiguous memory.
-pub fn convolve(src: &[f32], w: usize, h: usize, k: &[f32], out: &mut Vec<f32>) {
+/// One row convolved with the symmetric kernel `k` (zero outside the row) into `dst`. The
+/// interior runs tap by tap over whole slices (pairs of mirrored taps share a multiply),
+/// which vectorises; the `r` pixels at each end are summed directly.
+fn convolve_row(row: &[f32], k: &[f32], dst: &mut [f32]) {
+    let w = row.len();
     let r = k.len() / 2;
-    let mut tmp = vec![0f32; w * h];
-    for l in 0..h {
-        let row = &src[l * w..(l + 1) * w];
-        let dst = &mut tmp[l * w..(l + 1) * w];
+    let direct = |s: usize| -> f32 {
+        let a = s.saturating_sub(r);
+        let b = (s + r + 1).min(w);
+        row[a..b]
+            .iter()
+            .zip(&k[r + a - s..])
+            .map(|(v, kk)| v * kk)
+            .sum()
+    };
+    if w <= 2 * r {
         for (s, d) in dst.iter_mut().enumerate() {
-            let a = s.saturating_sub(r);
-            let b = (s + r + 1).min(w);
-            let k0 = r + a - s;
-            let mut acc = 0f32;
-            for (v, kk) in row[a..b].iter().zip(&k[k0..]) {
-                acc += v * kk;
-            }
-            *d = acc;
+            *d = direct(s);
+        }
+        return;
+    }
+    let n = w - 2 * r;
+    let inner = &mut dst[r..w - r];
+    for (d, v) in inner.iter_mut().zip(&row[r..w - r]) {
+        *d = k[r] * v;
+    }
+    for t in 1..=r {
+        let kk = k[r + t];
+        let (left, right) = (&row[r - t..r - t + n], &row[r + t..r + t + n]);
+        for ((d, a), b) in inner.iter_mut().zip(left).zip(right) {
+            *d += kk * (a + b);
         }
     }
+    for s in (0..r).chain(w - r..w) {
+        dst[s] = direct(s);
+    }
+}
+
+/// Separable convolution of a row-major image with the symmetric kernel `k` along rows
+/// then columns, zero outside (the image is background-subtracted, so zero is the sky).
+/// One pass: the row-filtered rows live in a ring of `k.len()` rows, and each output row
+/// is summed in a row buffer (pairs of mirrored rows share a multiply) before it is
+/// appended, so the only full-frame traffic is reading `src` and writing `out` once.
+pub fn convolve(src: &[f32], w: usize, h: usize, k: &[f32], out: &mut Vec<f32>) {
     out.clear();
-    out.resize(w * h, 0.0);
+    out.reserve(w * h);
+    convolve_rows(src, w, h, k, |_, row| out.extend_from_slice(row));
+}
+
+/// [`convolve`], handing each output row to `each(l, row)` while it is still in cache (the
+/// detection thresholds it there) instead of collecting them.
+fn convolve_rows(src: &[f32], w: usize, h: usize, k: &[f32], mut each: impl FnMut(usize, &[f32])) {
+    let n = k.len();
+    let r = n / 2;
+    let mut ring = vec![0f32; n * w];
+    let mut acc = vec![0f32; w];
+    let mut next = 0;
     for l in 0..h {
-        let a = l.saturating_sub(r);
-        let b = (l + r + 1).min(h);
-        let dst = &mut out[l * w..(l + 1) * w];
-        for (j, ll) in (a..b).enumerate() {
-            let kk = k[r + a + j - l];
-            let srow = &tmp[ll * w..(ll + 1) * w];
-            for (d, v) in dst.iter_mut().zip(srow) {
-                *d += kk * v;
+        while next < (l + r + 1).min(h) {
+            let slot = (next % n) * w;
+            convolve_row(&src[next * w..(next + 1) * w], k, &mut ring[slot..slot + w]);
+            next += 1;
+        }
+        let row = |i: usize| &ring[(i % n) * w..(i % n) * w + w];
+        for (a, v) in acc.iter_mut().zip(row(l)) {
+            *a = k[r] * v;
+        }
+        for t in 1..=r {
+            let kk = k[r + t];
+            match (l.checked_sub(t), l + t < h) {
+                (Some(up), true) => {
+                    for ((a, u), d) in acc.iter_mut().zip(row(up)).zip(row(l + t)) {
+                        *a += kk * (u + d);
+                    }
+                }
+                (Some(i), false) => {
+                    for (a, v) in acc.iter_mut().zip(row(i)) {
+                        *a += kk * v;
+                    }
+                }
+                (None, true) => {
+                    for (a, v) in acc.iter_mut().zip(row(l + t)) {
+                        *a += kk * v;
+                    }
+                }
+                (None, false) => {}
             }
         }
+        each(l, &acc);
     }
 }
 
@@ -138,33 +197,58 @@ const REJECT_Z: f32 = -5.0;
 /// z-score below which a kept star is flagged suspect.
 const SUSPECT_Z: f32 = -3.5;
 
-/// Finds the hot pixels and cosmic-ray pixels of `sub` (background-subtracted) — pixels
-/// more than `min_sigma` noise σ above the sky and sharper than a PSF of σ allows — and
-/// replaces each with the mean of its non-defect 8-neighbours, so that a defect neither
-/// becomes a detection nor hides a star beside it. Returns the defect mask.
+/// Noise σ above which a pixel is tested as a possible defect before the filter.
+pub const DEFECT_SIGMA: f32 = 5.0;
+
+/// The columns `s` of `row` with `row[s] > factor·noise[s]`, in order, into `out`. Such
+/// pixels are rare, so chunks are first tested as a whole (a branch-free reduction that
+/// vectorises) and only a chunk with a hit is searched.
+fn above(row: &[f32], noise: &[f32], factor: f32, out: &mut Vec<usize>) {
+    const C: usize = 32;
+    out.clear();
+    let mut s0 = 0;
+    let scan = |rc: &[f32], nc: &[f32], s0: usize, out: &mut Vec<usize>| {
+        let hit = rc
+            .iter()
+            .zip(nc)
+            .fold(false, |a, (v, n)| a | (*v > factor * n));
+        if hit {
+            for (j, (v, n)) in rc.iter().zip(nc).enumerate() {
+                if *v > factor * n {
+                    out.push(s0 + j);
+                }
+            }
+        }
+    };
+    let (rows, noises) = (row.chunks_exact(C), noise.chunks_exact(C));
+    let (rr, nr) = (rows.remainder(), noises.remainder());
+    for (rc, nc) in rows.zip(noises) {
+        scan(rc, nc, s0, out);
+        s0 += C;
+    }
+    scan(rr, nr, s0, out);
+}
+
+/// Tests the pixels `bright` of `sub` (background-subtracted; pixel index and its noise σ,
+/// the pixels more than [`DEFECT_SIGMA`] σ above the sky) for defects — sharper than a PSF
+/// of σ allows — and replaces each defect with the mean of its non-defect 8-neighbours, so
+/// that a defect neither becomes a detection nor hides a star beside it. Returns the defect
+/// mask and the number of defects.
 pub fn clean_defects(
     sub: &mut Image,
-    noise: &[f32],
+    bright: &[(usize, f32)],
     psf_sigma_px: f64,
-    min_sigma: f32,
-) -> Vec<bool> {
+) -> (Vec<bool>, usize) {
     let (w, h) = (sub.width(), sub.height());
     let ratio = neighbour_ratio(psf_sigma_px) as f32;
     let mut defect = vec![false; w * h];
     let mut any = Vec::new();
-    {
-        let p = sub.pixels();
-        for l in 0..h {
-            for s in 0..w {
-                let i = l * w + s;
-                if p[i] > min_sigma * noise[i] {
-                    let (z, below) = sharpness(p, w, h, noise[i], ratio, s, l);
-                    if below && z < REJECT_Z {
-                        defect[i] = true;
-                        any.push(i);
-                    }
-                }
-            }
+    for &(i, noise) in bright {
+        let (s, l) = (i % w, i / w);
+        let (z, below) = sharpness(sub.pixels(), w, h, noise, ratio, s, l);
+        if below && z < REJECT_Z {
+            defect[i] = true;
+            any.push(i);
         }
     }
     let replacement: Vec<f32> = any
@@ -196,7 +280,8 @@ pub fn clean_defects(
     for (&i, v) in any.iter().zip(replacement) {
         px[i] = v;
     }
-    defect
+    let count = any.len();
+    (defect, count)
 }
 
 /// Union–find over run indices.
@@ -219,51 +304,52 @@ struct Run {
 /// noise σ.
 pub fn detect(
     sub: &Image,
-    noise: &[f32],
+    bg: &Background,
     settings: &DetectSettings,
 ) -> (Vec<Candidate>, DetectStats) {
     let (w, h) = (sub.width(), sub.height());
     let k = kernel(settings.psf_sigma_px);
     // σ of white noise after the 2-D filter: sqrt(Σ k²) = Σ k1² for a separable kernel.
     let knorm: f32 = k.iter().map(|v| v * v).sum();
-    let mut filt = Vec::new();
-    convolve(sub.pixels(), w, h, &k, &mut filt);
     let thr = settings.threshold_sigma as f32 * knorm;
 
-    // Runs of above-threshold pixels, row by row, joined to the previous row's runs that
-    // touch them (8-connected: overlap widened by one pixel).
+    // Runs of above-threshold pixels, row by row as the filter produces them, joined to the
+    // previous row's runs that touch them (8-connected: overlap widened by one pixel).
+    let mut filt = Vec::with_capacity(w * h);
     let mut runs: Vec<Run> = Vec::new();
     let mut parent: Vec<u32> = Vec::new();
     let mut prev = 0..0;
-    for l in 0..h {
-        let frow = &filt[l * w..(l + 1) * w];
-        let nrow = &noise[l * w..(l + 1) * w];
+    let mut nrow = vec![0f32; w];
+    let mut hits = Vec::new();
+    convolve_rows(sub.pixels(), w, h, &k, |l, frow| {
+        filt.extend_from_slice(frow);
+        bg.noise_row(l, &mut nrow);
+        above(frow, &nrow, thr, &mut hits);
         let start = runs.len();
-        let mut s = 0;
-        while s < w {
-            if frow[s] > thr * nrow[s] {
-                let s0 = s;
-                while s < w && frow[s] > thr * nrow[s] {
-                    s += 1;
-                }
-                let id = runs.len() as u32;
-                runs.push(Run { l, s0, s1: s });
-                parent.push(id);
-                for p in prev.clone() {
-                    let q: Run = runs[p];
-                    if q.s0 <= s && s0 <= q.s1 {
-                        let (a, b) = (find(&mut parent, id), find(&mut parent, p as u32));
-                        if a != b {
-                            parent[a.max(b) as usize] = a.min(b);
-                        }
+        let mut k = 0;
+        while k < hits.len() {
+            let s0 = hits[k];
+            let mut s = s0 + 1;
+            k += 1;
+            while k < hits.len() && hits[k] == s {
+                s += 1;
+                k += 1;
+            }
+            let id = runs.len() as u32;
+            runs.push(Run { l, s0, s1: s });
+            parent.push(id);
+            for p in prev.clone() {
+                let q: Run = runs[p];
+                if q.s0 <= s && s0 <= q.s1 {
+                    let (a, b) = (find(&mut parent, id), find(&mut parent, p as u32));
+                    if a != b {
+                        parent[a.max(b) as usize] = a.min(b);
                     }
                 }
-            } else {
-                s += 1;
             }
         }
         prev = start..runs.len();
-    }
+    });
     // Group runs by root (runs stay in raster order within a group).
     let mut groups: Vec<Vec<usize>> = Vec::new();
     let mut slot = vec![u32::MAX; runs.len()];
@@ -323,7 +409,7 @@ pub fn detect(
         let mut peaks: Vec<(usize, usize)> = Vec::new();
         for &m in &maxima {
             let vm = filt[idx(m.0, m.1)];
-            let need = settings.deblend_sigma as f32 * knorm * noise[idx(m.0, m.1)];
+            let need = settings.deblend_sigma as f32 * knorm * bg.noise_at(m.0, m.1);
             let separate = peaks.iter().all(|&p| {
                 let saddle = line_min(&filt, w, m, p);
                 vm - saddle >= need
@@ -353,7 +439,7 @@ pub fn detect(
                     }
                 }
             }
-            let (z, below) = sharpness(sub.pixels(), w, h, noise[idx(bs, bl)], ratio, bs, bl);
+            let (z, below) = sharpness(sub.pixels(), w, h, bg.noise_at(bs, bl), ratio, bs, bl);
             if below && z < REJECT_Z {
                 stats.too_sharp += 1;
                 continue;
@@ -379,6 +465,43 @@ pub fn detect(
         }
     }
     (out, stats)
+}
+
+/// What the detection path hands the centroiders: the background-subtracted image with
+/// its defects cleaned, the defect mask, the candidates and the counts.
+#[derive(Debug, Clone)]
+pub struct Detection {
+    pub sub: Image,
+    pub defects: Vec<bool>,
+    pub candidates: Vec<Candidate>,
+    pub stats: DetectStats,
+}
+
+/// The detection path after the background: subtract it (row by row from the tile grid),
+/// clean the defects, filter, threshold, label and deblend.
+pub fn run(image: &Image, bg: &Background, settings: &DetectSettings) -> Detection {
+    let w = image.width();
+    let mut px = Vec::with_capacity(w * image.height());
+    let (mut level, mut noise) = (vec![0f32; w], vec![0f32; w]);
+    let (mut hits, mut bright) = (Vec::new(), Vec::new());
+    for (l, src) in image.pixels().chunks_exact(w).enumerate() {
+        bg.level_row(l, &mut level);
+        bg.noise_row(l, &mut noise);
+        let start = px.len();
+        px.extend(src.iter().zip(&level).map(|(v, b)| v - b));
+        above(&px[start..], &noise, DEFECT_SIGMA, &mut hits);
+        bright.extend(hits.iter().map(|&s| (start + s, noise[s])));
+    }
+    let mut sub = Image::new(w, image.height(), px).expect("same size as the image");
+    let (defects, cleaned) = clean_defects(&mut sub, &bright, settings.psf_sigma_px);
+    let (candidates, mut stats) = detect(&sub, bg, settings);
+    stats.defect_pixels = cleaned;
+    Detection {
+        sub,
+        defects,
+        candidates,
+        stats,
+    }
 }
 
 fn nearest(peaks: &[(usize, usize)], s: usize, l: usize) -> usize {
