@@ -1,0 +1,319 @@
+//! navcal-lis on projected star fields of the synthetic catalog (seeded): the database file's
+//! round trip and its errors, and solves with false stars (hot pixels, a planet), missing
+//! stars and 0.5 px centroid noise, with the field of view known only within a range.
+
+use std::sync::OnceLock;
+
+use nalgebra::{Matrix3, Rotation3, Vector3};
+use navcal_catalogs::Catalog;
+use navcal_catalogs::SyntheticCatalog;
+use navcal_lis::{build_database, solve, BuildParams, Database, Field, Region, SolveParams};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal, UnitSphere};
+
+const WIDTH: f64 = 1024.0;
+const HEIGHT: f64 = 768.0;
+
+/// The synthetic catalog to magnitude 9 with the density of the 2.5-million-star default
+/// (2.5e6 · 10^(0.45·(9 − 12)) ≈ 112 000 stars).
+fn catalog() -> &'static SyntheticCatalog {
+    static C: OnceLock<SyntheticCatalog> = OnceLock::new();
+    C.get_or_init(|| SyntheticCatalog::new(2016, 112_000, 9.0).unwrap())
+}
+
+/// One projected image: nominal directions brightest first, and the truth.
+struct Scene {
+    dirs: Vec<Vector3<f64>>,
+    field: Field,
+    truth: Matrix3<f64>,
+    /// Number of the real stars among `dirs`.
+    real: usize,
+}
+
+struct SceneSpec {
+    fov_deg: f64,
+    /// The nominal focal length is the true one times this.
+    focal_error: f64,
+    mag_limit: f64,
+    false_stars: usize,
+    planet: bool,
+    missing: f64,
+    noise_px: f64,
+}
+
+fn random_rotation(rng: &mut ChaCha8Rng) -> Matrix3<f64> {
+    let axis: [f64; 3] = UnitSphere.sample(rng);
+    let angle = rng.gen_range(0.0..std::f64::consts::PI);
+    Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(Vector3::from(axis)), angle)
+        .into_inner()
+}
+
+fn scene(rng: &mut ChaCha8Rng, spec: &SceneSpec, region: Option<&Region>) -> Scene {
+    let truth = match region {
+        None => random_rotation(rng),
+        Some(r) => {
+            // A boresight within the region, then a random roll.
+            let c = r.center();
+            let off = rng.gen_range(0.0..(r.radius_deg * 0.5).to_radians());
+            let perp = c.cross(&Vector3::new(0.3, 0.5, 0.8)).normalize();
+            let roll = rng.gen_range(0.0..std::f64::consts::TAU);
+            let perp = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(c), roll) * perp;
+            let bore = (c * off.cos() + perp * off.sin()).normalize();
+            let x = bore.cross(&Vector3::z()).normalize();
+            let y = bore.cross(&x);
+            // Rows: camera axes in inertial components.
+            Matrix3::from_rows(&[x.transpose(), y.transpose(), bore.transpose()])
+        }
+    };
+    let f_true = 0.5 * WIDTH / (0.5 * spec.fov_deg.to_radians()).tan();
+    let f_nom = f_true * spec.focal_error;
+    let bore = truth.transpose() * Vector3::z();
+    let half_diag = ((0.5 * WIDTH).hypot(0.5 * HEIGHT) / f_true).atan();
+    let stars = catalog().cone(&bore, half_diag, spec.mag_limit, 2016.0);
+    let noise = Normal::new(0.0, spec.noise_px).unwrap();
+    // (brightness key: magnitude, pixel)
+    let mut det: Vec<(f64, f64, f64, bool)> = Vec::new();
+    for s in &stars {
+        let u = truth * s.direction;
+        let (x, y) = (f_true * u.x / u.z, f_true * u.y / u.z);
+        if x.abs() > 0.5 * WIDTH || y.abs() > 0.5 * HEIGHT || rng.gen::<f64>() < spec.missing {
+            continue;
+        }
+        let m = s.mag + Normal::new(0.0, 0.2).unwrap().sample(rng);
+        det.push((m, x + noise.sample(rng), y + noise.sample(rng), true));
+    }
+    let real = det.len();
+    for k in 0..spec.false_stars + usize::from(spec.planet) {
+        let mag = if k == 0 && spec.planet {
+            -2.0
+        } else {
+            rng.gen_range(2.0..spec.mag_limit)
+        };
+        det.push((
+            mag,
+            rng.gen_range(-0.5 * WIDTH..0.5 * WIDTH),
+            rng.gen_range(-0.5 * HEIGHT..0.5 * HEIGHT),
+            false,
+        ));
+    }
+    det.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let dirs = det
+        .iter()
+        .map(|d| Vector3::new(d.1 / f_nom, d.2 / f_nom, 1.0).normalize())
+        .collect();
+    Scene {
+        dirs,
+        field: Field {
+            x_min: -0.5 * WIDTH / f_nom,
+            x_max: 0.5 * WIDTH / f_nom,
+            y_min: -0.5 * HEIGHT / f_nom,
+            y_max: 0.5 * HEIGHT / f_nom,
+        },
+        truth,
+        real,
+    }
+}
+
+fn angle(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
+    Rotation3::from_matrix_unchecked(a * b.transpose()).angle()
+}
+
+fn params(fov: (f64, f64), spec: &SceneSpec) -> SolveParams {
+    let f_nom = 0.5 * WIDTH / (0.5 * spec.fov_deg.to_radians()).tan() * spec.focal_error;
+    SolveParams::for_range(fov.0, fov.1, 3.0 / f_nom)
+}
+
+/// Solve rate and wrong accepted solutions over `n` scenes.
+struct Tally {
+    solved: usize,
+    wrong: usize,
+    n: usize,
+    worst_fov_error: f64,
+    times_ms: Vec<f64>,
+}
+
+fn run(
+    db: &Database,
+    n: usize,
+    seed: u64,
+    fov_range: (f64, f64),
+    spec_of: impl Fn(&mut ChaCha8Rng) -> SceneSpec,
+    region: Option<&Region>,
+) -> Tally {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut t = Tally {
+        solved: 0,
+        wrong: 0,
+        n,
+        worst_fov_error: 0.0,
+        times_ms: Vec::new(),
+    };
+    for _ in 0..n {
+        let spec = spec_of(&mut rng);
+        let sc = scene(&mut rng, &spec, region);
+        let out = solve(db, &sc.dirs, &sc.field, &params(fov_range, &spec));
+        t.times_ms.push(out.elapsed.as_secs_f64() * 1e3);
+        if let Ok(sol) = out.result {
+            if angle(&sol.rotation, &sc.truth).to_degrees() > 0.05 {
+                t.wrong += 1;
+                eprintln!(
+                    "wrong: fov {} real {} of {} err {} deg p {}",
+                    spec.fov_deg,
+                    sc.real,
+                    sc.dirs.len(),
+                    angle(&sol.rotation, &sc.truth).to_degrees(),
+                    sol.false_match_probability
+                );
+            } else {
+                t.solved += 1;
+                t.worst_fov_error = t
+                    .worst_fov_error
+                    .max((sol.fov_deg - spec.fov_deg).abs() / spec.fov_deg);
+            }
+        }
+    }
+    t.times_ms.sort_by(f64::total_cmp);
+    t
+}
+
+fn median(v: &[f64]) -> f64 {
+    v[v.len() / 2]
+}
+
+fn db_8_16() -> &'static Database {
+    static D: OnceLock<Database> = OnceLock::new();
+    D.get_or_init(|| {
+        build_database(
+            catalog(),
+            &BuildParams {
+                fov_min_deg: 8.0,
+                fov_max_deg: 16.0,
+                mag_limit: 7.0,
+                ..BuildParams::default()
+            },
+        )
+        .unwrap()
+    })
+}
+
+fn noisy(fov_deg: f64, focal_error: f64) -> SceneSpec {
+    SceneSpec {
+        fov_deg,
+        focal_error,
+        mag_limit: 8.0,
+        false_stars: 3,
+        planet: true,
+        missing: 0.1,
+        noise_px: 0.5,
+    }
+}
+
+#[test]
+fn database_round_trip_through_its_file() {
+    let db = db_8_16();
+    let h = db.header();
+    assert_eq!(h.version, navcal_lis::FORMAT_VERSION);
+    assert_eq!(
+        (h.fov_min_deg, h.fov_max_deg, h.mag_limit),
+        (8.0, 16.0, 7.0)
+    );
+    assert_eq!(h.catalog_star_count, 112_000);
+    assert!(
+        h.pattern_count > 1000 && h.slot_count > 2 * h.pattern_count,
+        "{h:?}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("db.lis");
+    db.write(&path).unwrap();
+    let back = Database::open(&path).unwrap();
+    assert_eq!(back.header(), h);
+    assert_eq!(back.bytes(), db.bytes());
+    let (v, mag, id) = back.star_entry(7);
+    assert_eq!((v, mag, id), db.star_entry(7));
+    approx::assert_abs_diff_eq!(v.norm(), 1.0, epsilon = 1e-12);
+}
+
+#[test]
+fn corrupt_truncated_and_wrong_version_databases_are_clear_errors() {
+    let db = db_8_16();
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, bytes: &[u8]| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, bytes).unwrap();
+        p
+    };
+    let good = db.bytes().to_vec();
+    let err = |p: &std::path::Path| Database::open(p).unwrap_err().to_string();
+
+    let mut flipped = good.clone();
+    let mid = flipped.len() / 2;
+    flipped[mid] ^= 0x40;
+    let p = write("corrupt.lis", &flipped);
+    let e = err(&p);
+    assert!(e.contains("corrupt.lis") && e.contains("checksum"), "{e}");
+
+    let p = write("short.lis", &good[..good.len() - 100]);
+    let e = err(&p);
+    assert!(e.contains("short.lis") && e.contains("truncated"), "{e}");
+
+    let mut v2 = good.clone();
+    v2[8..12].copy_from_slice(&2u32.to_le_bytes());
+    let p = write("v2.lis", &v2);
+    let e = err(&p);
+    assert!(e.contains("v2.lis") && e.contains("version 2"), "{e}");
+
+    let p = write("stars.csv", b"image,s,l\n0,1,2\n");
+    let e = err(&p);
+    assert!(e.contains("stars.csv") && e.contains("magic"), "{e}");
+
+    let e = err(&dir.path().join("missing.lis"));
+    assert!(e.contains("missing.lis"), "{e}");
+}
+
+#[test]
+fn solves_noisy_fields_with_false_and_missing_stars_and_a_rough_fov() {
+    let db = db_8_16();
+    // Fields 8–16°, nominal focal length off by up to ±8 %: the FOV comes from the range.
+    let t = run(
+        db,
+        200,
+        7,
+        (8.0, 16.0),
+        |rng| noisy(rng.gen_range(8.5..15.0), rng.gen_range(0.92..1.08)),
+        None,
+    );
+    eprintln!(
+        "8-16 deg: solved {} of {}, wrong {}, worst FOV error {:.4} %, median {:.2} ms",
+        t.solved,
+        t.n,
+        t.wrong,
+        100.0 * t.worst_fov_error,
+        median(&t.times_ms)
+    );
+    assert_eq!(t.wrong, 0);
+    assert!(t.solved >= 198, "{} of {}", t.solved, t.n);
+    assert!(t.worst_fov_error < 0.003, "{}", t.worst_fov_error);
+}
+
+#[test]
+#[ignore]
+fn debug_one() {
+    let db = db_8_16();
+    eprintln!("{:?}", db.header());
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for _ in 0..10 {
+        let spec = noisy(rng.gen_range(8.5..15.0), 1.0);
+        let sc = scene(&mut rng, &spec, None);
+        let out = solve(db, &sc.dirs, &sc.field, &params((8.0, 16.0), &spec));
+        eprintln!(
+            "fov {:.1} n {} real {} tried {} hyp {} {:?}",
+            spec.fov_deg,
+            sc.dirs.len(),
+            sc.real,
+            out.patterns_tried,
+            out.hypotheses,
+            out.result.as_ref().map(|s| s.matches.len())
+        );
+    }
+}
