@@ -7,12 +7,18 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 
+use navcal_catalogs::Catalog;
 use navcal_images::identify::attitude_input::read_attitudes;
 use navcal_images::identify::catalog_choice::open_catalog;
+use navcal_images::identify::inputs_from_stars;
+use navcal_images::identify::lost_in_space::{identify_lost_in_space, LisOptions};
+use navcal_images::identify::output::write_lis_report;
 use navcal_images::identify::output::{write_observation_file, write_report};
 use navcal_images::identify::stars_input::read_stars;
+use navcal_images::identify::stars_input::StarsFile;
 use navcal_images::identify::{identify, join_inputs, IdentifyOptions, PriorMode};
 use navcal_io::camera_file::CameraFile;
+use navcal_lis::{build_database, BuildParams, Database};
 
 const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 
@@ -41,8 +47,26 @@ pub struct IdentifyArgs {
     #[arg(long)]
     pub stars: PathBuf,
     /// Telemetry attitudes (`image,file,q0,q1,q2,q3[,t]`, scalar first, inertial → ADCS).
+    /// Without it each image is solved lost in space (docs/spec.md §14.5).
     #[arg(long)]
-    pub attitude: PathBuf,
+    pub attitude: Option<PathBuf>,
+    /// Solve each image with no attitude prior (the default without --attitude).
+    #[arg(long, conflicts_with = "attitude")]
+    pub lost_in_space: bool,
+    /// Lost-in-space pattern database (`navcal lis-db build`); without it one is built in
+    /// memory from --catalog for --fov-deg and --lis-mag-limit.
+    #[arg(long)]
+    pub lis_db: Option<PathBuf>,
+    /// Lost in space: range of the horizontal field of view, degrees, `MIN..MAX` (or one
+    /// value); default the database's range.
+    #[arg(long, value_parser = crate::lis_db::parse_fov_range)]
+    pub fov_deg: Option<(f64, f64)>,
+    /// Lost in space: faintest magnitude of the database built in memory.
+    #[arg(long, default_value_t = 7.0, allow_negative_numbers = true)]
+    pub lis_mag_limit: f64,
+    /// Lost in space: largest probability that an accepted solution is a chance match.
+    #[arg(long, default_value_t = 1e-9)]
+    pub false_match_threshold: f64,
     /// `synthetic[:SEED[:COUNT[:MAG_LIMIT]]]` (the simulation's catalog; `synthetic` is the
     /// scenario default) or a catalog file: Tycho-2 `tyc2.dat`, Hipparcos `hip2.dat`, Gaia
     /// `GDR3` binary, or CSV `ra_deg,dec_deg,mag`.
@@ -86,27 +110,16 @@ pub struct IdentifyArgs {
 pub fn identify_cmd(a: IdentifyArgs) -> Result<()> {
     let camera = CameraFile::read(&a.camera)?;
     let stars = read_stars(&a.stars)?;
-    let attitudes = read_attitudes(&a.attitude)?;
-    let images = join_inputs(&stars, &a.stars, &attitudes)?;
     let catalog = open_catalog(&a.catalog, a.catalog_format.as_deref())
         .with_context(|| format!("catalog {}", a.catalog))?;
-    let opts = IdentifyOptions {
-        mode: a.prior,
-        mag_limit: a.mag_limit,
-        epoch_jyear: a.epoch,
-        max_prior_error_deg: a.max_prior_error_deg,
-        tolerance_px: a.tolerance_px,
-        min_stars: a.min_stars,
-        max_mag_diff: a.max_mag_diff,
-        min_snr: a.min_snr,
-        ..IdentifyOptions::default()
+    let Some(attitude) = a.attitude.clone() else {
+        return lost_in_space(a, &camera, &stars, catalog.as_ref());
     };
+    let attitudes = read_attitudes(&attitude)?;
+    let images = join_inputs(&stars, &a.stars, &attitudes)?;
+    let opts = options(&a);
     let id = identify(&camera, catalog.as_ref(), &images, &opts)?;
-    let report = a.report.clone().unwrap_or_else(|| {
-        let mut p = a.out.clone().into_os_string();
-        p.push(".report.csv");
-        PathBuf::from(p)
-    });
+    let report = report_path(&a);
     let rows = write_observation_file(&a.out, &images, &id)?;
     write_report(&report, &id)?;
     eprintln!(
@@ -140,6 +153,95 @@ pub fn identify_cmd(a: IdentifyArgs) -> Result<()> {
         eprintln!(
             "navcal: magnitude zero point {zp:.3}; {} matches rejected beyond {} mag",
             id.rejected_by_magnitude, a.max_mag_diff
+        );
+    }
+    Ok(())
+}
+
+fn report_path(a: &IdentifyArgs) -> PathBuf {
+    a.report.clone().unwrap_or_else(|| {
+        let mut p = a.out.clone().into_os_string();
+        p.push(".report.csv");
+        PathBuf::from(p)
+    })
+}
+
+fn options(a: &IdentifyArgs) -> IdentifyOptions {
+    IdentifyOptions {
+        mode: a.prior,
+        mag_limit: a.mag_limit,
+        epoch_jyear: a.epoch,
+        max_prior_error_deg: a.max_prior_error_deg,
+        tolerance_px: a.tolerance_px,
+        min_stars: a.min_stars,
+        max_mag_diff: a.max_mag_diff,
+        min_snr: a.min_snr,
+        ..IdentifyOptions::default()
+    }
+}
+
+/// `identify` with no attitude prior (docs/spec.md §14.5).
+fn lost_in_space(
+    a: IdentifyArgs,
+    camera: &CameraFile,
+    stars: &StarsFile,
+    catalog: &dyn Catalog,
+) -> Result<()> {
+    let db = match &a.lis_db {
+        Some(p) => Database::open(p)?,
+        None => {
+            let Some((lo, hi)) = a.fov_deg else {
+                anyhow::bail!(
+                    "lost in space (no --attitude) needs a pattern database: --lis-db DB \
+                     (built by `navcal lis-db build`), or --fov-deg MIN..MAX to build one in memory"
+                );
+            };
+            let t = std::time::Instant::now();
+            let db = build_database(
+                catalog,
+                &BuildParams {
+                    fov_min_deg: lo,
+                    fov_max_deg: hi,
+                    mag_limit: a.lis_mag_limit,
+                    epoch_jyear: a.epoch,
+                    ..BuildParams::default()
+                },
+            )?;
+            eprintln!(
+                "navcal: built a lost-in-space database in memory ({} patterns, {lo}..{hi} deg, magnitude {}) in {:.1} s",
+                db.header().pattern_count,
+                a.lis_mag_limit,
+                t.elapsed().as_secs_f64()
+            );
+            db
+        }
+    };
+    let images = inputs_from_stars(stars);
+    let lis = LisOptions {
+        fov_range_deg: a.fov_deg,
+        false_match_threshold: a.false_match_threshold,
+        ..LisOptions::default()
+    };
+    let found = identify_lost_in_space(camera, catalog, &db, &images, &options(&a), &lis)?;
+    let report = report_path(&a);
+    let id = &found.identification;
+    let rows = write_observation_file(&a.out, &found.images, id)?;
+    write_lis_report(&report, &found)?;
+    let solved = found.solves.iter().filter(|s| s.q.is_some()).count();
+    let mut ms: Vec<f64> = found.solves.iter().map(|s| s.solve_ms).collect();
+    ms.sort_by(f64::total_cmp);
+    eprintln!(
+        "navcal: lost in space: solved {solved} of {} images (median solve {:.2} ms), identified {}, {rows} stars of {} detections; report {}",
+        images.len(),
+        ms.get(ms.len() / 2).copied().unwrap_or(0.0),
+        id.identified_images(),
+        stars.detections.len(),
+        report.display()
+    );
+    if let Some(fov) = found.fov_deg {
+        eprintln!(
+            "navcal: field of view {fov:.4} deg (median over the solved images); focal length {:.2} px used for the assignment",
+            found.focal_px
         );
     }
     Ok(())

@@ -8,6 +8,7 @@ mod calibrate;
 mod compare;
 mod extract;
 mod identify;
+mod lis_db;
 mod render;
 mod report;
 mod sim;
@@ -59,6 +60,8 @@ enum Command {
     Convert(calibrate::ConvertArgs),
     /// Identify detected stars against a catalog from a prior attitude and mounting (docs/spec.md §14.4).
     Identify(identify::IdentifyArgs),
+    /// Lost-in-space pattern databases: `build` from a catalog, `info` (docs/spec.md §14.5).
+    LisDb(lis_db::LisDbArgs),
 }
 
 fn main() -> ExitCode {
@@ -85,6 +88,7 @@ fn main() -> ExitCode {
         Command::Extract(a) => extract::extract_cmd(a),
         Command::Render(a) => render::render_cmd(a),
         Command::Identify(a) => identify::identify_cmd(a),
+        Command::LisDb(a) => lis_db::lis_db_cmd(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -415,14 +415,19 @@ fn refine(
     p: &SolveParams,
     hypotheses: usize,
 ) -> Solution {
-    for _ in 0..3 {
-        let pairs: Vec<(Vector2<f64>, Vector3<f64>)> = v
+    // The four pattern stars fix k and the roll only roughly: each round fits to the matches
+    // within a radius widened from the best solution so far (so stars near the border join
+    // the fit), and the fit is kept when it matches at least as many within the verification
+    // radius.
+    for widen in [3.0, 2.0, 1.5, 1.0, 1.0] {
+        let wide = verify(db, plane, field, &r, k, widen * p.match_radius);
+        let pairs: Vec<(Vector2<f64>, Vector3<f64>)> = wide
             .matches
             .iter()
             .map(|&(d, i)| (plane[d], db.star(i)))
             .collect();
         let Some(r2) = wahba(pairs.iter().map(|(q, s)| (scaled(q, k), *s))) else {
-            break;
+            continue;
         };
         // k by least squares in the plane: the predicted plane point against k · nominal.
         let (mut num, mut den) = (0.0, 0.0);
@@ -434,10 +439,9 @@ fn refine(
         }
         let k2 = if den > 0.0 { num / den } else { k };
         let v2 = verify(db, plane, field, &r2, k2, p.match_radius);
-        if v2.matches.len() < v.matches.len() {
-            break;
+        if v2.matches.len() >= v.matches.len() {
+            (r, k, v) = (r2, k2, v2);
         }
-        (r, k, v) = (r2, k2, v2);
     }
     let ss: f64 = v
         .matches

@@ -115,8 +115,11 @@ fn scene(rng: &mut ChaCha8Rng, spec: &SceneSpec, region: Option<&Region>) -> Sce
     }
 }
 
-fn angle(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
-    Rotation3::from_matrix_unchecked(a * b.transpose()).angle()
+/// The error of a solution `a` against the truth `b` (both inertial → camera): the tilt of
+/// the boresight and the roll about it, rad.
+fn tilt_roll(a: &Matrix3<f64>, b: &Matrix3<f64>) -> (f64, f64) {
+    let e = Rotation3::from_matrix_unchecked(a * b.transpose()).scaled_axis();
+    (e.xy().norm(), e.z.abs())
 }
 
 fn params(fov: (f64, f64), spec: &SceneSpec) -> SolveParams {
@@ -128,6 +131,8 @@ fn params(fov: (f64, f64), spec: &SceneSpec) -> SolveParams {
 struct Tally {
     solved: usize,
     wrong: usize,
+    /// Right stars, but a star at the field's corner more than 3 px off.
+    imprecise: usize,
     n: usize,
     worst_fov_error: f64,
     times_ms: Vec<f64>,
@@ -145,6 +150,7 @@ fn run(
     let mut t = Tally {
         solved: 0,
         wrong: 0,
+        imprecise: 0,
         n,
         worst_fov_error: 0.0,
         times_ms: Vec::new(),
@@ -155,18 +161,31 @@ fn run(
         let out = solve(db, &sc.dirs, &sc.field, &params(fov_range, &spec));
         t.times_ms.push(out.elapsed.as_secs_f64() * 1e3);
         if let Ok(sol) = out.result {
-            if angle(&sol.rotation, &sc.truth).to_degrees() > 0.05 {
+            let (tilt, roll) = tilt_roll(&sol.rotation, &sc.truth);
+            let f_true = 0.5 * WIDTH / (0.5 * spec.fov_deg.to_radians()).tan();
+            let corner_px = (tilt + roll * (0.5 * spec.fov_deg.to_radians()) * 1.25) * f_true;
+            // Misidentified: the boresight off by more than a tenth of the field, or the
+            // roll by more than a degree.
+            if tilt > 0.1 * spec.fov_deg.to_radians() || roll > 1f64.to_radians() {
                 t.wrong += 1;
                 eprintln!(
-                    "wrong: fov {} real {} of {} err {} deg p {}",
+                    "wrong: fov {:.2} tilt {:.4} roll {:.4} deg, p {:.1e}, {} matches of {} predicted",
                     spec.fov_deg,
-                    sc.real,
-                    sc.dirs.len(),
-                    angle(&sol.rotation, &sc.truth).to_degrees(),
-                    sol.false_match_probability
+                    tilt.to_degrees(),
+                    roll.to_degrees(),
+                    sol.false_match_probability,
+                    sol.matches.len(),
+                    sol.predicted
                 );
             } else {
                 t.solved += 1;
+                if corner_px > 3.0 {
+                    t.imprecise += 1;
+                    eprintln!(
+                        "imprecise: fov {:.2} corner {corner_px:.1} px, k {:.5} vs {:.5}, {} matches of {}",
+                        spec.fov_deg, sol.scale, spec.focal_error, sol.matches.len(), sol.predicted
+                    );
+                }
                 t.worst_fov_error = t
                     .worst_fov_error
                     .max((sol.fov_deg - spec.fov_deg).abs() / spec.fov_deg);
@@ -291,29 +310,66 @@ fn solves_noisy_fields_with_false_and_missing_stars_and_a_rough_fov() {
         100.0 * t.worst_fov_error,
         median(&t.times_ms)
     );
-    assert_eq!(t.wrong, 0);
+    assert_eq!((t.wrong, t.imprecise), (0, 0));
     assert!(t.solved >= 198, "{} of {}", t.solved, t.n);
     assert!(t.worst_fov_error < 0.003, "{}", t.worst_fov_error);
 }
 
+/// The target: fields 5–20°, false stars, missing stars, 0.5 px noise, a rough
+/// focal length; ≥ 99 % solved and no wrong solution accepted in 10 000 images (the
+/// release-scale run of scripts/test.sh's --ignored pass; NAVCAL_LIS_IMAGES overrides the
+/// count).
 #[test]
-#[ignore]
-fn debug_one() {
-    let db = db_8_16();
-    eprintln!("{:?}", db.header());
-    let mut rng = ChaCha8Rng::seed_from_u64(7);
-    for _ in 0..10 {
-        let spec = noisy(rng.gen_range(8.5..15.0), 1.0);
-        let sc = scene(&mut rng, &spec, None);
-        let out = solve(db, &sc.dirs, &sc.field, &params((8.0, 16.0), &spec));
-        eprintln!(
-            "fov {:.1} n {} real {} tried {} hyp {} {:?}",
-            spec.fov_deg,
-            sc.dirs.len(),
-            sc.real,
-            out.patterns_tried,
-            out.hypotheses,
-            out.result.as_ref().map(|s| s.matches.len())
-        );
-    }
+#[ignore = "10 000 images: run by scripts/test.sh's --ignored pass"]
+fn ten_thousand_fields_5_to_20_deg() {
+    let n: usize = std::env::var("NAVCAL_LIS_IMAGES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(10_000);
+    let t0 = std::time::Instant::now();
+    let db = build_database(
+        catalog(),
+        &BuildParams {
+            fov_min_deg: 5.0,
+            fov_max_deg: 20.0,
+            mag_limit: 8.0,
+            ..BuildParams::default()
+        },
+    )
+    .unwrap();
+    eprintln!(
+        "database 5-20 deg, mag 8: {} patterns, {} stars, {:.1} MB, built in {:.1} s",
+        db.header().pattern_count,
+        db.header().star_count,
+        db.bytes().len() as f64 / 1e6,
+        t0.elapsed().as_secs_f64()
+    );
+    let t = run(
+        &db,
+        n,
+        2026,
+        (5.0, 20.0),
+        |rng| {
+            let fov = rng.gen_range(5.0..20.0);
+            SceneSpec {
+                mag_limit: 8.5,
+                ..noisy(fov, rng.gen_range(0.95..1.05))
+            }
+        },
+        None,
+    );
+    eprintln!(
+        "5-20 deg: solved {} of {} ({:.2} %), wrong {}, imprecise {}, worst FOV error {:.4} %, median {:.2} ms, p90 {:.2} ms",
+        t.solved,
+        t.n,
+        100.0 * t.solved as f64 / t.n as f64,
+        t.wrong,
+        t.imprecise,
+        100.0 * t.worst_fov_error,
+        median(&t.times_ms),
+        t.times_ms[t.n * 9 / 10]
+    );
+    assert_eq!(t.wrong, 0);
+    assert_eq!(t.imprecise, 0);
+    assert!(t.solved * 100 >= 99 * t.n, "{} of {}", t.solved, t.n);
 }

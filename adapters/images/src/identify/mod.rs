@@ -29,6 +29,7 @@
 mod assign;
 pub mod attitude_input;
 pub mod catalog_choice;
+pub mod lost_in_space;
 pub mod output;
 mod sky;
 mod solve;
@@ -322,6 +323,31 @@ pub fn join_inputs(
         }
     }
     Ok(images)
+}
+
+/// The images of a batch from its stars file alone (lost in space, docs/spec.md §14.5): in
+/// order of first appearance, each with its detections and the identity quaternion as a
+/// placeholder (not used).
+pub fn inputs_from_stars(stars: &StarsFile) -> Vec<ImageInput> {
+    let mut images: Vec<ImageInput> = stars
+        .files
+        .iter()
+        .map(|(image, file)| ImageInput {
+            image: *image,
+            file: file.clone(),
+            q: [1.0, 0.0, 0.0, 0.0],
+            detections: Vec::new(),
+        })
+        .collect();
+    let index: std::collections::HashMap<u64, usize> = images
+        .iter()
+        .enumerate()
+        .map(|(k, a)| (a.image, k))
+        .collect();
+    for d in &stars.detections {
+        images[index[&d.image]].detections.push(*d);
+    }
+    images
 }
 
 /// What phase 1 found for one image.

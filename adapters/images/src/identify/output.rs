@@ -10,7 +10,8 @@ use navcal_io::observations::writer::write_observations;
 use navcal_io::{FileError, FileErrorKind};
 use navcal_models::frames::ra_dec;
 
-use super::{Identification, ImageInput, ImageStatus};
+use super::lost_in_space::LostInSpace;
+use super::{Identification, ImageInput, ImageResult, ImageStatus};
 
 const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 
@@ -69,41 +70,91 @@ pub fn report_csv(id: &Identification) -> String {
     let mut out = String::with_capacity(128 * (id.images.len() + 1));
     out.push_str(REPORT_HEADER);
     out.push('\n');
-    let clean = |s: &str| s.replace([',', '\n', '"'], ";");
     for r in &id.images {
-        let _ = write!(
-            out,
-            "{},{},{},{},{},{},",
-            r.image,
-            clean(&r.file),
-            r.detections,
-            r.matched(),
-            r.unmatched_detections(),
-            r.unmatched_predictions()
-        );
-        match r.correction {
-            Some(e) => {
-                let a = e / ARCSEC;
-                let _ = write!(out, "{:.3},{:.3},{:.3},{:.3},", a.x, a.y, a.z, a.norm());
-            }
-            None => out.push_str(",,,,"),
+        out.push_str(&report_line(r));
+        out.push('\n');
+    }
+    out
+}
+
+fn clean(s: &str) -> String {
+    s.replace([',', '\n', '"'], ";")
+}
+
+/// One image's row of the report (no line end).
+fn report_line(r: &ImageResult) -> String {
+    let mut out = String::with_capacity(128);
+    let _ = write!(
+        out,
+        "{},{},{},{},{},{},",
+        r.image,
+        clean(&r.file),
+        r.detections,
+        r.matched(),
+        r.unmatched_detections(),
+        r.unmatched_predictions()
+    );
+    match r.correction {
+        Some(e) => {
+            let a = e / ARCSEC;
+            let _ = write!(out, "{:.3},{:.3},{:.3},{:.3},", a.x, a.y, a.z, a.norm());
         }
-        match r.residual_rms_px() {
-            Some(v) => {
-                let _ = write!(out, "{v:.4},");
-            }
-            None => out.push(','),
+        None => out.push_str(",,,,"),
+    }
+    match r.residual_rms_px() {
+        Some(v) => {
+            let _ = write!(out, "{v:.4},");
         }
-        match &r.status {
-            ImageStatus::Identified(src) => {
-                let _ = writeln!(out, "{},identified,", src.name());
-            }
-            ImageStatus::Unidentified(why) => {
-                let _ = writeln!(out, ",unidentified,{}", clean(why));
-            }
+        None => out.push(','),
+    }
+    match &r.status {
+        ImageStatus::Identified(src) => {
+            let _ = write!(out, "{},identified,", src.name());
+        }
+        ImageStatus::Unidentified(why) => {
+            let _ = write!(out, ",unidentified,{}", clean(why));
         }
     }
     out
+}
+
+/// The columns a lost-in-space identification adds to the report (docs/spec.md §14.5).
+pub const LIS_REPORT_COLUMNS: &str =
+    "lis_status,fov_deg,false_match_probability,solve_ms,lis_matched,q0,q1,q2,q3";
+
+/// The report of a lost-in-space identification: the report's columns, then the solve's.
+/// `q0..q3` is the attitude written to the observation file.
+pub fn lis_report_csv(lis: &LostInSpace) -> String {
+    let id = &lis.identification;
+    let mut out = String::with_capacity(200 * (id.images.len() + 1));
+    let _ = writeln!(out, "{REPORT_HEADER},{LIS_REPORT_COLUMNS}");
+    for ((r, s), img) in id.images.iter().zip(&lis.solves).zip(&lis.images) {
+        out.push_str(&report_line(r));
+        let opt = |v: Option<f64>, prec: usize| v.map_or(String::new(), |v| format!("{v:.prec$}"));
+        let _ = write!(
+            out,
+            ",{},{},{},{:.3},{},",
+            if s.q.is_some() { "solved" } else { "unsolved" },
+            opt(s.fov_deg, 4),
+            s.false_match_probability
+                .map_or(String::new(), |p| format!("{p:.3e}")),
+            s.solve_ms,
+            s.matched,
+        );
+        if s.q.is_some() {
+            let q = img.q;
+            let _ = writeln!(out, "{:.12},{:.12},{:.12},{:.12}", q[0], q[1], q[2], q[3]);
+        } else {
+            out.push_str(",,,\n");
+        }
+    }
+    out
+}
+
+/// Writes a lost-in-space report atomically.
+pub fn write_lis_report(path: &Path, lis: &LostInSpace) -> Result<(), FileError> {
+    navcal_io::atomic::write_atomic(path, lis_report_csv(lis))
+        .map_err(|e| FileError::new(path, FileErrorKind::Write(e)))
 }
 
 /// Writes the report CSV atomically.
