@@ -28,6 +28,8 @@ cd "$(dirname "$0")/.."
 # the two real night-sky images identified against Hipparcos and calibrated.
 CATALOG_TESTS=(-p navcal-catalogs --test catalogs)
 REAL_IMAGE_TESTS=(-p navcal --test real_images)
+# Lost in space (issue 13): the two real images solved with no attitude prior, against Hipparcos.
+REAL_LIS_TESTS=(-p navcal --test real_lost_in_space)
 
 skipped=()
 reasons=()
@@ -42,10 +44,14 @@ fi
 
 cargo test --workspace
 cargo test -p navcal --test examples -- --ignored
+# Lost in space (issue 13): 10 000 projected fields of 5–20° (~1 min) and the narrow-field
+# solve-rate sweep, on the synthetic catalog.
+cargo test -p navcal-lis --test lis -- --ignored
 
 if [[ $catalogs == 1 ]]; then
     cargo test "${CATALOG_TESTS[@]}" -- --ignored
     cargo test "${REAL_IMAGE_TESTS[@]}" -- --ignored
+    cargo test "${REAL_LIS_TESTS[@]}" -- --ignored
 else
     while IFS= read -r line; do
         [[ "$line" == *": test" ]] && skipped+=("catalogs::${line%: test}")
@@ -53,6 +59,9 @@ else
     while IFS= read -r line; do
         [[ "$line" == *": test" ]] && skipped+=("real_images::${line%: test}")
     done < <(cargo test -q "${REAL_IMAGE_TESTS[@]}" -- --ignored --list 2>/dev/null)
+    while IFS= read -r line; do
+        [[ "$line" == *": test" ]] && skipped+=("real_lost_in_space::${line%: test}")
+    done < <(cargo test -q "${REAL_LIS_TESTS[@]}" -- --ignored --list 2>/dev/null)
     reasons+=("catalogs: the real catalogs could not be installed (scripts/fetch-test-catalogs.sh)")
 fi
 

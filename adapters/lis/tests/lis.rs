@@ -27,8 +27,6 @@ struct Scene {
     dirs: Vec<Vector3<f64>>,
     field: Field,
     truth: Matrix3<f64>,
-    /// Number of the real stars among `dirs`.
-    real: usize,
 }
 
 struct SceneSpec {
@@ -83,7 +81,6 @@ fn scene(rng: &mut ChaCha8Rng, spec: &SceneSpec, region: Option<&Region>) -> Sce
         let m = s.mag + Normal::new(0.0, 0.2).unwrap().sample(rng);
         det.push((m, x + noise.sample(rng), y + noise.sample(rng), true));
     }
-    let real = det.len();
     for k in 0..spec.false_stars + usize::from(spec.planet) {
         let mag = if k == 0 && spec.planet {
             -2.0
@@ -111,7 +108,6 @@ fn scene(rng: &mut ChaCha8Rng, spec: &SceneSpec, region: Option<&Region>) -> Sce
             y_max: 0.5 * HEIGHT / f_nom,
         },
         truth,
-        real,
     }
 }
 

@@ -71,10 +71,11 @@ pub struct LostInSpace {
     pub focal_px: f64,
 }
 
-/// The detector's footprint in the nominal tangent plane, from its border pixels.
+/// The detector's footprint in the nominal tangent plane, from its outer pixel edges (so the
+/// field of view is that of `W` pixels, `2 atan(W·pitch / 2f)` for a centred pinhole).
 pub fn nominal_field(model: &dyn CameraModel) -> Field {
     let d = *model.detector();
-    let (w, h) = (d.width as f64 - 1.0, d.height as f64 - 1.0);
+    let ([s0, s1], [l0, l1]) = d.extent();
     let mut f = Field {
         x_min: f64::INFINITY,
         x_max: f64::NEG_INFINITY,
@@ -84,7 +85,8 @@ pub fn nominal_field(model: &dyn CameraModel) -> Field {
     let n = 16;
     for i in 0..=n {
         let t = i as f64 / n as f64;
-        for (s, l) in [(t * w, 0.0), (t * w, h), (0.0, t * h), (w, t * h)] {
+        let (s, l) = (s0 + t * (s1 - s0), l0 + t * (l1 - l0));
+        for (s, l) in [(s, l0), (s, l1), (s0, l), (s1, l)] {
             let u = model.line_of_sight(s, l);
             let (x, y) = (u.x / u.z, u.y / u.z);
             f.x_min = f.x_min.min(x);
@@ -95,6 +97,9 @@ pub fn nominal_field(model: &dyn CameraModel) -> Field {
     }
     f
 }
+
+/// A solved image's attitude matrix (inertial → ADCS) and tangent-plane scale.
+type AttitudeAndScale = (nalgebra::Matrix3<f64>, f64);
 
 /// The camera with its focal length divided by `k` (the models with a parameter `f`); the
 /// others are returned as they are.
@@ -136,7 +141,7 @@ pub fn identify_lost_in_space(
     params.false_match_threshold = lis.false_match_threshold;
     params.pattern_stars = lis.pattern_stars.max(4);
 
-    let solved: Vec<(LisSolve, Option<(nalgebra::Matrix3<f64>, f64)>)> = images
+    let solved: Vec<(LisSolve, Option<AttitudeAndScale>)> = images
         .par_iter()
         .map(|img| {
             let mut used: Vec<usize> = (0..img.detections.len())
