@@ -2,6 +2,7 @@
 //! round trip and its errors, and solves with false stars (hot pixels, a planet), missing
 //! stars and 0.5 px centroid noise, with the field of view known only within a range.
 
+use std::collections::HashMap;
 use std::sync::OnceLock;
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
@@ -47,7 +48,12 @@ fn random_rotation(rng: &mut ChaCha8Rng) -> Matrix3<f64> {
         .into_inner()
 }
 
-fn scene(rng: &mut ChaCha8Rng, spec: &SceneSpec, region: Option<&Region>) -> Scene {
+fn scene(
+    cat: &dyn Catalog,
+    rng: &mut ChaCha8Rng,
+    spec: &SceneSpec,
+    region: Option<&Region>,
+) -> Scene {
     let truth = match region {
         None => random_rotation(rng),
         Some(r) => {
@@ -68,7 +74,7 @@ fn scene(rng: &mut ChaCha8Rng, spec: &SceneSpec, region: Option<&Region>) -> Sce
     let f_nom = f_true * spec.focal_error;
     let bore = truth.transpose() * Vector3::z();
     let half_diag = ((0.5 * WIDTH).hypot(0.5 * HEIGHT) / f_true).atan();
-    let stars = catalog().cone(&bore, half_diag, spec.mag_limit, 2016.0);
+    let stars = cat.cone(&bore, half_diag, spec.mag_limit, 2016.0);
     let noise = Normal::new(0.0, spec.noise_px).unwrap();
     // (brightness key: magnitude, pixel)
     let mut det: Vec<(f64, f64, f64, bool)> = Vec::new();
@@ -135,6 +141,7 @@ struct Tally {
 }
 
 fn run(
+    cat: &dyn Catalog,
     db: &Database,
     n: usize,
     seed: u64,
@@ -153,7 +160,7 @@ fn run(
     };
     for _ in 0..n {
         let spec = spec_of(&mut rng);
-        let sc = scene(&mut rng, &spec, region);
+        let sc = scene(cat, &mut rng, &spec, region);
         let out = solve(db, &sc.dirs, &sc.field, &params(fov_range, &spec));
         t.times_ms.push(out.elapsed.as_secs_f64() * 1e3);
         if let Ok(sol) = out.result {
@@ -291,6 +298,7 @@ fn solves_noisy_fields_with_false_and_missing_stars_and_a_rough_fov() {
     let db = db_8_16();
     // Fields 8–16°, nominal focal length off by up to ±8 %: the FOV comes from the range.
     let t = run(
+        catalog(),
         db,
         200,
         7,
@@ -341,6 +349,7 @@ fn ten_thousand_fields_5_to_20_deg() {
         t0.elapsed().as_secs_f64()
     );
     let t = run(
+        catalog(),
         &db,
         n,
         2026,
@@ -368,4 +377,94 @@ fn ten_thousand_fields_5_to_20_deg() {
     assert_eq!(t.wrong, 0);
     assert_eq!(t.imprecise, 0);
     assert!(t.solved * 100 >= 99 * t.n, "{} of {}", t.solved, t.n);
+}
+
+/// Where lost in space stops working: the solve rate against the field of view and the
+/// magnitude limit (of the detections and of the database alike), on the 2.5-million-star
+/// synthetic catalog (Tycho-2-like, ~60 stars per square degree to magnitude 12), 0.5 px
+/// noise, 10 % of the stars missing, one hot pixel; databases over a cap of the sky (region)
+/// for fields within ±10 % of the nominal one. Prints the table of docs/images.md.
+#[test]
+#[ignore = "builds 15 databases on the 2.5-million-star catalog: scripts/test.sh's --ignored pass"]
+fn narrow_field_solve_rate_against_fov_and_magnitude() {
+    let full = SyntheticCatalog::new(2016, 2_500_000, 12.0).unwrap();
+    let fovs = [0.29, 0.5, 1.0, 2.0, 4.0];
+    let mags = [10.0, 11.0, 12.0];
+    let n = 100;
+    let mut rate = HashMap::new();
+    println!("| FOV (deg) | mag ≤ 10 | mag ≤ 11 | mag ≤ 12 | stars per image at 12 |");
+    println!("|---|---|---|---|---|");
+    for &fov in &fovs {
+        let mut cells = Vec::new();
+        let mut stars_at_12 = 0.0;
+        for &mag in &mags {
+            let region = Region {
+                ra_deg: 30.0,
+                dec_deg: 40.0,
+                radius_deg: (8.0 * fov as f64).max(3.0),
+            };
+            let db = match build_database(
+                &full,
+                &BuildParams {
+                    fov_min_deg: 0.9 * fov,
+                    fov_max_deg: 1.1 * fov,
+                    mag_limit: mag,
+                    region: Some(region),
+                    ..BuildParams::default()
+                },
+            ) {
+                Ok(db) => db,
+                // Too few stars for a single 4-star pattern in a field.
+                Err(navcal_lis::LisError::Parameter(m)) if m.contains("no pattern") => {
+                    rate.insert((fov.to_bits(), mag as i32), 0.0);
+                    cells.push("0 % (no pattern)".to_string());
+                    continue;
+                }
+                Err(e) => panic!("{e}"),
+            };
+            let spec = |rng: &mut ChaCha8Rng| SceneSpec {
+                fov_deg: fov * rng.gen_range(0.95..1.05),
+                focal_error: 1.0,
+                mag_limit: mag,
+                false_stars: 1,
+                planet: false,
+                missing: 0.1,
+                noise_px: 0.5,
+            };
+            let t = run(
+                &full,
+                &db,
+                n,
+                99,
+                (0.9 * fov, 1.1 * fov),
+                spec,
+                Some(&region),
+            );
+            assert_eq!(t.wrong, 0, "fov {fov} mag {mag}");
+            if mag == 12.0 {
+                let mut rng = ChaCha8Rng::seed_from_u64(99);
+                stars_at_12 = (0..20)
+                    .map(|_| {
+                        scene(
+                            &full,
+                            &mut rng,
+                            &spec(&mut ChaCha8Rng::seed_from_u64(1)),
+                            Some(&region),
+                        )
+                        .dirs
+                        .len() as f64
+                            - 1.0
+                    })
+                    .sum::<f64>()
+                    / 20.0;
+            }
+            rate.insert((fov.to_bits(), mag as i32), t.solved as f64 / n as f64);
+            cells.push(format!("{:.0} %", 100.0 * t.solved as f64 / n as f64));
+        }
+        println!("| {fov} | {} | {:.1} |", cells.join(" | "), stars_at_12);
+    }
+    // Measured (docs/images.md): the paper's 0.29° field with ~5 stars to magnitude 12 is
+    // rarely solved; a few degrees are.
+    assert!(rate[&(0.29f64.to_bits(), 12)] < 0.5);
+    assert!(rate[&(4.0f64.to_bits(), 12)] >= 0.95);
 }
