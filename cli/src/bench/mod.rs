@@ -4,6 +4,7 @@
 //! as docs/bench/peer.py. The measurement code lives in `crate::bench::harness`.
 
 mod harness;
+pub mod lis;
 
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
@@ -28,6 +29,13 @@ Fold rates are per CPU second of the measuring thread, so other load on the mach
 inflate them; wall-clock figures (threads, end to end) are only meaningful on an idle machine,
 and the table prints the load average next to them.")]
 pub struct BenchArgs {
+    /// `lis`: lost in space against cedar-solve (docs/benchmarks.md); with no mode, the
+    /// calibration measurements.
+    #[arg(value_parser = ["lis"])]
+    pub mode: Option<String>,
+    /// `bench lis` options.
+    #[command(flatten)]
+    pub lis: lis::BenchLisOptions,
     /// Small sizes and few repetitions: a smoke run in seconds.
     #[arg(long)]
     pub quick: bool,
@@ -105,6 +113,9 @@ fn load_note() -> String {
 }
 
 pub fn bench_cmd(a: BenchArgs) -> Result<()> {
+    if a.mode.as_deref() == Some("lis") {
+        return lis::bench_lis(&a.lis, a.seed);
+    }
     if let Some(args) = &a.measure_child {
         let exe = std::env::current_exe().context("locating the navcal executable")?;
         let args: Vec<&OsStr> = args.iter().map(OsStr::new).collect();
