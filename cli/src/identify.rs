@@ -37,7 +37,14 @@ with a single star. --prior per-image: each image's attitude is off on its own; 
 than --min-stars matched stars is reported unidentified. --prior auto (default): common when at
 least half of the solved images agree, and per image for an image that disagrees; per image when
 they do not agree. The observation file keeps the telemetry attitude; the report gives the
-correction (docs/spec.md §14.4)."
+correction (docs/spec.md §14.4).
+
+Without --attitude (or with --lost-in-space) each image is solved with no prior (docs/spec.md §14.5):
+  navcal lis-db build --catalog hip2.dat --fov-deg 8..16 --mag-limit 7 --out hip.lis
+  navcal identify --camera camera.toml --stars stars.csv --catalog hip2.dat --lis-db hip.lis --out ident.csv
+The camera file's field of view need only be within --fov-deg (default the database's range); the
+observation file's attitude columns then hold the solved attitude, and the report adds
+lis_status, fov_deg, false_match_probability, solve_ms, lis_matched and q0..q3."
 )]
 pub struct IdentifyArgs {
     /// Camera description (TOML, docs/spec.md §8.3): detector, mounting and internal model of the prior.
