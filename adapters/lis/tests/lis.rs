@@ -401,7 +401,7 @@ fn narrow_field_solve_rate_against_fov_and_magnitude() {
             let region = Region {
                 ra_deg: 30.0,
                 dec_deg: 40.0,
-                radius_deg: (8.0 * fov as f64).max(3.0),
+                radius_deg: (8.0 * fov).max(3.0),
             };
             let db = match build_database(
                 &full,
