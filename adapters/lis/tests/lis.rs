@@ -388,7 +388,7 @@ fn ten_thousand_fields_5_to_20_deg() {
 #[ignore = "builds 15 databases on the 2.5-million-star catalog: scripts/test.sh's --ignored pass"]
 fn narrow_field_solve_rate_against_fov_and_magnitude() {
     let full = SyntheticCatalog::new(2016, 2_500_000, 12.0).unwrap();
-    let fovs = [0.29, 0.5, 1.0, 2.0, 4.0];
+    let fovs: [f64; 5] = [0.29, 0.5, 1.0, 2.0, 4.0];
     let mags = [10.0, 11.0, 12.0];
     let n = 100;
     let mut rate = HashMap::new();
