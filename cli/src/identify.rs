@@ -39,10 +39,9 @@ least half of the solved images agree, and per image for an image that disagrees
 they do not agree. The observation file keeps the telemetry attitude; the report gives the
 correction (docs/spec.md §14.4).
 
-Without --attitude (or with --lost-in-space) each image is solved with no prior (docs/spec.md §14.5):
-  navcal lis-db build --catalog hip2.dat --fov-deg 8..16 --mag-limit 7 --out hip.lis
-  navcal identify --camera camera.toml --stars stars.csv --catalog hip2.dat --lis-db hip.lis --out ident.csv
-The camera file's field of view need only be within --fov-deg (default the database's range); the
+Without --attitude (or with --lost-in-space) each image is solved with no prior (docs/spec.md §14.5),
+against a database built by `lis-db build` (--lis-db DB), or built in memory with --fov-deg MIN..MAX
+and --lis-mag-limit M: e.g. --catalog hip2.dat --lis-db hip.lis in place of --attitude. The camera file's field of view need only be within --fov-deg (default the database's range); the
 observation file's attitude columns then hold the solved attitude, and the report adds
 lis_status, fov_deg, false_match_probability, solve_ms, lis_matched and q0..q3."
 )]

@@ -18,10 +18,12 @@ pub struct LisDbArgs {
 #[derive(Subcommand, Debug)]
 pub enum LisDbCommand {
     /// Build a database for a field-of-view range and a magnitude limit.
-    #[command(after_help = "Examples:
-  navcal lis-db build --catalog hip2.dat --fov-deg 8..16 --mag-limit 7 --out hip-8-16.lis
-  navcal lis-db build --catalog synthetic --fov-deg 0.25..0.35 --mag-limit 12 --region 30,40,3 --out narrow.lis
-The file is versioned and checksummed; `navcal identify --lis-db FILE` memory-maps it.")]
+    #[command(after_help = "Example:
+  navcal lis-db build --catalog synthetic:2016:112000:9 --fov-deg 8..16 --mag-limit 7 --out lis-8-16.db
+With a catalog file: --catalog hip2.dat (Tycho-2, Hipparcos, Gaia or CSV). For narrow fields,
+--region RA,DEC,RADIUS (degrees) builds only a cap of the sky, e.g. --fov-deg 0.25..0.35
+--mag-limit 12 --region 30,40,3 on the full synthetic catalog. The file is versioned and
+checksummed; identify --lis-db FILE memory-maps it.")]
     Build(BuildArgs),
     /// Print a database file's build parameters and sizes.
     Info {
