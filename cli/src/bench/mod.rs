@@ -5,6 +5,7 @@
 
 mod extract;
 mod harness;
+pub mod lis;
 
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
@@ -78,6 +79,9 @@ pub enum BenchMode {
     /// Star extraction: throughput and accuracy on seeded rendered frames, side by side
     /// with SEP and photutils (docs/benchmarks.md "Star extraction").
     Extract(extract::ExtractBenchArgs),
+    /// Lost-in-space solving side by side with cedar-solve on the same centroids
+    /// (docs/benchmarks.md "Lost in space").
+    Lis(lis::BenchLisOptions),
 }
 
 /// Prints the rows of one table.
@@ -117,8 +121,10 @@ fn load_note() -> String {
 }
 
 pub fn bench_cmd(a: BenchArgs) -> Result<()> {
-    if let Some(BenchMode::Extract(e)) = a.mode {
-        return extract::bench_extract(e);
+    match a.mode {
+        Some(BenchMode::Extract(e)) => return extract::bench_extract(e),
+        Some(BenchMode::Lis(o)) => return lis::bench_lis(&o, a.seed),
+        None => {}
     }
     if let Some(args) = &a.measure_child {
         let exe = std::env::current_exe().context("locating the navcal executable")?;
