@@ -6,6 +6,10 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use navcal_estimator::EstimationError;
+use navcal_images::batch::{extract_batch, list_images};
+use navcal_images::extract::ExtractOptions;
+use navcal_images::identify::catalog_choice::open_catalog;
+use navcal_images::identify::IdentifyOptions;
 use navcal_io::attitude_file::AttitudeWriter;
 use navcal_io::calib_file::{Calibration, InputInfo, SKIPPED_ROWS_IN_JSON};
 use navcal_io::camera_file::CameraFile;
@@ -19,6 +23,8 @@ use navcal_models::problems::AttitudeCorrection;
 use navcal_pipeline::request::CalibrationRequest;
 use navcal_pipeline::{self as pipeline};
 
+use crate::progress::Progress;
+
 #[derive(Args, Debug)]
 #[command(after_help = "Examples:
   navcal calibrate --camera camera.toml --obs obs.csv --out calib.json
@@ -26,15 +32,33 @@ use navcal_pipeline::{self as pipeline};
   navcal calibrate --camera camera.toml --obs obs2.csv --out calib2.json --scheme external-only --from calib.json
   navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --attitude-sigma-arcsec 3 --centroid-sigma-px 0.3
   navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --attitude-sigma-arcsec 3 --centroid-sigma-px 0.3 --attitude-out attitude.csv
-  navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --centroid-sigma-from-file --centroid-sigma-px 0.3")]
+  navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --centroid-sigma-from-file --centroid-sigma-px 0.3
+From star images (docs/spec.md §14.5; after `navcal render adapters/images/configs/render-small.toml --out render/`):
+  navcal calibrate --camera render/camera.toml --images render/ --attitude render/attitude.csv --catalog synthetic --out calib.json --model pinhole --scheme external-only
+  (writes calib.stars.csv, calib.obs.csv and calib.identify.csv beside calib.json)")]
 pub struct CalibrateArgs {
     /// Camera description (TOML, docs/spec.md §9): detector, initial external and internal parameters.
     #[arg(long)]
     pub camera: PathBuf,
     /// Observations (CSV, docs/spec.md §8; or an Arrow IPC file with the same columns, recognised
     /// by a .arrow extension or its magic bytes — see `navcal convert`).
-    #[arg(long)]
-    pub obs: PathBuf,
+    #[arg(long, required_unless_present = "images", conflicts_with = "images")]
+    pub obs: Option<PathBuf>,
+    /// Star images instead of --obs (files, or directories of image files in name order;
+    /// docs/spec.md §14.5): extracted and identified with the defaults of `navcal extract`
+    /// and `navcal identify`, writing OUT's stem `.stars.csv`, `.obs.csv` and `.identify.csv`
+    /// beside --out, then calibrated from that observation file. Needs --attitude and --catalog.
+    #[arg(long, value_name = "IMAGE_OR_DIR", num_args = 1.., requires_all = ["attitude", "catalog"])]
+    pub images: Vec<PathBuf>,
+    /// With --images: the telemetry attitudes (`image,file,q0,q1,q2,q3[,t]`, docs/spec.md §14.4).
+    #[arg(long, requires = "images")]
+    pub attitude: Option<PathBuf>,
+    /// With --images: the catalog to identify against (as `navcal identify --catalog`).
+    #[arg(long, requires = "images")]
+    pub catalog: Option<String>,
+    /// With --images: the catalog file's format (tycho2 | hip2 | gaia | csv; detected when omitted).
+    #[arg(long, requires = "catalog")]
+    pub catalog_format: Option<String>,
     /// Calibration result to write (JSON).
     #[arg(long)]
     pub out: PathBuf,
@@ -185,6 +209,10 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
         bail!("--attitude-out needs --attitude-sigma-arcsec: the per-image attitude corrections are estimated only when the attitude error is modelled (give its σ per axis in arcseconds)");
     }
     let camera = CameraFile::read(&a.camera)?;
+    let obs = match &a.obs {
+        Some(p) => p.clone(),
+        None => front_half(&a, &camera)?,
+    };
     let from = match &a.from {
         Some(p) => Some((p.as_path(), Calibration::read(p)?)),
         None => None,
@@ -192,17 +220,17 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     let prepared = request.prepare(&camera, from.as_ref().map(|(p, c)| (*p, c)))?;
     let (degree, robust_k) = (prepared.degree, prepared.robust_k);
     let cfg = &prepared.cfg;
-    let mut file = ObservationInput::open(&a.obs, camera.detector)?
+    let mut file = ObservationInput::open(&obs, camera.detector)?
         .with_bad_rows(bad_rows_policy(a.skip_bad_rows));
     let stats = file.scan(!a.no_spill, a.scratch_dir.as_deref())?;
-    report_skipped(&a.obs, &stats.skipped);
+    report_skipped(&obs, &stats.skipped);
     if cfg.attitude_sigma_arcsec.is_some() {
         file.group_by_image()?;
         if let Some(r) = stats.first_reappearance {
             eprintln!(
                 "navcal: {}:{}: image {} reappears after rows of other images; its rows are \
 grouped by image through the scratch file for the per-image attitude term",
-                a.obs.display(),
+                obs.display(),
                 r.line,
                 r.image
             );
@@ -212,11 +240,11 @@ grouped by image through the scratch file for the per-image attitude term",
         if let Some(known) = near_miss(c) {
             eprintln!(
                 "navcal: warning: {}: column `{c}` is not used; did you mean `{known}`? (docs/spec.md §8.1)",
-                a.obs.display()
+                obs.display()
             );
         }
     }
-    prepared.check_rows(&a.obs.display().to_string(), stats.rows)?;
+    prepared.check_rows(&obs.display().to_string(), stats.rows)?;
     let mut attitude_file = match &a.attitude_out {
         Some(p) => Some(AttitudeWriter::create(p)?),
         None => None,
@@ -235,7 +263,7 @@ grouped by image through the scratch file for the per-image attitude term",
         None => prepared.run(file, None, &mut |_| Ok(()), attitudes),
         Some(dir) => {
             let mut fp = Fingerprint::new();
-            fp.file(&a.obs)?;
+            fp.file(&obs)?;
             fp.file(&a.camera)?;
             if let Some(f) = &a.from {
                 fp.file(f)?;
@@ -278,11 +306,11 @@ grouped by image through the scratch file for the per-image attitude term",
             prepared.run(file, resume, &mut |st| store.save(st), attitudes)
         }
     }
-    .with_context(|| format!("calibrating from {}", a.obs.display()))?;
+    .with_context(|| format!("calibrating from {}", obs.display()))?;
     let calib = prepared.finish(
         &run,
         InputInfo {
-            obs_file: a.obs.display().to_string(),
+            obs_file: obs.display().to_string(),
             rows: stats.rows,
             images: stats.images,
             skipped_rows: stats.skipped.count,
@@ -344,6 +372,59 @@ grouped by image through the scratch file for the per-image attitude term",
         );
     }
     Ok(())
+}
+
+/// `--images`: extract and identify with the defaults of `navcal extract` and `navcal
+/// identify`, writing the stars, observation and report files beside `--out`; returns the
+/// observation file to calibrate from.
+fn front_half(a: &CalibrateArgs, camera: &CameraFile) -> Result<PathBuf> {
+    let beside = |suffix: &str| {
+        let stem = a
+            .out
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "calib".into());
+        a.out.with_file_name(format!("{stem}{suffix}"))
+    };
+    let (stars, obs, report) = (
+        beside(".stars.csv"),
+        beside(".obs.csv"),
+        beside(".identify.csv"),
+    );
+    let images = list_images(&a.images)?;
+    let progress = Progress::bar(images.len() as u64, "extracting");
+    let ex = extract_batch(
+        camera,
+        &images,
+        &ExtractOptions::default(),
+        &stars,
+        &mut |s| progress.println(&crate::extract::skip_line(s)),
+        &mut |done, _| progress.set(done as u64),
+    )?;
+    drop(progress);
+    eprintln!(
+        "navcal: extracted {} stars from {} of {} images -> {}",
+        ex.stars,
+        ex.extracted,
+        ex.images,
+        stars.display()
+    );
+    let spec = a.catalog.as_deref().expect("clap requires --catalog");
+    let catalog = open_catalog(spec, a.catalog_format.as_deref())
+        .with_context(|| format!("catalog {spec}"))?;
+    let opts = IdentifyOptions::default();
+    let id = crate::identify::identify_with_bar(
+        camera,
+        &stars,
+        a.attitude.as_deref().expect("clap requires --attitude"),
+        catalog.as_ref(),
+        &opts,
+        &obs,
+        &report,
+    )?;
+    crate::identify::print_identification(&id, &opts, &report);
+    eprintln!("navcal: calibrating from {}", obs.display());
+    Ok(obs)
 }
 
 fn bad_rows_policy(skip: bool) -> BadRows {

@@ -1,15 +1,17 @@
 //! `navcal extract` (docs/spec.md §14.3): star images in, `STARS.csv` out. Parses the flags,
-//! lists the images (files, or the image files of a directory in name order), reads each,
-//! (any format of docs/spec.md §14.1, in the camera's readout orientation), hands it to
-//! `navcal_images::extract` and writes the rows; a bad image is reported and
-//! skipped, the batch goes on.
+//! lists the images (files, or the image files of a directory in name order) and hands them
+//! to `navcal_images::batch::extract_batch`, which reads each (any format of docs/spec.md
+//! §14.1, in the camera's readout orientation), extracts it and writes the rows; a bad image
+//! is reported and skipped, the batch goes on.
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
 use clap::Args;
-use navcal_images::extract::{extract, Centroider, ExtractOptions, StarRow, StarsWriter};
-use navcal_images::formats::read_image_for;
+use navcal_images::batch::{extract_batch, list_images, Skipped};
+use navcal_images::extract::{Centroider, ExtractOptions};
+
+use crate::progress::Progress;
 
 #[derive(Args, Debug)]
 #[command(
@@ -56,88 +58,42 @@ fn parse_centroider(s: &str) -> Result<Centroider, String> {
     s.parse()
 }
 
-/// File extensions taken from a directory.
-const IMAGE_EXTENSIONS: [&str; 6] = ["fits", "fit", "fts", "tif", "tiff", "png"];
-
-fn list_images(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
-    let mut out = Vec::new();
-    for p in inputs {
-        if p.is_dir() {
-            let mut files: Vec<PathBuf> = std::fs::read_dir(p)
-                .with_context(|| format!("cannot list {}", p.display()))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|f| {
-                    f.is_file()
-                        && f.extension().and_then(|e| e.to_str()).is_some_and(|e| {
-                            IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str())
-                        })
-                })
-                .collect();
-            files.sort();
-            if files.is_empty() {
-                bail!(
-                    "{}: no image files ({}) in this directory",
-                    p.display(),
-                    IMAGE_EXTENSIONS.join(", ")
-                );
-            }
-            out.extend(files);
-        } else {
-            out.push(p.clone());
+impl ExtractArgs {
+    /// The extraction settings of the flags.
+    pub fn options(&self) -> ExtractOptions {
+        ExtractOptions {
+            threshold_sigma: self.threshold_sigma,
+            min_area: self.min_area,
+            psf_sigma_px: self.psf_sigma_px,
+            centroider: self.centroider,
+            saturation: self.saturation,
+            gain: self.gain,
+            tile: self.background_tile,
+            ..ExtractOptions::default()
         }
     }
-    Ok(out)
 }
 
 pub fn extract_cmd(a: ExtractArgs) -> Result<()> {
     let camera = navcal_io::camera_file::read_camera(&a.camera)?;
-    let opts = ExtractOptions {
-        threshold_sigma: a.threshold_sigma,
-        min_area: a.min_area,
-        psf_sigma_px: a.psf_sigma_px,
-        centroider: a.centroider,
-        saturation: a.saturation,
-        gain: a.gain,
-        tile: a.background_tile,
-        ..ExtractOptions::default()
-    };
+    let opts = a.options();
     opts.validate().map_err(|e| anyhow::anyhow!("--{e}"))?;
     let images = list_images(&a.inputs)?;
-    let d = camera.detector;
-    let mut writer = StarsWriter::create(&a.out)?;
-    let (mut done, mut skipped) = (0usize, 0usize);
-    for (i, path) in images.iter().enumerate() {
-        let result = read_image_for(path, camera.readout, d.width as usize, d.height as usize)
-            .map_err(anyhow::Error::from)
-            .and_then(|img| Ok(extract(&img, &opts)?));
-        match result {
-            Ok(ex) => {
-                for star in ex.stars {
-                    writer.write(&StarRow {
-                        image: i as u64,
-                        file: path.display().to_string(),
-                        star,
-                    })?;
-                }
-                done += 1;
-            }
-            Err(e) => {
-                eprintln!("navcal: skipped image {i}: {e:#}");
-                skipped += 1;
-            }
-        }
-    }
-    if done == 0 {
-        bail!(
-            "no image could be read ({} given, all skipped); {} not written",
-            images.len(),
-            a.out.display()
-        );
-    }
-    let rows = writer.rows();
-    writer.finish()?;
+    let progress = Progress::bar(images.len() as u64, "extracting");
+    let summary = extract_batch(
+        &camera,
+        &images,
+        &opts,
+        &a.out,
+        &mut |s| progress.println(&skip_line(s)),
+        &mut |done, _| progress.set(done as u64),
+    )?;
+    drop(progress);
+    let skipped = summary.skipped.len();
     println!(
-        "extracted {rows} stars from {done} image(s){} -> {}",
+        "extracted {} stars from {} image(s){} -> {}",
+        summary.stars,
+        summary.extracted,
         if skipped > 0 {
             format!(", {skipped} skipped")
         } else {
@@ -146,4 +102,9 @@ pub fn extract_cmd(a: ExtractArgs) -> Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+/// The stderr line of a skipped image (docs/spec.md §14.3).
+pub fn skip_line(s: &Skipped) -> String {
+    format!("navcal: skipped image {}: {}", s.image, s.reason)
 }

@@ -1,18 +1,19 @@
 //! `navcal identify` (docs/spec.md §14.4): reads the camera, stars and attitude files and a
-//! catalog, identifies the stars (navcal_images::identify) and writes the observation file
-//! and the per-image report.
+//! catalog, identifies the stars and writes the observation file and the per-image report
+//! (both through `navcal_images::batch::identify_files`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::Args;
 
-use navcal_images::identify::attitude_input::read_attitudes;
+use navcal_catalogs::Catalog;
+use navcal_images::batch::{default_report_path, identify_files, IdentifySummary};
 use navcal_images::identify::catalog_choice::open_catalog;
-use navcal_images::identify::output::{write_observation_file, write_report};
-use navcal_images::identify::stars_input::read_stars;
-use navcal_images::identify::{identify, join_inputs, IdentifyOptions, PriorMode};
+use navcal_images::identify::{IdentifyOptions, PriorMode};
 use navcal_io::camera_file::CameraFile;
+
+use crate::progress::Progress;
 
 const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 
@@ -83,38 +84,81 @@ pub struct IdentifyArgs {
     pub min_snr: f64,
 }
 
+impl IdentifyArgs {
+    /// The identification settings of the flags.
+    pub fn options(&self) -> IdentifyOptions {
+        IdentifyOptions {
+            mode: self.prior,
+            mag_limit: self.mag_limit,
+            epoch_jyear: self.epoch,
+            max_prior_error_deg: self.max_prior_error_deg,
+            tolerance_px: self.tolerance_px,
+            min_stars: self.min_stars,
+            max_mag_diff: self.max_mag_diff,
+            min_snr: self.min_snr,
+            ..IdentifyOptions::default()
+        }
+    }
+}
+
 pub fn identify_cmd(a: IdentifyArgs) -> Result<()> {
     let camera = CameraFile::read(&a.camera)?;
-    let stars = read_stars(&a.stars)?;
-    let attitudes = read_attitudes(&a.attitude)?;
-    let images = join_inputs(&stars, &a.stars, &attitudes)?;
     let catalog = open_catalog(&a.catalog, a.catalog_format.as_deref())
         .with_context(|| format!("catalog {}", a.catalog))?;
-    let opts = IdentifyOptions {
-        mode: a.prior,
-        mag_limit: a.mag_limit,
-        epoch_jyear: a.epoch,
-        max_prior_error_deg: a.max_prior_error_deg,
-        tolerance_px: a.tolerance_px,
-        min_stars: a.min_stars,
-        max_mag_diff: a.max_mag_diff,
-        min_snr: a.min_snr,
-        ..IdentifyOptions::default()
-    };
-    let id = identify(&camera, catalog.as_ref(), &images, &opts)?;
-    let report = a.report.clone().unwrap_or_else(|| {
-        let mut p = a.out.clone().into_os_string();
-        p.push(".report.csv");
-        PathBuf::from(p)
-    });
-    let rows = write_observation_file(&a.out, &images, &id)?;
-    write_report(&report, &id)?;
+    let opts = a.options();
+    let report = a
+        .report
+        .clone()
+        .unwrap_or_else(|| default_report_path(&a.out));
+    let summary = identify_with_bar(
+        &camera,
+        &a.stars,
+        &a.attitude,
+        catalog.as_ref(),
+        &opts,
+        &a.out,
+        &report,
+    )?;
+    print_identification(&summary, &opts, &report);
+    Ok(())
+}
+
+/// [`identify_files`] with a progress bar over the images.
+pub fn identify_with_bar(
+    camera: &CameraFile,
+    stars: &Path,
+    attitude: &Path,
+    catalog: &dyn Catalog,
+    opts: &IdentifyOptions,
+    out: &Path,
+    report: &Path,
+) -> Result<IdentifySummary> {
+    let progress = Progress::new();
+    progress.say("identifying");
+    let summary = identify_files(
+        camera,
+        stars,
+        attitude,
+        catalog,
+        opts,
+        out,
+        report,
+        &|done, total| progress.step("identifying", done as u64, total as u64),
+    )?;
+    Ok(summary)
+}
+
+/// The identification's summary on stderr: counts, the common correction and the mounting
+/// it implies, the magnitude zero point.
+pub fn print_identification(summary: &IdentifySummary, opts: &IdentifyOptions, report: &Path) {
+    let id = &summary.identification;
     eprintln!(
-        "navcal: identified {} of {} images, {rows} stars of {} detections (prior {}); report {}",
+        "navcal: identified {} of {} images, {} stars of {} detections (prior {}); report {}",
         id.identified_images(),
         id.images.len(),
-        stars.detections.len(),
-        a.prior.name(),
+        summary.rows,
+        summary.detections,
+        opts.mode.name(),
         report.display()
     );
     match &id.common {
@@ -139,8 +183,7 @@ pub fn identify_cmd(a: IdentifyArgs) -> Result<()> {
     if let Some(zp) = id.zero_point {
         eprintln!(
             "navcal: magnitude zero point {zp:.3}; {} matches rejected beyond {} mag",
-            id.rejected_by_magnitude, a.max_mag_diff
+            id.rejected_by_magnitude, opts.max_mag_diff
         );
     }
-    Ok(())
 }

@@ -8,6 +8,7 @@ mod calibrate;
 mod compare;
 mod extract;
 mod identify;
+mod progress;
 mod render;
 mod report;
 mod sim;
@@ -27,6 +28,9 @@ mapping (internal) from identified stars, with streaming normal equations (const
 and evaluates the result. See README.md and docs/."
 )]
 struct Cli {
+    /// No progress bars or spinners on stderr (they are drawn only on a terminal anyway).
+    #[arg(long, global = true)]
+    quiet: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -34,7 +38,7 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Calibrate a camera from an observation file (docs/spec.md §9).
-    Calibrate(calibrate::CalibrateArgs),
+    Calibrate(Box<calibrate::CalibrateArgs>),
     /// Print each pixel's unit line of sight from a calibration (docs/spec.md §9).
     Los(calibrate::LosArgs),
     /// Simulate observations of a scenario (docs/spec.md §7): obs.csv, check.csv, camera.toml, truth.json.
@@ -71,8 +75,9 @@ fn main() -> ExitCode {
         }
     }));
     let cli = Cli::parse();
+    progress::set_quiet(cli.quiet);
     let result = match cli.command {
-        Command::Calibrate(a) => calibrate::calibrate(a),
+        Command::Calibrate(a) => calibrate::calibrate(*a),
         Command::Los(a) => calibrate::los(a),
         Command::Simulate(a) => sim::simulate_cmd(a),
         Command::Evaluate(a) => sim::evaluate_cmd(a),

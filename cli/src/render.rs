@@ -9,7 +9,7 @@ use navcal_images::formats::Format;
 use navcal_images::render::render_scenario;
 use navcal_sim::scenario::Scenario;
 
-use crate::sim::Progress;
+use crate::progress::Progress;
 
 #[derive(Args, Debug)]
 #[command(after_help = "Example:
@@ -39,7 +39,7 @@ pub fn render_cmd(a: RenderArgs) -> Result<()> {
     progress.say("building the synthetic catalog");
     let catalog = scenario.catalog.build()?;
     let summary = render_scenario(&scenario, &catalog, &a.out, format, &mut |done, total| {
-        progress.say(&format!("rendered {done}/{total} images"))
+        progress.step("rendering", done as u64, total as u64)
     })?;
     drop(progress);
     eprintln!(

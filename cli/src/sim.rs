@@ -1,8 +1,6 @@
 //! `simulate`, `evaluate`, `run` and `experiment`: the commands that reproduce the paper.
 
-use std::io::IsTerminal;
 use std::path::PathBuf;
-use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -10,40 +8,13 @@ use clap::Args;
 use navcal_io::calib_file::Calibration;
 use navcal_io::observations::csv::read_all;
 use navcal_io::observations::writer::write_observations;
-use navcal_lab::experiment::{run_config, run_paper, PaperConfig, RunConfig};
+use navcal_lab::experiment::{run_config, run_images, run_paper, PaperConfig, RunConfig};
 use navcal_lab::report::{bound_table, paper_table, write_paper_report};
 use navcal_sim::evaluate::{check_stars, focal_plane_map};
 use navcal_sim::scenario::Scenario;
 use navcal_sim::simulate::{obs_rows, simulate, Truth};
 
-/// A spinner on a terminal, silence otherwise.
-pub struct Progress(Option<indicatif::ProgressBar>);
-
-impl Progress {
-    pub fn new() -> Self {
-        if std::io::stderr().is_terminal() {
-            let pb = indicatif::ProgressBar::new_spinner();
-            pb.enable_steady_tick(Duration::from_millis(120));
-            Self(Some(pb))
-        } else {
-            Self(None)
-        }
-    }
-
-    pub fn say(&self, msg: &str) {
-        if let Some(pb) = &self.0 {
-            pb.set_message(msg.to_string());
-        }
-    }
-}
-
-impl Drop for Progress {
-    fn drop(&mut self) {
-        if let Some(pb) = &self.0 {
-            pb.finish_and_clear();
-        }
-    }
-}
+pub use crate::progress::Progress;
 
 #[derive(Args, Debug)]
 #[command(after_help = "Examples:
@@ -167,10 +138,16 @@ pub fn evaluate_cmd(a: EvaluateArgs) -> Result<()> {
 }
 
 #[derive(Args, Debug)]
-#[command(after_help = "Example:
-  navcal run docs/experiments/run-stepwise.toml --out out/run")]
+#[command(after_help = "Examples:
+  navcal run docs/experiments/run-stepwise.toml --out out/run
+  navcal run docs/experiments/run-images.toml --out out/run-images
+With an [images] section (docs/spec.md §14.5) the run calibrates from star images: rendered from
+the scenario's [render] table into OUT/images/ (or the files and attitude file it names), extracted
+into OUT/stars.csv, identified into OUT/obs.csv and OUT/identify.csv, then calibrated and evaluated;
+OUT/front_half.json says where each file is.")]
 pub struct RunArgs {
-    /// Experiment config (TOML): [scenario] and [calibration] (scheme, model, solver by kind).
+    /// Experiment config (TOML): [scenario] and [calibration] (scheme, model, solver by kind),
+    /// optionally [images].
     pub config: PathBuf,
     /// Output directory for results.json and the map.
     #[arg(long, default_value = "out/run")]
@@ -184,11 +161,50 @@ pub fn run_cmd(a: RunArgs) -> Result<()> {
     let progress = Progress::new();
     progress.say("building the synthetic catalog");
     let catalog = cfg.scenario.catalog.build()?;
-    progress.say("simulate → calibrate → evaluate");
-    let out = run_config(&cfg, &catalog)?;
+    let (r, front) = if cfg.images.is_some() {
+        let out = run_images(&cfg, &catalog, &a.out, &|step, done, total| {
+            progress.step(step, done as u64, total as u64)
+        })?;
+        (out.result, Some(out.front_half))
+    } else {
+        progress.say("simulate → calibrate → evaluate");
+        (run_config(&cfg, &catalog)?.result, None)
+    };
     drop(progress);
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let r = &out.result;
+    if let Some(f) = &front {
+        for s in &f.skipped {
+            eprintln!("{}", crate::extract::skip_line(s));
+        }
+        let s = &f.summary;
+        let path = a.out.join("front_half.json");
+        navcal_io::atomic::write_atomic(&path, serde_json::to_string_pretty(s)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+        if let Some(d) = &s.images_dir {
+            eprintln!("navcal: images: {} ({} rendered)", d.display(), s.images);
+        }
+        eprintln!(
+            "navcal: extract: {} stars from {} images ({} skipped) -> {}",
+            s.detections,
+            s.images - s.images_skipped,
+            s.images_skipped,
+            s.stars.display()
+        );
+        eprintln!(
+            "navcal: identify: {} stars in {} images -> {} (report {})",
+            s.identified,
+            s.images_identified,
+            s.observations.display(),
+            s.report.display()
+        );
+        eprintln!(
+            "navcal: attitude {}, camera {}; summary {}",
+            s.attitude.display(),
+            s.camera.display(),
+            path.display()
+        );
+    }
+    let r = &r;
     navcal_io::atomic::write_atomic(a.out.join("results.json"), serde_json::to_string_pretty(r)?)
         .with_context(|| format!("writing {}", a.out.join("results.json").display()))?;
     if let Some(map) = &r.focal_plane {

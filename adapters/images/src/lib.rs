@@ -6,6 +6,7 @@
 //! `navcal-models`, `navcal-io`, `navcal-catalogs` and `navcal-sim` (a rendering is a
 //! simulation); the pipeline, the lab and the CLI may use it, never the other way round.
 
+pub mod batch;
 pub mod extract;
 pub mod formats;
 pub mod identify;

@@ -43,6 +43,8 @@ pub enum ExperimentError {
     Config { path: String, message: String },
     #[error("accuracy bound failed")]
     Bound(#[from] navcal_sim::crb::CrbError),
+    #[error("images: {0}")]
+    Images(String),
 }
 
 impl From<EvaluationError> for ExperimentError {
@@ -73,6 +75,10 @@ pub struct CalibrationSpec {
     pub solver: Box<dyn Solver>,
     #[serde(default)]
     pub centroid_sigma_px: Option<f64>,
+    /// Weight each row by its own centroid σ (`--centroid-sigma-from-file`; rows without one
+    /// by `centroid_sigma_px`).
+    #[serde(default)]
+    pub centroid_sigma_from_file: bool,
     #[serde(default)]
     pub attitude_sigma_arcsec: Option<f64>,
     #[serde(default)]
@@ -102,7 +108,7 @@ impl CalibrationSpec {
             model: self.model,
             solver: clone_serde(&self.solver),
             centroid_sigma_px: self.centroid_sigma_px,
-            centroid_sigma_from_file: false,
+            centroid_sigma_from_file: self.centroid_sigma_from_file,
             attitude_sigma_arcsec: self.attitude_sigma_arcsec,
             robust: self.robust,
             screen: false,
@@ -128,6 +134,10 @@ pub struct RunConfig {
     /// Compute the accuracy-versus-images curve.
     #[serde(default = "yes")]
     pub curve: bool,
+    /// `[images]`: calibrate from star images instead of the simulation's star list
+    /// (docs/spec.md §14.5): images → extract → identify → calibrate → evaluate.
+    #[serde(default)]
+    pub images: Option<crate::images::ImagesSection>,
 }
 
 fn yes() -> bool {
@@ -309,6 +319,70 @@ pub fn run_config(cfg: &RunConfig, catalog: &dyn Catalog) -> Result<RunOutcome, 
     )?;
     Ok(RunOutcome {
         simulation: sim,
+        result,
+        run,
+    })
+}
+
+/// Outcome of `run` with an `[images]` section.
+#[derive(Debug)]
+pub struct ImagesRunOutcome {
+    pub front_half: crate::images::FrontHalf,
+    pub result: Evaluated,
+    pub run: CalibrationRun,
+}
+
+/// `navcal run` with `[images]`: the front half into `out` (images, `stars.csv`, `obs.csv`,
+/// `identify.csv`), then calibrate from the identified observations as configured and
+/// evaluate against the scenario's truth (the images are the scenario's, rendered here or
+/// earlier by `navcal render` of the same scenario).
+pub fn run_images(
+    cfg: &RunConfig,
+    catalog: &dyn Catalog,
+    out: &std::path::Path,
+    progress: crate::images::StepProgress<'_>,
+) -> Result<ImagesRunOutcome, ExperimentError> {
+    let section = cfg.images.as_ref().ok_or_else(|| ExperimentError::Config {
+        path: cfg.name.clone(),
+        message: "no [images] section".into(),
+    })?;
+    let front = crate::images::run_front_half(section, &cfg.scenario, catalog, out, progress)?;
+    progress("calibrating", 0, 1);
+    let sim = simulate(&cfg.scenario, catalog)?;
+    let check = sim.check_observations();
+    let ground = sim.truth.ground;
+    let truth_cam = sim.truth.true_camera.clone();
+    let true_m = sim.truth.true_mounting();
+    let mounting0 = match cfg.calibration.start {
+        Start::Ground => ground.mounting(),
+        Start::TrueExternal => true_m,
+    };
+    let cal = cfg.calibration.config();
+    let camera0 = starting_camera(ground.model().as_ref(), cal.model).map_err(|source| {
+        ExperimentError::Calibration {
+            id: cfg.name.clone(),
+            source,
+        }
+    })?;
+    let judge = Judge {
+        camera: &truth_cam,
+        mounting: true_m,
+        check: &check,
+        ifov_rad: ground.ifov_rad(),
+    };
+    let (result, run) = calibrate_and_evaluate(
+        &cfg.name,
+        &cfg.name,
+        &front.observations,
+        &mounting0,
+        camera0.as_ref(),
+        &cal,
+        &judge,
+        cfg.curve,
+    )?;
+    progress("calibrating", 1, 1);
+    Ok(ImagesRunOutcome {
+        front_half: front,
         result,
         run,
     })

@@ -344,7 +344,20 @@ pub fn identify(
     images: &[ImageInput],
     opts: &IdentifyOptions,
 ) -> Result<Identification, IdentifyError> {
+    identify_with_progress(camera, catalog, images, opts, &|_, _| {})
+}
+
+/// [`identify`], calling `progress(done, total)` as the images are solved on their own (the
+/// longest phase; from the worker threads, in no particular order of images).
+pub fn identify_with_progress(
+    camera: &CameraFile,
+    catalog: &dyn Catalog,
+    images: &[ImageInput],
+    opts: &IdentifyOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Identification, IdentifyError> {
     check_options(opts)?;
+    let done = std::sync::atomic::AtomicUsize::new(0);
     let model = camera.internal.as_ref();
     let m = camera.mounting.matrix();
     let ifov = 1.0 / model.focal_px();
@@ -395,6 +408,8 @@ pub fn identify(
                     Vec::new(),
                 )
             };
+            let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            progress(n, images.len());
             Solved {
                 used,
                 dirs,
