@@ -9,6 +9,7 @@ use navcal_io::calib_file::Calibration;
 use navcal_io::observations::csv::read_all;
 use navcal_io::observations::writer::write_observations;
 use navcal_lab::experiment::{run_config, run_images, run_paper, PaperConfig, RunConfig};
+use navcal_lab::images_experiment::{run_images_experiment, write_images_report, ImagesConfig};
 use navcal_lab::report::{bound_table, paper_table, write_paper_report};
 use navcal_sim::evaluate::{check_stars, focal_plane_map};
 use navcal_sim::scenario::Scenario;
@@ -234,22 +235,99 @@ pub fn run_cmd(a: RunArgs) -> Result<()> {
 #[derive(Args, Debug)]
 #[command(after_help = "Example:
   navcal experiment paper                  # E1, E2, E3 of docs/spec.md §7, report in out/paper/
-  navcal experiment paper --out report/ --config docs/experiments/paper.toml")]
+  navcal experiment paper --out report/ --config docs/experiments/paper.toml
+  navcal experiment images --config docs/experiments/images-small.toml --out out/images-small
+`experiment images` (docs/images.md \"End to end\"): the paper's scenario rendered as star images,
+extracted, identified and calibrated, beside the calibration from the star list with the same
+centroid errors; its report, results.json and figures in OUT (default out/images; the shipped
+config docs/experiments/images.toml renders 300 images per setting).")]
 pub struct ExperimentArgs {
-    /// Which experiment: `paper`.
+    /// Which experiment: `paper` or `images`.
     pub name: String,
-    /// Config (TOML); default: the shipped docs/experiments/paper.toml.
+    /// Config (TOML); default: the shipped docs/experiments/paper.toml (images: images.toml).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Report directory.
-    #[arg(long, default_value = "out/paper")]
-    pub out: PathBuf,
+    /// Report directory (default out/paper, out/images).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// `images` only: also copy the report's figures (SVG) into this directory (docs/images.md's
+    /// pictures: `--figures docs/img/images`).
+    #[arg(long, value_name = "DIR")]
+    pub figures: Option<PathBuf>,
+}
+
+fn read_config(p: &Option<PathBuf>) -> Result<Option<(String, String)>> {
+    Ok(match p {
+        Some(p) => Some((
+            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+            p.display().to_string(),
+        )),
+        None => None,
+    })
+}
+
+fn experiment_images(a: ExperimentArgs) -> Result<()> {
+    let cfg = match read_config(&a.config)? {
+        Some((text, origin)) => ImagesConfig::parse(&text, &origin)?,
+        None => ImagesConfig::parse(ImagesConfig::DEFAULT_TOML, "docs/experiments/images.toml")?,
+    };
+    let out = a.out.clone().unwrap_or_else(|| PathBuf::from("out/images"));
+    let progress = Progress::new();
+    progress.say("building the synthetic catalog");
+    let catalog = cfg.scenario.catalog.build()?;
+    let report = run_images_experiment(&cfg, &catalog, &out, &|step, done, total| {
+        progress.step(step, done as u64, total as u64)
+    })?;
+    progress.say("writing the report");
+    let files = write_images_report(&report, &out)?;
+    drop(progress);
+    if let Some(dir) = &a.figures {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        for f in files
+            .iter()
+            .filter(|f| f.extension().is_some_and(|e| e == "svg"))
+        {
+            let to = dir.join(f.file_name().expect("a file name"));
+            std::fs::copy(f, &to).with_context(|| format!("copying to {}", to.display()))?;
+        }
+    }
+    println!(
+        "| setting | centroid RMS px | identified | map RMS images \" | per-star σ \" | star list \" | images / star list | per-star / images |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for s in &report.settings {
+        println!(
+            "| {} | {:.3} | {} / {} ({} wrong) | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            s.name,
+            s.centroid.rms_px,
+            s.centroid.identified,
+            s.centroid.rendered,
+            s.centroid.wrong,
+            s.from_images.map.rms_arcsec,
+            s.from_images_per_star.map.rms_arcsec,
+            s.from_star_list.map.rms_arcsec,
+            s.ratio,
+            s.per_star_gain
+        );
+    }
+    eprintln!(
+        "navcal: report written to {} ({} files)",
+        out.join("report.md").display(),
+        files.len()
+    );
+    Ok(())
 }
 
 pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
-    if a.name != "paper" {
-        bail!("unknown experiment `{}` (available: paper)", a.name);
+    match a.name.as_str() {
+        "paper" => {}
+        "images" => return experiment_images(a),
+        other => bail!("unknown experiment `{other}` (available: paper, images)"),
     }
+    if a.figures.is_some() {
+        bail!("--figures is for `experiment images`");
+    }
+    let out = a.out.clone().unwrap_or_else(|| PathBuf::from("out/paper"));
     let cfg = match &a.config {
         Some(p) => {
             let text =
@@ -263,13 +341,13 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
     let catalog = cfg.scenario.catalog.build()?;
     let report = run_paper(&cfg, &catalog, &|m| progress.say(m))?;
     progress.say("writing the report");
-    let files = write_paper_report(&report, &a.out)?;
+    let files = write_paper_report(&report, &out)?;
     drop(progress);
     println!("{}", paper_table(&report));
     println!("{}", bound_table(&report));
     eprintln!(
         "navcal: report written to {} ({} files)",
-        a.out.join("report.md").display(),
+        out.join("report.md").display(),
         files.len()
     );
     Ok(())

@@ -8,13 +8,9 @@
 
 mod common;
 
-use common::{grid_stars, Frame, TrueStar};
-use navcal_images::extract::crb::BoundStar;
-use navcal_images::extract::{
-    extract, extract_with_background, Background, Centroider, ExtractOptions, Star,
-};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
+use common::{Frame, TrueStar};
+use navcal_images::extract::accuracy::{measure, Accuracy, AccuracySettings};
+use navcal_images::extract::{extract_with_background, Background, Centroider, ExtractOptions};
 
 const SIGMA: f64 = 1.0;
 const SKY: f64 = 100.0;
@@ -31,72 +27,10 @@ fn frame() -> Frame {
     }
 }
 
-/// Nearest extracted star within 1.5 px of each true star.
-fn matched<'a>(truth: &[TrueStar], stars: &'a [Star]) -> Vec<(TrueStar, Option<&'a Star>)> {
-    truth
-        .iter()
-        .map(|t| {
-            let best = stars
-                .iter()
-                .map(|s| (s, (s.s - t.s).hypot(s.l - t.l)))
-                .filter(|(_, d)| *d < 1.5)
-                .min_by(|a, b| a.1.total_cmp(&b.1))
-                .map(|(s, _)| s);
-            (*t, best)
-        })
-        .collect()
-}
-
-struct Errors {
-    rms: f64,
-    bound_4: f64,
-    bound_5: f64,
-    mean_sigma: f64,
-    n: usize,
-}
-
-fn run(snr: f64, centroider: Centroider, seed: u64) -> Errors {
-    let f = frame();
-    let flux = BoundStar::flux_for_snr(snr, SIGMA, SKY, READ);
-    let opts = ExtractOptions {
-        centroider,
-        gain: Some(1.0),
-        ..ExtractOptions::default()
-    };
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let (mut se, mut b4, mut b5, mut sig, mut n) = (0.0, 0.0, 0.0, 0.0, 0usize);
-    for _ in 0..5 {
-        let truth = grid_stars(&f, 32, |_| flux, &mut rng);
-        let img = f.render(&truth, &mut rng);
-        let ex = extract(&img, &opts).unwrap();
-        for (t, s) in matched(&truth, &ex.stars) {
-            let s =
-                s.unwrap_or_else(|| panic!("star at ({}, {}) not found at SNR {snr}", t.s, t.l));
-            se += (s.s - t.s).powi(2) + (s.l - t.l).powi(2);
-            let star = BoundStar {
-                flux,
-                sky: SKY,
-                read_noise: READ,
-                sigma_px: SIGMA,
-                phase_s: t.s - t.s.round(),
-                phase_l: t.l - t.l.round(),
-                half_window: 8,
-            };
-            let (p4, p5) = (star.bound(false), star.bound(true));
-            b4 += p4.sigma_s.powi(2) + p4.sigma_l.powi(2);
-            b5 += p5.sigma_s.powi(2) + p5.sigma_l.powi(2);
-            sig += s.sigma_s.powi(2) + s.sigma_l.powi(2);
-            n += 1;
-        }
-    }
-    let per_axis = |v: f64| (v / (2 * n) as f64).sqrt();
-    Errors {
-        rms: per_axis(se),
-        bound_4: per_axis(b4),
-        bound_5: per_axis(b5),
-        mean_sigma: per_axis(sig),
-        n,
-    }
+fn run(snr: f64, centroider: Centroider, seed: u64) -> Accuracy {
+    let a = measure(snr, centroider, seed, &AccuracySettings::default());
+    assert_eq!(a.missed, 0, "stars not found at SNR {snr}");
+    a
 }
 
 #[test]

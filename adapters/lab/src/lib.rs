@@ -9,6 +9,7 @@
 pub mod compare;
 pub mod experiment;
 pub mod images;
+pub mod images_experiment;
 pub mod judge;
 pub mod plots;
 pub mod prediction;

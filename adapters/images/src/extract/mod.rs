@@ -3,9 +3,10 @@
 //! hot-pixel / cosmic-ray test ([`detect`]), then a centroid for each star: the windowed
 //! intensity-weighted one ([`centroid`]) or the PSF fit solved by navcal's
 //! Levenberg–Marquardt ([`psf_fit`]). [`crb`] is the Cramér–Rao bound the centroiders are
-//! judged against (docs/images.md "Centroid accuracy"); [`stars_file`] the `STARS.csv`
-//! writer and reader.
+//! judged against (docs/images.md "Centroid accuracy") and [`accuracy`] the measurement
+//! against it on synthetic frames; [`stars_file`] the `STARS.csv` writer and reader.
 
+pub mod accuracy;
 pub mod background;
 pub mod centroid;
 pub mod crb;
