@@ -83,7 +83,7 @@ pub struct CalibrateArgs {
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
     /// Re-read the observation file on every solver pass instead of spilling the validated
-    /// observations once to a binary scratch file (104 bytes a row, in $TMPDIR or
+    /// observations once to a binary scratch file (120 bytes a row, in $TMPDIR or
     /// --scratch-dir). Either way memory stays constant in the number of rows.
     #[arg(long)]
     pub no_spill: bool,

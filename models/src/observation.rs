@@ -26,6 +26,14 @@ pub struct Observation {
     /// one; what `--centroid-sigma-from-file` weights the row by (docs/spec.md §4 "Weights").
     #[serde(default)]
     pub centroid_sigma_px: Option<[f64; 2]>,
+    /// Time of the image, s (docs/spec.md §8.1 `t`), when the row carries one: what a
+    /// time or orbit-phase dependence of a parameter is evaluated at (docs/spec.md §15).
+    #[serde(default)]
+    pub t: Option<f64>,
+    /// Temperature of the optics, °C (docs/spec.md §8.1 `temp_c`), when the row carries one:
+    /// what a temperature dependence is evaluated at (docs/spec.md §15).
+    #[serde(default)]
+    pub temp_c: Option<f64>,
 }
 
 impl Observation {

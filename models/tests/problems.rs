@@ -54,6 +54,8 @@ pub fn synthetic(
                 star: v,
                 line: out.len() as u64 + 2,
                 centroid_sigma_px: None,
+                t: None,
+                temp_c: None,
             });
         }
     }

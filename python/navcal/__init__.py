@@ -35,6 +35,8 @@ __version__ = _navcal.__version__
 
 REQUIRED_COLUMNS = ("image", "q0", "q1", "q2", "q3", "s", "l", "ra_deg", "dec_deg")
 VELOCITY_COLUMNS = ("vx_kms", "vy_kms", "vz_kms")
+# Read when present: what a parameter's dependence is evaluated at (docs/spec.md §15).
+TIME_COLUMNS = ("t", "temp_c")
 
 
 def _column(values):
@@ -70,7 +72,7 @@ def observation_columns(obs):
             f"observations of type {cls.__module__}.{cls.__name__}: give a path, a pandas "
             "DataFrame, a pyarrow Table or RecordBatch, or a dict of numpy arrays"
         )
-    used = set(REQUIRED_COLUMNS + VELOCITY_COLUMNS)
+    used = set(REQUIRED_COLUMNS + VELOCITY_COLUMNS + TIME_COLUMNS)
     # Every column keeps its place (error messages count columns), the unused ones as
     # empty placeholders that are never read.
     cols = {}

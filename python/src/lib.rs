@@ -60,6 +60,8 @@ pub(crate) struct BorrowedColumns<'py> {
     image_i: Option<PyReadonlyArray1<'py, i64>>,
     required: Vec<PyReadonlyArray1<'py, f64>>,
     velocity: Option<Vec<PyReadonlyArray1<'py, f64>>>,
+    /// `t`, `temp_c` when given (docs/spec.md §15), with their 1-based positions.
+    time: [Option<(usize, PyReadonlyArray1<'py, f64>)>; 2],
     positions: Vec<usize>,
 }
 
@@ -123,6 +125,12 @@ impl<'py> BorrowedColumns<'py> {
                 ))
             }
         };
+        let mut time = [None, None];
+        for (slot, n) in time.iter_mut().zip(["t", "temp_c"]) {
+            if let Some(p) = position(n) {
+                *slot = Some((p, get(n)?));
+            }
+        }
         let positions = std::iter::once("image")
             .chain(REQUIRED)
             .chain(VELOCITY)
@@ -133,6 +141,7 @@ impl<'py> BorrowedColumns<'py> {
             image_i,
             required,
             velocity,
+            time,
             positions,
         })
     }
@@ -174,10 +183,22 @@ impl<'py> BorrowedColumns<'py> {
             ]),
             None => None,
         };
+        let mut time = [None, None];
+        for ((slot, given), name) in time.iter_mut().zip(&self.time).zip(["t", "temp_c"]) {
+            if let Some((position, a)) = given {
+                *slot = Some(Column {
+                    position: *position,
+                    name,
+                    values: a.as_slice()?,
+                });
+            }
+        }
         let columns = ObservationColumns {
             image,
             required: std::array::from_fn(|k| col(k + 1, REQUIRED[k], req[k])),
             velocity,
+            t: time[0],
+            temp_c: time[1],
         };
         columns
             .read(Path::new(origin), detector, policy)

@@ -20,6 +20,8 @@ fn generate(path: &std::path::Path, rows: usize, velocity: bool) {
         star_id: true,
         mag: true,
         centroid_sigma: false,
+        t: false,
+        temp_c: false,
     };
     let mut w = ObservationWriter::create(path, columns).unwrap();
     let mut image = 0;
@@ -41,6 +43,8 @@ fn generate(path: &std::path::Path, rows: usize, velocity: bool) {
                 star_id: Some(rng.gen_range(0..2_500_000)),
                 mag: Some(rng.gen_range(-1.0..12.0)),
                 centroid_sigma_px: None,
+                t: None,
+                temp_c: None,
             })
             .unwrap();
             written += 1;

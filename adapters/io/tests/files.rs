@@ -61,6 +61,8 @@ fn random_rows(seed: u64, images: u64, velocity: bool) -> Vec<ObsRow> {
                 star_id: Some(rng.gen_range(0..2_500_000)),
                 mag: Some(rng.gen_range(-1.0..12.0)),
                 centroid_sigma_px: None,
+                t: None,
+                temp_c: None,
             });
         }
     }

@@ -102,6 +102,8 @@ impl Synthetic {
                     star_id: None,
                     mag: None,
                     centroid_sigma_px: None,
+                    t: None,
+                    temp_c: None,
                 };
                 f(&row)?;
                 written += 1;

@@ -106,6 +106,8 @@ impl SimRow {
             star_id: Some(self.star_id),
             mag: Some(self.mag),
             centroid_sigma_px: None,
+            t: None,
+            temp_c: None,
         }
     }
 

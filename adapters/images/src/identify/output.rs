@@ -40,6 +40,8 @@ pub fn observation_rows(images: &[ImageInput], id: &Identification) -> Vec<ObsRo
                 star_id: Some(p.star.id),
                 mag: Some(p.star.mag),
                 centroid_sigma_px: Some([d.sigma_s, d.sigma_l]),
+                t: None,
+                temp_c: None,
             });
         }
     }

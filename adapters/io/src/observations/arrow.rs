@@ -75,6 +75,11 @@ pub fn schema(columns: OutputColumns) -> Schema {
             fields.push(Field::new(name, DataType::Float64, true));
         }
     }
+    for (on, name) in [(columns.t, "t"), (columns.temp_c, "temp_c")] {
+        if on {
+            fields.push(Field::new(name, DataType::Float64, true));
+        }
+    }
     Schema::new(fields)
 }
 
@@ -95,6 +100,8 @@ pub struct ArrowObservationWriter {
     mag: Vec<Option<f64>>,
     /// `sigma_s`, `sigma_l`.
     sigma: [Vec<Option<f64>>; 2],
+    /// `t`, `temp_c`.
+    t_temp: [Vec<Option<f64>>; 2],
     rows: u64,
 }
 
@@ -118,6 +125,7 @@ impl ArrowObservationWriter {
             star_id: Vec::new(),
             mag: Vec::new(),
             sigma: [Vec::new(), Vec::new()],
+            t_temp: [Vec::new(), Vec::new()],
             rows: 0,
         })
     }
@@ -187,6 +195,12 @@ impl ArrowObservationWriter {
                 );
             }
         }
+        let on = [self.columns.t, self.columns.temp_c];
+        for ((col, on), v) in self.t_temp.iter_mut().zip(on).zip([row.t, row.temp_c]) {
+            if on {
+                col.push(v.filter(|v| v.is_finite()));
+            }
+        }
         self.rows += 1;
         if self.image.len() >= self.batch_rows {
             self.flush()?;
@@ -213,6 +227,12 @@ impl ArrowObservationWriter {
         }
         if self.columns.centroid_sigma {
             for col in &mut self.sigma {
+                arrays.push(Arc::new(Float64Array::from(std::mem::take(col))));
+            }
+        }
+        let on = [self.columns.t, self.columns.temp_c];
+        for (col, on) in self.t_temp.iter_mut().zip(on) {
+            if on {
                 arrays.push(Arc::new(Float64Array::from(std::mem::take(col))));
             }
         }
@@ -277,6 +297,8 @@ pub fn convert_csv_with(
         mag: file_has_column(csv, "mag")?,
         centroid_sigma: file_has_column(csv, SIGMA_COLUMNS[0])?
             && file_has_column(csv, SIGMA_COLUMNS[1])?,
+        t: file_has_column(csv, "t")?,
+        temp_c: file_has_column(csv, "temp_c")?,
     };
     let mut w = ArrowObservationWriter::create(arrow, columns)?;
     let skipped = file.try_for_each_row(&mut |row, _| w.write_row(row))?;
@@ -305,6 +327,8 @@ struct ArrowLayout {
     /// q0..q3, s, l, ra_deg, dec_deg.
     required: [usize; 8],
     velocity: Option<[usize; 3]>,
+    /// `t`, `temp_c` (docs/spec.md §15), when present: read by every conversion of a batch.
+    t_temp: [Option<usize>; 2],
 }
 
 impl ArrowLayout {
@@ -345,6 +369,7 @@ impl ArrowLayout {
             image: typed("image", DataType::UInt64)?,
             required,
             velocity,
+            t_temp: [col("t"), col("temp_c")],
             names,
         })
     }
@@ -638,6 +663,8 @@ struct BatchColumns<'b> {
     mag: Option<&'b Float64Array>,
     /// `sigma_s`, `sigma_l`, when the file has both as Float64.
     sigma: Option<[&'b Float64Array; 2]>,
+    /// `t`, `temp_c` when present as Float64 (carried like σ: null or non-finite is absent).
+    t_temp: [Option<&'b Float64Array>; 2],
     has_velocity: bool,
 }
 
@@ -690,6 +717,9 @@ impl<'b> BatchColumns<'b> {
             star_id: star_id.and_then(|c| batch.column(c).as_any().downcast_ref::<UInt64Array>()),
             mag: mag.and_then(|c| batch.column(c).as_any().downcast_ref::<Float64Array>()),
             sigma: None,
+            t_temp: layout
+                .t_temp
+                .map(|c| c.and_then(|c| batch.column(c).as_any().downcast_ref::<Float64Array>())),
             has_velocity: layout.velocity.is_some(),
         })
     }
@@ -740,8 +770,18 @@ impl<'b> BatchColumns<'b> {
             centroid_sigma_px: self.sigma.and_then(|[a, b]| {
                 (!a.is_null(i) && !b.is_null(i)).then(|| [a.value(i), b.value(i)])
             }),
+            t: carried(self.t_temp[0], i),
+            temp_c: carried(self.t_temp[1], i),
         })
     }
+}
+
+/// Row `i` of a carried Float64 column: absent when null or not finite.
+#[inline]
+fn carried(col: Option<&Float64Array>, i: usize) -> Option<f64> {
+    col.filter(|a| !a.is_null(i))
+        .map(|a| a.value(i))
+        .filter(|v| v.is_finite())
 }
 
 impl ObservationSource<Observation> for ArrowObservationFile {

@@ -36,6 +36,10 @@ pub struct ObservationColumns<'a> {
     pub required: [Column<'a, f64>; 8],
     /// `vx_kms, vy_kms, vz_kms`, when given.
     pub velocity: Option<[Column<'a, f64>; 3]>,
+    /// `t` (s) and `temp_c` (°C), when given: carried like a file's (a non-finite value is
+    /// absent), what a parameter's dependence is evaluated at (docs/spec.md §15).
+    pub t: Option<Column<'a, f64>>,
+    pub temp_c: Option<Column<'a, f64>>,
 }
 
 /// What reading the columns found.
@@ -54,7 +58,12 @@ impl ObservationColumns<'_> {
             ImageIds::U64(c) => (c.values.len(), c.name),
             ImageIds::I64(c) => (c.values.len(), c.name),
         };
-        let others = self.required.iter().chain(self.velocity.iter().flatten());
+        let others = self
+            .required
+            .iter()
+            .chain(self.velocity.iter().flatten())
+            .chain(self.t.iter())
+            .chain(self.temp_c.iter());
         for c in others {
             if c.values.len() != n {
                 return Err(FileError::new(
@@ -136,6 +145,8 @@ impl ObservationColumns<'_> {
                 mag: None,
                 // In-memory columns do not carry sigma_s/sigma_l yet (docs/spec.md §8.1).
                 centroid_sigma_px: None,
+                t: carried(self.t, i),
+                temp_c: carried(self.temp_c, i),
             };
             match validator.check(&row, line) {
                 Ok(obs) => out.push(obs),
@@ -164,6 +175,11 @@ impl ObservationColumns<'_> {
             },
         ))
     }
+}
+
+/// Row `i` of a carried column: absent when not finite.
+fn carried(c: Option<Column<'_, f64>>, i: usize) -> Option<f64> {
+    c.map(|c| c.values[i]).filter(|v| v.is_finite())
 }
 
 #[cfg(test)]
@@ -212,6 +228,8 @@ mod tests {
                 col(9, "dec_deg", &dec),
             ],
             velocity: None,
+            t: Some(col(10, "t", &ra)),
+            temp_c: None,
         };
         let origin = Path::new("<dict>");
         let e = cols.read(origin, DET, BadRows::Fail).unwrap_err();
@@ -226,6 +244,7 @@ mod tests {
         assert_eq!(obs.len(), 1);
         assert_eq!((stats.rows, stats.images, stats.skipped.count), (1, 1, 1));
         assert_eq!(obs[0].line, 2);
+        assert_eq!((obs[0].t, obs[0].temp_c), (Some(10.0), None));
         assert!((obs[0].s - 100.0).abs() < 1e-15);
     }
 }

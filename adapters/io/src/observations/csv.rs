@@ -59,6 +59,10 @@ enum Role {
     Mag,
     /// `sigma_s` (0) or `sigma_l` (1).
     Sigma(usize),
+    /// `t` (time, s) and `temp_c` (temperature, °C): what a parameter's dependence is
+    /// evaluated at (docs/spec.md §15).
+    Time,
+    Temp,
     Ignored,
 }
 
@@ -84,8 +88,8 @@ pub(crate) fn missing_columns(names: &[String]) -> Vec<String> {
 }
 
 /// The optional columns navcal uses or carries by name (docs/spec.md §8.1).
-pub const OPTIONAL_COLUMNS: [&str; 7] = [
-    "vx_kms", "vy_kms", "vz_kms", "star_id", "mag", "sigma_s", "sigma_l",
+pub const OPTIONAL_COLUMNS: [&str; 9] = [
+    "vx_kms", "vy_kms", "vz_kms", "star_id", "mag", "sigma_s", "sigma_l", "t", "temp_c",
 ];
 
 /// The known optional column an unrecognised header name was probably meant to be
@@ -165,6 +169,9 @@ impl Layout {
                 // `--centroid-sigma-from-file`), so every pass reads it.
                 "sigma_s" => Role::Sigma(0),
                 "sigma_l" => Role::Sigma(1),
+                // Data of the observation like σ: a dependence (docs/spec.md §15) reads them.
+                "t" => Role::Time,
+                "temp_c" => Role::Temp,
                 _ => Role::Ignored,
             });
         }
@@ -197,7 +204,17 @@ impl Layout {
         self.names
             .iter()
             .zip(&self.roles)
-            .filter(|(_, r)| matches!(r, Role::Ignored | Role::StarId | Role::Mag | Role::Sigma(_)))
+            .filter(|(_, r)| {
+                matches!(
+                    r,
+                    Role::Ignored
+                        | Role::StarId
+                        | Role::Mag
+                        | Role::Sigma(_)
+                        | Role::Time
+                        | Role::Temp
+                )
+            })
             .map(|(n, _)| n.clone())
             .collect()
     }
@@ -593,6 +610,8 @@ fn parse_row(layout: &Layout, line: &[u8]) -> Result<ObsRow, (FileErrorKind, Opt
         star_id: None,
         mag: None,
         centroid_sigma_px: None,
+        t: None,
+        temp_c: None,
     };
     let mut v = [0.0; 3];
     // A carried σ counts only when both axes parse.
@@ -634,6 +653,10 @@ fn parse_row(layout: &Layout, line: &[u8]) -> Result<ObsRow, (FileErrorKind, Opt
             Role::StarId => row.star_id = parse_u64(field).ok(),
             Role::Mag => row.mag = parse_f64(field).ok(),
             Role::Sigma(k) => sigma[k] = parse_f64(field).ok(),
+            // Carried like σ: a field that is not a finite number is absent, and a
+            // dependence that needs it is an error at this row's line (docs/spec.md §15).
+            Role::Time => row.t = parse_f64(field).ok().filter(|v| v.is_finite()),
+            Role::Temp => row.temp_c = parse_f64(field).ok().filter(|v| v.is_finite()),
             Role::Ignored => {}
         }
     }

@@ -25,6 +25,10 @@ pub struct ObsRow {
     /// Carried columns `sigma_s, sigma_l`: the centroid's standard deviation per axis (px),
     /// when both are present and numbers (written by `navcal identify`, docs/spec.md §8.1).
     pub centroid_sigma_px: Option<[f64; 2]>,
+    /// Column `t`: time of the image, s, when present and a number (docs/spec.md §8.1).
+    pub t: Option<f64>,
+    /// Column `temp_c`: temperature of the optics, °C, when present and a number.
+    pub temp_c: Option<f64>,
 }
 
 impl ObsRow {
@@ -47,6 +51,8 @@ impl ObsRow {
             star: self.star_direction(),
             line,
             centroid_sigma_px: self.centroid_sigma_px,
+            t: self.t,
+            temp_c: self.temp_c,
         }
     }
 }

@@ -18,7 +18,7 @@ use crate::error::{FileError, FileErrorKind};
 /// Bytes of one observation in a scratch file: image, attitude quaternion (normalised),
 /// s, l, star direction, file line, centroid σ_s, σ_l (NaN bits when the row has none) —
 /// thirteen little-endian 8-byte words.
-pub const SPILL_RECORD_BYTES: usize = 104;
+pub const SPILL_RECORD_BYTES: usize = 120;
 
 /// Records sorted in memory at a time when grouping by image: 23 MB of records, so the
 /// sort's memory is fixed whatever the number of rows.
@@ -59,7 +59,8 @@ impl ObservationSpill {
     pub fn push(&mut self, o: &Observation) -> Result<(), FileError> {
         let mut rec = [0u8; SPILL_RECORD_BYTES];
         let [ss, sl] = o.centroid_sigma_px.unwrap_or([f64::NAN; 2]);
-        let words: [u64; 13] = [
+        let nan_or = |v: Option<f64>| v.unwrap_or(f64::NAN).to_bits();
+        let words: [u64; 15] = [
             o.image,
             o.attitude.q[0].to_bits(),
             o.attitude.q[1].to_bits(),
@@ -73,6 +74,8 @@ impl ObservationSpill {
             o.line,
             ss.to_bits(),
             sl.to_bits(),
+            nan_or(o.t),
+            nan_or(o.temp_c),
         ];
         for (dst, w) in rec.chunks_exact_mut(8).zip(words) {
             dst.copy_from_slice(&w.to_le_bytes());
@@ -227,6 +230,9 @@ fn decode_record(rec: &[u8]) -> Observation {
         // Written as NaN for a row without σ; a row's own σ is never NaN (the reader keeps
         // only numbers, and NaN would not survive as a σ anyway).
         centroid_sigma_px: Some([f(11), f(12)]).filter(|s| !s[0].is_nan()),
+        // NaN stands for an absent column, as for σ (the readers keep only numbers).
+        t: Some(f(13)).filter(|v| !v.is_nan()),
+        temp_c: Some(f(14)).filter(|v| !v.is_nan()),
     }
 }
 
@@ -245,6 +251,8 @@ mod tests {
             star: Vector3::new(0.0, 0.0, 1.0),
             line,
             centroid_sigma_px: line.is_multiple_of(2).then_some([0.25, line as f64]),
+            t: line.is_multiple_of(3).then_some(line as f64 * 10.0),
+            temp_c: Some(-5.5 + line as f64),
         }
     }
 

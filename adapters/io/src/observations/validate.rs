@@ -199,6 +199,8 @@ impl RowValidator {
             star: row.star_direction(),
             line,
             centroid_sigma_px: row.centroid_sigma_px,
+            t: row.t,
+            temp_c: row.temp_c,
         })
     }
 

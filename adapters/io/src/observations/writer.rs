@@ -18,6 +18,9 @@ pub struct OutputColumns {
     pub mag: bool,
     /// `sigma_s, sigma_l` (the centroid σ, px).
     pub centroid_sigma: bool,
+    /// `t` (s) and `temp_c` (°C), each when any row has one (docs/spec.md §15).
+    pub t: bool,
+    pub temp_c: bool,
 }
 
 impl OutputColumns {
@@ -29,6 +32,8 @@ impl OutputColumns {
             star_id: rows.iter().any(|r| r.star_id.is_some()),
             mag: rows.iter().any(|r| r.mag.is_some()),
             centroid_sigma: rows.iter().any(|r| r.centroid_sigma_px.is_some()),
+            t: rows.iter().any(|r| r.t.is_some()),
+            temp_c: rows.iter().any(|r| r.temp_c.is_some()),
         }
     }
 
@@ -45,6 +50,12 @@ impl OutputColumns {
         }
         if self.centroid_sigma {
             h.extend(["sigma_s", "sigma_l"]);
+        }
+        if self.t {
+            h.push("t");
+        }
+        if self.temp_c {
+            h.push("temp_c");
         }
         h.join(",")
     }
@@ -162,6 +173,14 @@ impl<W: Write> ObservationWriter<W> {
                 line.push(',');
                 if let Some(sg) = row.centroid_sigma_px.filter(|sg| sg[k].is_finite()) {
                     line.push_str(self.buf.format_finite(sg[k]));
+                }
+            }
+        }
+        for (on, v) in [(self.columns.t, row.t), (self.columns.temp_c, row.temp_c)] {
+            if on {
+                line.push(',');
+                if let Some(v) = v.filter(|v| v.is_finite()) {
+                    line.push_str(self.buf.format_finite(v));
                 }
             }
         }
