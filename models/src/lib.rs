@@ -3,6 +3,7 @@
 
 pub mod aberration;
 pub mod camera;
+pub mod dependence;
 pub mod frames;
 pub mod observation;
 pub mod problems;
@@ -11,6 +12,7 @@ pub mod schemes;
 pub use camera::{
     CameraModel, ModelChoice, ModelError, ModelKind, Pinhole, PointingPolynomial, StrictCamera,
 };
+pub use dependence::{Basis, Dependence, ResolvedDependence};
 pub use frames::{Attitude, Detector, Mounting};
 pub use observation::Observation;
 pub use problems::{AttitudeNuisance, CalibrationLinearization, CalibrationProblem};

@@ -37,13 +37,18 @@ pub struct AttitudeCorrection {
     pub rows: u64,
 }
 
-use super::{Whitening, N_EXTERNAL};
+use std::sync::Arc;
+
+use super::{CalibrationProblem, Whitening, N_EXTERNAL};
+use crate::dependence::{Conditions, ResolvedDependence};
 
 pub struct AttitudeNuisance {
     /// Prior σ per axis, rad.
     pub sigma_rad: f64,
     /// What whitens the residual rows (the problem's).
     pub whitening: Whitening,
+    /// The problem's dependence, when the mounting varies with the row's conditions.
+    dependence: Option<Arc<ResolvedDependence>>,
 }
 
 impl AttitudeNuisance {
@@ -59,7 +64,19 @@ impl AttitudeNuisance {
         Self {
             sigma_rad: (sigma_arcsec / 3600.0).to_radians(),
             whitening,
+            dependence: None,
         }
+    }
+
+    /// The nuisance of `problem`'s rows: its whitening, and its mounting at each row's
+    /// conditions when the mounting depends on them (docs/spec.md §15).
+    pub fn for_problem(sigma_arcsec: f64, problem: &CalibrationProblem) -> Self {
+        let dep = problem.dependence();
+        let mut out = Self::whitened(sigma_arcsec, problem.whitening());
+        if (0..N_EXTERNAL).any(|i| dep.touches(i)) {
+            out.dependence = Some(Arc::new(dep.clone()));
+        }
+        out
     }
 }
 
@@ -98,7 +115,19 @@ impl LocalParameters<Observation> for AttitudeNuisance {
         obs: &Observation,
         jl: &mut [f64],
     ) -> Result<(), EvalError> {
-        let m = Mounting::from_array(&x[..N_EXTERNAL]).matrix();
+        let m = match &self.dependence {
+            None => Mounting::from_array(&x[..N_EXTERNAL]).matrix(),
+            Some(dep) => {
+                let at = Conditions {
+                    t: obs.t,
+                    temp_c: obs.temp_c,
+                };
+                let mut b = vec![0.0; dep.coefficients().len()];
+                let mut eff = vec![0.0; dep.n_base()];
+                dep.effective(x, at, &mut b, &mut eff).map_err(EvalError)?;
+                Mounting::from_array(&eff[..N_EXTERNAL]).matrix()
+            }
+        };
         let w = obs.star_adcs();
         let u = m * w;
         if u.z <= 1e-6 {

@@ -48,11 +48,14 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
         // linear internal step are no longer one shared block: the general path then.
         let linear =
             problem.camera().linear_design().is_some() && !problem.whitening().is_per_row();
+        // Both specialised folds assume one camera and one mounting for every row; with a
+        // dependence on temperature or time each row has its own (docs/spec.md §15).
+        let constant = !problem.has_dependence();
         Self {
             problem,
             inner: StreamingLinearization::new(problem, source),
-            general_only: !linear,
-            external_fast: true,
+            general_only: !(linear && constant),
+            external_fast: constant,
             block: None,
             fast_passes: 0,
             external_passes: 0,

@@ -13,9 +13,12 @@ pub mod attitude;
 pub mod external_fast;
 pub mod internal_fast;
 
+use std::sync::Arc;
+
 use nalgebra::{Matrix3, Vector3};
 
-use crate::camera::{CameraModel, DisplayUnit};
+use crate::camera::{CameraModel, DisplayUnit, ModelError};
+use crate::dependence::{Conditions, Dependence, ResolvedDependence};
 use crate::frames::Mounting;
 use crate::observation::Observation;
 use navcal_estimator::{EvalError, Evaluator, Parameter, Problem};
@@ -92,6 +95,8 @@ pub struct CalibrationProblem {
     whitening: Whitening,
     /// The model whose parameter values the internal part of `x` replaces.
     camera: Box<dyn CameraModel>,
+    /// The coefficients after `[mounting | camera]` (docs/spec.md §15); empty: constants.
+    dependence: Arc<ResolvedDependence>,
 }
 
 impl CalibrationProblem {
@@ -112,9 +117,51 @@ impl CalibrationProblem {
             params,
             whitening,
             camera: camera.clone_box(),
+            dependence: Arc::new(ResolvedDependence::default()),
         }
     }
 
+    /// The problem with parameters that depend on temperature and time (docs/spec.md §15):
+    /// the coefficients of `dep` follow `[mounting | camera]` in the vector.
+    pub fn with_dependence(mut self, dep: &Dependence) -> Result<Self, ModelError> {
+        let n_base = N_EXTERNAL + self.camera.parameters().len();
+        let base = &self.params[..n_base];
+        let display = self.display_units();
+        let resolved = ResolvedDependence::new(dep, base, &display[..n_base])?;
+        let extra = resolved.parameters(base);
+        self.params.truncate(n_base);
+        self.params.extend(extra);
+        self.dependence = Arc::new(resolved);
+        Ok(self)
+    }
+
+    /// The resolved dependence (empty when every parameter is a constant).
+    pub fn dependence(&self) -> &ResolvedDependence {
+        &self.dependence
+    }
+
+    /// Whether some parameter depends on temperature or time: the fast folds, which
+    /// assume one camera and mounting for every row, do not apply.
+    pub fn has_dependence(&self) -> bool {
+        !self.dependence.is_empty()
+    }
+
+    /// Entries of `[mounting | camera]`, before the coefficients.
+    pub fn n_base(&self) -> usize {
+        N_EXTERNAL + self.camera.parameters().len()
+    }
+
+    /// `x0` of `[mounting | camera]` (e.g. [`CalibrationProblem::start`]) with the
+    /// coefficients appended: `coefficients` when given, else zeros (constants).
+    pub fn full_start(&self, mut x0: Vec<f64>, coefficients: Option<&[f64]>) -> Vec<f64> {
+        let n = self.dependence.coefficients().len();
+        x0.truncate(self.n_base());
+        match coefficients {
+            Some(c) => x0.extend_from_slice(&c[..n]),
+            None => x0.extend(std::iter::repeat_n(0.0, n)),
+        }
+        x0
+    }
     /// The starting vector for a mounting and camera.
     pub fn start(mounting: &Mounting, camera: &dyn CameraModel) -> Vec<f64> {
         let mut x = mounting.as_array().to_vec();
@@ -126,11 +173,14 @@ impl CalibrationProblem {
     /// degrees (the calibration's `pitch_deg`, ...), the internal ones as the camera model
     /// files them ([`CameraModel::display_units`]).
     pub fn display_units(&self) -> Vec<DisplayUnit> {
-        ["pitch_deg", "roll_deg", "yaw_deg"]
+        let mut base: Vec<DisplayUnit> = ["pitch_deg", "roll_deg", "yaw_deg"]
             .into_iter()
             .map(DisplayUnit::degrees)
             .chain(self.camera.display_units())
-            .collect()
+            .collect();
+        let extra = self.dependence.display_units(&base);
+        base.extend(extra);
+        base
     }
 
     /// The parameter vector (owned copy).
@@ -156,7 +206,7 @@ impl CalibrationProblem {
     /// The camera model with the internal part of `x`.
     pub fn camera_at(&self, x: &[f64]) -> Result<Box<dyn CameraModel>, EvalError> {
         let mut cam = self.camera.clone_box();
-        cam.set_values(&x[N_EXTERNAL..])
+        cam.set_values(&x[N_EXTERNAL..self.n_base()])
             .map_err(|e| EvalError(e.to_string()))?;
         Ok(cam)
     }
@@ -173,9 +223,55 @@ pub struct CalibrationEvaluator {
     n_params: usize,
     /// `2 × n_internal`, row-major: `∂t/∂p` of the current star.
     jt: Vec<f64>,
+    /// With a dependence: the parameters at each row's conditions.
+    varying: Option<Varying>,
+}
+
+/// The state of an evaluator whose parameters depend on the conditions (docs/spec.md §15):
+/// `x`, the basis values and effective base vector of the last conditions (rows of one
+/// image share them, so the camera and mounting are rebuilt once per image).
+struct Varying {
+    dependence: Arc<ResolvedDependence>,
+    x: Vec<f64>,
+    basis: Vec<f64>,
+    effective: Vec<f64>,
+    last: Option<[u64; 2]>,
+    external: bool,
+    internal: bool,
 }
 
 impl CalibrationEvaluator {
+    /// Brings the camera and mounting to `obs`'s conditions (no-op for constants).
+    #[inline]
+    fn condition(&mut self, obs: &Observation) -> Result<(), EvalError> {
+        let Some(v) = self.varying.as_mut() else {
+            return Ok(());
+        };
+        let key = [obs.t, obs.temp_c].map(|c| c.map_or(u64::MAX, f64::to_bits));
+        if v.last == Some(key) {
+            return Ok(());
+        }
+        let at = Conditions {
+            t: obs.t,
+            temp_c: obs.temp_c,
+        };
+        v.dependence
+            .effective(&v.x, at, &mut v.basis, &mut v.effective)
+            .map_err(EvalError)?;
+        if v.external {
+            let mounting = Mounting::from_array(&v.effective[..N_EXTERNAL]);
+            self.m = mounting.matrix();
+            self.d = mounting.derivatives();
+        }
+        if v.internal {
+            self.camera
+                .set_values(&v.effective[N_EXTERNAL..])
+                .map_err(|e| EvalError(e.to_string()))?;
+        }
+        v.last = Some(key);
+        Ok(())
+    }
+
     /// Camera-frame direction of an observation's star, and the ADCS direction `A v`.
     #[inline]
     fn star_camera(&self, obs: &Observation) -> (Vector3<f64>, Vector3<f64>) {
@@ -217,13 +313,25 @@ impl Problem for CalibrationProblem {
             )));
         }
         let mounting = Mounting::from_array(&x[..N_EXTERNAL]);
+        let n_base = self.n_base();
+        let dep = &self.dependence;
+        let varying = (!dep.is_empty()).then(|| Varying {
+            dependence: dep.clone(),
+            x: x.to_vec(),
+            basis: vec![0.0; dep.coefficients().len()],
+            effective: vec![0.0; n_base],
+            last: None,
+            external: (0..N_EXTERNAL).any(|i| dep.touches(i)),
+            internal: (N_EXTERNAL..n_base).any(|i| dep.touches(i)),
+        });
         Ok(CalibrationEvaluator {
             camera: self.camera_at(x)?,
             m: mounting.matrix(),
             d: mounting.derivatives(),
             whitening: self.whitening,
             n_params: self.params.len(),
-            jt: vec![0.0; 2 * (self.params.len() - N_EXTERNAL)],
+            jt: vec![0.0; 2 * (n_base - N_EXTERNAL)],
+            varying,
         })
     }
 
@@ -234,6 +342,7 @@ impl Problem for CalibrationProblem {
 
 impl Evaluator<Observation> for CalibrationEvaluator {
     fn residuals(&mut self, obs: &Observation, r: &mut [f64]) -> Result<(), EvalError> {
+        self.condition(obs)?;
         let (u, _) = self.star_camera(obs);
         let (px, py) = predicted(&u)?;
         let t = self.camera.tangents(obs.s, obs.l);
@@ -249,8 +358,9 @@ impl Evaluator<Observation> for CalibrationEvaluator {
         r: &mut [f64],
         jac: &mut [f64],
     ) -> Result<(), EvalError> {
+        self.condition(obs)?;
         let np = self.n_params;
-        let ni = np - N_EXTERNAL;
+        let ni = self.jt.len() / 2;
         let (u, w) = self.star_camera(obs);
         let (px, py) = predicted(&u)?;
         // Internal part: −∂t/∂p, copied into the Jacobian rows.
@@ -269,6 +379,14 @@ impl Evaluator<Observation> for CalibrationEvaluator {
         for p in 0..ni {
             jac[N_EXTERNAL + p] = -jt[p] * ix;
             jac[np + N_EXTERNAL + p] = -jt[ni + p] * iy;
+        }
+        // The coefficients: their base's column times the basis value (docs/spec.md §15).
+        if let Some(v) = &self.varying {
+            let nb = N_EXTERNAL + ni;
+            for (k, c) in v.dependence.coefficients().iter().enumerate() {
+                jac[nb + k] = jac[c.base] * v.basis[k];
+                jac[np + nb + k] = jac[np + c.base] * v.basis[k];
+            }
         }
         Ok(())
     }
