@@ -13,7 +13,7 @@ use navcal_io::checkpoint::{CheckpointDir, Fingerprint};
 use navcal_io::observations::arrow::ObservationInput;
 use navcal_io::observations::csv::near_miss;
 use navcal_io::observations::skipped::{BadRows, SkippedRows};
-use navcal_io::pixels::{run_los, Frame};
+use navcal_io::pixels::{run_los_at, Frame};
 use navcal_models::camera::registry;
 use navcal_models::problems::AttitudeCorrection;
 use navcal_pipeline::request::CalibrationRequest;
@@ -385,14 +385,31 @@ pub struct LosArgs {
     /// adcs | inertial
     #[arg(long, default_value = "adcs")]
     pub frame: String,
+    /// Time (s) to evaluate a calibration with a time or orbit dependence at, for rows
+    /// without a `t` column (docs/spec.md §15).
+    #[arg(long = "t", value_name = "SECONDS")]
+    pub t: Option<f64>,
+    /// Temperature (°C) to evaluate a calibration with a temperature dependence at, for
+    /// rows without a `temp_c` column (docs/spec.md §15).
+    #[arg(long = "temp-c", value_name = "CELSIUS", allow_negative_numbers = true)]
+    pub temp_c: Option<f64>,
 }
 
 pub fn los(a: LosArgs) -> Result<()> {
     let calib = Calibration::read(&a.calib)?;
     let frame: Frame = a.frame.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
+    for (flag, v) in [("--t", a.t), ("--temp-c", a.temp_c)] {
+        if v.is_some_and(|v| !v.is_finite()) {
+            anyhow::bail!("{flag} must be a finite number");
+        }
+    }
+    let at = navcal_models::dependence::Conditions {
+        t: a.t,
+        temp_c: a.temp_c,
+    };
     let stdout = std::io::stdout();
     let mut lock = stdout.lock();
-    run_los(&calib, &a.pixels, frame, &mut lock)?;
+    run_los_at(&calib, &a.pixels, frame, at, &mut lock)?;
     Ok(())
 }
 

@@ -19,7 +19,9 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 use navcal_estimator::{SchemeSummary, SolveSummary};
+use navcal_models::dependence::{Conditions, Dependence};
 use navcal_models::frames::{Attitude, Mounting};
+use navcal_models::problems::CalibrationProblem;
 use navcal_models::CameraModel;
 use serde::{Deserialize, Serialize};
 
@@ -171,6 +173,26 @@ pub struct FormalUncertainty {
     pub parameters: Vec<FormalEntry>,
 }
 
+/// One estimated coefficient of a dependence (docs/spec.md §15), internal units.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CoefficientValue {
+    /// `base.suffix`: `f.temp1`, `pitch.cos1` (docs/spec.md §3.4 names).
+    pub name: String,
+    /// Internal unit: `mm/K`, `rad`, `px/s`, ...
+    pub unit: String,
+    pub value: f64,
+}
+
+/// The dependences of a calibration's parameters on temperature and time, and their
+/// estimated coefficients in the order of the problem's vector (docs/spec.md §15). The
+/// `external` angles and `internal` model are the values at the reference conditions (every
+/// basis function zero: `T = T₀`, `t = t₀`, Fourier terms aside).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DependenceResult {
+    pub terms: Dependence,
+    pub coefficients: Vec<CoefficientValue>,
+}
+
 /// A calibration result.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Calibration {
@@ -199,6 +221,10 @@ pub struct Calibration {
     /// Residual screening at the solution, when `calibrate` ran it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub screening: Option<ResidualScreen>,
+    /// Parameters that depend on temperature and time, with their coefficients (absent:
+    /// every parameter is a constant).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dependence: Option<DependenceResult>,
     pub created_by: String,
 }
 
@@ -211,6 +237,38 @@ impl Calibration {
     /// The mounting in radians.
     pub fn mounting(&self) -> Mounting {
         self.external.mounting()
+    }
+
+    /// The mounting and internal model at `at` (docs/spec.md §15): the constants when the
+    /// calibration has no dependence; an error names a condition the dependence needs and
+    /// `at` lacks, or coefficients that do not fit the terms.
+    pub fn at(&self, at: Conditions) -> Result<(Mounting, Box<dyn CameraModel>), String> {
+        let Some(dep) = &self.dependence else {
+            return Ok((self.mounting(), self.internal.clone()));
+        };
+        let problem = CalibrationProblem::new(self.internal.as_ref(), 1.0)
+            .with_dependence(&dep.terms)
+            .map_err(|e| e.to_string())?;
+        let names: Vec<String> = problem.parameters_owned()[problem.n_base()..]
+            .iter()
+            .map(|p| p.name.clone())
+            .collect();
+        let got: Vec<&str> = dep.coefficients.iter().map(|c| c.name.as_str()).collect();
+        if !names.iter().map(String::as_str).eq(got.iter().copied()) {
+            return Err(format!(
+                "dependence: the coefficients {got:?} are not those of its terms {names:?}"
+            ));
+        }
+        let values: Vec<f64> = dep.coefficients.iter().map(|c| c.value).collect();
+        let x = problem.full_start(
+            CalibrationProblem::start(&self.mounting(), self.internal.as_ref()),
+            Some(&values),
+        );
+        let mut b = vec![0.0; values.len()];
+        let mut eff = vec![0.0; problem.n_base()];
+        problem.dependence().effective(&x, at, &mut b, &mut eff)?;
+        let camera = problem.camera_at(&eff).map_err(|e| e.0)?;
+        Ok((Mounting::from_array(&eff[..3]), camera))
     }
 
     /// Unit line of sight of pixel `(s, l)` in the ADCS frame: `Mᵀ u_cam`.
@@ -279,6 +337,20 @@ impl Calibration {
                 "internal {} model has a non-finite parameter ({bad})",
                 calib.internal.kind()
             )));
+        }
+        if let Some(dep) = &calib.dependence {
+            if let Some(c) = dep.coefficients.iter().find(|c| !c.value.is_finite()) {
+                return Err(invalid(format!(
+                    "dependence: coefficient `{}` is not finite ({})",
+                    c.name, c.value
+                )));
+            }
+            // Terms and coefficients must fit each other and the model (any conditions).
+            let at = Conditions {
+                t: Some(0.0),
+                temp_c: Some(0.0),
+            };
+            calib.at(at).map_err(invalid)?;
         }
         Ok(calib)
     }

@@ -16,7 +16,9 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use navcal_models::camera::registry::{self, Field, FieldError};
+use navcal_models::dependence::{Basis, Dependence};
 use navcal_models::frames::{Detector, Mounting};
+use navcal_models::problems::CalibrationProblem;
 use navcal_models::CameraModel;
 use serde::Deserialize;
 use toml::Spanned;
@@ -34,6 +36,9 @@ pub struct CameraFile {
     pub internal: Box<dyn CameraModel>,
     /// How the camera's images are stored relative to (s, l) (`[detector]` readout keys).
     pub readout: Readout,
+    /// Parameters that depend on temperature and time (`[dependence]`, docs/spec.md §15);
+    /// empty: every parameter is a constant.
+    pub dependence: Dependence,
 }
 
 /// The readout orientation of a camera's image files (docs/spec.md §8.3): a camera that reads
@@ -56,6 +61,8 @@ struct CameraToml {
     detector: Spanned<DetectorToml>,
     external: Spanned<ExternalToml>,
     internal: Spanned<InternalToml>,
+    #[serde(default)]
+    dependence: Option<Spanned<BTreeMap<Spanned<String>, Spanned<Basis>>>>,
 }
 
 #[derive(Deserialize)]
@@ -236,6 +243,32 @@ impl Ctx<'_> {
         })
     }
 
+    /// The `[dependence]` table, checked against the internal model's parameters (and
+    /// `mounting`); an error is placed at the key it concerns.
+    fn dependence(
+        &self,
+        table: Spanned<BTreeMap<Spanned<String>, Spanned<Basis>>>,
+        internal: &dyn CameraModel,
+    ) -> Result<Dependence, FileError> {
+        let entries = table.into_inner();
+        let mut dep = Dependence::default();
+        for (k, v) in &entries {
+            v.get_ref()
+                .validate(k.get_ref())
+                .map_err(|e| self.invalid(v.span(), e.to_string()))?;
+            dep.terms.insert(k.get_ref().clone(), *v.get_ref());
+        }
+        if let Err(e) = CalibrationProblem::new(internal, 1.0).with_dependence(&dep) {
+            let msg = e.to_string();
+            let span = entries
+                .keys()
+                .find(|k| msg.contains(&format!("`{}`", k.get_ref())))
+                .map_or(0..0, |k| k.span());
+            return Err(self.invalid(span, msg));
+        }
+        Ok(dep)
+    }
+
     fn size(&self, key: &str, v: &Spanned<i64>) -> Result<u32, FileError> {
         let x = *v.get_ref();
         match u32::try_from(x) {
@@ -293,11 +326,16 @@ impl CameraFile {
             transpose: d.transpose,
         };
         let internal = ctx.internal(raw.internal, detector)?;
+        let dependence = match raw.dependence {
+            None => Dependence::default(),
+            Some(table) => ctx.dependence(table, internal.as_ref())?,
+        };
         Ok(Self {
             detector,
             mounting,
             internal,
             readout,
+            dependence,
         })
     }
 
@@ -361,8 +399,50 @@ impl CameraFile {
         for (key, x) in fields {
             out += &num(key, x)?;
         }
+        if !self.dependence.is_empty() {
+            out += "\n[dependence]\n";
+            for (key, basis) in &self.dependence.terms {
+                out += &format!("{key} = {}\n", basis_toml(basis)?);
+            }
+        }
         Ok(out)
     }
+}
+
+/// One dependence as an inline table, floats shortest round-trip.
+fn basis_toml(b: &Basis) -> Result<String, String> {
+    let mut buf = ryu::Buffer::new();
+    let mut f = |x: f64| -> Result<String, String> {
+        if x.is_finite() {
+            Ok(buf.format_finite(x).to_string())
+        } else {
+            Err(format!("dependence: {x} is not finite"))
+        }
+    };
+    let mut parts = Vec::new();
+    if let Some(p) = b.temperature {
+        parts.push(format!(
+            "temperature = {{ t0_c = {}, degree = {} }}",
+            f(p.t0_c)?,
+            p.degree
+        ));
+    }
+    if let Some(p) = b.time {
+        parts.push(format!(
+            "time = {{ t0_s = {}, degree = {} }}",
+            f(p.t0_s)?,
+            p.degree
+        ));
+    }
+    if let Some(o) = b.orbit {
+        parts.push(format!(
+            "orbit = {{ period_s = {}, harmonics = {}, t0_s = {} }}",
+            f(o.period_s)?,
+            o.harmonics,
+            f(o.t0_s)?
+        ));
+    }
+    Ok(format!("{{ {} }}", parts.join(", ")))
 }
 
 /// Degrees whose conversion back to radians (`to_radians`) gives exactly `rad`, so angles

@@ -15,6 +15,7 @@ use std::path::Path;
 use std::str::FromStr;
 
 use nalgebra::Vector3;
+use navcal_models::dependence::Conditions;
 use navcal_models::frames::Attitude;
 
 use crate::calib_file::Calibration;
@@ -53,6 +54,10 @@ pub struct PixelRow {
     pub l: f64,
     /// The attitude quaternion as written (scalar first), when the file has one.
     pub q: Option<[f64; 4]>,
+    /// The row's `t` (s) and `temp_c` (°C) columns, when the file has them: the conditions
+    /// a calibration with a dependence is evaluated at (docs/spec.md §15).
+    pub t: Option<f64>,
+    pub temp_c: Option<f64>,
     /// File line (header is line 1).
     pub line: u64,
 }
@@ -71,6 +76,8 @@ struct PixelLayout {
     s: usize,
     l: usize,
     q: Option<[usize; 4]>,
+    t: Option<usize>,
+    temp_c: Option<usize>,
 }
 
 impl PixelLayout {
@@ -121,6 +128,8 @@ impl PixelLayout {
             s: col("s").unwrap(),
             l: col("l").unwrap(),
             q: any_q.then(|| q_names.map(|n| col(n).unwrap())),
+            t: col("t"),
+            temp_c: col("temp_c"),
             names,
         })
     }
@@ -218,6 +227,8 @@ fn for_each_pixel<E: From<FileError>>(
             s,
             l,
             q,
+            t: layout.t.map(num).transpose()?,
+            temp_c: layout.temp_c.map(num).transpose()?,
             line: line_no,
         };
         on_row(&row, trim(fields[layout.s]), trim(fields[layout.l]))?;
@@ -240,12 +251,37 @@ pub fn read_pixels(
     Ok(out)
 }
 
-/// Line of sight of one query row in `frame`.
+/// Line of sight of one query row in `frame` (a calibration without a dependence).
 pub fn line_of_sight(calib: &Calibration, row: &PixelRow, frame: Frame) -> Vector3<f64> {
     match (frame, row.q) {
         (Frame::Inertial, Some(q)) => calib.line_of_sight_inertial(row.s, row.l, &Attitude::new(q)),
         _ => calib.line_of_sight_adcs(row.s, row.l),
     }
+}
+
+/// Line of sight of one query row in `frame` at its conditions (the row's `t`, `temp_c`,
+/// else `defaults`: `los --t/--temp-c`), docs/spec.md §15.
+pub fn line_of_sight_at(
+    calib: &Calibration,
+    row: &PixelRow,
+    frame: Frame,
+    defaults: Conditions,
+) -> Result<Vector3<f64>, String> {
+    if calib.dependence.is_none() {
+        return Ok(line_of_sight(calib, row, frame));
+    }
+    let at = Conditions {
+        t: row.t.or(defaults.t),
+        temp_c: row.temp_c.or(defaults.temp_c),
+    };
+    let (mounting, camera) = calib.at(at).map_err(|e| {
+        format!("{e}: give the pixels file a `t`/`temp_c` column, or `los --t`/`--temp-c`")
+    })?;
+    let adcs = mounting.matrix().transpose() * camera.line_of_sight(row.s, row.l);
+    Ok(match (frame, row.q) {
+        (Frame::Inertial, Some(q)) => Attitude::new(q).matrix().transpose() * adcs,
+        _ => adcs,
+    })
 }
 
 /// Answers the query of `pixels_path` into `out` (header `s,l,x,y,z`); returns the number
@@ -256,10 +292,25 @@ pub fn run_los(
     frame: Frame,
     out: &mut impl Write,
 ) -> Result<u64, LosError> {
+    run_los_at(calib, pixels_path, frame, Conditions::default(), out)
+}
+
+/// [`run_los`] for a calibration whose parameters depend on temperature and time: each row
+/// at its own `t`/`temp_c` columns, else at `defaults` (docs/spec.md §15). A row whose
+/// conditions the dependence needs and that has none is an error at its line.
+pub fn run_los_at(
+    calib: &Calibration,
+    pixels_path: impl AsRef<Path>,
+    frame: Frame,
+    defaults: Conditions,
+    out: &mut impl Write,
+) -> Result<u64, LosError> {
+    let path = pixels_path.as_ref();
     let mut w = BufWriter::with_capacity(1 << 16, out);
     w.write_all(b"s,l,x,y,z\n").map_err(LosError::Output)?;
-    let rows = for_each_pixel::<LosError>(calib, pixels_path.as_ref(), frame, &mut |row, s, l| {
-        let u = line_of_sight(calib, row, frame);
+    let rows = for_each_pixel::<LosError>(calib, path, frame, &mut |row, s, l| {
+        let u = line_of_sight_at(calib, row, frame, defaults)
+            .map_err(|m| FileError::new(path, FileErrorKind::Invalid(m)).at_line(row.line))?;
         w.write_all(s)
             .and_then(|_| w.write_all(b","))
             .and_then(|_| w.write_all(l))

@@ -638,6 +638,7 @@ fn camera_file_round_trip_is_exact() {
             ),
             internal,
             readout: Default::default(),
+            dependence: Default::default(),
         };
         let p = dir.path().join("camera.toml");
         cam.write(&p).unwrap();
@@ -664,6 +665,7 @@ fn camera_file_round_trip_is_exact() {
         mounting: Mounting::default(),
         internal: Box::new(PointingPolynomial::new(det(), 3).unwrap()),
         readout: Default::default(),
+        dependence: Default::default(),
     };
     assert!(poly.to_toml_string().is_err());
 }
@@ -881,6 +883,7 @@ fn calibration(internal: Box<dyn CameraModel>) -> Calibration {
         }),
         verdict: None,
         screening: None,
+        dependence: None,
         created_by: Calibration::creator(),
     }
 }

@@ -106,6 +106,7 @@ impl CalibrationSpec {
             attitude_sigma_arcsec: self.attitude_sigma_arcsec,
             robust: self.robust,
             screen: false,
+            dependence: Default::default(),
         }
     }
 }
@@ -441,6 +442,7 @@ pub fn run_paper(
         attitude_sigma_arcsec: None,
         robust: RobustLoss::None,
         screen: false,
+        dependence: Default::default(),
     };
     let navcal_cfg = |scheme: Scheme| CalibrateConfig {
         scheme,
@@ -451,6 +453,7 @@ pub fn run_paper(
         attitude_sigma_arcsec: Some(cfg.navcal_attitude_sigma_arcsec),
         robust: RobustLoss::None,
         screen: false,
+        dependence: Default::default(),
     };
     let mut experiments = Vec::new();
 

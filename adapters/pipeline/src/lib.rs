@@ -16,6 +16,7 @@ use navcal_estimator::{
     SchemeSummary, Screening, SolveSummary, Solver, Termination,
 };
 use navcal_models::camera::CameraModel;
+use navcal_models::dependence::Dependence;
 use navcal_models::frames::Mounting;
 use navcal_models::problems::{
     AttitudeCorrection, AttitudeNuisance, CalibrationLinearization, CalibrationProblem, Whitening,
@@ -23,8 +24,9 @@ use navcal_models::problems::{
 use navcal_models::Observation;
 
 use navcal_io::calib_file::{
-    Calibration, CalibrationOptions, ExternalAngles, FlaggedRow, FormalEntry, FormalUncertainty,
-    InputInfo, ResidualScreen, StageReport, Verdict, CALIBRATION_FORMAT, CALIBRATION_VERSION,
+    Calibration, CalibrationOptions, CoefficientValue, DependenceResult, ExternalAngles,
+    FlaggedRow, FormalEntry, FormalUncertainty, InputInfo, ResidualScreen, StageReport, Verdict,
+    CALIBRATION_FORMAT, CALIBRATION_VERSION,
 };
 
 /// Rows beyond this many robust σ count as outliers in the screening after a solve.
@@ -74,6 +76,9 @@ pub struct CalibrateConfig {
     pub robust: RobustLoss,
     /// Screen the residuals at the solution ([`navcal_estimator::screen`], two extra passes).
     pub screen: bool,
+    /// Parameters that depend on temperature and time (the camera file's `[dependence]`,
+    /// docs/spec.md §15), their coefficients estimated with their base; empty: constants.
+    pub dependence: Dependence,
 }
 
 impl CalibrateConfig {
@@ -88,6 +93,7 @@ impl CalibrateConfig {
             attitude_sigma_arcsec: None,
             robust: RobustLoss::None,
             screen: false,
+            dependence: Dependence::default(),
         }
     }
 
@@ -132,6 +138,28 @@ pub struct CalibrationRun {
     pub summary: SchemeSummary,
     /// Residual screening at the solution, when [`CalibrateConfig::screen`] asked for it.
     pub screening: Option<Screening>,
+    /// The dependence the run estimated and its coefficients (internal units, in the order
+    /// of the problem's vector; empty without one). `mounting` and `internal` are the
+    /// values at the reference conditions.
+    pub dependence: Dependence,
+    pub coefficients: Vec<f64>,
+}
+
+impl CalibrationRun {
+    /// The problem (unit weights) whose vector the run's summary is over: mounting,
+    /// camera, coefficients.
+    pub fn problem(&self) -> CalibrationProblem {
+        CalibrationProblem::new(self.internal.as_ref(), 1.0)
+            .with_dependence(&self.dependence)
+            .expect("the run was solved with this dependence")
+    }
+
+    /// The run's parameter vector: `[mounting | camera | coefficients]`.
+    pub fn x(&self) -> Vec<f64> {
+        let mut x = CalibrationProblem::start(&self.mounting, self.internal.as_ref());
+        x.extend_from_slice(&self.coefficients);
+        x
+    }
 }
 
 /// Run a calibration from `mounting0` and `camera0` (already of the kind to estimate) over a
@@ -215,9 +243,10 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
     } else {
         Whitening::constant(sigma_t)
     };
-    let problem = CalibrationProblem::whitened(camera0, whitening);
+    let problem =
+        CalibrationProblem::whitened(camera0, whitening).with_dependence(&cfg.dependence)?;
     let local = match cfg.attitude_sigma_arcsec {
-        Some(s) if s.is_finite() && s > 0.0 => Some(AttitudeNuisance::whitened(s, whitening)),
+        Some(s) if s.is_finite() && s > 0.0 => Some(AttitudeNuisance::for_problem(s, &problem)),
         Some(s) => {
             return Err(PipelineError::Config(format!(
                 "--attitude-sigma-arcsec must be > 0, got {s}"
@@ -230,7 +259,7 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
             "attitude corrections are estimated only with the per-image attitude term: give --attitude-sigma-arcsec".into(),
         ));
     }
-    let x0 = CalibrationProblem::start(mounting0, camera0);
+    let x0 = problem.full_start(CalibrationProblem::start(mounting0, camera0), None);
     let pool = if threads == 1 || local.is_some() || cfg.robust != RobustLoss::None {
         None
     } else {
@@ -295,12 +324,16 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
     };
     let mounting = Mounting::from_array(&summary.x[..3]);
     let mut internal = camera0.clone_box();
-    internal.set_values(&summary.x[3..])?;
+    let n_base = problem.n_base();
+    internal.set_values(&summary.x[3..n_base])?;
+    let coefficients = summary.x[n_base..].to_vec();
     Ok(CalibrationRun {
         mounting,
         internal,
         summary,
         screening,
+        dependence: cfg.dependence.clone(),
+        coefficients,
     })
 }
 
@@ -439,7 +472,7 @@ pub fn residual_screen(sc: &Screening, robust: RobustLoss) -> ResidualScreen {
 /// The formal σ of each parameter of the run's vector, internal units, from the last stage
 /// that freed it (`None`: no stage did).
 pub fn formal_std_devs(run: &CalibrationRun) -> Vec<Option<f64>> {
-    let params = CalibrationProblem::new(run.internal.as_ref(), 1.0).parameters_owned();
+    let params = run.problem().parameters_owned();
     let mut out = vec![None; params.len()];
     for (_, s) in &run.summary.stages {
         if let Some(d) = &s.diagnostics {
@@ -460,7 +493,20 @@ pub fn to_calibration(
     input: InputInfo,
 ) -> Calibration {
     let (robust, robust_k) = cfg.robust_name();
-    let params = CalibrationProblem::new(run.internal.as_ref(), 1.0).parameters_owned();
+    let params = run.problem().parameters_owned();
+    let n_base = params.len() - run.coefficients.len();
+    let dependence = (!run.dependence.is_empty()).then(|| DependenceResult {
+        terms: run.dependence.clone(),
+        coefficients: params[n_base..]
+            .iter()
+            .zip(&run.coefficients)
+            .map(|(p, &value)| CoefficientValue {
+                name: p.name.clone(),
+                unit: p.unit.clone(),
+                value,
+            })
+            .collect(),
+    });
     let formal: Vec<FormalEntry> = params
         .iter()
         .zip(formal_std_devs(run))
@@ -523,6 +569,7 @@ pub fn to_calibration(
             .screening
             .as_ref()
             .map(|sc| residual_screen(sc, cfg.robust)),
+        dependence,
         created_by: Calibration::creator(),
     }
 }

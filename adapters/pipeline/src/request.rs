@@ -138,7 +138,11 @@ impl CalibrationRequest {
         };
         let start = starting_camera(internal0.as_ref(), model)
             .map_err(|e| config(format!("building the starting internal model: {e}")))?;
-        let params = CalibrationProblem::new(start.as_ref(), 1.0).parameters_owned();
+        // The coefficients of the camera's dependences are parameters too (`--fix f.temp1`).
+        let params = CalibrationProblem::new(start.as_ref(), 1.0)
+            .with_dependence(&camera.dependence)
+            .map_err(|e| config(format!("{}: {e}", "[dependence]")))?
+            .parameters_owned();
         if let Some(both) = self.fix.iter().find(|n| self.free.contains(n)) {
             return Err(config(format!("--fix and --free both name `{both}`")));
         }
@@ -164,6 +168,7 @@ impl CalibrationRequest {
             attitude_sigma_arcsec: self.attitude_sigma_arcsec,
             robust: robust_by_name(&self.robust, robust_k)?,
             screen: true,
+            dependence: camera.dependence.clone(),
         };
         Ok(Prepared {
             cfg,

@@ -258,6 +258,7 @@ impl GroundCamera {
             mounting: self.mounting(),
             internal: self.model(),
             readout: Default::default(),
+            dependence: Default::default(),
         }
     }
 }

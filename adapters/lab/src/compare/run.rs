@@ -123,6 +123,8 @@ fn solve_combination(
                     internal,
                     summary: summary.clone(),
                     screening: None,
+                    dependence: Default::default(),
+                    coefficients: Vec::new(),
                 })
             };
             if let Some((stage, s)) = summary.failure() {

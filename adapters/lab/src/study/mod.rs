@@ -87,6 +87,7 @@ impl Weighting {
             attitude_sigma_arcsec: a,
             robust,
             screen: false,
+            dependence: Default::default(),
         }
     }
 
