@@ -77,10 +77,12 @@ pub fn simulate_cmd(a: SimulateArgs) -> Result<()> {
     write_observations(a.out.join("obs.csv"), &obs_rows(&sim.calibration))?;
     write_observations(a.out.join("check.csv"), &obs_rows(&sim.check))?;
     sim.truth.write(&a.out.join("truth.json"))?;
-    sim.truth
-        .ground
-        .camera_file()
-        .write(a.out.join("camera.toml"))?;
+    let mut camera = sim.truth.ground.camera_file();
+    // A drifting camera is calibrated with the dependence that describes it (docs/spec.md §15).
+    if let Some(d) = &sim.truth.drift {
+        camera.dependence = d.terms.clone();
+    }
+    camera.write(a.out.join("camera.toml"))?;
     scenario.write(&a.out.join("scenario.toml"))?;
     drop(progress);
     // Rows are grouped by image, so a change of image number starts a new image.

@@ -57,6 +57,9 @@ pub enum PipelineError {
     Model(#[from] navcal_models::ModelError),
     #[error("line {line}: {reason}")]
     RowSigma { line: u64, reason: String },
+    /// A row lacks the `t` or `temp_c` a parameter's dependence needs (docs/spec.md §15).
+    #[error("line {line}: {reason}")]
+    RowConditions { line: u64, reason: String },
 }
 
 /// The internal model to estimate (`--model`, `--degree`): data over the models' registry.
@@ -245,6 +248,9 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
     };
     let problem =
         CalibrationProblem::whitened(camera0, whitening).with_dependence(&cfg.dependence)?;
+    if problem.has_dependence() {
+        check_conditions(&mut source, &problem)?;
+    }
     let local = match cfg.attitude_sigma_arcsec {
         Some(s) if s.is_finite() && s > 0.0 => Some(AttitudeNuisance::for_problem(s, &problem)),
         Some(s) => {
@@ -369,6 +375,38 @@ fn check_row_sigmas<S: ObservationSource<Observation>>(
     })?;
     match bad {
         Some((line, reason)) => Err(PipelineError::RowSigma { line, reason }),
+        None => Ok(()),
+    }
+}
+
+/// Before a run with a dependence (one pass): every row has the `t`/`temp_c` it needs;
+/// the first that does not is the error, named by its line.
+fn check_conditions<S: ObservationSource<Observation>>(
+    source: &mut S,
+    problem: &CalibrationProblem,
+) -> Result<(), PipelineError> {
+    let dep = problem.dependence();
+    let mut b = vec![0.0; dep.coefficients().len()];
+    let mut bad: Option<(u64, String)> = None;
+    let mut index = 0u64;
+    source.pass(&mut |chunk| {
+        for o in chunk {
+            index += 1;
+            if bad.is_some() {
+                return Ok(());
+            }
+            let at = navcal_models::dependence::Conditions {
+                t: o.t,
+                temp_c: o.temp_c,
+            };
+            if let Err(reason) = dep.basis(at, &mut b) {
+                bad = Some((if o.line > 0 { o.line } else { index }, reason));
+            }
+        }
+        Ok(())
+    })?;
+    match bad {
+        Some((line, reason)) => Err(PipelineError::RowConditions { line, reason }),
         None => Ok(()),
     }
 }

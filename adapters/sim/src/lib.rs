@@ -7,6 +7,7 @@
 //! pipeline or the lab.
 
 pub mod crb;
+pub mod drift;
 pub mod evaluate;
 pub mod generator;
 pub mod render_section;

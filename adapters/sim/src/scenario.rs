@@ -424,6 +424,10 @@ pub struct Scenario {
     pub wrong_star_radius_deg: f64,
     /// `[render]`: the image rendering of `navcal render` (docs/spec.md §14.2).
     pub render: RenderSection,
+    /// `[drift]`: a true camera that changes with temperature and time (docs/spec.md §15);
+    /// when set, every row carries its image's `t` and `temp_c`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drift: Option<crate::drift::DriftSection>,
 }
 
 impl Default for Scenario {
@@ -441,6 +445,7 @@ impl Default for Scenario {
             wrong_star_fraction: 0.0,
             wrong_star_radius_deg: 1.0,
             render: RenderSection::default(),
+            drift: None,
         }
     }
 }
@@ -490,6 +495,9 @@ impl Scenario {
 
     /// Checks every value for sense; the simulation refuses a scenario that fails this.
     pub fn validate(&self) -> Result<(), ScenarioError> {
+        if let Some(d) = &self.drift {
+            d.check().map_err(|(k, m)| invalid(k, m))?;
+        }
         let d = &self.camera.detector;
         if d.width < 2 || d.height < 2 {
             return Err(invalid(

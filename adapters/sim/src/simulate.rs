@@ -80,6 +80,11 @@ pub struct SimRow {
     pub velocity_kms: Option<[f64; 3]>,
     pub star_id: u64,
     pub mag: f64,
+    /// The image's time (s) and temperature (°C), with a `[drift]` (docs/spec.md §15).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temp_c: Option<f64>,
 }
 
 impl SimRow {
@@ -106,8 +111,8 @@ impl SimRow {
             star_id: Some(self.star_id),
             mag: Some(self.mag),
             centroid_sigma_px: None,
-            t: None,
-            temp_c: None,
+            t: self.t,
+            temp_c: self.temp_c,
         }
     }
 
@@ -200,6 +205,10 @@ pub struct Truth {
     pub misidentified: Vec<Misidentified>,
     pub calibration_stats: SetStats,
     pub check_stats: SetStats,
+    /// With a `[drift]`: the dependence that describes it and the true coefficients
+    /// (docs/spec.md §15); `true_camera` and `true_mounting` are then the reference values.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drift: Option<crate::drift::DriftTruth>,
 }
 
 impl Truth {
@@ -384,6 +393,7 @@ struct ImageOut {
     wrong: Vec<(usize, u64, u64)>,
 }
 
+#[derive(Clone)]
 struct Renderer<'a> {
     scenario: &'a Scenario,
     catalog: &'a dyn Catalog,
@@ -391,6 +401,22 @@ struct Renderer<'a> {
     mounting: Matrix3<f64>,
     cone_radius: f64,
     velocity_kms: Option<Vector3<f64>>,
+    /// The image's time and temperature, with a `[drift]`.
+    conditions: Option<navcal_models::dependence::Conditions>,
+}
+
+impl Renderer<'_> {
+    /// The renderer of an image taken at `at`: the true camera and mounting there.
+    fn at(&self, at: navcal_models::dependence::Conditions) -> Self {
+        let Some(drift) = &self.scenario.drift else {
+            return self.clone();
+        };
+        let mut r = self.clone();
+        r.camera = drift.camera(&self.scenario.true_camera(), at);
+        r.mounting = drift.mounting(&self.scenario.true_mounting(), at).matrix();
+        r.conditions = Some(at);
+        r
+    }
 }
 
 /// A star's position in degrees and the unit vector a file reader rebuilds from them, so
@@ -501,6 +527,8 @@ impl Renderer<'_> {
                 velocity_kms: self.scenario.velocity_kms,
                 star_id: named.id,
                 mag: named.mag,
+                t: self.conditions.and_then(|c| c.t),
+                temp_c: self.conditions.and_then(|c| c.temp_c),
             });
         }
         Ok(out)
@@ -545,7 +573,9 @@ pub fn simulate(scenario: &Scenario, catalog: &dyn Catalog) -> Result<Simulation
         mounting: scenario.true_mounting().matrix(),
         cone_radius,
         velocity_kms,
+        conditions: None,
     };
+    let drift = scenario.drift;
     let sigma_att = scenario.noise.attitude_sigma_arcsec * ARCSEC;
     let seed = scenario.seed;
     let with_wrong = scenario.wrong_star_fraction > 0.0;
@@ -559,7 +589,8 @@ pub fn simulate(scenario: &Scenario, catalog: &dyn Catalog) -> Result<Simulation
             let eps = sigma_att * normal3(&mut rng);
             let a_rep = reported_attitude(a_true, &eps);
             let mut wrong = with_wrong.then(|| rng_for(seed, STREAM_WRONG_STAR, k as u64));
-            let out = renderer.render(
+            let image = drift.map(|d| renderer.at(d.conditions(k as u64)));
+            let out = image.as_ref().unwrap_or(&renderer).render(
                 "calibration",
                 k as u64,
                 a_true,
@@ -577,7 +608,19 @@ pub fn simulate(scenario: &Scenario, catalog: &dyn Catalog) -> Result<Simulation
     let check: Vec<ImageOut> = check_truth
         .par_iter()
         .enumerate()
-        .map(|(k, a)| renderer.render("check", k as u64, a, a, None, None))
+        .map(|(k, a)| {
+            // Check images at the reference conditions (t = 0, the mean temperature).
+            let image = drift.map(|d| {
+                renderer.at(navcal_models::dependence::Conditions {
+                    t: Some(0.0),
+                    temp_c: Some(d.temp_mean_c),
+                })
+            });
+            image
+                .as_ref()
+                .unwrap_or(&renderer)
+                .render("check", k as u64, a, a, None, None)
+        })
         .collect::<Result<_, SimError>>()?;
 
     let mut rows = Vec::new();
@@ -620,6 +663,7 @@ pub fn simulate(scenario: &Scenario, catalog: &dyn Catalog) -> Result<Simulation
         misidentified,
         calibration_stats: SetStats::from_counts(&counts),
         check_stats: SetStats::from_counts(&check_counts),
+        drift: drift.map(|d| d.truth()),
     };
     Ok(Simulation {
         calibration: rows,
