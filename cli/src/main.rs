@@ -12,6 +12,7 @@ mod render;
 mod report;
 mod sim;
 mod study;
+mod track;
 
 use std::process::ExitCode;
 
@@ -59,6 +60,8 @@ enum Command {
     Convert(calibrate::ConvertArgs),
     /// Identify detected stars against a catalog from a prior attitude and mounting (docs/spec.md §14.4).
     Identify(identify::IdentifyArgs),
+    /// Track the calibration image batch by image batch with a forgetting filter (docs/spec.md §15).
+    Track(track::TrackArgs),
 }
 
 fn main() -> ExitCode {
@@ -85,6 +88,7 @@ fn main() -> ExitCode {
         Command::Extract(a) => extract::extract_cmd(a),
         Command::Render(a) => render::render_cmd(a),
         Command::Identify(a) => identify::identify_cmd(a),
+        Command::Track(a) => track::track_cmd(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -29,6 +29,7 @@ mod screening;
 mod solver;
 mod source;
 mod summary;
+mod tracking;
 mod wahba;
 
 pub use argmin_glue::{
@@ -54,4 +55,5 @@ pub use solver::{
 };
 pub use source::{FnSource, ObservationSource, SliceSource, Visit};
 pub use summary::{IterationRecord, SolveSummary, Termination};
+pub use tracking::ForgettingTracker;
 pub use wahba::{AttitudeProfile, WahbaSolution};

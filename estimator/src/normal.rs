@@ -201,6 +201,14 @@ impl NormalEquations {
         self.rtr += info * offset * offset;
     }
 
+    /// Exponential forgetting (docs/spec.md §15 "Tracking"): every sum times `lambda`, the
+    /// counts kept, so older rows weigh `lambda` per batch less than the next one's.
+    pub fn forget(&mut self, lambda: f64) {
+        self.ata.iter_mut().for_each(|v| *v *= lambda);
+        self.atb.iter_mut().for_each(|v| *v *= lambda);
+        self.rtr *= lambda;
+    }
+
     /// Add another accumulator over a disjoint batch.
     pub fn merge(&mut self, other: &NormalEquations) -> Result<(), EstimationError> {
         if other.n != self.n {

@@ -126,3 +126,54 @@ fn calibrating_with_the_dependence_recovers_every_coefficient_within_3_sigma() {
     let back = navcal_io::calib_file::Calibration::parse(&text, "calib.json").unwrap();
     assert_eq!(back.dependence, calib.dependence);
 }
+
+/// The tracker follows an orbit-periodic pitch (20″ once per orbit, the only drift) when
+/// the attitude is known (no attitude noise, 0.05 px centroids): after one orbit of
+/// start-up, over the remaining 16 orbits, its pitch is within 2.5″ RMS of the truth (an
+/// eighth of the amplitude; 1.08″ measured), where the constant mounting is 14″ off (RMS of
+/// a 20″ cosine).
+#[test]
+fn the_tracker_follows_an_orbit_periodic_mounting() {
+    let mut s = drifting(1500);
+    let d = s.drift.as_mut().unwrap();
+    d.focal_um_per_k = 0.0;
+    d.mounting_amplitude_arcsec = [20.0, 0.0, 0.0];
+    s.noise.attitude_sigma_arcsec = 0.0;
+    s.noise.centroid_sigma_px = 0.05;
+    let sim = simulate(&s, catalog()).unwrap();
+    let obs = sim.calibration_observations();
+    let drift = s.drift.unwrap();
+    let cfg = navcal_pipeline::track::TrackConfig {
+        // Memory ≈ 2 images (2 min): the lag of an exponential filter on a once-per-orbit
+        // term is about ωτ = 0.14 of its amplitude.
+        lambda: 0.5,
+        batch_images: 1,
+        free: vec!["pitch".into()],
+        centroid_sigma_px: Some(0.05),
+        attitude_sigma_arcsec: None,
+        ..Default::default()
+    };
+    let truth = sim.truth.true_mounting();
+    let mut err2 = Vec::new();
+    let units =
+        navcal_pipeline::track::track(&truth, &sim.truth.true_camera, &obs, &cfg, &mut |p| {
+            if p.t > drift.orbit_period_s {
+                let at = navcal_models::dependence::Conditions {
+                    t: Some(p.t),
+                    temp_c: Some(drift.temperature(p.t)),
+                };
+                let want = drift.mounting(&truth, at).pitch.to_degrees();
+                err2.push(((p.values[0] - want) * 3600.0).powi(2));
+            }
+            Ok(())
+        })
+        .unwrap();
+    assert_eq!(units[0].field, "pitch_deg");
+    let rms = (err2.iter().sum::<f64>() / err2.len() as f64).sqrt();
+    eprintln!(
+        "tracked pitch RMS error {rms:.3}\" over {} batches",
+        err2.len()
+    );
+    assert!(err2.len() > 1250, "{}", err2.len());
+    assert!(rms < 2.5, "tracked pitch RMS error {rms}\"");
+}

@@ -9,6 +9,7 @@
 
 pub mod request;
 pub mod residuals;
+pub mod track;
 
 use navcal_estimator::thread_pool;
 use navcal_estimator::{

@@ -1,0 +1,148 @@
+//! `navcal track`: parses, wires `navcal_pipeline::track::track`, writes the CSV
+//! (docs/spec.md §15 "Tracking").
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use navcal_io::calib_file::Calibration;
+use navcal_io::camera_file::CameraFile;
+use navcal_io::observations::arrow::ObservationInput;
+use navcal_models::dependence::Conditions;
+use navcal_models::problems::CalibrationProblem;
+use navcal_pipeline::track::{track, TrackConfig};
+use navcal_sim::simulate::Truth;
+
+#[derive(Args, Debug)]
+#[command(after_help = "Example:
+  navcal track --camera sim/camera.toml --obs sim/obs.csv --out track.csv --truth sim/truth.json")]
+pub struct TrackArgs {
+    /// Camera description (TOML): the starting mounting and internal model.
+    #[arg(long)]
+    pub camera: PathBuf,
+    /// Start from an earlier calibration (JSON) instead of the camera file's values.
+    #[arg(long)]
+    pub start: Option<PathBuf>,
+    /// Observations (CSV or Arrow), rows of an image together, images in time order.
+    #[arg(long)]
+    pub obs: PathBuf,
+    /// Output CSV: t, images, then each tracked parameter and its σ (display units).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Forgetting factor per batch, in (0, 1]: memory about 1/(1 − λ) batches.
+    #[arg(long, default_value_t = 0.98)]
+    pub lambda: f64,
+    /// Images per batch (one Gauss-Newton update each).
+    #[arg(long, default_value_t = 10)]
+    pub batch_images: usize,
+    /// Tracked parameters: groups or names, comma-separated (as --free of calibrate).
+    #[arg(long, value_delimiter = ',', default_value = "external")]
+    pub free: Vec<String>,
+    #[arg(long, default_value_t = 0.3)]
+    pub centroid_sigma_px: f64,
+    /// Per-image attitude error prior (0: none).
+    #[arg(long, default_value_t = 3.0)]
+    pub attitude_sigma_arcsec: f64,
+    /// A simulation's truth.json: adds each parameter's true value at the batch's time
+    /// (columns NAME_truth; the drift of a `[drift]` scenario included).
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+}
+
+pub fn track_cmd(a: TrackArgs) -> Result<()> {
+    let camera = CameraFile::read(&a.camera)?;
+    let (mounting0, internal0) = match &a.start {
+        Some(p) => {
+            let c = Calibration::read(p)?;
+            (c.mounting(), c.internal.clone())
+        }
+        None => (camera.mounting, camera.internal.clone()),
+    };
+    let obs = match ObservationInput::open(&a.obs, camera.detector)? {
+        ObservationInput::Csv(f) => f.read_all()?,
+        ObservationInput::Arrow(f) => f.read_all()?,
+    };
+    let truth = a.truth.as_ref().map(|p| Truth::read(p)).transpose()?;
+    let cfg = TrackConfig {
+        lambda: a.lambda,
+        batch_images: a.batch_images,
+        free: a.free.clone(),
+        centroid_sigma_px: Some(a.centroid_sigma_px),
+        attitude_sigma_arcsec: (a.attitude_sigma_arcsec > 0.0).then_some(a.attitude_sigma_arcsec),
+        ..TrackConfig::default()
+    };
+    // The truth's full vector at a time, in the tracked model's parameters when it is the
+    // truth's kind (strict), else only the mounting.
+    let problem = CalibrationProblem::new(internal0.as_ref(), 1.0);
+    let units = problem.display_units();
+    let truth_at = |t: f64| -> Option<Vec<f64>> {
+        let truth = truth.as_ref()?;
+        let mut cam = truth.true_camera.clone();
+        let mut m = truth.true_mounting();
+        if let Some(d) = &truth.scenario.drift {
+            let at = Conditions {
+                t: Some(t),
+                temp_c: Some(d.temperature(t)),
+            };
+            cam = d.camera(&cam, at);
+            m = d.mounting(&m, at);
+        }
+        let mut x = m.as_array().to_vec();
+        if internal0.kind() == "strict" {
+            x.extend(navcal_models::CameraModel::values(&cam));
+        }
+        Some(x)
+    };
+    let mut text = String::new();
+    let mut header_done = false;
+    let names: Vec<usize>;
+    {
+        let params = problem.parameters_owned();
+        let mask = navcal_estimator::Mask::from_selectors(&params, &a.free)
+            .map_err(|e| anyhow::anyhow!("--free: {e}"))?;
+        names = (0..params.len()).filter(|&i| mask.is_free(i)).collect();
+    }
+    let tracked = track(&mounting0, internal0.as_ref(), &obs, &cfg, &mut |p| {
+        if !header_done {
+            let mut h = vec!["t".to_string(), "images".to_string()];
+            for &i in &names {
+                let f = &units[i].field;
+                h.push(f.clone());
+                h.push(format!("{f}_sigma"));
+                if truth.is_some() {
+                    h.push(format!("{f}_truth"));
+                }
+            }
+            text.push_str(&h.join(","));
+            text.push('\n');
+            header_done = true;
+        }
+        let tx = truth_at(p.t);
+        let mut row = vec![format!("{}", p.t), p.images.to_string()];
+        for (k, &i) in names.iter().enumerate() {
+            row.push(format!("{:.12e}", p.values[k]));
+            row.push(format!("{:.6e}", p.sigmas[k]));
+            if let Some(tx) = &tx {
+                row.push(
+                    tx.get(i)
+                        .map_or(String::new(), |v| format!("{:.12e}", units[i].show(*v))),
+                );
+            }
+        }
+        text.push_str(&row.join(","));
+        text.push('\n');
+        Ok(())
+    })?;
+    let mut f =
+        std::fs::File::create(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    f.write_all(text.as_bytes())
+        .with_context(|| format!("writing {}", a.out.display()))?;
+    eprintln!(
+        "navcal: tracked {} parameters over {} rows, written to {}",
+        tracked.len(),
+        obs.len(),
+        a.out.display()
+    );
+    Ok(())
+}
