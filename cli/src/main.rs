@@ -14,6 +14,7 @@ mod render;
 mod report;
 mod sim;
 mod study;
+mod track;
 
 use std::process::ExitCode;
 
@@ -66,6 +67,8 @@ enum Command {
     Identify(identify::IdentifyArgs),
     /// Lost-in-space pattern databases: `build` from a catalog, `info` (docs/spec.md §14.5).
     LisDb(lis_db::LisDbArgs),
+    /// Track the calibration image batch by image batch with a forgetting filter (docs/spec.md §15).
+    Track(track::TrackArgs),
 }
 
 fn main() -> ExitCode {
@@ -94,6 +97,7 @@ fn main() -> ExitCode {
         Command::Render(a) => render::render_cmd(a),
         Command::Identify(a) => identify::identify_cmd(a),
         Command::LisDb(a) => lis_db::lis_db_cmd(a),
+        Command::Track(a) => track::track_cmd(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -61,6 +61,8 @@ fn random_rows(seed: u64, images: u64, velocity: bool) -> Vec<ObsRow> {
                 star_id: Some(rng.gen_range(0..2_500_000)),
                 mag: Some(rng.gen_range(-1.0..12.0)),
                 centroid_sigma_px: None,
+                t: None,
+                temp_c: None,
             });
         }
     }
@@ -636,6 +638,7 @@ fn camera_file_round_trip_is_exact() {
             ),
             internal,
             readout: Default::default(),
+            dependence: Default::default(),
         };
         let p = dir.path().join("camera.toml");
         cam.write(&p).unwrap();
@@ -662,6 +665,7 @@ fn camera_file_round_trip_is_exact() {
         mounting: Mounting::default(),
         internal: Box::new(PointingPolynomial::new(det(), 3).unwrap()),
         readout: Default::default(),
+        dependence: Default::default(),
     };
     assert!(poly.to_toml_string().is_err());
 }
@@ -879,6 +883,7 @@ fn calibration(internal: Box<dyn CameraModel>) -> Calibration {
         }),
         verdict: None,
         screening: None,
+        dependence: None,
         created_by: Calibration::creator(),
     }
 }

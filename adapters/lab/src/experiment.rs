@@ -112,6 +112,7 @@ impl CalibrationSpec {
             attitude_sigma_arcsec: self.attitude_sigma_arcsec,
             robust: self.robust,
             screen: false,
+            dependence: Default::default(),
         }
     }
 }
@@ -515,6 +516,7 @@ pub fn run_paper(
         attitude_sigma_arcsec: None,
         robust: RobustLoss::None,
         screen: false,
+        dependence: Default::default(),
     };
     let navcal_cfg = |scheme: Scheme| CalibrateConfig {
         scheme,
@@ -525,6 +527,7 @@ pub fn run_paper(
         attitude_sigma_arcsec: Some(cfg.navcal_attitude_sigma_arcsec),
         robust: RobustLoss::None,
         screen: false,
+        dependence: Default::default(),
     };
     let mut experiments = Vec::new();
 

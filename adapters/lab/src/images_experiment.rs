@@ -348,6 +348,7 @@ pub fn run_images_experiment(
             attitude_sigma_arcsec: Some(attitude_sigma),
             robust: RobustLoss::None,
             screen: false,
+            dependence: Default::default(),
         };
         let m0 = ground.mounting();
         let run = |id: &str, title: &str, obs: &[Observation], per_star: bool| {
