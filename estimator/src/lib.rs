@@ -46,9 +46,11 @@ pub use parallel::{fold_slice, thread_pool, ParallelSliceLinearization, SameGrou
 pub use params::{Mask, Parameter};
 pub use problem::{EvalError, Evaluator, LocalParameters, Problem};
 pub use registry::{solver_by_name, Entry, MakeSolver, Registry, UnknownName, SOLVERS};
-pub use robust::{MakeLoss, RobustLoss, LOSSES};
+pub use robust::{MakeLoss, RobustLoss, RobustState, LOSSES};
 pub use scheme::{Scheme, SchemeState, SchemeSummary, Stage};
-pub use screening::{screen, Screening};
+pub use screening::{
+    screen, screen_count, screen_scale, screen_scale_part, screen_scale_state, Screening,
+};
 pub use solver::{
     drive, GaussNewton, GaussNewtonSteps, Progress, Solver, SolverState, Step, StepMachine,
 };

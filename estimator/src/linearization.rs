@@ -93,6 +93,17 @@ impl<'a, P: Problem, S: ObservationSource<P::Obs>> StreamingLinearization<'a, P,
         &mut self.source
     }
 
+    /// The robust loss's state: its scale in force and what the last estimating pass saw.
+    pub fn robust_state(&self) -> &RobustState {
+        &self.robust
+    }
+
+    /// Replaces the robust state: a part of a pass folded elsewhere takes the scale the
+    /// driver of the pass holds (the distributed fold of the Python package).
+    pub fn set_robust_state(&mut self, state: RobustState) {
+        self.robust = state;
+    }
+
     fn pass(
         &mut self,
         x: &[f64],

@@ -196,6 +196,26 @@ impl RobustState {
     pub fn flagged(&self) -> Vec<(u64, f64)> {
         self.flagged.clone()
     }
+
+    /// Adds what `part` saw of the same pass over other observations (a partition of the
+    /// data folded elsewhere, docs/spec.md §5): histogram counts add, flagged and excluded
+    /// rows append in the order the parts are merged. The scale follows at [`Self::end_pass`]
+    /// of the merged state, so it is the median of the whole pass, not of a part.
+    pub fn merge(&mut self, part: &RobustState) {
+        if !part.hist.is_empty() {
+            if self.hist.is_empty() {
+                self.hist = vec![0; BINS];
+            }
+            for (a, b) in self.hist.iter_mut().zip(&part.hist) {
+                *a += b;
+            }
+        }
+        self.flagged.extend_from_slice(&part.flagged);
+        for &e in &part.excluded {
+            self.exclude(e);
+        }
+        self.rows = self.rows.max(part.rows);
+    }
 }
 
 /// A constructor of a loss from its threshold `k`.
@@ -294,6 +314,30 @@ mod tests {
                 assert!(*w < loss.weight(5.0) + 1e-12, "{loss:?}: weight {w}");
             }
         }
+    }
+
+    #[test]
+    fn merged_parts_give_the_scale_and_flags_of_one_pass() {
+        let loss = RobustLoss::Cauchy { k: 5.0 };
+        let all = rows();
+        let (sigma, flagged) = run(loss, &all);
+        // The same two estimating passes, each over three parts merged in order.
+        let mut st = RobustState::new(loss);
+        for _ in 0..2 {
+            st.set_estimating(true);
+            st.begin_pass();
+            for part in all.chunks(400) {
+                let mut p = st.clone();
+                p.begin_pass();
+                for (label, r) in part {
+                    p.weight(*label, r);
+                }
+                st.merge(&p);
+            }
+            st.end_pass();
+        }
+        assert_eq!(st.sigma().unwrap(), sigma);
+        assert_eq!(st.flagged(), flagged);
     }
 
     #[test]

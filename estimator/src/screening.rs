@@ -47,19 +47,32 @@ pub fn screen<P: Problem, S: ObservationSource<P::Obs>>(
     k: f64,
     keep: usize,
 ) -> Result<Screening, EstimationError> {
-    let nr = problem.n_rows();
-    let mut r = vec![0.0; nr];
-    let prepare = || {
-        problem.prepare(x).map_err(|e| EstimationError::Evaluation {
-            index: 0,
-            reason: e.0,
-        })
-    };
-    // Pass 1: the robust scale, as the robust loss estimates it.
+    let mut state = screen_scale_state(k);
+    state.merge(&screen_scale_part(problem, source, x, k)?);
+    let sigma = screen_scale(state);
+    screen_count(problem, source, x, sigma, k, keep)
+}
+
+/// The empty state that [`screen_scale_part`]s of one pass merge into.
+pub fn screen_scale_state(k: f64) -> RobustState {
     let mut state = RobustState::new(RobustLoss::Clip { k });
     state.set_estimating(true);
     state.begin_pass();
-    let mut eval = prepare()?;
+    state
+}
+
+/// Pass 1 of [`screen`] over `source` (all the data, or a part of it): the histogram of
+/// the robust scale, to [`RobustState::merge`] into a [`screen_scale_state`].
+pub fn screen_scale_part<P: Problem, S: ObservationSource<P::Obs>>(
+    problem: &P,
+    source: &mut S,
+    x: &[f64],
+    k: f64,
+) -> Result<RobustState, EstimationError> {
+    let nr = problem.n_rows();
+    let mut r = vec![0.0; nr];
+    let mut state = screen_scale_state(k);
+    let mut eval = prepare(problem, x)?;
     let mut index = 0u64;
     source.pass(&mut |chunk| {
         for obs in chunk {
@@ -71,9 +84,34 @@ pub fn screen<P: Problem, S: ObservationSource<P::Obs>>(
         }
         Ok(())
     })?;
+    Ok(state)
+}
+
+/// The robust scale of the merged pass-1 histograms (NaN when nothing was evaluated).
+pub fn screen_scale(mut state: RobustState) -> f64 {
     state.end_pass();
-    let sigma = state.sigma().unwrap_or(f64::NAN);
-    // Pass 2: normalised residuals against it.
+    state.sigma().unwrap_or(f64::NAN)
+}
+
+fn prepare<'a, P: Problem>(problem: &'a P, x: &[f64]) -> Result<P::Evaluator<'a>, EstimationError> {
+    problem.prepare(x).map_err(|e| EstimationError::Evaluation {
+        index: 0,
+        reason: e.0,
+    })
+}
+
+/// Pass 2 of [`screen`] over `source` (all the data, or a part: merge the parts with
+/// [`Screening::merge`]): the normalised residuals against the scale `sigma`.
+pub fn screen_count<P: Problem, S: ObservationSource<P::Obs>>(
+    problem: &P,
+    source: &mut S,
+    x: &[f64],
+    sigma: f64,
+    k: f64,
+    keep: usize,
+) -> Result<Screening, EstimationError> {
+    let nr = problem.n_rows();
+    let mut r = vec![0.0; nr];
     let mut out = Screening {
         sigma,
         k,
@@ -82,7 +120,7 @@ pub fn screen<P: Problem, S: ObservationSource<P::Obs>>(
         unevaluable: Vec::new(),
         worst: Vec::new(),
     };
-    let mut eval = prepare()?;
+    let mut eval = prepare(problem, x)?;
     let mut index = 0u64;
     source.pass(&mut |chunk| {
         for obs in chunk {
@@ -97,15 +135,33 @@ pub fn screen<P: Problem, S: ObservationSource<P::Obs>>(
             if z > k {
                 out.beyond += 1;
             }
-            if keep > 0 && (out.worst.len() < keep || z > out.worst[keep - 1].1) {
-                let at = out.worst.partition_point(|w| w.1 >= z);
-                out.worst.insert(at, (label, z));
-                out.worst.truncate(keep);
-            }
+            out.keep_worst(label, z, keep);
         }
         Ok(())
     })?;
     Ok(out)
+}
+
+impl Screening {
+    fn keep_worst(&mut self, label: u64, z: f64, keep: usize) {
+        if keep > 0 && (self.worst.len() < keep || z > self.worst[keep - 1].1) {
+            let at = self.worst.partition_point(|w| w.1 >= z);
+            self.worst.insert(at, (label, z));
+            self.worst.truncate(keep);
+        }
+    }
+
+    /// Adds the screening of another part of the same pass (same σ̂ and k): counts add,
+    /// unevaluable rows append, the `keep` worst of both remain (ties keep the earlier part's
+    /// first, as one pass over the parts in order would).
+    pub fn merge(&mut self, part: &Screening, keep: usize) {
+        self.observations += part.observations;
+        self.beyond += part.beyond;
+        self.unevaluable.extend_from_slice(&part.unevaluable);
+        for &(label, z) in &part.worst {
+            self.keep_worst(label, z, keep);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -167,5 +223,38 @@ mod tests {
             vec![101, 100]
         );
         assert!((s.worst[0].1 - 80.0 / s.sigma).abs() < 1e-12);
+    }
+
+    #[test]
+    fn merged_parts_screen_as_one_pass() {
+        let mut data: Vec<f64> = (0..300)
+            .map(|i| ((i * 37) % 101) as f64 / 50.0 - 1.0)
+            .collect();
+        data.extend([50.0, -80.0, 30.0]);
+        let p = Offset(vec![Parameter::new("a", "1", 1.0, "g")]);
+        let whole = screen(&p, &mut SliceSource::new(&data), &[0.0], 5.0, 2).unwrap();
+        let parts: Vec<&[f64]> = data.chunks(110).collect();
+        let mut state = screen_scale_state(5.0);
+        for part in &parts {
+            state.merge(&screen_scale_part(&p, &mut SliceSource::new(part), &[0.0], 5.0).unwrap());
+        }
+        let sigma = screen_scale(state);
+        assert_eq!(sigma, whole.sigma);
+        let mut merged: Option<Screening> = None;
+        for part in &parts {
+            let s = screen_count(&p, &mut SliceSource::new(part), &[0.0], sigma, 5.0, 2).unwrap();
+            match merged.as_mut() {
+                Some(m) => m.merge(&s, 2),
+                None => merged = Some(s),
+            }
+        }
+        let m = merged.unwrap();
+        assert_eq!(
+            (m.observations, m.beyond),
+            (whole.observations, whole.beyond)
+        );
+        // Positions restart in each part; the z values are the whole pass's.
+        let z = |s: &Screening| s.worst.iter().map(|w| w.1).collect::<Vec<_>>();
+        assert_eq!(z(&m), z(&whole));
     }
 }

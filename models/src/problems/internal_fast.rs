@@ -78,6 +78,16 @@ impl<'a, S: ObservationSource<Observation>> CalibrationLinearization<'a, S> {
         self
     }
 
+    /// The robust loss's state (its scale in force, the last estimating pass's histogram).
+    pub fn robust_state(&self) -> &navcal_estimator::RobustState {
+        self.inner.robust_state()
+    }
+
+    /// Replaces the robust state (a part of a pass takes the scale of the pass's driver).
+    pub fn set_robust_state(&mut self, state: navcal_estimator::RobustState) {
+        self.inner.set_robust_state(state);
+    }
+
     /// The observations, for a pass of one's own after the solve (e.g. residual screening).
     pub fn source_mut(&mut self) -> &mut S {
         self.inner.source_mut()
