@@ -197,6 +197,16 @@ impl RobustState {
         self.flagged.clone()
     }
 
+    /// The state a part of a pass folded elsewhere starts from: the loss and the scale in
+    /// force, nothing seen yet (what the part sees comes back through [`Self::merge`]).
+    pub fn for_part(&self) -> Self {
+        Self {
+            sigma: self.sigma,
+            estimating: self.estimating,
+            ..Self::new(self.loss)
+        }
+    }
+
     /// Adds what `part` saw of the same pass over other observations (a partition of the
     /// data folded elsewhere, docs/spec.md §5): histogram counts add, flagged and excluded
     /// rows append in the order the parts are merged. The scale follows at [`Self::end_pass`]

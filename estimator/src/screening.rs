@@ -10,7 +10,7 @@ use crate::robust::{RobustLoss, RobustState};
 use crate::source::ObservationSource;
 
 /// The outcome of [`screen`].
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Screening {
     /// Robust per-observation scale σ̂ of the residual norm (whitened units).
     pub sigma: f64,

@@ -33,6 +33,15 @@ __all__ = [
 ]
 __version__ = _navcal.__version__
 
+
+def __getattr__(name):
+    # navcal.spark needs pyarrow (and pyspark to run): imported on first use only.
+    if name == "spark":
+        import importlib
+
+        return importlib.import_module("navcal.spark")
+    raise AttributeError(f"module 'navcal' has no attribute {name!r}")
+
 REQUIRED_COLUMNS = ("image", "q0", "q1", "q2", "q3", "s", "l", "ra_deg", "dec_deg")
 VELOCITY_COLUMNS = ("vx_kms", "vy_kms", "vz_kms")
 

@@ -170,7 +170,7 @@ impl Accumulator {
     #[pyo3(signature = (columns, origin="<batch>"))]
     fn fold(&mut self, columns: &Bound<'_, PyDict>, origin: &str) -> PyResult<()> {
         let borrowed = BorrowedColumns::new(columns, origin)?;
-        let (obs, _) = borrowed.read(origin, *self.state.camera.detector(), BadRows::Fail)?;
+        let (obs, _) = borrowed.read(origin, *self.state.camera.detector(), BadRows::Fail, 0)?;
         let s = &mut self.state;
         let problem = CalibrationProblem::new(s.camera.as_ref(), s.sigma_t);
         let mut lin = CalibrationLinearization::new(&problem, SliceSource::new(&obs));

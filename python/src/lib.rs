@@ -7,6 +7,7 @@
 //! (`Accumulator`). No library crate depends on this one.
 
 mod accumulator;
+mod distributed;
 mod errors;
 
 use std::path::{Path, PathBuf};
@@ -39,18 +40,24 @@ pub(crate) fn read_camera(path: Option<PathBuf>, json: Option<&str>) -> PyResult
     match (path, json) {
         (Some(p), _) => CameraFile::read(&p).map_err(|e| file_error(&e)),
         (None, Some(text)) => {
-            let value: serde_json::Value = serde_json::from_str(text)
-                .map_err(|e| raise("InputError", format!("<camera dict>: {e}")))?;
-            let toml_text = toml::to_string(&value).map_err(|e| {
-                raise(
-                    "InputError",
-                    format!("<camera dict>: not a camera file's structure: {e}"),
-                )
-            })?;
+            let toml_text = camera_dict_to_toml(text)?;
             CameraFile::parse(&toml_text, "<camera dict>").map_err(|e| file_error(&e))
         }
         (None, None) => Err(raise("InputError", "no camera given".to_string())),
     }
+}
+
+/// A camera dict (as JSON text) as the TOML text of a camera file.
+#[pyfunction]
+pub(crate) fn camera_dict_to_toml(json: &str) -> PyResult<String> {
+    let value: serde_json::Value = serde_json::from_str(json)
+        .map_err(|e| raise("InputError", format!("<camera dict>: {e}")))?;
+    toml::to_string(&value).map_err(|e| {
+        raise(
+            "InputError",
+            format!("<camera dict>: not a camera file's structure: {e}"),
+        )
+    })
 }
 
 /// The numpy columns of a dict (already float64/integer, contiguous: the Python side makes
@@ -143,6 +150,7 @@ impl<'py> BorrowedColumns<'py> {
         origin: &str,
         detector: navcal_models::frames::Detector,
         policy: BadRows,
+        first_row: u64,
     ) -> PyResult<(Vec<Observation>, ColumnStats)> {
         let mut req: Vec<&'c [f64]> = Vec::with_capacity(8);
         for a in &self.required {
@@ -180,7 +188,7 @@ impl<'py> BorrowedColumns<'py> {
             velocity,
         };
         columns
-            .read(Path::new(origin), detector, policy)
+            .read_numbered(Path::new(origin), detector, policy, first_row)
             .map_err(|e| file_error(&e))
     }
 }
@@ -232,7 +240,7 @@ pub(crate) fn read_observations(
         }
         (None, Some(cols)) => {
             let borrowed = BorrowedColumns::new(cols, origin)?;
-            let (mut obs, stats) = borrowed.read(origin, camera.detector, policy)?;
+            let (mut obs, stats) = borrowed.read(origin, camera.detector, policy, 0)?;
             if grouped && stats.first_reappearance.is_some() {
                 // The per-image attitude term needs each image's rows together (docs/spec.md
                 // §8.1); a stable sort keeps the rows of an image in their given order.
@@ -248,7 +256,7 @@ pub(crate) fn read_observations(
 /// A calibration: the file of docs/spec.md §8.4 and, when this process solved it, the
 /// stages' covariances.
 #[pyclass(module = "navcal._navcal", name = "CalibrationCore", frozen)]
-struct CalibrationCore {
+pub(crate) struct CalibrationCore {
     calib: Calibration,
     /// Per stage: its name, the free parameters' names and their covariance (row-major).
     covariances: Vec<(String, Vec<String>, Vec<f64>)>,
@@ -441,13 +449,24 @@ fn calibrate(
         }
     });
     let (calib, run) = result.map_err(|e| pipeline_error(&e, Some(&origin)))?;
+    finish_core(py, calib, &run, allow_unconverged)
+}
+
+/// The calibration of a run, or `NotConverged` carrying it when a stage stopped at its
+/// iteration cap (unless `allow_unconverged`).
+pub(crate) fn finish_core(
+    py: Python<'_>,
+    calib: Calibration,
+    run: &CalibrationRun,
+    allow_unconverged: bool,
+) -> PyResult<CalibrationCore> {
     let verdict = calib
         .verdict
         .clone()
         .expect("to_calibration gives a verdict");
     let core = CalibrationCore {
         calib,
-        covariances: covariances(&run),
+        covariances: covariances(run),
     };
     if verdict.status != "converged" && !allow_unconverged {
         let message = format!(
@@ -463,6 +482,10 @@ fn calibrate(
 fn _navcal(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<CalibrationCore>()?;
     m.add_class::<accumulator::Accumulator>()?;
+    m.add_class::<distributed::Job>()?;
+    m.add_function(wrap_pyfunction!(distributed::merge_parts, m)?)?;
+    m.add_function(wrap_pyfunction!(camera_dict_to_toml, m)?)?;
+    m.add_function(wrap_pyfunction!(distributed::calibrate_distributed, m)?)?;
 
     m.add_function(wrap_pyfunction!(calibrate, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

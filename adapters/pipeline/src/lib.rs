@@ -12,8 +12,8 @@ pub mod residuals;
 
 use navcal_estimator::thread_pool;
 use navcal_estimator::{
-    EstimationError, GaussNewton, ObservationSource, RobustLoss, Scheme, SchemeState,
-    SchemeSummary, Screening, SolveSummary, Solver, Termination,
+    EstimationError, GaussNewton, Linearization, ObservationSource, RobustLoss, Scheme,
+    SchemeState, SchemeSummary, Screening, SolveSummary, Solver, Termination,
 };
 use navcal_models::camera::CameraModel;
 use navcal_models::frames::Mounting;
@@ -199,32 +199,11 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
     save: &mut dyn FnMut(&SchemeState) -> Result<(), EstimationError>,
     attitudes: Option<&mut AttitudeSink<'_>>,
 ) -> Result<CalibrationRun, PipelineError> {
-    let f_px = camera0.focal_px();
-    let sigma_t = residuals::tangent_sigma(cfg, f_px);
-    if let Some(s) = cfg.centroid_sigma_px {
-        if !(s.is_finite() && s > 0.0) {
-            return Err(PipelineError::Config(format!(
-                "--centroid-sigma-px must be > 0, got {s}"
-            )));
-        }
-    }
     let mut source = source;
-    let whitening = if cfg.centroid_sigma_from_file {
+    if cfg.centroid_sigma_from_file {
         check_row_sigmas(&mut source, cfg.centroid_sigma_px.is_some())?;
-        Whitening::per_row(f_px, cfg.centroid_sigma_px.map(|_| sigma_t))
-    } else {
-        Whitening::constant(sigma_t)
-    };
-    let problem = CalibrationProblem::whitened(camera0, whitening);
-    let local = match cfg.attitude_sigma_arcsec {
-        Some(s) if s.is_finite() && s > 0.0 => Some(AttitudeNuisance::whitened(s, whitening)),
-        Some(s) => {
-            return Err(PipelineError::Config(format!(
-                "--attitude-sigma-arcsec must be > 0, got {s}"
-            )))
-        }
-        None => None,
-    };
+    }
+    let (problem, local) = problem_for(camera0, cfg)?;
     if attitudes.is_some() && local.is_none() {
         return Err(PipelineError::Config(
             "attitude corrections are estimated only with the per-image attitude term: give --attitude-sigma-arcsec".into(),
@@ -243,32 +222,7 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
     if let Some(pool) = pool {
         lin = lin.with_pool(pool);
     }
-    let unevaluable = |e| match e {
-        EstimationError::Evaluation { index, reason } => PipelineError::Unevaluable {
-            line: index,
-            reason,
-        },
-        other => other.into(),
-    };
-    let summary = cfg
-        .scheme
-        .run_resumable(&mut lin, &x0, cfg.solver.as_ref(), resume, save)
-        .map_err(unevaluable)?;
-    if let Some((stage, s)) = summary.failure() {
-        let reason = match &s.termination {
-            Termination::Failed { reason } => reason.clone(),
-            other => format!("{other:?}"),
-        };
-        let advice = match conditioning_advice(s) {
-            Some(a) => format!("; {a}"),
-            None => String::new(),
-        };
-        return Err(PipelineError::SolveFailed {
-            stage: stage.clone(),
-            reason,
-            advice,
-        });
-    }
+    let summary = solve_scheme(&mut lin, &x0, cfg, resume, save)?;
     if let (Some(sink), Some(l)) = (attitudes, &local) {
         // Scaled as the last stage's covariance is; at the solution the global step is
         // below the stopping rule, so Δg = 0.
@@ -293,6 +247,91 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
     } else {
         None
     };
+    finish_run(camera0, summary, screening)
+}
+
+/// The problem a run of `cfg` solves from `camera0` (its whitening by `--centroid-sigma-px`
+/// or each row's own σ) and the per-image attitude term of `--attitude-sigma-arcsec`. A
+/// fold of a part of the data elsewhere (the Python package's Spark driver) builds the same.
+pub fn problem_for(
+    camera0: &dyn CameraModel,
+    cfg: &CalibrateConfig,
+) -> Result<(CalibrationProblem, Option<AttitudeNuisance>), PipelineError> {
+    let f_px = camera0.focal_px();
+    let sigma_t = residuals::tangent_sigma(cfg, f_px);
+    if let Some(s) = cfg.centroid_sigma_px {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(PipelineError::Config(format!(
+                "--centroid-sigma-px must be > 0, got {s}"
+            )));
+        }
+    }
+    let whitening = if cfg.centroid_sigma_from_file {
+        Whitening::per_row(f_px, cfg.centroid_sigma_px.map(|_| sigma_t))
+    } else {
+        Whitening::constant(sigma_t)
+    };
+    let problem = CalibrationProblem::whitened(camera0, whitening);
+    let local = match cfg.attitude_sigma_arcsec {
+        Some(s) if s.is_finite() && s > 0.0 => Some(AttitudeNuisance::whitened(s, whitening)),
+        Some(s) => {
+            return Err(PipelineError::Config(format!(
+                "--attitude-sigma-arcsec must be > 0, got {s}"
+            )))
+        }
+        None => None,
+    };
+    Ok((problem, local))
+}
+
+fn unevaluable(e: EstimationError) -> PipelineError {
+    match e {
+        EstimationError::Evaluation { index, reason } => PipelineError::Unevaluable {
+            line: index,
+            reason,
+        },
+        other => other.into(),
+    }
+}
+
+/// Runs the scheme of `cfg` from `x0` on any linearization of the problem (the one of
+/// [`calibrate_resumable_threads`], or passes folded elsewhere); a failed stage is an error
+/// carrying its diagnostics.
+pub fn solve_scheme<L: Linearization>(
+    lin: &mut L,
+    x0: &[f64],
+    cfg: &CalibrateConfig,
+    resume: Option<SchemeState>,
+    save: &mut dyn FnMut(&SchemeState) -> Result<(), EstimationError>,
+) -> Result<SchemeSummary, PipelineError> {
+    let summary = cfg
+        .scheme
+        .run_resumable(lin, x0, cfg.solver.as_ref(), resume, save)
+        .map_err(unevaluable)?;
+    if let Some((stage, s)) = summary.failure() {
+        let reason = match &s.termination {
+            Termination::Failed { reason } => reason.clone(),
+            other => format!("{other:?}"),
+        };
+        let advice = match conditioning_advice(s) {
+            Some(a) => format!("; {a}"),
+            None => String::new(),
+        };
+        return Err(PipelineError::SolveFailed {
+            stage: stage.clone(),
+            reason,
+            advice,
+        });
+    }
+    Ok(summary)
+}
+
+/// The run of a solved scheme: the mounting and the internal model at its solution.
+pub fn finish_run(
+    camera0: &dyn CameraModel,
+    summary: SchemeSummary,
+    screening: Option<Screening>,
+) -> Result<CalibrationRun, PipelineError> {
     let mounting = Mounting::from_array(&summary.x[..3]);
     let mut internal = camera0.clone_box();
     internal.set_values(&summary.x[3..])?;

@@ -1,0 +1,534 @@
+//! The calibration with its passes folded elsewhere (`navcal.spark`, docs/distributed.md): the
+//! driver runs the pipeline's own scheme, solver and stopping rule
+//! (`navcal_pipeline::solve_scheme` over a [`Linearization`]); each pass that linearization
+//! is asked for becomes a [`Task`] that a Python callable runs on every part of the data (a
+//! Spark job: `mapInArrow` folds each partition with [`Job::fold`], `treeReduce` merges with
+//! [`merge_parts`]). What crosses the network are the task (the parameter point, the free
+//! set, the robust scale) and one [`Part`] per partition (normal equations, robust-scale
+//! histogram, screening counts): never observations. Robust reweighting and the residual
+//! screening merge histograms (`RobustState::merge`, `Screening::merge`); the per-image
+//! attitude term needs each image's rows in one part, which the Python driver checks before
+//! the first pass (`Job::scan`).
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict};
+use serde::{Deserialize, Serialize};
+
+use navcal_estimator::{
+    screen_count, screen_scale, screen_scale_part, screen_scale_state, EstimationError,
+    Linearization, NormalEquations, Parameter, RobustLoss, RobustState, Screening, SliceSource,
+};
+use navcal_io::calib_file::{Calibration, InputInfo};
+use navcal_io::camera_file::CameraFile;
+use navcal_io::observations::skipped::BadRows;
+use navcal_models::problems::{CalibrationLinearization, CalibrationProblem};
+use navcal_models::Observation;
+use navcal_pipeline::request::{CalibrationRequest, Prepared};
+use navcal_pipeline::{SCREEN_K, SCREEN_WORST};
+
+use crate::errors::{file_error, pipeline_error, raise};
+use crate::BorrowedColumns;
+
+/// What a calibration is, as every part needs it: the flags, the camera file's text, the
+/// earlier calibration to start from. Sent to the executors once (a broadcast).
+#[derive(Clone, Serialize, Deserialize)]
+struct JobSpec {
+    scheme: String,
+    model: String,
+    degree: Option<u32>,
+    solver: String,
+    centroid_sigma_px: Option<f64>,
+    attitude_sigma_arcsec: Option<f64>,
+    robust: String,
+    robust_k: Option<f64>,
+    fix: Vec<String>,
+    free: Vec<String>,
+    camera_toml: String,
+    camera_origin: String,
+    from_json: Option<String>,
+}
+
+impl JobSpec {
+    fn request(&self) -> CalibrationRequest {
+        CalibrationRequest {
+            scheme: self.scheme.clone(),
+            model: self.model.clone(),
+            degree: self.degree,
+            solver: self.solver.clone(),
+            centroid_sigma_px: self.centroid_sigma_px,
+            centroid_sigma_from_file: false,
+            attitude_sigma_arcsec: self.attitude_sigma_arcsec,
+            robust: self.robust.clone(),
+            robust_k: self.robust_k,
+            fix: self.fix.clone(),
+            free: self.free.clone(),
+            threads: 1,
+        }
+    }
+
+    fn prepare(&self) -> PyResult<(CameraFile, Prepared)> {
+        let camera = CameraFile::parse(&self.camera_toml, &self.camera_origin)
+            .map_err(|e| file_error(&e))?;
+        let from = match &self.from_json {
+            Some(text) => {
+                Some(Calibration::parse(text, "<calibration>").map_err(|e| file_error(&e))?)
+            }
+            None => None,
+        };
+        let prepared = self
+            .request()
+            .prepare(
+                &camera,
+                from.as_ref().map(|c| (Path::new("<calibration>"), c)),
+            )
+            .map_err(|e| pipeline_error(&e, None))?;
+        Ok((camera, prepared))
+    }
+}
+
+/// One pass over every part.
+#[derive(Clone, Serialize, Deserialize)]
+enum Op {
+    /// Normal equations over `free` at `x`.
+    Normals { x: Vec<f64>, free: Vec<usize> },
+    /// Σ w r² at `x`.
+    Cost { x: Vec<f64> },
+    /// The robust loss's estimating pass at an accepted `x`: the histogram of the next scale.
+    Accept { x: Vec<f64> },
+    /// The screening's first pass (its robust scale) at the solution.
+    ScreenScale { x: Vec<f64> },
+    /// The screening's second pass against the scale `sigma`.
+    ScreenCount { x: Vec<f64>, sigma: f64 },
+}
+
+#[derive(Clone, Serialize, Deserialize)]
+struct Task {
+    op: Op,
+    /// The robust loss's state on the driver (the scale in force).
+    robust: RobustState,
+}
+
+/// What one part (or a merge of parts) gives back for a task.
+#[derive(Clone, Serialize, Deserialize, Default)]
+struct Part {
+    normals: Option<NormalEquations>,
+    cost: f64,
+    robust: Option<RobustState>,
+    screening: Option<Screening>,
+    /// The image of each row the robust loss flagged or excluded (to order them as the CLI's
+    /// image-grouped pass does).
+    images: Vec<(u64, u64)>,
+}
+
+fn estimation(e: EstimationError) -> PyErr {
+    raise("SolveError", e.to_string())
+}
+
+fn decode<T: for<'de> Deserialize<'de>>(data: &[u8], what: &str) -> PyResult<T> {
+    serde_json::from_slice(data).map_err(|e| {
+        raise(
+            "InputError",
+            format!("<{what} bytes>: not a navcal {what}: {e}"),
+        )
+    })
+}
+
+fn encode<'py, T: Serialize>(py: Python<'py>, v: &T) -> PyResult<Bound<'py, PyBytes>> {
+    let b = serde_json::to_vec(v).map_err(|e| raise("NavcalError", e.to_string()))?;
+    Ok(PyBytes::new(py, &b))
+}
+
+/// Merges `b` into `a` (both parts of the same task; the order of merging changes only the
+/// rounding of the sums).
+fn merge_into(a: &mut Part, b: Part) -> PyResult<()> {
+    a.normals = match (a.normals.take(), b.normals) {
+        (Some(mut x), Some(y)) => {
+            x.merge(&y).map_err(estimation)?;
+            Some(x)
+        }
+        (x, y) => x.or(y),
+    };
+    a.cost += b.cost;
+    a.robust = match (a.robust.take(), b.robust) {
+        (Some(mut x), Some(y)) => {
+            x.merge(&y);
+            Some(x)
+        }
+        (x, y) => x.or(y),
+    };
+    a.screening = match (a.screening.take(), b.screening) {
+        (Some(mut x), Some(y)) => {
+            x.merge(&y, SCREEN_WORST);
+            Some(x)
+        }
+        (x, y) => x.or(y),
+    };
+    a.images.extend(b.images);
+    Ok(())
+}
+
+/// The merge of two parts' bytes (the `treeReduce` function).
+#[pyfunction]
+pub(crate) fn merge_parts<'py>(
+    py: Python<'py>,
+    a: &[u8],
+    b: &[u8],
+) -> PyResult<Bound<'py, PyBytes>> {
+    let mut x: Part = decode(a, "pass part")?;
+    merge_into(&mut x, decode(b, "pass part")?)?;
+    encode(py, &x)
+}
+
+/// A calibration to fold in parts: built on the driver from the arguments of
+/// `navcal.spark.calibrate`, sent to the executors as bytes.
+#[pyclass(module = "navcal._navcal", name = "DistributedJob", frozen)]
+pub(crate) struct Job {
+    spec: JobSpec,
+    camera: CameraFile,
+    prepared: Prepared,
+}
+
+impl Job {
+    fn observations(
+        &self,
+        columns: &Bound<'_, PyDict>,
+        origin: &str,
+        first_row: u64,
+    ) -> PyResult<Vec<Observation>> {
+        let borrowed = BorrowedColumns::new(columns, origin)?;
+        let (mut obs, _) = borrowed.read(origin, self.camera.detector, BadRows::Fail, first_row)?;
+        if self.spec.attitude_sigma_arcsec.is_some() {
+            // The attitude term eliminates each image's rows together; a stable sort keeps
+            // them in their given order, as the CLI's grouping does.
+            obs.sort_by_key(|o| o.image);
+        }
+        Ok(obs)
+    }
+
+    fn run(&self, task: Task, obs: &[Observation]) -> Result<Part, EstimationError> {
+        let cfg = &self.prepared.cfg;
+        let start = self.prepared.start.as_ref();
+        let (problem, local) = navcal_pipeline::problem_for(start, cfg)
+            .map_err(|e| EstimationError::InvalidInput(e.to_string()))?;
+        let mut part = Part::default();
+        let mut lin =
+            CalibrationLinearization::new(&problem, SliceSource::new(obs)).with_robust(cfg.robust);
+        if let Some(l) = &local {
+            lin = lin.with_local(l);
+        }
+        lin.set_robust_state(task.robust);
+        match task.op {
+            Op::Normals { x, free } => part.normals = Some(lin.normals(&x, &free)?),
+            Op::Cost { x } => part.cost = lin.cost(&x)?,
+            Op::Accept { x } => lin.accept(&x)?,
+            Op::ScreenScale { x } => {
+                part.robust = Some(screen_scale_part(
+                    &problem,
+                    &mut SliceSource::new(obs),
+                    &x,
+                    SCREEN_K,
+                )?)
+            }
+            Op::ScreenCount { x, sigma } => {
+                part.screening = Some(screen_count(
+                    &problem,
+                    &mut SliceSource::new(obs),
+                    &x,
+                    sigma,
+                    SCREEN_K,
+                    SCREEN_WORST,
+                )?)
+            }
+        }
+        if part.robust.is_none() && cfg.robust != RobustLoss::None {
+            let state = lin.robust_state().clone();
+            let named: std::collections::HashSet<u64> = state
+                .flagged()
+                .iter()
+                .map(|f| f.0)
+                .chain(state.excluded())
+                .collect();
+            part.images = obs
+                .iter()
+                .filter(|o| named.contains(&o.line))
+                .map(|o| (o.line, o.image))
+                .collect();
+            part.robust = Some(state);
+        }
+        Ok(part)
+    }
+}
+
+#[pymethods]
+impl Job {
+    #[new]
+    #[pyo3(signature = (*, camera_toml, camera_origin, from_json=None, scheme, model,
+        degree=None, solver, centroid_sigma_px=None, attitude_sigma_arcsec=None, robust,
+        robust_k=None, fix=Vec::new(), free=Vec::new()))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        camera_toml: String,
+        camera_origin: String,
+        from_json: Option<String>,
+        scheme: String,
+        model: String,
+        degree: Option<u32>,
+        solver: String,
+        centroid_sigma_px: Option<f64>,
+        attitude_sigma_arcsec: Option<f64>,
+        robust: String,
+        robust_k: Option<f64>,
+        fix: Vec<String>,
+        free: Vec<String>,
+    ) -> PyResult<Self> {
+        Self::from_spec(JobSpec {
+            scheme,
+            model,
+            degree,
+            solver,
+            centroid_sigma_px,
+            attitude_sigma_arcsec,
+            robust,
+            robust_k,
+            fix,
+            free,
+            camera_toml,
+            camera_origin,
+            from_json,
+        })
+    }
+
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        encode(py, &self.spec)
+    }
+
+    #[staticmethod]
+    fn from_bytes(data: &[u8]) -> PyResult<Self> {
+        Self::from_spec(decode(data, "distributed job")?)
+    }
+
+    /// Runs the pass `task` (bytes from the driver) on a part's columns: the part's bytes.
+    fn fold<'py>(
+        &self,
+        py: Python<'py>,
+        task: &[u8],
+        columns: &Bound<'py, PyDict>,
+        origin: &str,
+        first_row: u64,
+    ) -> PyResult<Bound<'py, PyBytes>> {
+        let task: Task = decode(task, "pass task")?;
+        let obs = self.observations(columns, origin, first_row)?;
+        let part = py.detach(|| self.run(task, &obs)).map_err(|e| match e {
+            EstimationError::Evaluation { index, reason } => pipeline_error(
+                &navcal_pipeline::PipelineError::Unevaluable {
+                    line: index,
+                    reason,
+                },
+                Some(origin),
+            ),
+            other => estimation(other),
+        })?;
+        encode(py, &part)
+    }
+}
+
+impl Job {
+    fn from_spec(spec: JobSpec) -> PyResult<Self> {
+        let (camera, prepared) = spec.prepare()?;
+        Ok(Self {
+            spec,
+            camera,
+            prepared,
+        })
+    }
+}
+
+/// The solver's view of the data: each pass is `run_pass(task bytes) -> merged part bytes`.
+struct Remote<'py> {
+    run_pass: Bound<'py, PyAny>,
+    params: Vec<Parameter>,
+    robust: RobustState,
+    /// Images of the flagged/excluded rows (ordering them as the grouped CLI pass does).
+    images: HashMap<u64, u64>,
+    grouped: bool,
+    /// The Python error that stopped a pass (the solver sees an `EstimationError`).
+    failed: Option<PyErr>,
+    passes: usize,
+}
+
+impl Remote<'_> {
+    fn pass(&mut self, op: Op) -> Result<Part, EstimationError> {
+        let mut robust = self.robust.for_part();
+        robust.set_estimating(false);
+        let task = Task { op, robust };
+        let stop = |me: &mut Self, e: PyErr| {
+            let msg = e.to_string();
+            me.failed = Some(e);
+            EstimationError::InvalidInput(format!("a distributed pass failed: {msg}"))
+        };
+        let bytes = serde_json::to_vec(&task).expect("a task serialises");
+        let py = self.run_pass.py();
+        let out = match self
+            .run_pass
+            .call1((PyBytes::new(py, &bytes),))
+            .and_then(|b| b.extract::<Vec<u8>>())
+        {
+            Ok(b) => b,
+            Err(e) => return Err(stop(self, e)),
+        };
+        self.passes += 1;
+        let part: Part = match decode(&out, "pass part") {
+            Ok(p) => p,
+            Err(e) => return Err(stop(self, e)),
+        };
+        self.images.extend(part.images.iter().copied());
+        Ok(part)
+    }
+
+    /// The excluded rows of a non-estimating pass add to the driver's list.
+    fn note_excluded(&mut self, part: &Part) {
+        if let Some(r) = &part.robust {
+            for e in r.excluded() {
+                self.robust.exclude(e);
+            }
+        }
+    }
+
+    fn order(&self, labels: &mut [(u64, f64)]) {
+        if self.grouped {
+            labels.sort_by_key(|&(l, _)| (self.images.get(&l).copied().unwrap_or(0), l));
+        } else {
+            labels.sort_by_key(|&(l, _)| l);
+        }
+    }
+}
+
+impl Linearization for Remote<'_> {
+    fn parameters(&self) -> &[Parameter] {
+        &self.params
+    }
+
+    fn normals(&mut self, x: &[f64], free: &[usize]) -> Result<NormalEquations, EstimationError> {
+        let part = self.pass(Op::Normals {
+            x: x.to_vec(),
+            free: free.to_vec(),
+        })?;
+        self.note_excluded(&part);
+        part.normals
+            .ok_or_else(|| EstimationError::InvalidInput("a pass over no rows".into()))
+    }
+
+    fn cost(&mut self, x: &[f64]) -> Result<f64, EstimationError> {
+        let part = self.pass(Op::Cost { x: x.to_vec() })?;
+        self.note_excluded(&part);
+        Ok(part.cost)
+    }
+
+    fn accept(&mut self, x: &[f64]) -> Result<(), EstimationError> {
+        if !self.robust.is_active() {
+            return Ok(());
+        }
+        let part = self.pass(Op::Accept { x: x.to_vec() })?;
+        let r = &mut self.robust;
+        r.set_estimating(true);
+        r.begin_pass();
+        if let Some(p) = &part.robust {
+            r.merge(p);
+        }
+        r.end_pass();
+        r.set_estimating(false);
+        Ok(())
+    }
+
+    fn flagged(&self) -> Vec<(u64, f64)> {
+        let mut f = self.robust.flagged();
+        self.order(&mut f);
+        f
+    }
+
+    fn excluded(&self) -> Vec<u64> {
+        let mut e: Vec<(u64, f64)> = self
+            .robust
+            .excluded()
+            .into_iter()
+            .map(|l| (l, 0.0))
+            .collect();
+        self.order(&mut e);
+        e.into_iter().map(|(l, _)| l).collect()
+    }
+}
+
+/// The calibration of `job` over data of `rows` rows and `images` images (`origin` names it
+/// in the JSON), each pass run by `run_pass`: the pipeline's scheme, solver, screening and
+/// verdict, as `navcal calibrate` on the same rows. Returns `(calibration, passes)`.
+#[pyfunction]
+#[pyo3(signature = (job, run_pass, *, rows, images, origin, allow_unconverged=false))]
+pub(crate) fn calibrate_distributed(
+    py: Python<'_>,
+    job: &Job,
+    run_pass: Bound<'_, PyAny>,
+    rows: u64,
+    images: u64,
+    origin: String,
+    allow_unconverged: bool,
+) -> PyResult<(crate::CalibrationCore, usize)> {
+    let prepared = &job.prepared;
+    prepared
+        .check_rows(&origin, rows)
+        .map_err(|e| pipeline_error(&e, None))?;
+    let start = prepared.start.as_ref();
+    let (problem, _) =
+        navcal_pipeline::problem_for(start, &prepared.cfg).map_err(|e| pipeline_error(&e, None))?;
+    let x0 = CalibrationProblem::start(&prepared.mounting0, start);
+    let mut remote = Remote {
+        run_pass,
+        params: problem.parameters_owned(),
+        robust: RobustState::new(prepared.cfg.robust),
+        images: HashMap::new(),
+        grouped: job.spec.attitude_sigma_arcsec.is_some(),
+        failed: None,
+        passes: 0,
+    };
+    let solved =
+        navcal_pipeline::solve_scheme(&mut remote, &x0, &prepared.cfg, None, &mut |_| Ok(()));
+    if let Some(e) = remote.failed.take() {
+        return Err(e);
+    }
+    let summary = solved.map_err(|e| pipeline_error(&e, Some(&origin)))?;
+    let screening = if prepared.cfg.screen {
+        let x = summary.x.clone();
+        let part = remote.pass(Op::ScreenScale { x: x.clone() });
+        let part = match (part, remote.failed.take()) {
+            (_, Some(e)) => return Err(e),
+            (p, None) => p.map_err(estimation)?,
+        };
+        let mut state = screen_scale_state(SCREEN_K);
+        if let Some(p) = &part.robust {
+            state.merge(p);
+        }
+        let sigma = screen_scale(state);
+        let part = remote.pass(Op::ScreenCount { x, sigma });
+        let part = match (part, remote.failed.take()) {
+            (_, Some(e)) => return Err(e),
+            (p, None) => p.map_err(estimation)?,
+        };
+        part.screening
+    } else {
+        None
+    };
+    let run = navcal_pipeline::finish_run(start, summary, screening)
+        .map_err(|e| pipeline_error(&e, Some(&origin)))?;
+    let input = InputInfo {
+        obs_file: origin.clone(),
+        rows,
+        images,
+        skipped_rows: 0,
+        skipped: Vec::new(),
+    };
+    let calib = prepared.finish(&run, input);
+    let core = crate::finish_core(py, calib, &run, allow_unconverged)?;
+    Ok((core, remote.passes))
+}
