@@ -401,6 +401,7 @@ pub fn los(a: LosArgs) -> Result<()> {
   navcal convert obs.csv obs.arrow                        # streaming, constant memory
   navcal convert obs.csv obs.arrow --camera camera.toml   # also check centroids against the detector
   navcal calibrate --camera camera.toml --obs obs.arrow --out calib.json
+  navcal convert obs.csv obs.parquet                      # Parquet (by the name, or --to parquet)
 The Arrow IPC file has the CSV's columns (docs/spec.md §8): image UInt64; q0..q3, s, l, ra_deg, dec_deg
 Float64; optional vx_kms, vy_kms, vz_kms Float64; carried star_id UInt64 and mag Float64.")]
 pub struct ConvertArgs {
@@ -416,9 +417,26 @@ pub struct ConvertArgs {
     /// stderr as FILE:LINE:COLUMN: reason (as `calibrate --skip-bad-rows`).
     #[arg(long)]
     pub skip_bad_rows: bool,
+    /// The format to write: arrow (IPC) or parquet; default: parquet for a `.parquet` output,
+    /// else arrow.
+    #[arg(long, value_parser = ["arrow", "parquet"])]
+    pub to: Option<String>,
 }
 
 pub fn convert(a: ConvertArgs) -> Result<()> {
+    use navcal_io::observations::arrow::BatchFormat;
+    let parquet = match a.to.as_deref() {
+        Some(to) => to == "parquet",
+        None => a
+            .output
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("parquet")),
+    };
+    let format = if parquet {
+        BatchFormat::Parquet
+    } else {
+        BatchFormat::ArrowIpc
+    };
     let detector = match &a.camera {
         Some(p) => CameraFile::read(p)?.detector,
         None => navcal_models::frames::Detector {
@@ -427,11 +445,12 @@ pub fn convert(a: ConvertArgs) -> Result<()> {
             pixel_pitch_mm: 1.0,
         },
     };
-    let (rows, skipped) = navcal_io::observations::arrow::convert_csv_with(
+    let (rows, skipped) = navcal_io::observations::arrow::convert_csv_to(
         &a.input,
         &a.output,
         detector,
         bad_rows_policy(a.skip_bad_rows),
+        format,
     )?;
     report_skipped(&a.input, &skipped);
     eprintln!(

@@ -13,21 +13,29 @@
 //! non-finite values in a required column, any of docs/spec.md §8's row errors) is a [`FileError`]
 //! naming the file — never a panic.
 //!
-//! [`ObservationInput`] opens either format by name or content (the Arrow magic `ARROW1`),
-//! which is how `calibrate` accepts both.
+//! A Parquet file (magic `PAR1`) with the same columns is read by the same reader: its
+//! record batches come from the `parquet` crate's Arrow reader instead of the IPC reader and
+//! go through the same conversion and checks, so every column the IPC format carries works in
+//! Parquet too. Parquet has no unsigned types as Spark writes it, so `image` may also be
+//! Int64 (a negative id is a bad row), in either format.
+//!
+//! [`ObservationInput`] opens every format by name or content (the magics `ARROW1`, `PAR1`),
+//! which is how `calibrate` accepts them.
 
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Read};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch, UInt64Array};
+use arrow_array::{Array, ArrayRef, Float64Array, Int64Array, RecordBatch, UInt64Array};
 use arrow_ipc::reader::FileReader;
 use arrow_ipc::writer::FileWriter;
+use arrow_schema::{ArrowError, SchemaRef};
 use arrow_schema::{DataType, Field, Schema};
 use navcal_estimator::{EstimationError, ObservationSource};
 use navcal_models::frames::Detector;
 use navcal_models::Observation;
+use parquet::arrow::arrow_reader::{ParquetRecordBatchReader, ParquetRecordBatchReaderBuilder};
 
 use crate::atomic::AtomicFile;
 use crate::error::{FileError, FileErrorKind};
@@ -48,6 +56,9 @@ pub const SIGMA_COLUMNS: [&str; 2] = ["sigma_s", "sigma_l"];
 
 /// The first bytes of an Arrow IPC file.
 pub const ARROW_MAGIC: &[u8; 6] = b"ARROW1";
+
+/// The first (and last) bytes of a Parquet file.
+pub const PARQUET_MAGIC: &[u8; 4] = b"PAR1";
 
 fn invalid(path: &Path, msg: impl Into<String>) -> FileError {
     FileError::new(path, FileErrorKind::Invalid(msg.into()))
@@ -81,9 +92,23 @@ pub fn schema(columns: OutputColumns) -> Schema {
 // ---------------------------------------------------------------------------------------
 // The writer.
 
-/// Streams rows into an Arrow IPC file, one record batch per [`DEFAULT_BATCH_ROWS`].
+/// Where the record batches go: an Arrow IPC file, or a Parquet file (Snappy).
+enum Sink {
+    Ipc(FileWriter<BufWriter<AtomicFile>>),
+    Parquet(parquet::arrow::ArrowWriter<BufWriter<AtomicFile>>),
+}
+
+/// The format [`ArrowObservationWriter`] writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BatchFormat {
+    ArrowIpc,
+    Parquet,
+}
+
+/// Streams rows into an Arrow IPC (or Parquet) file, one record batch per
+/// [`DEFAULT_BATCH_ROWS`].
 pub struct ArrowObservationWriter {
-    writer: FileWriter<BufWriter<AtomicFile>>,
+    writer: Sink,
     path: PathBuf,
     schema: Arc<Schema>,
     columns: OutputColumns,
@@ -100,12 +125,35 @@ pub struct ArrowObservationWriter {
 
 impl ArrowObservationWriter {
     pub fn create(path: impl AsRef<Path>, columns: OutputColumns) -> Result<Self, FileError> {
+        Self::create_as(path, columns, BatchFormat::ArrowIpc)
+    }
+
+    /// A writer of `format`.
+    pub fn create_as(
+        path: impl AsRef<Path>,
+        columns: OutputColumns,
+        format: BatchFormat,
+    ) -> Result<Self, FileError> {
         let path = path.as_ref().to_path_buf();
         let file = AtomicFile::create(&path)
             .map_err(|e| FileError::new(&path, FileErrorKind::Write(e)))?;
         let schema = Arc::new(schema(columns));
-        let writer = FileWriter::try_new(BufWriter::with_capacity(1 << 20, file), &schema)
-            .map_err(|e| invalid(&path, format!("cannot start an Arrow file: {e}")))?;
+        let out = BufWriter::with_capacity(1 << 20, file);
+        let writer = match format {
+            BatchFormat::ArrowIpc => Sink::Ipc(
+                FileWriter::try_new(out, &schema)
+                    .map_err(|e| invalid(&path, format!("cannot start an Arrow file: {e}")))?,
+            ),
+            BatchFormat::Parquet => {
+                let props = parquet::file::properties::WriterProperties::builder()
+                    .set_compression(parquet::basic::Compression::SNAPPY)
+                    .build();
+                Sink::Parquet(
+                    parquet::arrow::ArrowWriter::try_new(out, schema.clone(), Some(props))
+                        .map_err(|e| invalid(&path, format!("cannot start a Parquet file: {e}")))?,
+                )
+            }
+        };
         let nf = 8 + if columns.velocity { 3 } else { 0 };
         Ok(Self {
             writer,
@@ -218,21 +266,24 @@ impl ArrowObservationWriter {
         }
         let batch = RecordBatch::try_new(self.schema.clone(), arrays)
             .map_err(|e| invalid(&self.path, format!("cannot build a record batch: {e}")))?;
-        self.writer
-            .write(&batch)
-            .map_err(|e| invalid(&self.path, format!("cannot write: {e}")))
+        match &mut self.writer {
+            Sink::Ipc(w) => w.write(&batch).map_err(|e| e.to_string()),
+            Sink::Parquet(w) => w.write(&batch).map_err(|e| e.to_string()),
+        }
+        .map_err(|e| invalid(&self.path, format!("cannot write: {e}")))
     }
 
     /// Writes the last batch and the footer; returns the rows written.
     pub fn finish(mut self) -> Result<u64, FileError> {
         self.flush()?;
-        self.writer
-            .finish()
-            .map_err(|e| invalid(&self.path, format!("cannot finish the Arrow file: {e}")))?;
-        let inner = self
-            .writer
-            .into_inner()
-            .map_err(|e| invalid(&self.path, format!("cannot finish the Arrow file: {e}")))?;
+        let fail = |e: String| invalid(&self.path, format!("cannot finish the file: {e}"));
+        let inner = match self.writer {
+            Sink::Ipc(mut w) => {
+                w.finish().map_err(|e| fail(e.to_string()))?;
+                w.into_inner().map_err(|e| fail(e.to_string()))?
+            }
+            Sink::Parquet(w) => w.into_inner().map_err(|e| fail(e.to_string()))?,
+        };
         inner
             .into_inner()
             .map_err(|e| FileError::new(&self.path, FileErrorKind::Write(e.into_error())))?
@@ -269,6 +320,17 @@ pub fn convert_csv_with(
     detector: Detector,
     bad_rows: BadRows,
 ) -> Result<(u64, SkippedRows), FileError> {
+    convert_csv_to(csv, arrow, detector, bad_rows, BatchFormat::ArrowIpc)
+}
+
+/// [`convert_csv_with`] into a file of `format` (Arrow IPC or Parquet).
+pub fn convert_csv_to(
+    csv: impl AsRef<Path>,
+    arrow: impl AsRef<Path>,
+    detector: Detector,
+    bad_rows: BadRows,
+    format: BatchFormat,
+) -> Result<(u64, SkippedRows), FileError> {
     let csv = csv.as_ref();
     let file = ObservationFile::open(csv, detector)?.with_bad_rows(bad_rows);
     let columns = OutputColumns {
@@ -278,7 +340,7 @@ pub fn convert_csv_with(
         centroid_sigma: file_has_column(csv, SIGMA_COLUMNS[0])?
             && file_has_column(csv, SIGMA_COLUMNS[1])?,
     };
-    let mut w = ArrowObservationWriter::create(arrow, columns)?;
+    let mut w = ArrowObservationWriter::create_as(arrow, columns, format)?;
     let skipped = file.try_for_each_row(&mut |row, _| w.write_row(row))?;
     Ok((w.finish()?, skipped))
 }
@@ -341,8 +403,12 @@ impl ArrowLayout {
         } else {
             None
         };
+        let image = col("image").expect("checked above");
+        if !matches!(schema.field(image).data_type(), DataType::Int64) {
+            typed("image", DataType::UInt64)?;
+        }
         Ok(Self {
-            image: typed("image", DataType::UInt64)?,
+            image,
             required,
             velocity,
             names,
@@ -616,10 +682,43 @@ fn decode<T>(f: impl FnOnce() -> T) -> Option<T> {
     r.ok()
 }
 
-fn open_reader(path: &Path) -> Result<FileReader<BufReader<File>>, FileError> {
+/// The record batches of an observation file: Arrow IPC, or Parquet.
+enum Batches {
+    Ipc(FileReader<BufReader<File>>),
+    Parquet(ParquetRecordBatchReader),
+}
+
+impl Batches {
+    fn schema(&self) -> SchemaRef {
+        match self {
+            Self::Ipc(r) => r.schema(),
+            Self::Parquet(r) => arrow_array::RecordBatchReader::schema(r),
+        }
+    }
+
+    fn next(&mut self) -> Option<Result<RecordBatch, ArrowError>> {
+        match self {
+            Self::Ipc(r) => r.next(),
+            Self::Parquet(r) => r.next(),
+        }
+    }
+}
+
+fn open_reader(path: &Path) -> Result<Batches, FileError> {
     let file = File::open(path).map_err(|e| FileError::io(path, e))?;
+    if is_parquet_file(path) {
+        let built = decode(|| {
+            ParquetRecordBatchReaderBuilder::try_new(file)
+                .and_then(|b| b.with_batch_size(DEFAULT_BATCH_ROWS).build())
+        });
+        return match built {
+            Some(Ok(r)) => Ok(Batches::Parquet(r)),
+            Some(Err(e)) => Err(invalid(path, format!("not a valid Parquet file: {e}"))),
+            None => Err(invalid(path, "not a valid Parquet file (corrupt metadata)")),
+        };
+    }
     match decode(|| FileReader::try_new(BufReader::with_capacity(1 << 20, file), None)) {
-        Some(Ok(r)) => Ok(r),
+        Some(Ok(r)) => Ok(Batches::Ipc(r)),
         Some(Err(e)) => Err(invalid(path, format!("not a valid Arrow IPC file: {e}"))),
         None => Err(invalid(
             path,
@@ -628,11 +727,18 @@ fn open_reader(path: &Path) -> Result<FileReader<BufReader<File>>, FileError> {
     }
 }
 
+/// The image column of a batch: UInt64 (navcal's files), or Int64 (Spark's, pandas').
+#[derive(Clone, Copy)]
+enum ImageArray<'b> {
+    U64(&'b UInt64Array),
+    I64(&'b Int64Array),
+}
+
 /// The typed columns of one batch.
 struct BatchColumns<'b> {
     path: &'b Path,
     names: &'b [String],
-    image: (&'b UInt64Array, usize),
+    image: (ImageArray<'b>, usize),
     floats: Vec<(&'b Float64Array, usize)>,
     star_id: Option<&'b UInt64Array>,
     mag: Option<&'b Float64Array>,
@@ -668,11 +774,15 @@ impl<'b> BatchColumns<'b> {
                 .ok_or_else(|| bad_type(c))?;
             Ok((a, c))
         };
-        let image = batch
-            .column(layout.image)
-            .as_any()
-            .downcast_ref::<UInt64Array>()
-            .ok_or_else(|| bad_type(layout.image))?;
+        let column = batch.column(layout.image).as_any();
+        let image = match column.downcast_ref::<UInt64Array>() {
+            Some(a) => ImageArray::U64(a),
+            None => ImageArray::I64(
+                column
+                    .downcast_ref::<Int64Array>()
+                    .ok_or_else(|| bad_type(layout.image))?,
+            ),
+        };
         let mut floats = Vec::with_capacity(11);
         for &c in &layout.required {
             floats.push(f64_col(c)?);
@@ -713,9 +823,17 @@ impl<'b> BatchColumns<'b> {
     #[inline]
     fn row(&self, i: usize, line: u64) -> Result<ObsRow, FileError> {
         let (image, ic) = self.image;
-        if image.is_null(i) {
-            return Err(self.err(FileErrorKind::NotAnInteger("null".into()), line, ic));
-        }
+        let image = match image {
+            ImageArray::U64(a) if !a.is_null(i) => a.value(i),
+            ImageArray::I64(a) if !a.is_null(i) => u64::try_from(a.value(i)).map_err(|_| {
+                self.err(
+                    FileErrorKind::NotAnInteger(a.value(i).to_string()),
+                    line,
+                    ic,
+                )
+            })?,
+            _ => return Err(self.err(FileErrorKind::NotAnInteger("null".into()), line, ic)),
+        };
         let mut v = [0.0f64; 11];
         for (slot, &(a, c)) in v.iter_mut().zip(&self.floats) {
             if a.is_null(i) {
@@ -728,7 +846,7 @@ impl<'b> BatchColumns<'b> {
             *slot = x;
         }
         Ok(ObsRow {
-            image: image.value(i),
+            image,
             q: [v[0], v[1], v[2], v[3]],
             s: v[4],
             l: v[5],
@@ -761,9 +879,28 @@ pub fn read_all(path: impl AsRef<Path>, detector: Detector) -> Result<Vec<Observ
 // ---------------------------------------------------------------------------------------
 // Either format.
 
-/// Whether `path` is an Arrow file: by its `.arrow` / `.feather` / `.ipc` extension, else by
-/// its first bytes.
+/// Whether `path` is a Parquet file: by its first bytes (`PAR1`), else its `.parquet`
+/// extension.
+pub fn is_parquet_file(path: &Path) -> bool {
+    let mut magic = [0u8; 4];
+    let by_content = File::open(path)
+        .and_then(|mut f| f.read_exact(&mut magic))
+        .is_ok()
+        && &magic == PARQUET_MAGIC;
+    by_content
+        || path
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| e.eq_ignore_ascii_case("parquet"))
+}
+
+/// Whether `path` is a file of record batches that [`ArrowObservationFile`] reads: Arrow
+/// IPC by its `.arrow` / `.feather` / `.ipc` extension or its first bytes, or Parquet
+/// ([`is_parquet_file`]).
 pub fn is_arrow_file(path: &Path) -> bool {
+    if is_parquet_file(path) {
+        return true;
+    }
     let by_name = path
         .extension()
         .and_then(|e| e.to_str())

@@ -78,6 +78,19 @@ impl ObservationColumns<'_> {
         detector: Detector,
         policy: BadRows,
     ) -> Result<(Vec<Observation>, ColumnStats), FileError> {
+        self.read_numbered(origin, detector, policy, 0)
+    }
+
+    /// [`Self::read`] of columns that are a part of larger data starting at its row
+    /// `first_row` (a partition of a Spark DataFrame): rows, and the lines errors and labels
+    /// name, count from there.
+    pub fn read_numbered(
+        &self,
+        origin: &Path,
+        detector: Detector,
+        policy: BadRows,
+        first_row: u64,
+    ) -> Result<(Vec<Observation>, ColumnStats), FileError> {
         let n = self.len(origin)?;
         if n == 0 {
             return Err(FileError::new(origin, FileErrorKind::NoRows));
@@ -91,7 +104,7 @@ impl ObservationColumns<'_> {
                 .at_column(position, name)
         };
         'rows: for i in 0..n {
-            let line = i as u64 + 2;
+            let line = first_row + i as u64 + 2;
             let image = match self.image {
                 ImageIds::U64(c) => c.values[i],
                 ImageIds::I64(c) => match u64::try_from(c.values[i]) {
