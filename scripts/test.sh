@@ -16,10 +16,12 @@
 # 4. The heavy examples of the help texts and docs (`#[ignore]`d in cli/tests/examples.rs:
 #    a 1.6 GB CSV, a minutes-long comparison) run with `--ignored`: never skipped.
 # 5. The Python package (python/): a virtual environment in target/py-venv gets maturin,
-#    pytest, numpy, pandas and pyarrow from PyPI, `maturin develop` builds the package into it,
-#    and pytest runs python/tests against the CLI binary (NAVCAL_BIN). Without python3, venv,
-#    pip or the network, each Python test is reported as skipped by name — unless
-#    NAVCAL_REQUIRE_PYTHON=1, when that fails the run.
+#    pytest, numpy, pandas, pyarrow, pyspark and matplotlib from PyPI, `maturin develop` builds
+#    the package into it, and pytest runs python/tests against the CLI binary (NAVCAL_BIN).
+#    Without python3, venv, pip or the network, each Python test is reported as skipped by
+#    name — unless NAVCAL_REQUIRE_PYTHON=1, when that fails the run. The Spark tests
+#    (python/tests/test_spark.py) need Java as well: without it pytest skips them with the
+#    reason and they are listed here by name — under NAVCAL_REQUIRE_PYTHON=1 they fail.
 # The last lines say which tests were skipped, by name, and why.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -62,13 +64,24 @@ venv=target/py-venv
 python_ready() {
     command -v python3 >/dev/null &&
         { [[ -x $venv/bin/python ]] || python3 -m venv "$venv"; } &&
-        "$venv/bin/python" -m pip install -q maturin pytest numpy pandas pyarrow
+        "$venv/bin/python" -m pip install -q maturin pytest numpy pandas pyarrow pyspark matplotlib
 }
 if python_ready; then
     (cd python && VIRTUAL_ENV="$PWD/../$venv" PATH="$PWD/../$venv/bin:$PATH" \
         "../$venv/bin/maturin" develop -q)
     [[ -x target/debug/navcal ]] || cargo build -p navcal
-    NAVCAL_BIN="$PWD/target/debug/navcal" "$venv/bin/python" -m pytest -q python/tests
+    # Spark's Python workers must run the venv's interpreter (it has navcal and pyarrow).
+    report="$(mktemp)"
+    NAVCAL_BIN="$PWD/target/debug/navcal" PYSPARK_PYTHON="$PWD/$venv/bin/python" \
+        "$venv/bin/python" -m pytest -v -rs python/tests | tee "$report"
+    # pytest -v prints "FILE::TEST SKIPPED (reason)" for each test that did not run (no Java).
+    while IFS= read -r line; do
+        skipped+=("python::${line%% *}")
+    done < <(grep -E '::[^ ]+ SKIPPED' "$report" || true)
+    if grep -qE '::[^ ]+ SKIPPED' "$report"; then
+        reasons+=("python: $(grep -E '^SKIPPED' "$report" | head -1)")
+    fi
+    rm -f "$report"
 elif [[ "${NAVCAL_REQUIRE_PYTHON:-}" == "1" ]]; then
     echo "test.sh: the Python package could not be built and tested and NAVCAL_REQUIRE_PYTHON=1" >&2
     exit 1

@@ -21,7 +21,7 @@ Rows are numbered (in errors, ``flagged`` and ``screening``) as in a file of the
 rows in partition order: row ``i`` is line ``i + 2``.
 """
 
-import os
+import time
 
 import numpy as np
 import pyarrow as pa
@@ -96,7 +96,9 @@ def calibrate(
     rows (same arguments, same JSON to rounding: each pass's sums are merged in another order).
 
     ``depth`` is ``treeReduce``'s; ``origin`` names the data in the JSON and in errors.
-    Returns a :class:`navcal.Calibration` whose :attr:`passes` says how many Spark jobs ran.
+    Returns a :class:`navcal.Calibration` whose ``passes`` says how many passes ran (one
+    Spark job each, plus the first that counts rows) and ``spark`` what they cost
+    (``partitions``, ``pass_seconds``, ``merged_bytes``).
     ``_task_hook(TaskContext)`` runs at the start of every partition's task (tests use it to
     fail a task once).
     """
@@ -182,8 +184,10 @@ def calibrate(
     if total == 0:
         raise InputError(f"{origin}: no observation rows")
     first_bc = sc.broadcast(first_row)
+    stats = {"partitions": len(found), "pass_seconds": [], "merged_bytes": []}
 
     def run_pass(task):
+        started = time.perf_counter()
         task_bc = sc.broadcast(bytes(task))
 
         def fold(batches):
@@ -229,6 +233,8 @@ def calibrate(
                 "persist it first (df.persist() or df.localCheckpoint()), or write it to "
                 "Parquet and read that"
             )
+        stats["pass_seconds"].append(time.perf_counter() - started)
+        stats["merged_bytes"].append(len(merged))
         return merged
 
     try:
@@ -247,6 +253,9 @@ def calibrate(
         first_bc.unpersist()
     calib = Calibration(core)
     calib.passes = passes
+    # What each pass cost: wall seconds, and the size of the merged accumulator (each
+    # partition sends one of about that size: the bytes a pass moves over the network).
+    calib.spark = stats
     return calib
 
 
