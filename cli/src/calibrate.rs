@@ -172,6 +172,7 @@ impl CalibrateArgs {
             fix: self.fix.clone(),
             free: self.free.clone(),
             threads: self.threads,
+            max_iterations: None,
         }
     }
 }

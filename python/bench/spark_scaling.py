@@ -4,8 +4,9 @@
     python python/bench/spark_scaling.py NAVCAL_BIN WORK_DIR ROWS [ROWS ...]
 
 For each ROWS: `navcal bench --generate` writes the seeded observations (the benchmark's data:
-seed 6, 10 stars an image), `navcal convert` makes them Parquet, the CLI calibrates the Parquet
-file with 1 and 2 threads, then navcal.spark.calibrate reads the same file with
+seed 6, 10 stars an image), pyarrow writes them as Parquet (as a data lake would hold them:
+Int64 image ids, Snappy) and `navcal convert` as Arrow IPC; the CLI calibrates the Arrow file
+with 1 and 2 threads, then navcal.spark.calibrate reads the Parquet file with
 spark.read.parquet on local[1] and local[2]. Prints one Markdown table row per case. Needs the
 release CLI and `maturin develop --release` for representative times; PYSPARK_PYTHON is set to
 this interpreter.
@@ -44,14 +45,20 @@ def main():
     for rows in sizes:
         d = os.path.join(work, f"rows-{rows}")
         os.makedirs(d, exist_ok=True)
-        camera, csv, parquet = (os.path.join(d, n) for n in ("camera.toml", "obs.csv", "obs.parquet"))
+        camera, csv, parquet, arrow = (
+            os.path.join(d, n) for n in ("camera.toml", "obs.csv", "obs.parquet", "obs.arrow")
+        )
         if not os.path.exists(parquet):
+            import pyarrow.csv as pacsv
+            import pyarrow.parquet as pq
+
             subprocess.run([exe, "bench", "--generate", d, "--rows", str(rows)], check=True, capture_output=True)
-            subprocess.run([exe, "convert", csv, parquet], check=True, capture_output=True)
+            subprocess.run([exe, "convert", csv, arrow], check=True, capture_output=True)
+            pq.write_table(pacsv.read_csv(csv), parquet, row_group_size=1 << 20)
             os.remove(csv)
         ref = None
         for threads in (1, 2):
-            wall, passes, doc = cli(exe, camera, parquet, threads, os.path.join(d, "cli.json"))
+            wall, passes, doc = cli(exe, camera, arrow, threads, os.path.join(d, "cli.json"))
             ref = ref or doc
             print(f"| {rows:.0e} | CLI --threads {threads} | {wall:.2f} | {passes} (+2 screening) | "
                   f"{wall / (passes + 2):.3f} | — | — | — |", flush=True)

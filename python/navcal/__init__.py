@@ -216,6 +216,7 @@ def calibrate(
     skip_bad_rows=False,
     spill=True,
     allow_unconverged=False,
+    max_iterations=None,
 ):
     """Calibrate a camera from identified stars, as ``navcal calibrate`` does (docs/spec.md
     §9: the arguments are its flags, same names, same defaults, same checks).
@@ -223,7 +224,8 @@ def calibrate(
     ``obs``: a path (CSV or Arrow IPC), a pandas DataFrame, a pyarrow Table/RecordBatch or a
     dict of numpy arrays. ``camera``: a camera TOML path, or a dict of its structure.
     ``degree`` defaults to 3 for the models that take one. ``robust`` is none | huber |
-    cauchy | clip. ``from_``: an earlier calibration file to start from.
+    cauchy | clip. ``from_``: an earlier calibration file to start from. ``max_iterations``:
+    the solver's iteration cap per stage (default: the solver's own, 50 for Gauss-Newton).
 
     Raises :class:`InputError` (bad data, naming file/line/column), :class:`ConfigError`,
     :class:`SolveError`, or :class:`NotConverged` (carrying the verdict and the result)
@@ -246,6 +248,7 @@ def calibrate(
         skip_bad_rows=skip_bad_rows,
         spill=spill,
         allow_unconverged=allow_unconverged,
+        max_iterations=max_iterations,
         **_camera_args(camera),
     )
     if from_ is not None:

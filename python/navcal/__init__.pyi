@@ -78,6 +78,7 @@ def calibrate(
     skip_bad_rows: bool = False,
     spill: bool = True,
     allow_unconverged: bool = False,
+    max_iterations: Optional[int] = None,
 ) -> Calibration: ...
 
 class Accumulator:

@@ -88,6 +88,7 @@ def calibrate(
     free=(),
     from_=None,
     allow_unconverged=False,
+    max_iterations=None,
     depth=2,
     origin="<Spark DataFrame>",
     _task_hook=None,
@@ -124,6 +125,7 @@ def calibrate(
         robust_k=robust_k,
         fix=[fix] if isinstance(fix, str) else list(fix),
         free=[free] if isinstance(free, str) else list(free),
+        max_iterations=max_iterations,
     )
     used = [c for c in df.columns if c in REQUIRED_COLUMNS + VELOCITY_COLUMNS]
     missing = [c for c in REQUIRED_COLUMNS if c not in used]

@@ -46,6 +46,8 @@ struct JobSpec {
     robust_k: Option<f64>,
     fix: Vec<String>,
     free: Vec<String>,
+    #[serde(default)]
+    max_iterations: Option<usize>,
     camera_toml: String,
     camera_origin: String,
     from_json: Option<String>,
@@ -66,6 +68,7 @@ impl JobSpec {
             fix: self.fix.clone(),
             free: self.free.clone(),
             threads: 1,
+            max_iterations: self.max_iterations,
         }
     }
 
@@ -267,7 +270,7 @@ impl Job {
     #[new]
     #[pyo3(signature = (*, camera_toml, camera_origin, from_json=None, scheme, model,
         degree=None, solver, centroid_sigma_px=None, attitude_sigma_arcsec=None, robust,
-        robust_k=None, fix=Vec::new(), free=Vec::new()))]
+        robust_k=None, fix=Vec::new(), free=Vec::new(), max_iterations=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         camera_toml: String,
@@ -283,6 +286,7 @@ impl Job {
         robust_k: Option<f64>,
         fix: Vec<String>,
         free: Vec<String>,
+        max_iterations: Option<usize>,
     ) -> PyResult<Self> {
         Self::from_spec(JobSpec {
             scheme,
@@ -295,6 +299,7 @@ impl Job {
             robust_k,
             fix,
             free,
+            max_iterations,
             camera_toml,
             camera_origin,
             from_json,

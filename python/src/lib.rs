@@ -382,7 +382,7 @@ impl CalibrationCore {
 #[pyo3(signature = (*, obs_path=None, obs_columns=None, origin, camera_path=None,
     camera_json=None, from_path=None, scheme, model, degree=None, solver, centroid_sigma_px=None,
     attitude_sigma_arcsec=None, robust, robust_k=None, fix=Vec::new(), free=Vec::new(),
-    threads=0, skip_bad_rows=false, spill=true, allow_unconverged=false))]
+    threads=0, skip_bad_rows=false, spill=true, allow_unconverged=false, max_iterations=None))]
 #[allow(clippy::too_many_arguments)]
 fn calibrate(
     py: Python<'_>,
@@ -406,6 +406,7 @@ fn calibrate(
     skip_bad_rows: bool,
     spill: bool,
     allow_unconverged: bool,
+    max_iterations: Option<usize>,
 ) -> PyResult<CalibrationCore> {
     let request = CalibrationRequest {
         scheme,
@@ -421,6 +422,7 @@ fn calibrate(
         fix,
         free,
         threads,
+        max_iterations,
     };
     request.checked().map_err(|e| pipeline_error(&e, None))?;
     let camera = read_camera(camera_path, camera_json.as_deref())?;

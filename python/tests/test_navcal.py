@@ -255,3 +255,19 @@ def test_accumulator_passes_converge_to_calibrate(sim):
         cov_sd.update({n: math.sqrt(cov[i, i]) for i, n in enumerate(names)})
     for name, got, want in zip(acc.parameters, x, target):
         assert abs(got - want) <= 1e-6 * cov_sd[name], f"{name}: {got} vs {want}"
+
+
+def test_iteration_cap_raises_not_converged_with_the_result(sim):
+    with pytest.raises(navcal.NotConverged) as e:
+        navcal.calibrate(sim / "obs.csv", sim / "camera.toml", max_iterations=1)
+    err = e.value
+    assert err.verdict["status"] == "not_converged"
+    assert err.verdict["stage"] == "external"
+    stages = err.calibration.summary
+    assert stages[0]["summary"]["iterations"] == 1
+    # allow_unconverged returns the same calibration instead of raising.
+    cal = navcal.calibrate(sim / "obs.csv", sim / "camera.toml", max_iterations=1,
+                           allow_unconverged=True)
+    assert cal.to_json() == err.calibration.to_json()
+    with pytest.raises(navcal.ConfigError, match="at least 1"):
+        navcal.calibrate(sim / "obs.csv", sim / "camera.toml", max_iterations=0)

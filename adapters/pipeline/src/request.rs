@@ -43,6 +43,9 @@ pub struct CalibrationRequest {
     pub free: Vec<String>,
     /// Threads that fold each pass (0: one per core).
     pub threads: usize,
+    /// The solver's iteration cap per stage (its `max_iterations`); None keeps its default.
+    /// The Python package's `max_iterations=`; the CLI sets it from a solver config.
+    pub max_iterations: Option<usize>,
 }
 
 impl Default for CalibrationRequest {
@@ -61,6 +64,7 @@ impl Default for CalibrationRequest {
             fix: Vec::new(),
             free: Vec::new(),
             threads: 0,
+            max_iterations: None,
         }
     }
 }
@@ -158,7 +162,10 @@ impl CalibrationRequest {
         let cfg = CalibrateConfig {
             scheme,
             model,
-            solver: solver_by_name(&self.solver)?,
+            solver: match self.max_iterations {
+                Some(n) => with_max_iterations(solver_by_name(&self.solver)?, n)?,
+                None => solver_by_name(&self.solver)?,
+            },
             centroid_sigma_px: self.centroid_sigma_px,
             centroid_sigma_from_file: self.centroid_sigma_from_file,
             attitude_sigma_arcsec: self.attitude_sigma_arcsec,
@@ -175,6 +182,38 @@ impl CalibrationRequest {
             threads: self.threads,
         })
     }
+}
+
+/// `solver` with its iteration cap set to `n`. Every solver's config names its cap
+/// `max_iterations`; the config is changed through its serialised form (the solvers are
+/// typetag objects), so a new solver needs nothing here.
+fn with_max_iterations(
+    solver: Box<dyn navcal_estimator::Solver>,
+    n: usize,
+) -> Result<Box<dyn navcal_estimator::Solver>, PipelineError> {
+    if n == 0 {
+        return Err(config("max_iterations must be at least 1".into()));
+    }
+    let mut v = serde_json::to_value(&solver).map_err(|e| config(format!("solver config: {e}")))?;
+    fn set(v: &mut serde_json::Value, n: usize) -> bool {
+        match v {
+            serde_json::Value::Object(m) => {
+                if let Some(slot) = m.get_mut("max_iterations") {
+                    *slot = n.into();
+                    return true;
+                }
+                m.values_mut().any(|c| set(c, n))
+            }
+            _ => false,
+        }
+    }
+    if !set(&mut v, n) {
+        return Err(config(format!(
+            "solver `{}` has no iteration cap to set",
+            solver.name()
+        )));
+    }
+    serde_json::from_value(v).map_err(|e| config(format!("solver config: {e}")))
 }
 
 /// A checked request with its starting point: what [`Prepared::run`] solves from.
