@@ -33,6 +33,15 @@ __all__ = [
 ]
 __version__ = _navcal.__version__
 
+
+def __getattr__(name):
+    # navcal.spark needs pyarrow (and pyspark to run): imported on first use only.
+    if name == "spark":
+        import importlib
+
+        return importlib.import_module("navcal.spark")
+    raise AttributeError(f"module 'navcal' has no attribute {name!r}")
+
 REQUIRED_COLUMNS = ("image", "q0", "q1", "q2", "q3", "s", "l", "ra_deg", "dec_deg")
 VELOCITY_COLUMNS = ("vx_kms", "vy_kms", "vz_kms")
 # Read when present: what a parameter's dependence is evaluated at (docs/spec.md §15).
@@ -209,6 +218,7 @@ def calibrate(
     skip_bad_rows=False,
     spill=True,
     allow_unconverged=False,
+    max_iterations=None,
 ):
     """Calibrate a camera from identified stars, as ``navcal calibrate`` does (docs/spec.md
     §9: the arguments are its flags, same names, same defaults, same checks).
@@ -216,7 +226,8 @@ def calibrate(
     ``obs``: a path (CSV or Arrow IPC), a pandas DataFrame, a pyarrow Table/RecordBatch or a
     dict of numpy arrays. ``camera``: a camera TOML path, or a dict of its structure.
     ``degree`` defaults to 3 for the models that take one. ``robust`` is none | huber |
-    cauchy | clip. ``from_``: an earlier calibration file to start from.
+    cauchy | clip. ``from_``: an earlier calibration file to start from. ``max_iterations``:
+    the solver's iteration cap per stage (default: the solver's own, 50 for Gauss-Newton).
 
     Raises :class:`InputError` (bad data, naming file/line/column), :class:`ConfigError`,
     :class:`SolveError`, or :class:`NotConverged` (carrying the verdict and the result)
@@ -239,6 +250,7 @@ def calibrate(
         skip_bad_rows=skip_bad_rows,
         spill=spill,
         allow_unconverged=allow_unconverged,
+        max_iterations=max_iterations,
         **_camera_args(camera),
     )
     if from_ is not None:
