@@ -30,7 +30,7 @@ cd "$(dirname "$0")/.."
 # the two real night-sky images identified against Hipparcos and calibrated.
 CATALOG_TESTS=(-p navcal-catalogs --test catalogs)
 REAL_IMAGE_TESTS=(-p navcal --test real_images)
-# Lost in space (issue 13): the two real images solved with no attitude prior, against Hipparcos.
+# Lost in space: the two real images solved with no attitude prior, against Hipparcos.
 REAL_LIS_TESTS=(-p navcal --test real_lost_in_space)
 
 skipped=()
@@ -46,7 +46,7 @@ fi
 
 cargo test --workspace
 cargo test -p navcal --test examples -- --ignored
-# Lost in space (issue 13): 10 000 projected fields of 5–20° (~1 min) and the narrow-field
+# Lost in space: 10 000 projected fields of 5–20° (~1 min) and the narrow-field
 # solve-rate sweep, on the synthetic catalog.
 cargo test -p navcal-lis --test lis -- --ignored
 

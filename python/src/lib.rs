@@ -1,4 +1,4 @@
-//! The native half of the Python package `navcal` (issue 14): `navcal._navcal`, wrapped by the
+//! The native half of the Python package `navcal`: `navcal._navcal`, wrapped by the
 //! pure-Python `python/navcal/__init__.py`. It owns no algorithm: a calibration is the
 //! pipeline's request (`navcal_pipeline::request`, the flags of docs/spec.md §9), observations
 //! are read by navcal-io (files, or borrowed numpy columns: `observations::columns`), lines

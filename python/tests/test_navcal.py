@@ -1,4 +1,4 @@
-"""The Python package against the CLI on the same data (issue 14): same calibration JSON to
+"""The Python package against the CLI on the same data: same calibration JSON to
 1e-12 relative for every kind of observation input, the same error messages, round trips,
 and the streaming accumulator against one fold and against ``calibrate``."""
 

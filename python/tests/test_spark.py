@@ -1,4 +1,4 @@
-"""navcal.spark against the single-process CLI on the same rows (issue 14): the same JSON to
+"""navcal.spark against the single-process CLI on the same rows: the same JSON to
 1e-10 relative — plain, per-image attitude term, robust loss — on a local Spark
 (``local[2,2]``: two cores, a failed task tried twice); the attitude term's partition check
 raises instead of answering wrongly; a task that fails once is retried and the result is

@@ -1,4 +1,4 @@
-//! `navcal experiment images` (docs/images.md "End to end"; issue 12 §5): the paper's
+//! `navcal experiment images` (docs/images.md "End to end"): the paper's
 //! scenario rendered as star images, the whole front half run on them (extract, identify),
 //! and the calibration from the images set beside the calibration from the simulation's
 //! star list with the same centroid errors — the same images, attitudes and stars, each
