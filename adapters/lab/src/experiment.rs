@@ -287,37 +287,7 @@ pub struct RunOutcome {
 pub fn run_config(cfg: &RunConfig, catalog: &dyn Catalog) -> Result<RunOutcome, ExperimentError> {
     let sim = simulate(&cfg.scenario, catalog)?;
     let obs = sim.calibration_observations();
-    let check = sim.check_observations();
-    let ground = sim.truth.ground;
-    let truth_cam = sim.truth.true_camera.clone();
-    let true_m = sim.truth.true_mounting();
-    let mounting0 = match cfg.calibration.start {
-        Start::Ground => ground.mounting(),
-        Start::TrueExternal => true_m,
-    };
-    let cal = cfg.calibration.config();
-    let camera0 = starting_camera(ground.model().as_ref(), cal.model).map_err(|source| {
-        ExperimentError::Calibration {
-            id: cfg.name.clone(),
-            source,
-        }
-    })?;
-    let judge = Judge {
-        camera: &truth_cam,
-        mounting: true_m,
-        check: &check,
-        ifov_rad: ground.ifov_rad(),
-    };
-    let (result, run) = calibrate_and_evaluate(
-        &cfg.name,
-        &cfg.name,
-        &obs,
-        &mounting0,
-        camera0.as_ref(),
-        &cal,
-        &judge,
-        cfg.curve,
-    )?;
+    let (result, run) = calibrate_scenario(cfg, &sim, &obs)?;
     Ok(RunOutcome {
         simulation: sim,
         result,
@@ -350,9 +320,25 @@ pub fn run_images(
     let front = crate::images::run_front_half(section, &cfg.scenario, catalog, out, progress)?;
     progress("calibrating", 0, 1);
     let sim = simulate(&cfg.scenario, catalog)?;
+    let (result, run) = calibrate_scenario(cfg, &sim, &front.observations)?;
+    progress("calibrating", 1, 1);
+    Ok(ImagesRunOutcome {
+        front_half: front,
+        result,
+        run,
+    })
+}
+
+/// Calibrates `obs` as `cfg` says, from the scenario's ground camera (or the true mounting),
+/// and evaluates against the simulation's truth and check stars: the part `run` shares with
+/// and without images.
+fn calibrate_scenario(
+    cfg: &RunConfig,
+    sim: &Simulation,
+    obs: &[Observation],
+) -> Result<(Evaluated, CalibrationRun), ExperimentError> {
     let check = sim.check_observations();
-    let ground = sim.truth.ground;
-    let truth_cam = sim.truth.true_camera.clone();
+    let ground = &sim.truth.ground;
     let true_m = sim.truth.true_mounting();
     let mounting0 = match cfg.calibration.start {
         Start::Ground => ground.mounting(),
@@ -366,27 +352,21 @@ pub fn run_images(
         }
     })?;
     let judge = Judge {
-        camera: &truth_cam,
+        camera: &sim.truth.true_camera,
         mounting: true_m,
         check: &check,
         ifov_rad: ground.ifov_rad(),
     };
-    let (result, run) = calibrate_and_evaluate(
+    calibrate_and_evaluate(
         &cfg.name,
         &cfg.name,
-        &front.observations,
+        obs,
         &mounting0,
         camera0.as_ref(),
         &cal,
         &judge,
         cfg.curve,
-    )?;
-    progress("calibrating", 1, 1);
-    Ok(ImagesRunOutcome {
-        front_half: front,
-        result,
-        run,
-    })
+    )
 }
 
 /// The `experiment paper` config (docs/experiments/paper.toml).
