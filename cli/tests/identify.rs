@@ -6,48 +6,13 @@
 
 use std::collections::HashMap;
 use std::path::Path;
-use std::process::{Command, Output};
 
 use navcal_io::camera_file::CameraFile;
 use navcal_models::frames::exp_so3;
 use navcal_models::Mounting;
 
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_navcal"))
-        .args(args)
-        .output()
-        .expect("navcal runs")
-}
-
-fn ok(args: &[&str]) -> Output {
-    let o = run(args);
-    assert!(
-        o.status.success(),
-        "navcal {args:?} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-/// Rows of a CSV file as name → text maps.
-fn csv_rows(p: &Path) -> Vec<HashMap<String, String>> {
-    let text = std::fs::read_to_string(p).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
-    lines
-        .map(|l| {
-            header
-                .iter()
-                .cloned()
-                .zip(l.split(',').map(String::from))
-                .collect()
-        })
-        .collect()
-}
+mod common;
+use common::{csv_rows, ok, s};
 
 fn focal_plane_rms(calib: &Path, sim: &Path) -> f64 {
     let o = ok(&[

@@ -7,8 +7,6 @@
 //! error naming the file.
 
 use std::collections::HashMap;
-use std::path::Path;
-use std::process::{Command, Output};
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use navcal_catalogs::{Catalog, SyntheticCatalog};
@@ -18,46 +16,13 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, UnitSphere};
 
+mod common;
+use common::{csv_rows, ok, run, s};
+
 const CATALOG: &str = "synthetic:2016:112000:9";
 const TRUE_FOCAL_MM: f64 = 33.6;
 const STATED_FOCAL_MM: f64 = 36.0;
 const PITCH_MM: f64 = 0.0069;
-
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_navcal"))
-        .args(args)
-        .output()
-        .expect("navcal runs")
-}
-
-fn ok(args: &[&str]) -> Output {
-    let o = run(args);
-    assert!(
-        o.status.success(),
-        "navcal {args:?} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-fn csv_rows(p: &Path) -> Vec<HashMap<String, String>> {
-    let text = std::fs::read_to_string(p).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
-    lines
-        .map(|l| {
-            header
-                .iter()
-                .cloned()
-                .zip(l.split(',').map(String::from))
-                .collect()
-        })
-        .collect()
-}
 
 fn camera_toml(focal_mm: f64) -> String {
     format!(

@@ -20,8 +20,11 @@
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+
 use std::sync::OnceLock;
+
+mod common;
+use common::{csv_rows, num, ok, s};
 
 const DATA: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
@@ -31,27 +34,6 @@ const IMAGES: [&str; 2] = ["Alt40_Azi-135.tiff", "Alt60_Azi-135.tiff"];
 /// The detector's size, pixels (the camera file's).
 const WIDTH_PX: f64 = 1024.0;
 const HEIGHT_PX: f64 = 768.0;
-
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_navcal"))
-        .args(args)
-        .output()
-        .expect("navcal runs")
-}
-
-fn ok(args: &[&str]) -> Output {
-    let o = run(args);
-    assert!(
-        o.status.success(),
-        "navcal {args:?} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 fn data(name: &str) -> PathBuf {
     Path::new(DATA).join(name)
@@ -65,28 +47,6 @@ fn hip2_file() -> PathBuf {
              first (bash scripts/test.sh does)"
         ),
     }
-}
-
-/// Rows of a CSV file as name → text maps.
-fn csv_rows(p: &Path) -> Vec<HashMap<String, String>> {
-    let text = std::fs::read_to_string(p).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
-    lines
-        .map(|l| {
-            header
-                .iter()
-                .cloned()
-                .zip(l.split(',').map(String::from))
-                .collect()
-        })
-        .collect()
-}
-
-fn num(row: &HashMap<String, String>, key: &str) -> f64 {
-    row[key]
-        .parse()
-        .unwrap_or_else(|e| panic!("{key} = {:?}: {e}", row[key]))
 }
 
 /// The front half, run once for all the tests: stars, and identifications down to

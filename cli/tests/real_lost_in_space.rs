@@ -11,53 +11,18 @@
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use nalgebra::{Rotation3, Vector3};
 use navcal_models::frames::Attitude;
+
+mod common;
+use common::{csv_rows, num, ok, s};
 
 const DATA: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/../adapters/images/tests/data/real"
 );
 const IMAGES: [&str; 2] = ["Alt40_Azi-135.tiff", "Alt60_Azi-135.tiff"];
-
-fn ok(args: &[&str]) -> Output {
-    let o = Command::new(env!("CARGO_BIN_EXE_navcal"))
-        .args(args)
-        .output()
-        .expect("navcal runs");
-    assert!(
-        o.status.success(),
-        "navcal {args:?} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-fn csv_rows(p: &Path) -> Vec<HashMap<String, String>> {
-    let text = std::fs::read_to_string(p).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
-    lines
-        .map(|l| {
-            header
-                .iter()
-                .cloned()
-                .zip(l.split(',').map(String::from))
-                .collect()
-        })
-        .collect()
-}
-
-fn num(r: &HashMap<String, String>, k: &str) -> f64 {
-    r[k].parse()
-        .unwrap_or_else(|e| panic!("{k} = {:?}: {e}", r[k]))
-}
 
 fn hip2_file() -> PathBuf {
     match std::env::var_os("NAVCAL_HIP2_FILE") {
