@@ -26,12 +26,15 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-# The crates and test targets that hold the real-catalog tests: the catalogs themselves, and
-# the two real night-sky images identified against Hipparcos and calibrated.
-CATALOG_TESTS=(-p navcal-catalogs --test catalogs)
-REAL_IMAGE_TESTS=(-p navcal --test real_images)
+# The test targets that hold the real-catalog tests: the catalogs themselves (navcal-catalogs),
+# and the two real night-sky images identified against Hipparcos and calibrated (the CLI).
+# Each is selected by its target name across the workspace rather than with `-p CRATE`: `-p`
+# resolves the features of that crate alone, which differ from the workspace's, so every
+# `-p` run would rebuild the dependency tree (minutes each); the names are unique.
+CATALOG_TESTS=(--workspace --test catalogs)
+REAL_IMAGE_TESTS=(--workspace --test real_images)
 # Lost in space: the two real images solved with no attitude prior, against Hipparcos.
-REAL_LIS_TESTS=(-p navcal --test real_lost_in_space)
+REAL_LIS_TESTS=(--workspace --test real_lost_in_space)
 
 skipped=()
 reasons=()
@@ -45,10 +48,10 @@ elif [[ "${NAVCAL_REQUIRE_CATALOGS:-}" == "1" ]]; then
 fi
 
 cargo test --workspace
-cargo test -p navcal --test examples -- --ignored
+cargo test --workspace --test examples -- --ignored
 # Lost in space: 10 000 projected fields of 5–20° (~1 min) and the narrow-field
 # solve-rate sweep, on the synthetic catalog.
-cargo test -p navcal-lis --test lis -- --ignored
+cargo test --workspace --test lis -- --ignored
 
 if [[ $catalogs == 1 ]]; then
     cargo test "${CATALOG_TESTS[@]}" -- --ignored
