@@ -3,31 +3,10 @@
 //! parameter in the unit the calibration file holds it in (the strict model's φ, ω, κ in
 //! degrees).
 
+mod common;
+use common::{exits_with, s, stderr};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_navcal"))
-        .args(args)
-        .output()
-        .expect("navcal runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-/// Exit status `code`, and stderr mentions every one of `needles`.
-fn exits_with(args: &[&str], code: i32, needles: &[&str]) -> String {
-    let o = run(args);
-    let err = String::from_utf8_lossy(&o.stderr).to_string();
-    assert_eq!(o.status.code(), Some(code), "navcal {args:?}: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    for n in needles {
-        assert!(err.contains(n), "stderr of {args:?} lacks {n:?}:\n{err}");
-    }
-    err
-}
 
 /// A noisy simulation of `images` images (seeded) in `dir/sim`.
 fn simulate(dir: &Path, images: usize) -> PathBuf {
@@ -97,7 +76,11 @@ fn attitude_out_writes_the_corrections_and_needs_the_attitude_sigma() {
 
     let mut args = base.to_vec();
     args.extend(["--centroid-sigma-px", "0.3", "--attitude-sigma-arcsec", "3"]);
-    let err = exits_with(&args, 0, &["wrote the attitude corrections of "]);
+    let err = stderr(&exits_with(
+        &args,
+        0,
+        &["wrote the attitude corrections of "],
+    ));
     let text = std::fs::read_to_string(&att).unwrap();
     assert!(text.starts_with("image,q0,q1,q2,q3,dx_arcsec,dy_arcsec,dz_arcsec,sigma_x_arcsec,sigma_y_arcsec,sigma_z_arcsec,rows\n"));
     let rows = navcal_io::attitude_file::read(&att).unwrap();
@@ -148,7 +131,7 @@ fn strict_parameters_are_printed_in_the_calibration_files_degrees() {
     let tmp = tempfile::tempdir().unwrap();
     let sim = simulate(tmp.path(), 200);
     let calib = tmp.path().join("strict.json");
-    let err = exits_with(
+    let err = stderr(&exits_with(
         &[
             "calibrate",
             "--camera",
@@ -162,7 +145,7 @@ fn strict_parameters_are_printed_in_the_calibration_files_degrees() {
         ],
         0,
         &["parameters (value ± formal 1-σ):"],
-    );
+    ));
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&calib).unwrap()).unwrap();
     let formal = json["formal"]["parameters"].as_array().unwrap();

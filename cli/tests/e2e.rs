@@ -3,48 +3,13 @@
 //! and where; a calibration JSON round-trips; `--checkpoint` resumes after a kill to the
 //! identical result.
 
+mod common;
+use common::{fails_with, navcal, ok, s};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use navcal_io::calib_file::Calibration;
 use navcal_sim::simulate::Truth;
-
-fn navcal() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_navcal"))
-}
-
-fn run(args: &[&str]) -> Output {
-    navcal().args(args).output().expect("navcal runs")
-}
-
-fn ok(args: &[&str]) -> Output {
-    let o = run(args);
-    assert!(
-        o.status.success(),
-        "navcal {args:?} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
-}
-
-/// Exit non-zero, no panic, and stderr mentions every `needles`.
-fn fails_with(args: &[&str], needles: &[&str]) {
-    let o = run(args);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "navcal {args:?} should fail");
-    assert_eq!(o.status.code(), Some(1), "exit code for {args:?}: {err}");
-    assert!(
-        !err.contains("panicked") && !err.contains("internal error"),
-        "{err}"
-    );
-    for n in needles {
-        assert!(err.contains(n), "stderr of {args:?} lacks {n:?}:\n{err}");
-    }
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 /// A small scenario (few images, small catalog: fast) written to `dir`.
 fn small_scenario(dir: &Path, images: usize, noise: bool) -> PathBuf {

@@ -2,8 +2,10 @@
 //! gives their rows in STARS.csv and exit 0; a bad file is exit 1 naming it; in a directory
 //! a bad image is reported and skipped while the others are extracted.
 
+mod common;
+use common::{run, stderr};
+
 use std::path::Path;
-use std::process::{Command, Output};
 
 use navcal_images::extract::psf::pixel_fraction;
 use navcal_images::extract::read_stars;
@@ -11,17 +13,6 @@ use navcal_images::formats::{write_image, Format, SampleType, WriteOptions};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_navcal"))
-        .args(args)
-        .output()
-        .expect("navcal runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 const W: usize = 96;
 const H: usize = 80;

@@ -3,45 +3,10 @@
 //! values, the kind of a file given in the wrong place, skipped bad rows, row order, and
 //! outputs that appear only when complete.
 
+mod common;
+use common::{fails_with, ok, s, stderr};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_navcal"))
-        .args(args)
-        .output()
-        .expect("navcal runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn ok(args: &[&str]) -> Output {
-    let o = run(args);
-    assert!(o.status.success(), "navcal {args:?} failed: {}", stderr(&o));
-    o
-}
-
-/// Exit status 1 (an error navcal reports, docs/spec.md §10), no panic, and stderr has every
-/// one of `needles`.
-fn fails_with(args: &[&str], needles: &[&str]) -> String {
-    let o = run(args);
-    let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(1), "exit status of {args:?}: {err}");
-    assert!(
-        !err.contains("panicked") && !err.contains("internal error"),
-        "{err}"
-    );
-    for n in needles {
-        assert!(err.contains(n), "stderr of {args:?} lacks {n:?}:\n{err}");
-    }
-    err
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 /// A small noise-free simulation (40 images) in `dir/sim`.
 fn simulate(dir: &Path) -> PathBuf {

@@ -5,26 +5,10 @@
 //! `bench` without internal target notes, and `bench --peer` failing before measuring when
 //! the peer's Python lacks numpy/scipy.
 
+mod common;
+use common::{navcal, ok, s};
+
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn navcal() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_navcal"))
-}
-
-fn ok(args: &[&str]) -> Output {
-    let o = navcal().args(args).output().expect("navcal runs");
-    assert!(
-        o.status.success(),
-        "navcal {args:?} failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 /// A noisy simulation (0.3 px centroids, 3" attitude) of `images` images in `dir/sim`.
 fn simulate(dir: &Path, images: usize) -> (std::path::PathBuf, String) {

@@ -6,35 +6,14 @@
 //! residual RMS is ≈ 1; a row without σ and no fallback is an error naming its line; the
 //! JSON's options record the choice.
 
+mod common;
+use common::{exits_with, s};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
-
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_navcal"))
-        .args(args)
-        .output()
-        .expect("navcal runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-/// Exit status `code`, and stderr mentions every one of `needles`.
-fn exits_with(args: &[&str], code: i32, needles: &[&str]) -> Output {
-    let o = run(args);
-    let err = String::from_utf8_lossy(&o.stderr).to_string();
-    assert_eq!(o.status.code(), Some(code), "navcal {args:?}: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    for n in needles {
-        assert!(err.contains(n), "stderr of {args:?} lacks {n:?}:\n{err}");
-    }
-    o
-}
 
 /// A simulation with exact centroids and attitudes (seeded) in `dir/sim`.
 fn simulate(dir: &Path, images: usize) -> PathBuf {

@@ -4,33 +4,12 @@
 //! free sets, rows that cannot be evaluated are excluded under a robust loss and named by
 //! line without one, and a plain least-squares solve that absorbed outliers says so.
 
+mod common;
+use common::{exits_with, s, stderr};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use navcal_io::calib_file::Calibration;
-
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_navcal"))
-        .args(args)
-        .output()
-        .expect("navcal runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-/// Exit status `code`, and stderr mentions every one of `needles`.
-fn exits_with(args: &[&str], code: i32, needles: &[&str]) -> String {
-    let o = run(args);
-    let err = String::from_utf8_lossy(&o.stderr).to_string();
-    assert_eq!(o.status.code(), Some(code), "navcal {args:?}: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    for n in needles {
-        assert!(err.contains(n), "stderr of {args:?} lacks {n:?}:\n{err}");
-    }
-    err
-}
 
 /// A noisy simulation of `images` images (seeded) in `dir/sim`.
 fn simulate(dir: &Path, images: usize) -> PathBuf {
@@ -270,6 +249,6 @@ fn plain_least_squares_warns_when_many_rows_sit_beyond_5_sigma() {
         "--out",
         s(&out),
     ];
-    let err = exits_with(&clean, 0, &[]);
+    let err = stderr(&exits_with(&clean, 0, &[]));
     assert!(!err.contains("warning"), "{err}");
 }

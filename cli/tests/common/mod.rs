@@ -1,17 +1,45 @@
-//! Helpers the identification tests share: running the binary, and reading the CSV files it
-//! writes. Each test file uses a part of them, hence the `dead_code` allowance.
+//! Helpers the CLI's tests share: running the binary, checking how it exits, and reading the
+//! CSV files it writes. Each test file uses a part of them, hence the `dead_code` allowance.
 #![allow(dead_code)]
 
 use std::collections::HashMap;
 use std::path::Path;
 use std::process::{Command, Output};
 
+/// The `navcal` binary under test, as a command to add arguments to.
+pub fn navcal() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_navcal"))
+}
+
 /// Runs the `navcal` binary under test.
 pub fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_navcal"))
-        .args(args)
-        .output()
-        .expect("navcal runs")
+    navcal().args(args).output().expect("navcal runs")
+}
+
+/// A run's standard error, as text.
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Exit status `code`, no panic or internal error, and stderr mentions every one of
+/// `needles` (the exit codes of docs/spec.md §10).
+pub fn exits_with(args: &[&str], code: i32, needles: &[&str]) -> Output {
+    let o = run(args);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(code), "navcal {args:?}: {err}");
+    assert!(
+        !err.contains("panicked") && !err.contains("internal error"),
+        "{err}"
+    );
+    for n in needles {
+        assert!(err.contains(n), "stderr of {args:?} lacks {n:?}:\n{err}");
+    }
+    o
+}
+
+/// An error navcal reports (exit status 1) mentioning every one of `needles`; its stderr.
+pub fn fails_with(args: &[&str], needles: &[&str]) -> String {
+    stderr(&exits_with(args, 1, needles))
 }
 
 /// Runs it and asserts success, with its stderr in the message.
