@@ -85,13 +85,14 @@ def main():
         )
         if not os.path.exists(parquet):
             block = min(rows, BLOCK_ROWS)
-            writer = None
+            writer, part = None, parquet + ".part"  # renamed when whole: a killed run leaves no "done" file
             for k in range(rows // block):
                 subprocess.run([exe, "bench", "--generate", d, "--rows", str(block), "--seed", str(6 + k)],
                                check=True, capture_output=True)
-                writer = csv_to_parquet(csv, parquet, writer, image_offset=k * BLOCK_ROWS)
+                writer = csv_to_parquet(csv, part, writer, image_offset=k * BLOCK_ROWS)
                 os.remove(csv)
             writer.close()
+            os.rename(part, parquet)
         ref = None
         for threads in (1, 2):
             wall, passes, doc = cli(exe, camera, parquet, threads, os.path.join(d, "cli.json"))
