@@ -96,6 +96,21 @@ def _camera_args(camera):
     return {"camera_path": os.fspath(camera)}
 
 
+def _camera_text(camera):
+    """The camera file's text and the name errors give it (a dict becomes the TOML of its
+    structure): what an accumulator or a Spark job carries, so whoever folds it needs no
+    access to the file."""
+    args = _camera_args(camera)
+    if "camera_json" in args:
+        return _navcal.camera_dict_to_toml(args["camera_json"]), "<camera dict>"
+    path = args["camera_path"]
+    try:
+        with open(path, encoding="utf-8") as f:
+            return f.read(), path
+    except OSError as e:
+        raise InputError(f"{path}: {e.strerror}") from None
+
+
 class Calibration:
     """A calibration (docs/spec.md §8.4): the result of :func:`calibrate`, or read with
     :meth:`from_json` / :meth:`read`. Its JSON is the CLI's calibration file."""
@@ -123,14 +138,26 @@ class Calibration:
         with open(path, "w", encoding="utf-8") as f:
             f.write(self.to_json())
 
-    def los(self, s, l, frame="adcs", q=None):
+    def los(self, s, l, frame="adcs", q=None, t=None, temp_c=None):
         """Unit lines of sight (n × 3) of pixels ``(s, l)`` (eq. 13): in the ADCS frame, or
-        with ``frame="inertial"`` for the attitudes ``q`` (n × 4, scalar first)."""
+        with ``frame="inertial"`` for the attitudes ``q`` (n × 4, scalar first).
+
+        A calibration whose parameters depend on temperature and time (docs/spec.md §15,
+        :attr:`dependence`) is evaluated at ``t`` (seconds) and ``temp_c`` (°C), each a
+        scalar (every pixel) or n values, as ``navcal los --t/--temp-c`` (or the pixels
+        file's columns) does; a condition the dependence needs and that is not given raises
+        :class:`InputError`. A calibration without a dependence ignores them."""
         s = np.ascontiguousarray(np.atleast_1d(s), dtype=np.float64)
         l = np.ascontiguousarray(np.atleast_1d(l), dtype=np.float64)
         if q is not None:
             q = np.ascontiguousarray(np.atleast_2d(q), dtype=np.float64)
-        return self._core.los(s, l, frame, q)
+
+        def condition(v):
+            if v is None:
+                return None
+            return np.ascontiguousarray(np.broadcast_to(np.asarray(v, np.float64), s.shape))
+
+        return self._core.los(s, l, frame, q, condition(t), condition(temp_c))
 
     @property
     def external(self):
@@ -166,6 +193,25 @@ class Calibration:
     def flagged(self):
         """Rows a robust loss down-weighted or that could not be evaluated."""
         return list(self._doc.get("flagged", []))
+
+    @property
+    def x(self):
+        """The calibration as a parameter vector (numpy: mounting angles in radians, the
+        internal parameters, the dependences' coefficients; names in :attr:`parameters`):
+        the vector :class:`Accumulator` works with (``Accumulator(..., x=cal.x)``)."""
+        return np.asarray(self._core.parameter_vector()[1])
+
+    @property
+    def parameters(self):
+        """The names of :attr:`x`'s entries."""
+        return list(self._core.parameter_vector()[0])
+
+    @property
+    def dependence(self):
+        """The parameters' dependences on temperature and time (docs/spec.md §15):
+        ``{"terms": {key: basis}, "coefficients": [{"name", "unit", "value"}, ...]}``, or
+        None for constant parameters."""
+        return self._doc.get("dependence")
 
     @property
     def input(self):
@@ -265,16 +311,31 @@ def calibrate(
 
 
 class Accumulator:
-    """One Gauss-Newton pass of one stage at one parameter point, streamed: :meth:`fold`
-    batches (a pyarrow RecordBatch/Table, a DataFrame or a dict of numpy arrays), :meth:`merge`
-    accumulators folded elsewhere (they pickle, or :meth:`to_bytes`), then :meth:`solve` for
-    the step and the new parameters; :meth:`at` gives the next pass's empty accumulator. The
-    same normal equations and step as :func:`calibrate`'s Gauss-Newton solver, so a Dask,
-    Ray or Spark user can map-reduce each pass.
+    """One pass of one stage of a calibration, streamed, so a Dask, Ray or Spark user can
+    map-reduce the calibration's passes: :meth:`fold` batches (a pyarrow RecordBatch/Table,
+    a DataFrame or a dict of numpy arrays) into copies of the pass (:meth:`empty`),
+    :meth:`merge` them (accumulators pickle, or :meth:`to_bytes`), then :meth:`step` gives
+    the next pass. The arguments are :func:`calibrate`'s (robust losses, the per-image
+    attitude term and a camera with a ``[dependence]`` included); the folds, merges and
+    steps are those of :func:`calibrate`'s Gauss-Newton solver and of
+    :func:`navcal.spark.calibrate`, stopping rule included, so a loop over the passes ends
+    where ``navcal calibrate`` does (docs/python.md, "Map-reduce a pass yourself").
 
-    ``x`` (mounting angles in radians, then the internal parameters; names in
-    :attr:`parameters`) defaults to the start point: the camera file's, or ``calibration``'s.
-    Weighted least squares only (no robust loss, no per-image attitude term).
+    A pass is a ``"normals"`` pass (the normal equations at :attr:`x`) or, under a robust
+    loss, a ``"scale"`` pass (:attr:`pass_kind`): the residuals' robust scale at a new point,
+    which weights the normals pass that follows. What the passes hand on (the robust scale,
+    excluded rows, the iteration count, the cost history of the stopping rule) is carried by
+    the accumulator :meth:`step` returns: always fold the next pass into copies of *that*
+    accumulator. :attr:`converged` says when the stage is done (its :attr:`x` is the
+    solution); :meth:`next_stage` starts the scheme's next stage there (:attr:`stages`).
+
+    With ``attitude_sigma_arcsec`` every row of an image must be in one batch (the image's
+    attitude error is eliminated from its rows together): a fold or a merge that would see an
+    image a second time raises :class:`InputError` naming it.
+
+    ``x`` (mounting angles in radians, the internal parameters, then the dependences'
+    coefficients; names in :attr:`parameters`) defaults to the start point: the camera
+    file's, or ``calibration``'s.
     """
 
     def __init__(
@@ -287,59 +348,130 @@ class Accumulator:
         model="polynomial",
         degree=None,
         centroid_sigma_px=None,
+        attitude_sigma_arcsec=None,
+        robust="none",
+        robust_k=None,
         fix=(),
         free=(),
+        max_iterations=None,
         _core=None,
     ):
         if _core is not None:
             self._core = _core
             return
-        kw = _camera_args(camera)
+        camera_toml, camera_origin = _camera_text(camera)
+        from_json = None
         if calibration is not None:
-            kw["from_json"] = (
+            from_json = (
                 calibration.to_json() if isinstance(calibration, Calibration) else calibration
             )
         self._core = _navcal.AccumulatorCore(
+            camera_toml=camera_toml,
+            camera_origin=camera_origin,
+            from_json=from_json,
             x=None if x is None else [float(v) for v in x],
             stage=stage,
             scheme=scheme,
             model=model,
             degree=degree,
             centroid_sigma_px=centroid_sigma_px,
+            attitude_sigma_arcsec=attitude_sigma_arcsec,
+            robust="none" if robust is None else robust,
+            robust_k=robust_k,
             fix=[fix] if isinstance(fix, str) else list(fix),
             free=[free] if isinstance(free, str) else list(free),
-            **kw,
+            max_iterations=max_iterations,
         )
 
-    def fold(self, batch):
-        """Folds a batch of observations into this pass."""
+    def fold(self, batch, first_row=0):
+        """Folds a batch of observations into this pass; its rows are numbered (in errors
+        and in the robust loss's lists) from ``first_row``: row ``i`` is line
+        ``first_row + i + 2``, as in a CSV file of all the batches in order."""
         cols, origin = observation_columns(batch)
-        self._core.fold(cols, origin)
+        self._core.fold(cols, origin, int(first_row))
         return self
 
     def merge(self, other):
-        """Adds an accumulator of the same stage and point (folded on other data)."""
+        """Adds an accumulator of the same pass folded over other rows (raises
+        :class:`ConfigError` for another pass, :class:`InputError` when both saw an image
+        under the attitude term)."""
         self._core.merge(other._core)
         return self
 
+    def empty(self):
+        """This pass with nothing folded: what each batch of the pass is folded into."""
+        return Accumulator(None, _core=self._core.empty())
+
     def solve(self):
-        """``{"step", "x", "scaled_step", "cost", "rows"}``: the Gauss-Newton step over the
-        free parameters, the new parameter vector, the largest step in units of the
-        parameters' scales (the solver stops below 1e-9), Σ w r² and the rows folded."""
-        step, x, size, cost, rows = self._core.solve()
-        return {"step": step, "x": x, "scaled_step": size, "cost": cost, "rows": rows}
+        """The Gauss-Newton step of a folded normals pass, without moving on:
+        ``{"step", "x", "scaled_step", "cost", "rows", "converged"}``: the step over the free
+        parameters, the new parameter vector, the largest step in units of the parameters'
+        scales, Σ w r², the residual rows, and whether the solver stops there."""
+        step, x, size, cost, rows, converged = self._core.solve()
+        return {
+            "step": step,
+            "x": x,
+            "scaled_step": size,
+            "cost": cost,
+            "rows": rows,
+            "converged": converged,
+        }
+
+    def step(self):
+        """The next pass, empty (fold the data into copies of it): after a normals pass the
+        next point's (its scale pass under a robust loss), after a scale pass the normals at
+        the same point under the new scale."""
+        return Accumulator(None, _core=self._core.step())
 
     def at(self, x):
-        """An empty accumulator of the same stage at ``x`` (the next pass)."""
+        """This stage started again at ``x``, empty (the robust scale carried)."""
         return Accumulator(None, _core=self._core.at(np.ascontiguousarray(x, dtype=np.float64)))
+
+    def next_stage(self, stage):
+        """The first pass of stage ``stage`` of the same scheme at this point (as the scheme
+        hands its iterate and robust scale from one stage to the next)."""
+        return Accumulator(None, _core=self._core.next_stage(stage))
 
     @property
     def x(self):
+        """The parameter point of this pass (numpy; names in :attr:`parameters`)."""
         return self._core.x
 
     @property
     def stage(self):
         return self._core.stage
+
+    @property
+    def stages(self):
+        """The scheme's stages in order (names for :meth:`next_stage`)."""
+        return self._core.stages
+
+    @property
+    def pass_kind(self):
+        """``"normals"``, or ``"scale"`` (the robust loss's scale pass)."""
+        return self._core.pass_kind
+
+    @property
+    def iteration(self):
+        """Gauss-Newton iterations of this stage done so far."""
+        return self._core.iteration
+
+    @property
+    def max_iterations(self):
+        """The solver's iteration cap per stage (``calibrate`` stops a stage there, not
+        converged)."""
+        return self._core.max_iterations
+
+    @property
+    def converged(self):
+        """Why the stage's solver stopped at :attr:`x` (a message, truthy), or None while
+        it goes on."""
+        return self._core.converged
+
+    @property
+    def robust_sigma(self):
+        """The robust loss's scale in force (whitened units per row), or None."""
+        return self._core.robust_sigma
 
     @property
     def parameters(self):
@@ -351,6 +483,7 @@ class Accumulator:
 
     @property
     def rows(self):
+        """Residual rows folded into this pass."""
         return self._core.rows
 
     def normal_matrix(self):
@@ -360,7 +493,8 @@ class Accumulator:
         return self._core.rhs()
 
     def to_bytes(self):
-        """The accumulator as bytes (exact)."""
+        """The accumulator as bytes (exact; carries the calibration's request, the pass
+        and its robust state)."""
         return self._core.to_bytes()
 
     @classmethod

@@ -26,7 +26,7 @@ import time
 import numpy as np
 import pyarrow as pa
 
-from navcal import _navcal, _camera_args, observation_columns
+from navcal import _navcal, _camera_text, observation_columns
 from navcal import Calibration, InputError, REQUIRED_COLUMNS, VELOCITY_COLUMNS
 
 __all__ = ["calibrate"]
@@ -41,20 +41,6 @@ def _job(data):
         _JOBS.clear()
         job = _JOBS[data] = _navcal.DistributedJob.from_bytes(data)
     return job
-
-
-def _camera_text(camera):
-    """The camera file's text and the name errors give it: a path is read here, on the
-    driver, so the executors need no access to it."""
-    args = _camera_args(camera)
-    if "camera_json" in args:
-        return _navcal.camera_dict_to_toml(args["camera_json"]), "<camera dict>"
-    path = args["camera_path"]
-    try:
-        with open(path, encoding="utf-8") as f:
-            return f.read(), path
-    except OSError as e:
-        raise InputError(f"{path}: {e.strerror}") from None
 
 
 def _checksum(ids):

@@ -8,7 +8,10 @@
 //! histogram, screening counts): never observations. Robust reweighting and the residual
 //! screening merge histograms (`RobustState::merge`, `Screening::merge`); the per-image
 //! attitude term needs each image's rows in one part, which the Python driver checks before
-//! the first pass (`Job::scan`).
+//! the first pass (`Job::scan`). `navcal.Accumulator` (accumulator.rs) is a view of the same
+//! job for a pass the user map-reduces: it folds with [`Job::fold_part`], merges with
+//! [`merge_into`] and keeps the driver's robust state as [`Remote`] does ([`absorb_scale`],
+//! [`note_excluded`]).
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -34,23 +37,23 @@ use crate::BorrowedColumns;
 
 /// What a calibration is, as every part needs it: the flags, the camera file's text, the
 /// earlier calibration to start from. Sent to the executors once (a broadcast).
-#[derive(Clone, Serialize, Deserialize)]
-struct JobSpec {
-    scheme: String,
-    model: String,
-    degree: Option<u32>,
-    solver: String,
-    centroid_sigma_px: Option<f64>,
-    attitude_sigma_arcsec: Option<f64>,
-    robust: String,
-    robust_k: Option<f64>,
-    fix: Vec<String>,
-    free: Vec<String>,
+#[derive(Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct JobSpec {
+    pub(crate) scheme: String,
+    pub(crate) model: String,
+    pub(crate) degree: Option<u32>,
+    pub(crate) solver: String,
+    pub(crate) centroid_sigma_px: Option<f64>,
+    pub(crate) attitude_sigma_arcsec: Option<f64>,
+    pub(crate) robust: String,
+    pub(crate) robust_k: Option<f64>,
+    pub(crate) fix: Vec<String>,
+    pub(crate) free: Vec<String>,
     #[serde(default)]
-    max_iterations: Option<usize>,
-    camera_toml: String,
-    camera_origin: String,
-    from_json: Option<String>,
+    pub(crate) max_iterations: Option<usize>,
+    pub(crate) camera_toml: String,
+    pub(crate) camera_origin: String,
+    pub(crate) from_json: Option<String>,
 }
 
 impl JobSpec {
@@ -94,7 +97,7 @@ impl JobSpec {
 
 /// One pass over every part.
 #[derive(Clone, Serialize, Deserialize)]
-enum Op {
+pub(crate) enum Op {
     /// Normal equations over `free` at `x`.
     Normals { x: Vec<f64>, free: Vec<usize> },
     /// Σ w r² at `x`.
@@ -108,29 +111,60 @@ enum Op {
 }
 
 #[derive(Clone, Serialize, Deserialize)]
-struct Task {
-    op: Op,
+pub(crate) struct Task {
+    pub(crate) op: Op,
     /// The robust loss's state on the driver (the scale in force).
-    robust: RobustState,
+    pub(crate) robust: RobustState,
+}
+
+impl Task {
+    /// The pass `op` under the driver's robust state `robust` (its scale, nothing seen).
+    pub(crate) fn new(op: Op, robust: &RobustState) -> Self {
+        let mut robust = robust.for_part();
+        robust.set_estimating(false);
+        Self { op, robust }
+    }
 }
 
 /// What one part (or a merge of parts) gives back for a task.
 #[derive(Clone, Serialize, Deserialize, Default)]
-struct Part {
-    normals: Option<NormalEquations>,
-    cost: f64,
-    robust: Option<RobustState>,
-    screening: Option<Screening>,
+pub(crate) struct Part {
+    pub(crate) normals: Option<NormalEquations>,
+    pub(crate) cost: f64,
+    pub(crate) robust: Option<RobustState>,
+    pub(crate) screening: Option<Screening>,
     /// The image of each row the robust loss flagged or excluded (to order them as the CLI's
     /// image-grouped pass does).
-    images: Vec<(u64, u64)>,
+    pub(crate) images: Vec<(u64, u64)>,
 }
 
-fn estimation(e: EstimationError) -> PyErr {
+/// The driver's robust state after the estimating pass whose merged part is `part` (the
+/// solver's `accept`): the scale of the whole pass, from the merged histogram.
+pub(crate) fn absorb_scale(robust: &mut RobustState, part: &Part) {
+    robust.set_estimating(true);
+    robust.begin_pass();
+    if let Some(p) = &part.robust {
+        robust.merge(p);
+    }
+    robust.end_pass();
+    robust.set_estimating(false);
+}
+
+/// The rows a non-estimating pass (`part`, merged) could not evaluate join the driver's
+/// excluded list, as they do in the single-process fold.
+pub(crate) fn note_excluded(robust: &mut RobustState, part: &Part) {
+    if let Some(r) = &part.robust {
+        for e in r.excluded() {
+            robust.exclude(e);
+        }
+    }
+}
+
+pub(crate) fn estimation(e: EstimationError) -> PyErr {
     raise("SolveError", e.to_string())
 }
 
-fn decode<T: for<'de> Deserialize<'de>>(data: &[u8], what: &str) -> PyResult<T> {
+pub(crate) fn decode<T: for<'de> Deserialize<'de>>(data: &[u8], what: &str) -> PyResult<T> {
     serde_json::from_slice(data).map_err(|e| {
         raise(
             "InputError",
@@ -139,14 +173,14 @@ fn decode<T: for<'de> Deserialize<'de>>(data: &[u8], what: &str) -> PyResult<T> 
     })
 }
 
-fn encode<'py, T: Serialize>(py: Python<'py>, v: &T) -> PyResult<Bound<'py, PyBytes>> {
+pub(crate) fn encode<'py, T: Serialize>(py: Python<'py>, v: &T) -> PyResult<Bound<'py, PyBytes>> {
     let b = serde_json::to_vec(v).map_err(|e| raise("NavcalError", e.to_string()))?;
     Ok(PyBytes::new(py, &b))
 }
 
 /// Merges `b` into `a` (both parts of the same task; the order of merging changes only the
 /// rounding of the sums).
-fn merge_into(a: &mut Part, b: Part) -> PyResult<()> {
+pub(crate) fn merge_into(a: &mut Part, b: Part) -> PyResult<()> {
     a.normals = match (a.normals.take(), b.normals) {
         (Some(mut x), Some(y)) => {
             x.merge(&y).map_err(estimation)?;
@@ -195,7 +229,17 @@ pub(crate) struct Job {
 }
 
 impl Job {
-    fn observations(
+    pub(crate) fn spec(&self) -> &JobSpec {
+        &self.spec
+    }
+
+    pub(crate) fn prepared(&self) -> &Prepared {
+        &self.prepared
+    }
+
+    /// The validated rows of a part's columns (rows numbered from `first_row`: row `i` is
+    /// line `first_row + i + 2`), grouped by image under the attitude term.
+    pub(crate) fn observations(
         &self,
         columns: &Bound<'_, PyDict>,
         origin: &str,
@@ -209,6 +253,35 @@ impl Job {
             obs.sort_by_key(|o| o.image);
         }
         Ok(obs)
+    }
+
+    /// Runs `task` on a part's rows (`origin` names them in errors): the part of the pass.
+    /// With a dependence, every row must have the conditions it needs (the check the
+    /// single-process run makes before solving, here made on each part).
+    pub(crate) fn fold_part(
+        &self,
+        py: Python<'_>,
+        task: Task,
+        obs: &[Observation],
+        origin: &str,
+    ) -> PyResult<Part> {
+        let start = self.prepared.start.as_ref();
+        let (problem, _) = navcal_pipeline::problem_for(start, &self.prepared.cfg)
+            .map_err(|e| pipeline_error(&e, Some(origin)))?;
+        if problem.has_dependence() {
+            navcal_pipeline::check_conditions(&mut SliceSource::new(obs), &problem)
+                .map_err(|e| pipeline_error(&e, Some(origin)))?;
+        }
+        py.detach(|| self.run(task, obs)).map_err(|e| match e {
+            EstimationError::Evaluation { index, reason } => pipeline_error(
+                &navcal_pipeline::PipelineError::Unevaluable {
+                    line: index,
+                    reason,
+                },
+                Some(origin),
+            ),
+            other => estimation(other),
+        })
     }
 
     fn run(&self, task: Task, obs: &[Observation]) -> Result<Part, EstimationError> {
@@ -326,22 +399,13 @@ impl Job {
     ) -> PyResult<Bound<'py, PyBytes>> {
         let task: Task = decode(task, "pass task")?;
         let obs = self.observations(columns, origin, first_row)?;
-        let part = py.detach(|| self.run(task, &obs)).map_err(|e| match e {
-            EstimationError::Evaluation { index, reason } => pipeline_error(
-                &navcal_pipeline::PipelineError::Unevaluable {
-                    line: index,
-                    reason,
-                },
-                Some(origin),
-            ),
-            other => estimation(other),
-        })?;
+        let part = self.fold_part(py, task, &obs, origin)?;
         encode(py, &part)
     }
 }
 
 impl Job {
-    fn from_spec(spec: JobSpec) -> PyResult<Self> {
+    pub(crate) fn from_spec(spec: JobSpec) -> PyResult<Self> {
         let (camera, prepared) = spec.prepare()?;
         Ok(Self {
             spec,
@@ -366,9 +430,7 @@ struct Remote<'py> {
 
 impl Remote<'_> {
     fn pass(&mut self, op: Op) -> Result<Part, EstimationError> {
-        let mut robust = self.robust.for_part();
-        robust.set_estimating(false);
-        let task = Task { op, robust };
+        let task = Task::new(op, &self.robust);
         let stop = |me: &mut Self, e: PyErr| {
             let msg = e.to_string();
             me.failed = Some(e);
@@ -393,15 +455,6 @@ impl Remote<'_> {
         Ok(part)
     }
 
-    /// The excluded rows of a non-estimating pass add to the driver's list.
-    fn note_excluded(&mut self, part: &Part) {
-        if let Some(r) = &part.robust {
-            for e in r.excluded() {
-                self.robust.exclude(e);
-            }
-        }
-    }
-
     fn order(&self, labels: &mut [(u64, f64)]) {
         if self.grouped {
             labels.sort_by_key(|&(l, _)| (self.images.get(&l).copied().unwrap_or(0), l));
@@ -421,14 +474,14 @@ impl Linearization for Remote<'_> {
             x: x.to_vec(),
             free: free.to_vec(),
         })?;
-        self.note_excluded(&part);
+        note_excluded(&mut self.robust, &part);
         part.normals
             .ok_or_else(|| EstimationError::InvalidInput("a pass over no rows".into()))
     }
 
     fn cost(&mut self, x: &[f64]) -> Result<f64, EstimationError> {
         let part = self.pass(Op::Cost { x: x.to_vec() })?;
-        self.note_excluded(&part);
+        note_excluded(&mut self.robust, &part);
         Ok(part.cost)
     }
 
@@ -437,14 +490,7 @@ impl Linearization for Remote<'_> {
             return Ok(());
         }
         let part = self.pass(Op::Accept { x: x.to_vec() })?;
-        let r = &mut self.robust;
-        r.set_estimating(true);
-        r.begin_pass();
-        if let Some(p) = &part.robust {
-            r.merge(p);
-        }
-        r.end_pass();
-        r.set_estimating(false);
+        absorb_scale(&mut self.robust, &part);
         Ok(())
     }
 

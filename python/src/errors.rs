@@ -36,6 +36,11 @@ pub(crate) fn pipeline_error(e: &PipelineError, origin: Option<&str>) -> PyErr {
     };
     match e {
         PipelineError::Config(_) | PipelineError::Model(_) => raise("ConfigError", e.to_string()),
+        // A row without the `t`/`temp_c` its dependence needs, or without a usable σ, is
+        // bad data, not a failed solve.
+        PipelineError::RowConditions { .. } | PipelineError::RowSigma { .. } => {
+            raise("InputError", context(e.to_string()))
+        }
         PipelineError::Estimation(EstimationError::Source(inner)) => {
             let kind = if inner.downcast_ref::<FileError>().is_some() {
                 "InputError"

@@ -23,7 +23,9 @@ use navcal_io::camera_file::CameraFile;
 use navcal_io::observations::arrow::ObservationInput;
 use navcal_io::observations::columns::{Column, ColumnStats, ImageIds, ObservationColumns};
 use navcal_io::observations::skipped::BadRows;
-use navcal_models::frames::Attitude;
+use navcal_models::dependence::Conditions;
+use navcal_models::frames::{Attitude, Mounting};
+use navcal_models::problems::CalibrationProblem;
 use navcal_models::Observation;
 use navcal_pipeline::request::CalibrationRequest;
 use navcal_pipeline::CalibrationRun;
@@ -325,8 +327,12 @@ impl CalibrationCore {
     }
 
     /// Unit lines of sight (n × 3) of pixels `(s, l)`: in the ADCS frame, or in the
-    /// inertial frame for the attitudes `q` (n × 4, scalar first), eq. 13.
-    #[pyo3(signature = (s, l, frame="adcs", q=None))]
+    /// inertial frame for the attitudes `q` (n × 4, scalar first), eq. 13. A calibration
+    /// with a dependence (docs/spec.md §15) is evaluated at each row's `t` (s) and
+    /// `temp_c` (°C), n values each, as `navcal los --t/--temp-c` does; one without ignores
+    /// them.
+    #[pyo3(signature = (s, l, frame="adcs", q=None, t=None, temp_c=None))]
+    #[allow(clippy::too_many_arguments)]
     fn los<'py>(
         &self,
         py: Python<'py>,
@@ -334,6 +340,8 @@ impl CalibrationCore {
         l: PyReadonlyArray1<'py, f64>,
         frame: &str,
         q: Option<numpy::PyReadonlyArray2<'py, f64>>,
+        t: Option<PyReadonlyArray1<'py, f64>>,
+        temp_c: Option<PyReadonlyArray1<'py, f64>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let frame: navcal_io::pixels::Frame =
             frame.parse().map_err(|e: String| raise("ConfigError", e))?;
@@ -363,21 +371,104 @@ impl CalibrationCore {
             }
             (navcal_io::pixels::Frame::Adcs, _) => None,
         };
+        let mut conditions: [Option<&[f64]>; 2] = [None, None];
+        for (slot, (name, given)) in conditions.iter_mut().zip([("t", &t), ("temp_c", &temp_c)]) {
+            if let Some(a) = given {
+                let a = a.as_slice()?;
+                if a.len() != s.len() {
+                    return Err(raise(
+                        "InputError",
+                        format!("{name} has {} values, s {}", a.len(), s.len()),
+                    ));
+                }
+                if let Some(i) = a.iter().position(|v| !v.is_finite()) {
+                    return Err(raise(
+                        "InputError",
+                        format!("{name}[{i}] = {} is not a finite number", a[i]),
+                    ));
+                }
+                *slot = Some(a);
+            }
+        }
         let calib = &self.calib;
         let mut out = Vec::with_capacity(3 * s.len());
+        // The model at a row's conditions, kept while the next rows share them (a scalar
+        // `t`/`temp_c` builds it once).
+        let mut at: Option<(
+            Conditions,
+            Mounting,
+            Box<dyn navcal_models::camera::CameraModel>,
+        )> = None;
         for i in 0..s.len() {
+            let adcs = if calib.dependence.is_some() {
+                let here = Conditions {
+                    t: conditions[0].map(|a| a[i]),
+                    temp_c: conditions[1].map(|a| a[i]),
+                };
+                if at.as_ref().is_none_or(|(c, _, _)| *c != here) {
+                    let (m, camera) = calib.at(here).map_err(|e| {
+                        raise(
+                            "InputError",
+                            format!(
+                                "row {i}: {e}: give los the t= (seconds) / temp_c= (°C) it needs"
+                            ),
+                        )
+                    })?;
+                    at = Some((here, m, camera));
+                }
+                let (_, m, camera) = at.as_ref().expect("set above");
+                m.matrix().transpose() * camera.line_of_sight(s[i], l[i])
+            } else {
+                calib.line_of_sight_adcs(s[i], l[i])
+            };
             let v = match &q {
-                Some(q) => calib.line_of_sight_inertial(
-                    s[i],
-                    l[i],
-                    &Attitude::new([q[[i, 0]], q[[i, 1]], q[[i, 2]], q[[i, 3]]]),
-                ),
-                None => calib.line_of_sight_adcs(s[i], l[i]),
+                Some(q) => {
+                    Attitude::new([q[[i, 0]], q[[i, 1]], q[[i, 2]], q[[i, 3]]])
+                        .matrix()
+                        .transpose()
+                        * adcs
+                }
+                None => adcs,
             };
             out.extend_from_slice(&[v.x, v.y, v.z]);
         }
         let a = Array2::from_shape_vec((s.len(), 3), out).expect("n × 3 values");
         Ok(a.into_pyarray(py))
+    }
+
+    /// `(names, x)`: the calibration as the parameter vector of its problem (mounting
+    /// angles in radians, the internal parameters, the dependences' coefficients), the
+    /// vector and names `navcal.Accumulator` works with.
+    fn parameter_vector(&self) -> PyResult<(Vec<String>, Vec<f64>)> {
+        let calib = &self.calib;
+        let mut problem = CalibrationProblem::new(calib.internal.as_ref(), 1.0);
+        let mut coefficients = None;
+        if let Some(dep) = &calib.dependence {
+            problem = problem
+                .with_dependence(&dep.terms)
+                .map_err(|e| raise("InputError", format!("dependence: {e}")))?;
+            let n = problem.parameters_owned().len() - problem.n_base();
+            if dep.coefficients.len() != n {
+                return Err(raise(
+                    "InputError",
+                    format!(
+                        "dependence: {} coefficients for terms of {n}",
+                        dep.coefficients.len()
+                    ),
+                ));
+            }
+            coefficients = Some(dep.coefficients.iter().map(|c| c.value).collect::<Vec<_>>());
+        }
+        let x = problem.full_start(
+            CalibrationProblem::start(&calib.mounting(), calib.internal.as_ref()),
+            coefficients.as_deref(),
+        );
+        let names = problem
+            .parameters_owned()
+            .into_iter()
+            .map(|p| p.name)
+            .collect();
+        Ok((names, x))
     }
 
     /// `(stage, parameter names, covariance n × n)` of each solved stage (empty for a

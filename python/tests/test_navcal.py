@@ -13,27 +13,7 @@ import pyarrow.csv as pacsv
 import pytest
 
 import navcal
-from conftest import run_cli
-
-REL = 1e-12
-
-
-def assert_same_numbers(a, b, path="", skip=("obs_file",)):
-    """Every number of JSON value ``a`` equals ``b``'s to REL relative; everything else
-    equal; keys in ``skip`` are not compared."""
-    if isinstance(a, dict):
-        assert set(a) == set(b), f"{path}: keys {sorted(set(a) ^ set(b))}"
-        for k in a:
-            if k not in skip:
-                assert_same_numbers(a[k], b[k], f"{path}.{k}", skip)
-    elif isinstance(a, list):
-        assert len(a) == len(b), path
-        for i, (x, y) in enumerate(zip(a, b)):
-            assert_same_numbers(x, y, f"{path}[{i}]", skip)
-    elif isinstance(a, float) or isinstance(b, float):
-        assert math.isclose(a, b, rel_tol=REL, abs_tol=0.0), f"{path}: {a!r} != {b!r}"
-    else:
-        assert a == b, f"{path}: {a!r} != {b!r}"
+from conftest import REL, assert_same_numbers, run_cli
 
 
 def cli_json(sim, tmp_path, *flags):

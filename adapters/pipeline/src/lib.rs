@@ -422,8 +422,10 @@ fn check_row_sigmas<S: ObservationSource<Observation>>(
 }
 
 /// Before a run with a dependence (one pass): every row has the `t`/`temp_c` it needs;
-/// the first that does not is the error, named by its line.
-fn check_conditions<S: ObservationSource<Observation>>(
+/// the first that does not is the error, named by its line. Public for a fold of a part
+/// of the data elsewhere (the Python package's accumulator and Spark job), which checks
+/// each part before folding it.
+pub fn check_conditions<S: ObservationSource<Observation>>(
     source: &mut S,
     problem: &CalibrationProblem,
 ) -> Result<(), PipelineError> {
