@@ -155,7 +155,10 @@ class Calibration:
         def condition(v):
             if v is None:
                 return None
-            return np.ascontiguousarray(np.broadcast_to(np.asarray(v, np.float64), s.shape))
+            v = np.asarray(v, np.float64)
+            if v.ndim == 0:
+                v = np.broadcast_to(v, s.shape)
+            return np.ascontiguousarray(v)
 
         return self._core.los(s, l, frame, q, condition(t), condition(temp_c))
 

@@ -52,14 +52,38 @@ pub(crate) fn read_camera(path: Option<PathBuf>, json: Option<&str>) -> PyResult
 /// A camera dict (as JSON text) as the TOML text of a camera file.
 #[pyfunction]
 pub(crate) fn camera_dict_to_toml(json: &str) -> PyResult<String> {
-    let value: serde_json::Value = serde_json::from_str(json)
-        .map_err(|e| raise("InputError", format!("<camera dict>: {e}")))?;
-    toml::to_string(&value).map_err(|e| {
+    let bad = |e: &dyn std::fmt::Display| {
         raise(
             "InputError",
             format!("<camera dict>: not a camera file's structure: {e}"),
         )
-    })
+    };
+    let mut value: serde_json::Value = serde_json::from_str(json)
+        .map_err(|e| raise("InputError", format!("<camera dict>: {e}")))?;
+    // The camera file reads each dependence as an inline table, the form docs/spec.md §15
+    // gives (`f = { temperature = { … } }`), not as `[dependence.f.temperature]` headers.
+    let dependence = value.as_object_mut().and_then(|m| m.remove("dependence"));
+    let mut text = toml::to_string(&value).map_err(|e| bad(&e))?;
+    if let Some(dep) = dependence {
+        let serde_json::Value::Object(terms) = dep else {
+            return Err(bad(&"`dependence` is not a table"));
+        };
+        text.push_str("\n[dependence]\n");
+        for (key, basis) in terms {
+            let inline = toml::Value::try_from(&basis).map_err(|e| bad(&e))?;
+            let bare = !key.is_empty()
+                && key
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+            let key = if bare {
+                key
+            } else {
+                serde_json::to_string(&key).map_err(|e| bad(&e))?
+            };
+            text.push_str(&format!("{key} = {inline}\n"));
+        }
+    }
+    Ok(text)
 }
 
 /// The numpy columns of a dict (already float64/integer, contiguous: the Python side makes

@@ -157,6 +157,8 @@ def test_los_equals_cli_and_covariance(sim, tmp_path):
     assert py.shape == (50, 3)
     np.testing.assert_allclose(py, cli, rtol=REL, atol=0)
     np.testing.assert_allclose(np.linalg.norm(py, axis=1), 1.0, rtol=1e-14)
+    # Without a dependence the conditions change nothing (as `los --t --temp-c`).
+    np.testing.assert_array_equal(c.los(s, l, t=100.0, temp_c=np.full(50, 3.0)), py)
     q = np.tile([1.0, 0.0, 0.0, 0.0], (50, 1))
     np.testing.assert_allclose(c.los(s, l, frame="inertial", q=q), py, rtol=1e-14)
     cov = c.covariance
