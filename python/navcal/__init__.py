@@ -5,11 +5,15 @@ of ``navcal calibrate`` and returns a :class:`Calibration` whose JSON is the CLI
 (docs/spec.md §8.4); :class:`Calibration.los` back-projects pixels (eq. 13).
 
 Observations (docs/spec.md §8.1 columns ``image, q0..q3, s, l, ra_deg, dec_deg`` and optional
-``vx_kms, vy_kms, vz_kms``) may be a path (CSV or Arrow IPC, as ``--obs``), a pandas
+``vx_kms, vy_kms, vz_kms``, and ``t``, ``temp_c`` for a camera whose parameters depend on
+time and temperature, docs/spec.md §15) may be a path (CSV or Arrow IPC, as ``--obs``), a pandas
 DataFrame, a pyarrow Table or RecordBatch, or a dict of numpy arrays. Float64 columns that
 are contiguous (a numpy array, a pandas float64 column, a single-chunk pyarrow column
 without nulls) are read in place; other columns are converted once (a copy). The validated
 rows are then built into the solver's row type (one copy, 88 bytes a row).
+
+:class:`Accumulator` is the streaming core: one pass of a calibration folded batch by batch
+and merged, for engines that map-reduce the passes themselves (docs/python.md).
 """
 
 import json
@@ -278,6 +282,11 @@ def calibrate(
     cauchy | clip. ``from_``: an earlier calibration file to start from. ``max_iterations``:
     the solver's iteration cap per stage (default: the solver's own, 50 for Gauss-Newton).
 
+    A camera with a ``[dependence]`` (docs/spec.md §15: parameters as polynomials in
+    temperature and time, or Fourier series in orbit phase) has its coefficients estimated
+    with their base parameters; the observations then need the ``t``/``temp_c`` columns its
+    terms use, and :attr:`Calibration.dependence` (the JSON's ``dependence``) holds them.
+
     Raises :class:`InputError` (bad data, naming file/line/column), :class:`ConfigError`,
     :class:`SolveError`, or :class:`NotConverged` (carrying the verdict and the result)
     unless ``allow_unconverged``.
@@ -338,7 +347,8 @@ class Accumulator:
 
     ``x`` (mounting angles in radians, the internal parameters, then the dependences'
     coefficients; names in :attr:`parameters`) defaults to the start point: the camera
-    file's, or ``calibration``'s.
+    file's, or ``calibration``'s (its mounting and internal model, coefficients zero, as
+    ``calibrate(from_=...)`` starts; ``x=calibration.x`` starts at its coefficients too).
     """
 
     def __init__(

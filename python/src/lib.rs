@@ -2,9 +2,10 @@
 //! pure-Python `python/navcal/__init__.py`. It owns no algorithm: a calibration is the
 //! pipeline's request (`navcal_pipeline::request`, the flags of docs/spec.md §9), observations
 //! are read by navcal-io (files, or borrowed numpy columns: `observations::columns`), lines
-//! of sight are the calibration file's back-projection (eq. 13, docs/spec.md §8.4), and the
-//! accumulator is the estimator's `NormalEquations` folded by the models' problem
-//! (`Accumulator`). No library crate depends on this one.
+//! of sight are the calibration file's back-projection (eq. 13, docs/spec.md §8.4) at the
+//! conditions of a dependence (docs/spec.md §15), and the accumulator (`accumulator`) is a
+//! view of the distributed job (`distributed`: the pass folded in parts, merged, stepped by
+//! the pipeline's own solver). No library crate depends on this one.
 
 mod accumulator;
 mod distributed;
