@@ -27,7 +27,7 @@ import numpy as np
 import pyarrow as pa
 
 from navcal import _navcal, _camera_text, observation_columns
-from navcal import Calibration, InputError, REQUIRED_COLUMNS, VELOCITY_COLUMNS
+from navcal import Calibration, InputError, REQUIRED_COLUMNS, TIME_COLUMNS, VELOCITY_COLUMNS
 
 __all__ = ["calibrate"]
 
@@ -113,7 +113,7 @@ def calibrate(
         free=[free] if isinstance(free, str) else list(free),
         max_iterations=max_iterations,
     )
-    used = [c for c in df.columns if c in REQUIRED_COLUMNS + VELOCITY_COLUMNS]
+    used = [c for c in df.columns if c in REQUIRED_COLUMNS + VELOCITY_COLUMNS + TIME_COLUMNS]
     missing = [c for c in REQUIRED_COLUMNS if c not in used]
     if missing:
         raise InputError(

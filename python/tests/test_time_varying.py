@@ -17,6 +17,7 @@ import pytest
 
 import navcal
 from conftest import REL, assert_same_numbers, batches_by_image, map_reduce, run_cli
+from test_spark import spark  # noqa: F401 (the local Spark session fixture)
 
 SCENARIO = """
 images = 400
@@ -162,6 +163,23 @@ def test_rows_without_the_condition_raise_the_clis_message(drift, tmp_path):
     )
 
 
+def _formal_sd(df, camera):
+    """Each estimated parameter's formal σ (internal units) from a calibration of ``df``."""
+    sd = {}
+    cal = navcal.calibrate(df, camera, model=MODEL, threads=1)
+    for _stage, (names, cov) in cal.covariances.items():
+        sd.update({n: np.sqrt(cov[i, i]) for i, n in enumerate(names)})
+    return sd
+
+
+def _assert_within_sigma(names, got, want, sd, k):
+    for name, a, b in zip(names, got, want):
+        if name in sd:
+            assert abs(a - b) <= k * sd[name], f"{name}: {a!r} != {b!r}"
+        else:
+            assert a == b, f"{name} is fixed: {a!r} != {b!r}"
+
+
 def test_accumulator_with_a_dependence_equals_cli(drift):
     cli = navcal.Calibration.read(drift / "cli.json")
     doc = json.loads((drift / "cli.json").read_text())
@@ -182,12 +200,23 @@ def test_accumulator_with_a_dependence_equals_cli(drift):
     # formal σ (measured 1.1e-10): compared to 1e-8 σ.
     four, iterations, _ = map_reduce(start, batches_by_image(df, 4))
     assert iterations == [s["summary"]["iterations"] for s in doc["stages"]]
-    sd = {}
-    for _stage, (names, cov) in navcal.calibrate(df, drift / "sim" / "camera.toml", model=MODEL,
-                                                 threads=1).covariances.items():
-        sd.update({n: np.sqrt(cov[i, i]) for i, n in enumerate(names)})
-    for name, got, want in zip(four.parameters, four.x, cli.x):
-        if name in sd:
-            assert abs(got - want) <= 1e-8 * sd[name], f"{name}: {got!r} != {want!r}"
-        else:
-            assert got == want, f"{name} is fixed: {got!r} != {want!r}"
+    sd = _formal_sd(df, drift / "sim" / "camera.toml")
+    _assert_within_sigma(four.parameters, four.x, cli.x, sd, 1e-8)
+
+
+def test_spark_with_a_dependence_equals_cli(spark, drift):
+    """navcal.spark reads the `t`/`temp_c` columns too (the rows in file order, images
+    across partitions), to the same 1e-8 σ as the accumulator's four batches."""
+    cli = navcal.Calibration.read(drift / "cli.json")
+    doc = json.loads((drift / "cli.json").read_text())
+    pdf = pd.read_csv(drift / "sim" / "obs.csv")
+    df = spark.createDataFrame(pdf).repartition(3).localCheckpoint()
+    cal = navcal.spark.calibrate(df, drift / "sim" / "camera.toml", model=MODEL)
+    assert [s["summary"]["iterations"] for s in json.loads(cal.to_json())["stages"]] == [
+        s["summary"]["iterations"] for s in doc["stages"]]
+    assert [c["name"] for c in cal.dependence["coefficients"]] == cal.parameters[-7:]
+    sd = _formal_sd(pdf, drift / "sim" / "camera.toml")
+    _assert_within_sigma(cal.parameters, cal.x, cli.x, sd, 1e-8)
+    # Without the columns, the partition's row is named as the CLI names a file's.
+    with pytest.raises(navcal.InputError, match=r"the row has no `t`, which the dependence"):
+        navcal.spark.calibrate(df.drop("t"), drift / "sim" / "camera.toml", model=MODEL)
