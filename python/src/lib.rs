@@ -2,9 +2,10 @@
 //! pure-Python `python/navcal/__init__.py`. It owns no algorithm: a calibration is the
 //! pipeline's request (`navcal_pipeline::request`, the flags of docs/spec.md §9), observations
 //! are read by navcal-io (files, or borrowed numpy columns: `observations::columns`), lines
-//! of sight are the calibration file's back-projection (eq. 13, docs/spec.md §8.4), and the
-//! accumulator is the estimator's `NormalEquations` folded by the models' problem
-//! (`Accumulator`). No library crate depends on this one.
+//! of sight are the calibration file's back-projection (eq. 13, docs/spec.md §8.4) at the
+//! conditions of a dependence (docs/spec.md §15), and the accumulator (`accumulator`) is a
+//! view of the distributed job (`distributed`: the pass folded in parts, merged, stepped by
+//! the pipeline's own solver). No library crate depends on this one.
 
 mod accumulator;
 mod distributed;
@@ -23,7 +24,9 @@ use navcal_io::camera_file::CameraFile;
 use navcal_io::observations::arrow::ObservationInput;
 use navcal_io::observations::columns::{Column, ColumnStats, ImageIds, ObservationColumns};
 use navcal_io::observations::skipped::BadRows;
-use navcal_models::frames::Attitude;
+use navcal_models::dependence::Conditions;
+use navcal_models::frames::{Attitude, Mounting};
+use navcal_models::problems::CalibrationProblem;
 use navcal_models::Observation;
 use navcal_pipeline::request::CalibrationRequest;
 use navcal_pipeline::CalibrationRun;
@@ -50,14 +53,38 @@ pub(crate) fn read_camera(path: Option<PathBuf>, json: Option<&str>) -> PyResult
 /// A camera dict (as JSON text) as the TOML text of a camera file.
 #[pyfunction]
 pub(crate) fn camera_dict_to_toml(json: &str) -> PyResult<String> {
-    let value: serde_json::Value = serde_json::from_str(json)
-        .map_err(|e| raise("InputError", format!("<camera dict>: {e}")))?;
-    toml::to_string(&value).map_err(|e| {
+    let bad = |e: &dyn std::fmt::Display| {
         raise(
             "InputError",
             format!("<camera dict>: not a camera file's structure: {e}"),
         )
-    })
+    };
+    let mut value: serde_json::Value = serde_json::from_str(json)
+        .map_err(|e| raise("InputError", format!("<camera dict>: {e}")))?;
+    // The camera file reads each dependence as an inline table, the form docs/spec.md §15
+    // gives (`f = { temperature = { … } }`), not as `[dependence.f.temperature]` headers.
+    let dependence = value.as_object_mut().and_then(|m| m.remove("dependence"));
+    let mut text = toml::to_string(&value).map_err(|e| bad(&e))?;
+    if let Some(dep) = dependence {
+        let serde_json::Value::Object(terms) = dep else {
+            return Err(bad(&"`dependence` is not a table"));
+        };
+        text.push_str("\n[dependence]\n");
+        for (key, basis) in terms {
+            let inline = toml::Value::try_from(&basis).map_err(|e| bad(&e))?;
+            let bare = !key.is_empty()
+                && key
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+            let key = if bare {
+                key
+            } else {
+                serde_json::to_string(&key).map_err(|e| bad(&e))?
+            };
+            text.push_str(&format!("{key} = {inline}\n"));
+        }
+    }
+    Ok(text)
 }
 
 /// The numpy columns of a dict (already float64/integer, contiguous: the Python side makes
@@ -325,8 +352,12 @@ impl CalibrationCore {
     }
 
     /// Unit lines of sight (n × 3) of pixels `(s, l)`: in the ADCS frame, or in the
-    /// inertial frame for the attitudes `q` (n × 4, scalar first), eq. 13.
-    #[pyo3(signature = (s, l, frame="adcs", q=None))]
+    /// inertial frame for the attitudes `q` (n × 4, scalar first), eq. 13. A calibration
+    /// with a dependence (docs/spec.md §15) is evaluated at each row's `t` (s) and
+    /// `temp_c` (°C), n values each, as `navcal los --t/--temp-c` does; one without ignores
+    /// them.
+    #[pyo3(signature = (s, l, frame="adcs", q=None, t=None, temp_c=None))]
+    #[allow(clippy::too_many_arguments)]
     fn los<'py>(
         &self,
         py: Python<'py>,
@@ -334,6 +365,8 @@ impl CalibrationCore {
         l: PyReadonlyArray1<'py, f64>,
         frame: &str,
         q: Option<numpy::PyReadonlyArray2<'py, f64>>,
+        t: Option<PyReadonlyArray1<'py, f64>>,
+        temp_c: Option<PyReadonlyArray1<'py, f64>>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let frame: navcal_io::pixels::Frame =
             frame.parse().map_err(|e: String| raise("ConfigError", e))?;
@@ -363,21 +396,104 @@ impl CalibrationCore {
             }
             (navcal_io::pixels::Frame::Adcs, _) => None,
         };
+        let mut conditions: [Option<&[f64]>; 2] = [None, None];
+        for (slot, (name, given)) in conditions.iter_mut().zip([("t", &t), ("temp_c", &temp_c)]) {
+            if let Some(a) = given {
+                let a = a.as_slice()?;
+                if a.len() != s.len() {
+                    return Err(raise(
+                        "InputError",
+                        format!("{name} has {} values, s {}", a.len(), s.len()),
+                    ));
+                }
+                if let Some(i) = a.iter().position(|v| !v.is_finite()) {
+                    return Err(raise(
+                        "InputError",
+                        format!("{name}[{i}] = {} is not a finite number", a[i]),
+                    ));
+                }
+                *slot = Some(a);
+            }
+        }
         let calib = &self.calib;
         let mut out = Vec::with_capacity(3 * s.len());
+        // The model at a row's conditions, kept while the next rows share them (a scalar
+        // `t`/`temp_c` builds it once).
+        let mut at: Option<(
+            Conditions,
+            Mounting,
+            Box<dyn navcal_models::camera::CameraModel>,
+        )> = None;
         for i in 0..s.len() {
+            let adcs = if calib.dependence.is_some() {
+                let here = Conditions {
+                    t: conditions[0].map(|a| a[i]),
+                    temp_c: conditions[1].map(|a| a[i]),
+                };
+                if at.as_ref().is_none_or(|(c, _, _)| *c != here) {
+                    let (m, camera) = calib.at(here).map_err(|e| {
+                        raise(
+                            "InputError",
+                            format!(
+                                "row {i}: {e}: give los the t= (seconds) / temp_c= (°C) it needs"
+                            ),
+                        )
+                    })?;
+                    at = Some((here, m, camera));
+                }
+                let (_, m, camera) = at.as_ref().expect("set above");
+                m.matrix().transpose() * camera.line_of_sight(s[i], l[i])
+            } else {
+                calib.line_of_sight_adcs(s[i], l[i])
+            };
             let v = match &q {
-                Some(q) => calib.line_of_sight_inertial(
-                    s[i],
-                    l[i],
-                    &Attitude::new([q[[i, 0]], q[[i, 1]], q[[i, 2]], q[[i, 3]]]),
-                ),
-                None => calib.line_of_sight_adcs(s[i], l[i]),
+                Some(q) => {
+                    Attitude::new([q[[i, 0]], q[[i, 1]], q[[i, 2]], q[[i, 3]]])
+                        .matrix()
+                        .transpose()
+                        * adcs
+                }
+                None => adcs,
             };
             out.extend_from_slice(&[v.x, v.y, v.z]);
         }
         let a = Array2::from_shape_vec((s.len(), 3), out).expect("n × 3 values");
         Ok(a.into_pyarray(py))
+    }
+
+    /// `(names, x)`: the calibration as the parameter vector of its problem (mounting
+    /// angles in radians, the internal parameters, the dependences' coefficients), the
+    /// vector and names `navcal.Accumulator` works with.
+    fn parameter_vector(&self) -> PyResult<(Vec<String>, Vec<f64>)> {
+        let calib = &self.calib;
+        let mut problem = CalibrationProblem::new(calib.internal.as_ref(), 1.0);
+        let mut coefficients = None;
+        if let Some(dep) = &calib.dependence {
+            problem = problem
+                .with_dependence(&dep.terms)
+                .map_err(|e| raise("InputError", format!("dependence: {e}")))?;
+            let n = problem.parameters_owned().len() - problem.n_base();
+            if dep.coefficients.len() != n {
+                return Err(raise(
+                    "InputError",
+                    format!(
+                        "dependence: {} coefficients for terms of {n}",
+                        dep.coefficients.len()
+                    ),
+                ));
+            }
+            coefficients = Some(dep.coefficients.iter().map(|c| c.value).collect::<Vec<_>>());
+        }
+        let x = problem.full_start(
+            CalibrationProblem::start(&calib.mounting(), calib.internal.as_ref()),
+            coefficients.as_deref(),
+        );
+        let names = problem
+            .parameters_owned()
+            .into_iter()
+            .map(|p| p.name)
+            .collect();
+        Ok((names, x))
     }
 
     /// `(stage, parameter names, covariance n × n)` of each solved stage (empty for a
