@@ -62,7 +62,10 @@ struct CameraToml {
     external: Spanned<ExternalToml>,
     internal: Spanned<InternalToml>,
     #[serde(default)]
-    dependence: Option<Spanned<BTreeMap<Spanned<String>, Spanned<Basis>>>>,
+    // Not `Spanned`: toml 0.8 has no span for a table that headers or dotted keys define
+    // implicitly (`[dependence.f.temperature]` made `Spanned` fail with "expected a borrowed
+    // string"), so errors are placed by `dependence_key_span` instead.
+    dependence: Option<BTreeMap<String, Basis>>,
 }
 
 #[derive(Deserialize)]
@@ -247,26 +250,59 @@ impl Ctx<'_> {
     /// `mounting`); an error is placed at the key it concerns.
     fn dependence(
         &self,
-        table: Spanned<BTreeMap<Spanned<String>, Spanned<Basis>>>,
+        entries: BTreeMap<String, Basis>,
         internal: &dyn CameraModel,
     ) -> Result<Dependence, FileError> {
-        let entries = table.into_inner();
         let mut dep = Dependence::default();
         for (k, v) in &entries {
-            v.get_ref()
-                .validate(k.get_ref())
-                .map_err(|e| self.invalid(v.span(), e.to_string()))?;
-            dep.terms.insert(k.get_ref().clone(), *v.get_ref());
+            v.validate(k)
+                .map_err(|e| self.invalid(self.dependence_key_span(k), e.to_string()))?;
+            dep.terms.insert(k.clone(), *v);
         }
         if let Err(e) = CalibrationProblem::new(internal, 1.0).with_dependence(&dep) {
             let msg = e.to_string();
             let span = entries
                 .keys()
-                .find(|k| msg.contains(&format!("`{}`", k.get_ref())))
-                .map_or(0..0, |k| k.span());
+                .find(|k| msg.contains(&format!("`{k}`")))
+                .map_or(0..0, |k| self.dependence_key_span(k));
             return Err(self.invalid(span, msg));
         }
         Ok(dep)
+    }
+
+    /// Where `key` of the `[dependence]` table is written: `key = …` or `key.… = …` under
+    /// `[dependence]`, or a `[dependence.key…]` header; the start of the file if not found.
+    fn dependence_key_span(&self, key: &str) -> Range<usize> {
+        let mut section = String::new();
+        let mut offset = 0;
+        for line in self.text.split_inclusive('\n') {
+            let start = offset;
+            offset += line.len();
+            let indent = line.len() - line.trim_start().len();
+            let t = line.trim();
+            if let Some(h) = t.strip_prefix('[') {
+                section = h
+                    .trim_start_matches('[')
+                    .split(']')
+                    .next()
+                    .unwrap_or("")
+                    .replace(' ', "");
+                if let Some(rest) = section.strip_prefix("dependence.") {
+                    if rest == key || rest.starts_with(&format!("{key}.")) {
+                        return start + indent..start + line.trim_end().len();
+                    }
+                }
+                continue;
+            }
+            if section == "dependence" {
+                if let Some(rest) = t.strip_prefix(key) {
+                    if rest.trim_start().starts_with(['=', '.']) {
+                        return start + indent..start + indent + key.len();
+                    }
+                }
+            }
+        }
+        0..0
     }
 
     fn size(&self, key: &str, v: &Spanned<i64>) -> Result<u32, FileError> {

@@ -53,6 +53,39 @@ fn the_dependence_table_round_trips() {
     assert_eq!(again.dependence, c.dependence);
 }
 
+/// Table headers and dotted keys are the same TOML as the inline tables (toml 0.8 cannot
+/// deserialise a spanned key from them, which once rejected these files).
+#[test]
+fn the_dependence_table_may_be_written_with_headers_or_dotted_keys() {
+    let inline = CameraFile::parse(CAMERA, "camera.toml").unwrap();
+    let head = CAMERA.split("[dependence]").next().unwrap();
+    let headers = format!(
+        "{head}[dependence.focal_mm.temperature]\nt0_c = 20.0\ndegree = 1\n\n\
+         [dependence.mounting.orbit]\nperiod_s = 5400.0\nharmonics = 1\n\n\
+         [dependence.x0]\ntime = {{ degree = 2 }}\n\
+         orbit = {{ period_s = 5400.0, harmonics = 2, t0_s = 100.5 }}\n"
+    );
+    let c = CameraFile::parse(&headers, "headers.toml").unwrap();
+    assert_eq!(c.dependence, inline.dependence);
+    let dotted = format!(
+        "{head}[dependence]\nfocal_mm.temperature = {{ t0_c = 20.0, degree = 1 }}\n\
+         mounting.orbit.period_s = 5400.0\nmounting.orbit.harmonics = 1\n\
+         x0.time.degree = 2\nx0.orbit = {{ period_s = 5400.0, harmonics = 2, t0_s = 100.5 }}\n"
+    );
+    let c = CameraFile::parse(&dotted, "dotted.toml").unwrap();
+    assert_eq!(c.dependence, inline.dependence);
+    // A bad key in header form is still an error on its table's line.
+    let e = error(&headers.replace("[dependence.focal_mm.", "[dependence.focal."));
+    assert!(e.contains("`focal`: not a parameter"), "{e}");
+    let line: usize = e["camera.toml:".len()..]
+        .split(':')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((17..=19).contains(&line), "{e}");
+}
+
 #[test]
 fn bad_dependences_are_located() {
     // An unknown key inside a basis: toml's own span, line 18.
