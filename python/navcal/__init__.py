@@ -30,6 +30,10 @@ __all__ = [
     "SolveError",
     "calibrate",
     "observation_columns",
+    # The images front end (navcal/images.py).
+    "Identification",
+    "extract",
+    "identify",
 ]
 __version__ = _navcal.__version__
 
@@ -46,6 +50,8 @@ REQUIRED_COLUMNS = ("image", "q0", "q1", "q2", "q3", "s", "l", "ra_deg", "dec_de
 VELOCITY_COLUMNS = ("vx_kms", "vy_kms", "vz_kms")
 # Read when present: what a parameter's dependence is evaluated at (docs/spec.md §15).
 TIME_COLUMNS = ("t", "temp_c")
+# Read when present: each row's centroid σ, px (``centroid_sigma_from_file``, docs/spec.md §8.1).
+SIGMA_COLUMNS = ("sigma_s", "sigma_l")
 
 
 def _column(values):
@@ -81,7 +87,7 @@ def observation_columns(obs):
             f"observations of type {cls.__module__}.{cls.__name__}: give a path, a pandas "
             "DataFrame, a pyarrow Table or RecordBatch, or a dict of numpy arrays"
         )
-    used = set(REQUIRED_COLUMNS + VELOCITY_COLUMNS + TIME_COLUMNS)
+    used = set(REQUIRED_COLUMNS + VELOCITY_COLUMNS + TIME_COLUMNS + SIGMA_COLUMNS)
     # Every column keeps its place (error messages count columns), the unused ones as
     # empty placeholders that are never read.
     cols = {}
@@ -219,6 +225,7 @@ def calibrate(
     spill=True,
     allow_unconverged=False,
     max_iterations=None,
+    centroid_sigma_from_file=False,
 ):
     """Calibrate a camera from identified stars, as ``navcal calibrate`` does (docs/spec.md
     §9: the arguments are its flags, same names, same defaults, same checks).
@@ -228,6 +235,9 @@ def calibrate(
     ``degree`` defaults to 3 for the models that take one. ``robust`` is none | huber |
     cauchy | clip. ``from_``: an earlier calibration file to start from. ``max_iterations``:
     the solver's iteration cap per stage (default: the solver's own, 50 for Gauss-Newton).
+    ``centroid_sigma_from_file``: weight each row by its own centroid σ, the columns
+    ``sigma_s, sigma_l`` (px, as :func:`identify` gives them; ``--centroid-sigma-from-file``);
+    rows without them by ``centroid_sigma_px``, which without it is an error naming the row.
 
     Raises :class:`InputError` (bad data, naming file/line/column), :class:`ConfigError`,
     :class:`SolveError`, or :class:`NotConverged` (carrying the verdict and the result)
@@ -251,6 +261,7 @@ def calibrate(
         spill=spill,
         allow_unconverged=allow_unconverged,
         max_iterations=max_iterations,
+        centroid_sigma_from_file=centroid_sigma_from_file,
         **_camera_args(camera),
     )
     if from_ is not None:
@@ -369,3 +380,7 @@ class Accumulator:
 
     def __reduce__(self):
         return (Accumulator.from_bytes, (self.to_bytes(),))
+
+
+# The images front end (docs/spec.md §14): extract → identify → calibrate.
+from navcal.images import Identification, extract, identify  # noqa: E402

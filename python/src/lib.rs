@@ -9,6 +9,7 @@
 mod accumulator;
 mod distributed;
 mod errors;
+mod images;
 
 use std::path::{Path, PathBuf};
 
@@ -69,6 +70,8 @@ pub(crate) struct BorrowedColumns<'py> {
     velocity: Option<Vec<PyReadonlyArray1<'py, f64>>>,
     /// `t`, `temp_c` when given (docs/spec.md §15), with their 1-based positions.
     time: [Option<(usize, PyReadonlyArray1<'py, f64>)>; 2],
+    /// `sigma_s`, `sigma_l` when both are given (each row's centroid σ), with positions.
+    sigma: Option<[(usize, PyReadonlyArray1<'py, f64>); 2]>,
     positions: Vec<usize>,
 }
 
@@ -138,6 +141,10 @@ impl<'py> BorrowedColumns<'py> {
                 *slot = Some((p, get(n)?));
             }
         }
+        let sigma = match (position("sigma_s"), position("sigma_l")) {
+            (Some(a), Some(b)) => Some([(a, get("sigma_s")?), (b, get("sigma_l")?)]),
+            _ => None,
+        };
         let positions = std::iter::once("image")
             .chain(REQUIRED)
             .chain(VELOCITY)
@@ -149,6 +156,7 @@ impl<'py> BorrowedColumns<'py> {
             required,
             velocity,
             time,
+            sigma,
             positions,
         })
     }
@@ -201,12 +209,28 @@ impl<'py> BorrowedColumns<'py> {
                 });
             }
         }
+        let sigma = match &self.sigma {
+            Some([(pa, a), (pb, b)]) => Some([
+                Column {
+                    position: *pa,
+                    name: "sigma_s",
+                    values: a.as_slice()?,
+                },
+                Column {
+                    position: *pb,
+                    name: "sigma_l",
+                    values: b.as_slice()?,
+                },
+            ]),
+            None => None,
+        };
         let columns = ObservationColumns {
             image,
             required: std::array::from_fn(|k| col(k + 1, REQUIRED[k], req[k])),
             velocity,
             t: time[0],
             temp_c: time[1],
+            sigma,
         };
         columns
             .read_numbered(Path::new(origin), detector, policy, first_row)
@@ -403,7 +427,8 @@ impl CalibrationCore {
 #[pyo3(signature = (*, obs_path=None, obs_columns=None, origin, camera_path=None,
     camera_json=None, from_path=None, scheme, model, degree=None, solver, centroid_sigma_px=None,
     attitude_sigma_arcsec=None, robust, robust_k=None, fix=Vec::new(), free=Vec::new(),
-    threads=0, skip_bad_rows=false, spill=true, allow_unconverged=false, max_iterations=None))]
+    threads=0, skip_bad_rows=false, spill=true, allow_unconverged=false, max_iterations=None,
+    centroid_sigma_from_file=false))]
 #[allow(clippy::too_many_arguments)]
 fn calibrate(
     py: Python<'_>,
@@ -428,6 +453,7 @@ fn calibrate(
     spill: bool,
     allow_unconverged: bool,
     max_iterations: Option<usize>,
+    centroid_sigma_from_file: bool,
 ) -> PyResult<CalibrationCore> {
     let request = CalibrationRequest {
         scheme,
@@ -435,8 +461,8 @@ fn calibrate(
         degree,
         solver,
         centroid_sigma_px,
-        // Per-row σ weighting (`--centroid-sigma-from-file`) is not exposed in Python yet.
-        centroid_sigma_from_file: false,
+        // `--centroid-sigma-from-file`: each row's `sigma_s, sigma_l` (file or columns).
+        centroid_sigma_from_file,
         attitude_sigma_arcsec,
         robust,
         robust_k,
@@ -511,6 +537,10 @@ fn _navcal(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(distributed::calibrate_distributed, m)?)?;
 
     m.add_function(wrap_pyfunction!(calibrate, m)?)?;
+    // The images front end (docs/spec.md §14).
+    m.add_function(wrap_pyfunction!(images::list_images, m)?)?;
+    m.add_function(wrap_pyfunction!(images::extract_images, m)?)?;
+    m.add_function(wrap_pyfunction!(images::identify_stars, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

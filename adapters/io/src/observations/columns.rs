@@ -40,6 +40,9 @@ pub struct ObservationColumns<'a> {
     /// absent), what a parameter's dependence is evaluated at (docs/spec.md §15).
     pub t: Option<Column<'a, f64>>,
     pub temp_c: Option<Column<'a, f64>>,
+    /// `sigma_s, sigma_l` (px), when given: each row's centroid σ, carried as a file's (a row
+    /// has one only when both are finite), what `--centroid-sigma-from-file` weights by.
+    pub sigma: Option<[Column<'a, f64>; 2]>,
 }
 
 /// What reading the columns found.
@@ -63,7 +66,8 @@ impl ObservationColumns<'_> {
             .iter()
             .chain(self.velocity.iter().flatten())
             .chain(self.t.iter())
-            .chain(self.temp_c.iter());
+            .chain(self.temp_c.iter())
+            .chain(self.sigma.iter().flatten());
         for c in others {
             if c.values.len() != n {
                 return Err(FileError::new(
@@ -156,8 +160,10 @@ impl ObservationColumns<'_> {
                     .map(|v| [v[0].values[i], v[1].values[i], v[2].values[i]]),
                 star_id: None,
                 mag: None,
-                // In-memory columns do not carry sigma_s/sigma_l yet (docs/spec.md §8.1).
-                centroid_sigma_px: None,
+                centroid_sigma_px: self
+                    .sigma
+                    .map(|c| [c[0].values[i], c[1].values[i]])
+                    .filter(|v| v.iter().all(|x| x.is_finite())),
                 t: carried(self.t, i),
                 temp_c: carried(self.temp_c, i),
             };
@@ -243,6 +249,7 @@ mod tests {
             velocity: None,
             t: Some(col(10, "t", &ra)),
             temp_c: None,
+            sigma: None,
         };
         let origin = Path::new("<dict>");
         let e = cols.read(origin, DET, BadRows::Fail).unwrap_err();

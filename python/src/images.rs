@@ -1,0 +1,762 @@
+//! The images front end from Python (docs/spec.md §14.3–§14.5, `navcal.extract`,
+//! `navcal.identify`): the same drivers as `navcal extract` and `navcal identify`, with the
+//! files of their flags replaced by columns. It owns no algorithm: images are read by
+//! `navcal_images::formats` (or taken from a 2-D numpy array as a file's stored raster, then
+//! the camera's readout orientation), stars are measured by `navcal_images::extract`,
+//! identified by `navcal_images::identify` (with a prior, or lost in space against a
+//! `navcal_lis` database), and the observation rows are `identify::output::observation_rows`,
+//! the rows the CLI writes.
+
+use std::collections::{HashMap, HashSet};
+use std::path::{Path, PathBuf};
+
+use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use navcal_images::batch::list_images as list_image_files;
+use navcal_images::extract::{extract, Centroider, ExtractOptions, Flags, Star};
+use navcal_images::formats::{read_image_for, read_raw, readout, ImageErrorKind, ImageFileError};
+use navcal_images::identify::attitude_input::AttitudeRow;
+use navcal_images::identify::catalog_choice::open_catalog;
+use navcal_images::identify::lost_in_space::{identify_lost_in_space, LisOptions};
+use navcal_images::identify::output::observation_rows;
+use navcal_images::identify::stars_input::{read_stars, StarsFile};
+use navcal_images::identify::{
+    identify, inputs_from_stars, join_inputs, Detection, Identification, IdentifyOptions,
+    ImageStatus, PriorMode,
+};
+use navcal_images::Image;
+use navcal_io::camera_file::CameraFile;
+use navcal_io::observations::row::ObsRow;
+use navcal_io::{FileError, FileErrorKind};
+use navcal_lis::{build_database, BuildParams, Database};
+
+use crate::errors::{file_error, raise};
+use crate::read_camera;
+
+/// An image the batch skipped: its number, its name, why.
+type SkippedImage = (usize, String, String);
+
+const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
+
+/// The image files of paths and directories (a directory's image files in name order), as
+/// `navcal extract` lists its arguments.
+#[pyfunction]
+pub(crate) fn list_images(inputs: Vec<PathBuf>) -> PyResult<Vec<PathBuf>> {
+    list_image_files(&inputs).map_err(|e| raise("InputError", e.to_string()))
+}
+
+/// A 2-D numpy array as an image: the raster as a file stores it (first index = row),
+/// values converted to `f32` as the file readers convert samples.
+fn array_image(a: &Bound<'_, PyAny>, name: &str) -> PyResult<Image> {
+    fn pixels<T: numpy::Element + Copy>(
+        a: &Bound<'_, PyAny>,
+        f: impl Fn(T) -> f32,
+    ) -> Option<(usize, usize, Vec<f32>)> {
+        let a: PyReadonlyArray2<'_, T> = a.extract().ok()?;
+        let v = a.as_array();
+        let (h, w) = (v.nrows(), v.ncols());
+        Some((w, h, v.iter().map(|&x| f(x)).collect()))
+    }
+    let got = pixels::<u8>(a, f32::from)
+        .or_else(|| pixels::<u16>(a, f32::from))
+        .or_else(|| pixels::<f32>(a, |x| x))
+        .or_else(|| pixels::<f64>(a, |x| x as f32));
+    let Some((w, h, px)) = got else {
+        let what = match a.extract::<Bound<'_, numpy::PyUntypedArray>>() {
+            Ok(u) => format!(
+                "a {}-dimensional array of dtype {}",
+                u.ndim(),
+                u.dtype().str().map_or("?".into(), |s| s.to_string())
+            ),
+            Err(_) => format!("a {}", a.get_type().name()?),
+        };
+        return Err(raise(
+            "InputError",
+            format!(
+                "{name}: {what}: an image is a path or a 2-D numpy array of uint8, uint16, \
+                 float32 or float64"
+            ),
+        ));
+    };
+    Image::new(w, h, px).map_err(|e| raise("InputError", format!("{name}: {e}")))
+}
+
+/// One image of the batch, read as `navcal extract` reads a file: the camera's readout
+/// orientation applied and its detector size checked (without a camera: as stored).
+fn read_one(item: &Bound<'_, PyAny>, k: usize, camera: Option<&CameraFile>) -> PyResult<Image> {
+    if let Ok(path) = item.extract::<PathBuf>() {
+        let read = match camera {
+            Some(c) => read_image_for(
+                &path,
+                c.readout,
+                c.detector.width as usize,
+                c.detector.height as usize,
+            ),
+            None => read_raw(&path),
+        };
+        return read.map_err(|e| raise("InputError", e.to_string()));
+    }
+    let name = format!("<array {k}>");
+    let img = array_image(item, &name)?;
+    let Some(c) = camera else { return Ok(img) };
+    let img = readout::apply(c.readout, img);
+    let (w, h) = (c.detector.width as usize, c.detector.height as usize);
+    if img.width() != w || img.height() != h {
+        return Err(raise(
+            "InputError",
+            ImageFileError::new(
+                &name,
+                ImageErrorKind::WrongSize(format!(
+                    "{} x {} pixels (after the readout orientation), the camera's detector is {w} x {h}",
+                    img.width(),
+                    img.height()
+                )),
+            )
+            .to_string(),
+        ));
+    }
+    Ok(img)
+}
+
+/// Extracts the stars of `images` (paths or 2-D arrays, numbered from 0 in this order, as
+/// `navcal extract` numbers its files), returning the stars file's columns
+/// (docs/spec.md §14.3) and the skipped images `(image, name, reason)`. A bad image raises
+/// unless `skip_bad_images`, when it is skipped as the CLI skips it; with every image bad
+/// the CLI's error is raised.
+#[pyfunction]
+#[pyo3(signature = (images, *, names, camera_path=None, camera_json=None, threshold_sigma,
+    min_area, psf_sigma_px, centroider, saturation=None, gain=None, background_tile,
+    skip_bad_images=false))]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn extract_images<'py>(
+    py: Python<'py>,
+    images: Vec<Bound<'py, PyAny>>,
+    names: Vec<String>,
+    camera_path: Option<PathBuf>,
+    camera_json: Option<String>,
+    threshold_sigma: f64,
+    min_area: usize,
+    psf_sigma_px: f64,
+    centroider: &str,
+    saturation: Option<f64>,
+    gain: Option<f64>,
+    background_tile: usize,
+    skip_bad_images: bool,
+) -> PyResult<(Bound<'py, PyDict>, Vec<SkippedImage>)> {
+    let centroider: Centroider = centroider
+        .parse()
+        .map_err(|e: String| raise("ConfigError", format!("centroider: {e}")))?;
+    let opts = ExtractOptions {
+        threshold_sigma,
+        min_area,
+        psf_sigma_px,
+        centroider,
+        saturation,
+        gain,
+        tile: background_tile,
+        ..ExtractOptions::default()
+    };
+    // The CLI's flag names, underscored as the Python arguments are.
+    opts.validate()
+        .map_err(|e| raise("ConfigError", e.to_string().replace('-', "_")))?;
+    let camera = match (&camera_path, &camera_json) {
+        (None, None) => None,
+        _ => Some(read_camera(camera_path, camera_json.as_deref())?),
+    };
+    let mut rows: Vec<(u64, usize, Star)> = Vec::new();
+    let mut skipped = Vec::new();
+    for (k, item) in images.iter().enumerate() {
+        let img = read_one(item, k, camera.as_ref());
+        let found = img.and_then(|img| {
+            py.detach(|| extract(&img, &opts))
+                .map_err(|e| raise("InputError", format!("{}: {e}", names[k])))
+        });
+        match found {
+            Ok(ex) => rows.extend(ex.stars.into_iter().map(|s| (k as u64, k, s))),
+            Err(e) if skip_bad_images => {
+                skipped.push((k, names[k].clone(), e.value(py).to_string()))
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    if skipped.len() == images.len() && !images.is_empty() {
+        return Err(raise(
+            "InputError",
+            format!(
+                "no image could be read ({} given, all skipped)",
+                images.len()
+            ),
+        ));
+    }
+    let out = PyDict::new(py);
+    let f = |g: fn(&Star) -> f64| rows.iter().map(|(_, _, s)| g(s)).collect::<Vec<f64>>();
+    out.set_item(
+        "image",
+        rows.iter()
+            .map(|r| r.0)
+            .collect::<Vec<u64>>()
+            .into_pyarray(py),
+    )?;
+    out.set_item(
+        "file",
+        PyList::new(py, rows.iter().map(|r| names[r.1].as_str()))?,
+    )?;
+    out.set_item("s", f(|s| s.s).into_pyarray(py))?;
+    out.set_item("l", f(|s| s.l).into_pyarray(py))?;
+    out.set_item("sigma_s", f(|s| s.sigma_s).into_pyarray(py))?;
+    out.set_item("sigma_l", f(|s| s.sigma_l).into_pyarray(py))?;
+    out.set_item("flux", f(|s| s.flux).into_pyarray(py))?;
+    out.set_item("snr", f(|s| s.snr).into_pyarray(py))?;
+    out.set_item("fwhm_px", f(|s| s.fwhm_px).into_pyarray(py))?;
+    out.set_item("peak", f(|s| s.peak).into_pyarray(py))?;
+    out.set_item(
+        "npix",
+        rows.iter()
+            .map(|r| r.2.npix)
+            .collect::<Vec<u64>>()
+            .into_pyarray(py),
+    )?;
+    out.set_item(
+        "flags",
+        PyList::new(py, rows.iter().map(|r| r.2.flags.to_string()))?,
+    )?;
+    Ok((out, skipped))
+}
+
+/// The stars columns `identify` reads (docs/spec.md §14.4): `image, s, l, sigma_s,
+/// sigma_l, flux, snr`, and `file`, `flags` when given; row `i` is line `i + 2` in errors.
+fn stars_from_columns(cols: &Bound<'_, PyDict>, origin: &str) -> PyResult<StarsFile> {
+    let names: Vec<String> = cols
+        .keys()
+        .iter()
+        .map(|k| k.extract::<String>())
+        .collect::<PyResult<_>>()?;
+    let position = |n: &str| names.iter().position(|c| c == n).map(|p| p + 1);
+    const NUMBERS: [&str; 6] = ["s", "l", "sigma_s", "sigma_l", "flux", "snr"];
+    let missing: Vec<String> = std::iter::once("image")
+        .chain(NUMBERS)
+        .filter(|n| position(n).is_none())
+        .map(|n| format!("`{n}`"))
+        .collect();
+    if !missing.is_empty() {
+        return Err(raise(
+            "InputError",
+            format!(
+                "{origin}: missing column(s) {} (identify needs image, s, l, sigma_s, sigma_l, \
+                 flux, snr of the stars file, docs/spec.md §14.3)",
+                missing.join(", ")
+            ),
+        ));
+    }
+    let image = cols.get_item("image")?.expect("checked above");
+    let image: Vec<u64> = match image.extract::<PyReadonlyArray1<'_, u64>>() {
+        Ok(a) => a.as_slice()?.to_vec(),
+        Err(_) => {
+            let a: PyReadonlyArray1<'_, i64> = image.extract().map_err(|_| {
+                raise(
+                    "InputError",
+                    format!("{origin}: column `image` is not a one-dimensional integer array"),
+                )
+            })?;
+            let mut v = Vec::with_capacity(a.len());
+            for (i, &x) in a.as_slice()?.iter().enumerate() {
+                v.push(u64::try_from(x).map_err(|_| {
+                    raise(
+                        "InputError",
+                        FileError::new(origin, FileErrorKind::NotAnInteger(x.to_string()))
+                            .at_line(i as u64 + 2)
+                            .at_column(position("image").unwrap_or(0), "image")
+                            .to_string(),
+                    )
+                })?);
+            }
+            v
+        }
+    };
+    let n = image.len();
+    let mut values: Vec<Vec<f64>> = Vec::with_capacity(NUMBERS.len());
+    for name in NUMBERS {
+        let a: PyReadonlyArray1<'_, f64> = cols
+            .get_item(name)?
+            .expect("checked above")
+            .extract()
+            .map_err(|_| {
+            raise(
+                "InputError",
+                format!("{origin}: column `{name}` is not a one-dimensional float64 array"),
+            )
+        })?;
+        let v = a.as_slice()?.to_vec();
+        if v.len() != n {
+            return Err(raise(
+                "InputError",
+                format!(
+                    "{origin}: column `{name}` has {} values, column `image` {n}",
+                    v.len()
+                ),
+            ));
+        }
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return Err(raise(
+                "InputError",
+                FileError::new(origin, FileErrorKind::NotFinite(v[i].to_string()))
+                    .at_line(i as u64 + 2)
+                    .at_column(position(name).unwrap_or(0), name)
+                    .to_string(),
+            ));
+        }
+        values.push(v);
+    }
+    let strings = |name: &str| -> PyResult<Option<Vec<String>>> {
+        match cols.get_item(name)? {
+            None => Ok(None),
+            Some(v) => {
+                let v: Vec<Option<String>> = v.extract().map_err(|_| {
+                    raise(
+                        "InputError",
+                        format!("{origin}: column `{name}` is not a sequence of strings"),
+                    )
+                })?;
+                if v.len() != n {
+                    return Err(raise(
+                        "InputError",
+                        format!(
+                            "{origin}: column `{name}` has {} values, column `image` {n}",
+                            v.len()
+                        ),
+                    ));
+                }
+                Ok(Some(v.into_iter().map(Option::unwrap_or_default).collect()))
+            }
+        }
+    };
+    let files = strings("file")?;
+    let flags = strings("flags")?;
+    let mut out = StarsFile::default();
+    let mut seen = HashSet::new();
+    for i in 0..n {
+        let flag = match &flags {
+            Some(f) => f[i].trim().parse::<Flags>().map_err(|e| {
+                raise(
+                    "InputError",
+                    FileError::new(origin, FileErrorKind::Invalid(e))
+                        .at_line(i as u64 + 2)
+                        .at_column(position("flags").unwrap_or(0), "flags")
+                        .to_string(),
+                )
+            })?,
+            None => Flags::NONE,
+        };
+        let v = |k: usize| values[k][i];
+        out.detections.push(Detection {
+            image: image[i],
+            s: v(0),
+            l: v(1),
+            sigma_s: v(2),
+            sigma_l: v(3),
+            flux: v(4),
+            snr: v(5),
+            flags: u32::from(flag.bits()),
+        });
+        out.lines.push(i as u64 + 2);
+        if seen.insert(image[i]) {
+            let file = files.as_ref().map(|f| f[i].clone()).unwrap_or_default();
+            out.files.push((image[i], file));
+        }
+    }
+    Ok(out)
+}
+
+/// The attitude columns `image, q0..q3` (and `file` when given) as the attitude file's
+/// rows, with its checks (unit quaternion within 1e-3, one row per image).
+fn attitudes_from_columns(cols: &Bound<'_, PyDict>, origin: &str) -> PyResult<Vec<AttitudeRow>> {
+    let image: Vec<u64> = {
+        let v = cols.get_item("image")?.ok_or_else(|| {
+            raise(
+                "InputError",
+                format!("{origin}: missing column `image` (attitudes are image, q0..q3)"),
+            )
+        })?;
+        v.extract::<Vec<u64>>().map_err(|_| {
+            raise(
+                "InputError",
+                format!("{origin}: column `image` is not a sequence of non-negative integers"),
+            )
+        })?
+    };
+    let mut q: Vec<Vec<f64>> = Vec::new();
+    for name in ["q0", "q1", "q2", "q3"] {
+        let v = cols.get_item(name)?.ok_or_else(|| {
+            raise(
+                "InputError",
+                format!("{origin}: missing column `{name}` (attitudes are image, q0..q3)"),
+            )
+        })?;
+        let v: Vec<f64> = v.extract().map_err(|_| {
+            raise(
+                "InputError",
+                format!("{origin}: column `{name}` is not a sequence of numbers"),
+            )
+        })?;
+        if v.len() != image.len() {
+            return Err(raise(
+                "InputError",
+                format!(
+                    "{origin}: column `{name}` has {} values, column `image` {}",
+                    v.len(),
+                    image.len()
+                ),
+            ));
+        }
+        q.push(v);
+    }
+    let files: Option<Vec<String>> = match cols.get_item("file")? {
+        Some(v) => Some(v.extract().map_err(|_| {
+            raise(
+                "InputError",
+                format!("{origin}: column `file` is not a sequence of strings"),
+            )
+        })?),
+        None => None,
+    };
+    let mut rows = Vec::with_capacity(image.len());
+    let mut seen: HashMap<u64, u64> = HashMap::new();
+    for (i, &id) in image.iter().enumerate() {
+        let line = i as u64 + 2;
+        let qi = [q[0][i], q[1][i], q[2][i], q[3][i]];
+        let norm = qi.iter().map(|v| v * v).sum::<f64>().sqrt();
+        // The attitude file's tolerance (docs/spec.md §14.4).
+        if (norm - 1.0).abs() > 1e-3 || norm.is_nan() {
+            return Err(raise(
+                "InputError",
+                FileError::new(origin, FileErrorKind::QuaternionNorm { norm })
+                    .at_line(line)
+                    .to_string(),
+            ));
+        }
+        if let Some(first) = seen.insert(id, line) {
+            return Err(raise(
+                "InputError",
+                FileError::new(
+                    origin,
+                    FileErrorKind::Invalid(format!(
+                        "image {id} has a second attitude (the first is on line {first})"
+                    )),
+                )
+                .at_line(line)
+                .to_string(),
+            ));
+        }
+        rows.push(AttitudeRow {
+            image: id,
+            file: files
+                .as_ref()
+                .and_then(|f| f.get(i).cloned())
+                .unwrap_or_default(),
+            q: qi,
+            line,
+        });
+    }
+    Ok(rows)
+}
+
+/// The observation rows as columns, named as the observation file's (docs/spec.md §8.1).
+fn observation_columns<'py>(py: Python<'py>, rows: &[ObsRow]) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    let f = |g: &dyn Fn(&ObsRow) -> f64| rows.iter().map(g).collect::<Vec<f64>>();
+    out.set_item(
+        "image",
+        rows.iter()
+            .map(|r| r.image)
+            .collect::<Vec<u64>>()
+            .into_pyarray(py),
+    )?;
+    for k in 0..4 {
+        out.set_item(format!("q{k}"), f(&|r| r.q[k]).into_pyarray(py))?;
+    }
+    out.set_item("s", f(&|r| r.s).into_pyarray(py))?;
+    out.set_item("l", f(&|r| r.l).into_pyarray(py))?;
+    out.set_item("ra_deg", f(&|r| r.ra_deg).into_pyarray(py))?;
+    out.set_item("dec_deg", f(&|r| r.dec_deg).into_pyarray(py))?;
+    out.set_item(
+        "star_id",
+        rows.iter()
+            .map(|r| r.star_id.unwrap_or(0))
+            .collect::<Vec<u64>>()
+            .into_pyarray(py),
+    )?;
+    out.set_item("mag", f(&|r| r.mag.unwrap_or(f64::NAN)).into_pyarray(py))?;
+    for (k, name) in ["sigma_s", "sigma_l"].into_iter().enumerate() {
+        out.set_item(
+            name,
+            f(&|r| r.centroid_sigma_px.map_or(f64::NAN, |s| s[k])).into_pyarray(py),
+        )?;
+    }
+    Ok(out)
+}
+
+/// The per-image results as columns: the report's (docs/spec.md §14.4) at full precision,
+/// and, lost in space, the solve's (§14.5).
+fn report_columns<'py>(
+    py: Python<'py>,
+    id: &Identification,
+    lis: Option<&navcal_images::identify::lost_in_space::LostInSpace>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    let r = &id.images;
+    let ints = |g: &dyn Fn(usize) -> u64| (0..r.len()).map(g).collect::<Vec<u64>>();
+    let nums = |g: &dyn Fn(usize) -> Option<f64>| {
+        (0..r.len())
+            .map(|i| g(i).unwrap_or(f64::NAN))
+            .collect::<Vec<f64>>()
+    };
+    out.set_item("image", ints(&|i| r[i].image).into_pyarray(py))?;
+    out.set_item("file", PyList::new(py, r.iter().map(|x| x.file.as_str()))?)?;
+    out.set_item(
+        "detections",
+        ints(&|i| r[i].detections as u64).into_pyarray(py),
+    )?;
+    out.set_item("matched", ints(&|i| r[i].matched() as u64).into_pyarray(py))?;
+    out.set_item(
+        "unmatched_detections",
+        ints(&|i| r[i].unmatched_detections() as u64).into_pyarray(py),
+    )?;
+    out.set_item(
+        "unmatched_predictions",
+        ints(&|i| r[i].unmatched_predictions() as u64).into_pyarray(py),
+    )?;
+    for (k, name) in [
+        "correction_x_arcsec",
+        "correction_y_arcsec",
+        "correction_z_arcsec",
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        out.set_item(
+            name,
+            nums(&|i| r[i].correction.map(|e| e[k] / ARCSEC)).into_pyarray(py),
+        )?;
+    }
+    out.set_item(
+        "correction_arcsec",
+        nums(&|i| r[i].correction.map(|e| e.norm() / ARCSEC)).into_pyarray(py),
+    )?;
+    out.set_item(
+        "residual_rms_px",
+        nums(&|i| r[i].residual_rms_px()).into_pyarray(py),
+    )?;
+    let (source, status, reason): (Vec<&str>, Vec<&str>, Vec<&str>) = r
+        .iter()
+        .map(|x| match &x.status {
+            ImageStatus::Identified(s) => (s.name(), "identified", ""),
+            ImageStatus::Unidentified(why) => ("", "unidentified", why.as_str()),
+        })
+        .fold((vec![], vec![], vec![]), |mut acc, (a, b, c)| {
+            acc.0.push(a);
+            acc.1.push(b);
+            acc.2.push(c);
+            acc
+        });
+    out.set_item("correction", PyList::new(py, source)?)?;
+    out.set_item("status", PyList::new(py, status)?)?;
+    out.set_item("reason", PyList::new(py, reason)?)?;
+    if let Some(lis) = lis {
+        let s = &lis.solves;
+        let sn = |g: &dyn Fn(usize) -> Option<f64>| {
+            (0..s.len())
+                .map(|i| g(i).unwrap_or(f64::NAN))
+                .collect::<Vec<f64>>()
+        };
+        out.set_item(
+            "lis_status",
+            PyList::new(
+                py,
+                s.iter()
+                    .map(|x| if x.q.is_some() { "solved" } else { "unsolved" }),
+            )?,
+        )?;
+        out.set_item("fov_deg", sn(&|i| s[i].fov_deg).into_pyarray(py))?;
+        out.set_item(
+            "false_match_probability",
+            sn(&|i| s[i].false_match_probability).into_pyarray(py),
+        )?;
+        out.set_item("solve_ms", sn(&|i| Some(s[i].solve_ms)).into_pyarray(py))?;
+        out.set_item(
+            "lis_matched",
+            s.iter()
+                .map(|x| x.matched as u64)
+                .collect::<Vec<u64>>()
+                .into_pyarray(py),
+        )?;
+        for k in 0..4 {
+            out.set_item(
+                format!("q{k}"),
+                sn(&|i| s[i].q.map(|_| lis.images[i].q[k])).into_pyarray(py),
+            )?;
+        }
+        out.set_item(
+            "lis_failure",
+            PyList::new(py, s.iter().map(|x| x.failure.clone().unwrap_or_default()))?,
+        )?;
+    }
+    Ok(out)
+}
+
+/// Identifies the stars (a stars file, or its columns) as `navcal identify` does
+/// (docs/spec.md §14.4; without attitudes, lost in space, §14.5). Returns the observation
+/// columns, the per-image columns and a dict of the batch's results (common correction,
+/// zero point, field of view).
+#[pyfunction]
+#[pyo3(signature = (*, stars_path=None, stars_columns=None, stars_origin, camera_path=None,
+    camera_json=None, catalog, catalog_format=None, attitude_path=None, attitude_columns=None,
+    attitude_origin="<attitude>", prior="auto", mag_limit=12.0, epoch=2016.0,
+    max_prior_error_deg=0.6, tolerance_px=3.0, min_stars=4, max_mag_diff=1.0, min_snr=0.0,
+    lis_db=None, fov_deg=None, lis_mag_limit=7.0, false_match_threshold=1e-9))]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn identify_stars<'py>(
+    py: Python<'py>,
+    stars_path: Option<PathBuf>,
+    stars_columns: Option<Bound<'py, PyDict>>,
+    stars_origin: String,
+    camera_path: Option<PathBuf>,
+    camera_json: Option<String>,
+    catalog: String,
+    catalog_format: Option<String>,
+    attitude_path: Option<PathBuf>,
+    attitude_columns: Option<Bound<'py, PyDict>>,
+    attitude_origin: &str,
+    prior: &str,
+    mag_limit: f64,
+    epoch: f64,
+    max_prior_error_deg: f64,
+    tolerance_px: f64,
+    min_stars: usize,
+    max_mag_diff: f64,
+    min_snr: f64,
+    lis_db: Option<PathBuf>,
+    fov_deg: Option<(f64, f64)>,
+    lis_mag_limit: f64,
+    false_match_threshold: f64,
+) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>, Bound<'py, PyDict>)> {
+    let mode: PriorMode = prior
+        .parse()
+        .map_err(|e: String| raise("ConfigError", format!("prior: {e}")))?;
+    let opts = IdentifyOptions {
+        mode,
+        mag_limit,
+        epoch_jyear: epoch,
+        max_prior_error_deg,
+        tolerance_px,
+        min_stars,
+        max_mag_diff,
+        min_snr,
+        ..IdentifyOptions::default()
+    };
+    let camera = read_camera(camera_path, camera_json.as_deref())?;
+    let stars = match (&stars_path, &stars_columns) {
+        (Some(p), _) => read_stars(p).map_err(|e| file_error(&e))?,
+        (None, Some(c)) => stars_from_columns(c, &stars_origin)?,
+        (None, None) => return Err(raise("InputError", "no stars given".into())),
+    };
+    let attitudes = match (&attitude_path, &attitude_columns) {
+        (Some(p), _) => Some(
+            navcal_images::identify::attitude_input::read_attitudes(p)
+                .map_err(|e| file_error(&e))?,
+        ),
+        (None, Some(c)) => Some(attitudes_from_columns(c, attitude_origin)?),
+        (None, None) => None,
+    };
+    // Joined before the catalog is opened: a bad pairing of the inputs is found at once.
+    let joined = match &attitudes {
+        Some(att) => {
+            Some(join_inputs(&stars, Path::new(&stars_origin), att).map_err(|e| file_error(&e))?)
+        }
+        None => None,
+    };
+    let catalog_box = open_catalog(&catalog, catalog_format.as_deref())
+        .map_err(|e| raise("InputError", format!("catalog {catalog}: {e}")))?;
+    let cat = catalog_box.as_ref();
+    let identify_error = |e: navcal_images::identify::IdentifyError| match e {
+        navcal_images::identify::IdentifyError::Option(_) => raise("ConfigError", e.to_string()),
+        other => raise("SolveError", other.to_string()),
+    };
+    let info = PyDict::new(py);
+    let (images, id, lis) = match joined {
+        Some(images) => {
+            let id = py
+                .detach(|| identify(&camera, cat, &images, &opts))
+                .map_err(identify_error)?;
+            (images, id, None)
+        }
+        None => {
+            let db = match &lis_db {
+                Some(p) => Database::open(p).map_err(|e| raise("InputError", e.to_string()))?,
+                None => {
+                    let Some((lo, hi)) = fov_deg else {
+                        return Err(raise(
+                            "ConfigError",
+                            "lost in space (no attitude) needs a pattern database: lis_db=PATH \
+                             (built by `navcal lis-db build`), or fov_deg=(MIN, MAX) to build \
+                             one in memory"
+                                .into(),
+                        ));
+                    };
+                    let params = BuildParams {
+                        fov_min_deg: lo,
+                        fov_max_deg: hi,
+                        mag_limit: lis_mag_limit,
+                        epoch_jyear: epoch,
+                        ..BuildParams::default()
+                    };
+                    py.detach(|| build_database(cat, &params))
+                        .map_err(|e| raise("ConfigError", e.to_string()))?
+                }
+            };
+            let inputs = inputs_from_stars(&stars);
+            let lis_opts = LisOptions {
+                fov_range_deg: fov_deg,
+                false_match_threshold,
+                ..LisOptions::default()
+            };
+            let found = py
+                .detach(|| identify_lost_in_space(&camera, cat, &db, &inputs, &opts, &lis_opts))
+                .map_err(identify_error)?;
+            info.set_item("fov_deg", found.fov_deg)?;
+            info.set_item("focal_px", found.focal_px)?;
+            let images = found.images.clone();
+            let id = found.identification.clone();
+            (images, id, Some(found))
+        }
+    };
+    let rows = observation_rows(&images, &id);
+    if rows.is_empty() {
+        return Err(raise(
+            "InputError",
+            format!("{stars_origin}: no star was identified: no observations"),
+        ));
+    }
+    info.set_item("mode", id.mode.name())?;
+    info.set_item("identified_images", id.identified_images())?;
+    info.set_item("images", id.images.len())?;
+    info.set_item("detections", stars.detections.len())?;
+    info.set_item("zero_point", id.zero_point)?;
+    info.set_item("rejected_by_magnitude", id.rejected_by_magnitude)?;
+    match &id.common {
+        Some(c) => {
+            let common = PyDict::new(py);
+            let v = c.rotation_vector() / ARCSEC;
+            common.set_item("rotation_vector_arcsec", vec![v.x, v.y, v.z])?;
+            common.set_item("images_agreeing", c.images_agreeing)?;
+            common.set_item("images_solved", c.images_solved)?;
+            common.set_item("mounting_deg", c.mounting.map(|m| m.degrees().to_vec()))?;
+            info.set_item("common", common)?;
+        }
+        None => info.set_item("common", py.None())?,
+    }
+    let obs = observation_columns(py, &rows)?;
+    let report = report_columns(py, &id, lis.as_ref())?;
+    Ok((obs, report, info))
+}
