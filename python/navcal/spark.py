@@ -15,19 +15,28 @@ What the options need of the partitioning:
   loss's scale is a histogram that merges exactly.
 * ``attitude_sigma_arcsec`` (the per-image attitude term): every row of an image in one
   partition (``df.repartition("image")``). It is checked before the first pass: an image found
-  in two partitions raises :class:`navcal.InputError` naming it.
+  in two partitions raises :class:`navcal.InputError` naming it. ``attitude_out`` (the CLI's
+  ``--attitude-out``) needs it too: each partition recovers its images' corrections in one
+  more pass, the driver collects them (12 numbers an image), writes the CLI's file through
+  its writer and keeps them as ``Calibration.attitudes``.
+* ``skip_bad_rows``: one more scan before the first pass counts and lists each partition's
+  bad rows (numbered as below), reported as the CLI reports them (a warning, and the JSON's
+  ``input.skipped``); every pass then folds the good rows only.
+* ``centroid_sigma_from_file``: the ``sigma_s, sigma_l`` columns travel with the rows; each
+  partition checks its rows have them before folding.
 
 Rows are numbered (in errors, ``flagged`` and ``screening``) as in a file of the DataFrame's
 rows in partition order: row ``i`` is line ``i + 2``.
 """
 
 import time
+import warnings
 
 import numpy as np
 import pyarrow as pa
 
 from navcal import _navcal, _camera_args, observation_columns
-from navcal import Calibration, InputError, REQUIRED_COLUMNS, VELOCITY_COLUMNS
+from navcal import Calibration, InputError, REQUIRED_COLUMNS, SIGMA_COLUMNS, VELOCITY_COLUMNS
 
 __all__ = ["calibrate"]
 
@@ -89,6 +98,9 @@ def calibrate(
     from_=None,
     allow_unconverged=False,
     max_iterations=None,
+    centroid_sigma_from_file=False,
+    skip_bad_rows=False,
+    attitude_out=None,
     depth=2,
     origin="<Spark DataFrame>",
     _task_hook=None,
@@ -96,6 +108,9 @@ def calibrate(
     """Calibrate from a Spark DataFrame ``df`` as :func:`navcal.calibrate` does from the same
     rows (same arguments, same JSON to rounding: each pass's sums are merged in another order).
 
+    ``centroid_sigma_from_file``, ``skip_bad_rows`` and ``attitude_out`` (a path: the
+    attitude corrections CSV of docs/spec.md §8.7, written on the driver when the calibration
+    succeeds; also ``Calibration.attitudes``, a dict of its columns) are the CLI's flags.
     ``depth`` is ``treeReduce``'s; ``origin`` names the data in the JSON and in errors.
     Returns a :class:`navcal.Calibration` whose ``passes`` says how many passes ran (one
     Spark job each, plus the first that counts rows) and ``spark`` what they cost
@@ -126,8 +141,10 @@ def calibrate(
         fix=[fix] if isinstance(fix, str) else list(fix),
         free=[free] if isinstance(free, str) else list(free),
         max_iterations=max_iterations,
+        centroid_sigma_from_file=centroid_sigma_from_file,
+        skip_bad_rows=skip_bad_rows,
     )
-    used = [c for c in df.columns if c in REQUIRED_COLUMNS + VELOCITY_COLUMNS]
+    used = [c for c in df.columns if c in REQUIRED_COLUMNS + VELOCITY_COLUMNS + SIGMA_COLUMNS]
     missing = [c for c in REQUIRED_COLUMNS if c not in used]
     if missing:
         raise InputError(
@@ -186,6 +203,43 @@ def calibrate(
     if total == 0:
         raise InputError(f"{origin}: no observation rows")
     first_bc = sc.broadcast(first_row)
+    skipped = []
+    if skip_bad_rows:
+        # Validated with each partition's row numbers: the good rows and images are what
+        # the JSON counts, the bad ones are listed in partition order.
+        def validate(batches):
+            from pyspark import TaskContext
+
+            p = TaskContext.get().partitionId()
+            table = _partition_batches(batches)
+            if table is None:
+                return
+            cols, _ = observation_columns(table)
+            rows, images, bad = _job(job_bc.value).scan(cols, part_origin(p), first_bc.value[p])
+            yield pa.RecordBatch.from_pydict(
+                {
+                    "part": pa.array([p], pa.int32()),
+                    "rows": pa.array([rows], pa.int64()),
+                    "images": pa.array([images], pa.binary()),
+                    "skipped": pa.array([bad], pa.binary()),
+                }
+            )
+
+        try:
+            checked = data.mapInArrow(
+                validate, "part int, rows long, images binary, skipped binary"
+            ).collect()
+        except Exception as e:
+            raise _unwrap(e) from None
+        checked.sort(key=lambda r: r.part)
+        total = sum(r.rows for r in checked)
+        if total == 0:
+            raise InputError(f"{origin}: no observation rows (every row was bad and skipped)")
+        good = set()
+        for r in checked:
+            good.update(np.frombuffer(r.images, np.uint64).tolist())
+        owner = {i: owner[i] for i in good}
+        skipped = [bytes(r.skipped) for r in checked]
     stats = {"partitions": len(found), "pass_seconds": [], "merged_bytes": []}
 
     def run_pass(task):
@@ -240,13 +294,15 @@ def calibrate(
         return merged
 
     try:
-        core, passes = _navcal.calibrate_distributed(
+        core, passes, extras = _navcal.calibrate_distributed(
             job,
             run_pass,
             rows=total,
             images=len(owner),
             origin=origin,
             allow_unconverged=allow_unconverged,
+            skipped=skipped,
+            attitude_out=None if attitude_out is None else str(attitude_out),
         )
     except Exception as e:  # a Spark job's failure carries the executor's message
         raise _unwrap(e) from None
@@ -255,6 +311,15 @@ def calibrate(
         first_bc.unpersist()
     calib = Calibration(core)
     calib.passes = passes
+    if extras["skipped_rows"]:
+        # The CLI's --skip-bad-rows report (on its stderr): the count, then the rows.
+        n = extras["skipped_rows"]
+        lines = "\n".join(extras["skipped_report"])
+        warnings.warn(
+            f"navcal: skipped {n} bad row{'' if n == 1 else 's'} of {origin} (--skip-bad-rows):\n{lines}",
+            stacklevel=2,
+        )
+    calib.attitudes = extras.get("attitudes")
     # What each pass cost: wall seconds, and the size of the merged accumulator (each
     # partition sends one of about that size: the bytes a pass moves over the network).
     calib.spark = stats

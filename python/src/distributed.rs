@@ -11,7 +11,7 @@
 //! the first pass (`Job::scan`).
 
 use std::collections::HashMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
@@ -21,9 +21,13 @@ use navcal_estimator::{
     screen_count, screen_scale, screen_scale_part, screen_scale_state, EstimationError,
     Linearization, NormalEquations, Parameter, RobustLoss, RobustState, Screening, SliceSource,
 };
-use navcal_io::calib_file::{Calibration, InputInfo};
+use navcal_io::attitude_file::AttitudeWriter;
+use navcal_io::calib_file::{Calibration, InputInfo, SKIPPED_ROWS_IN_JSON};
 use navcal_io::camera_file::CameraFile;
 use navcal_io::observations::skipped::BadRows;
+use navcal_io::observations::skipped::{SkippedRows, LISTED_SKIPPED_ROWS};
+use navcal_models::frames::Attitude;
+use navcal_models::problems::AttitudeCorrection;
 use navcal_models::problems::{CalibrationLinearization, CalibrationProblem};
 use navcal_models::Observation;
 use navcal_pipeline::request::{CalibrationRequest, Prepared};
@@ -48,6 +52,12 @@ struct JobSpec {
     free: Vec<String>,
     #[serde(default)]
     max_iterations: Option<usize>,
+    /// `--centroid-sigma-from-file`: each row weighted by its `sigma_s, sigma_l`.
+    #[serde(default)]
+    centroid_sigma_from_file: bool,
+    /// `--skip-bad-rows`: a bad row is skipped (and counted by the driver's scan).
+    #[serde(default)]
+    skip_bad_rows: bool,
     camera_toml: String,
     camera_origin: String,
     from_json: Option<String>,
@@ -61,7 +71,7 @@ impl JobSpec {
             degree: self.degree,
             solver: self.solver.clone(),
             centroid_sigma_px: self.centroid_sigma_px,
-            centroid_sigma_from_file: false,
+            centroid_sigma_from_file: self.centroid_sigma_from_file,
             attitude_sigma_arcsec: self.attitude_sigma_arcsec,
             robust: self.robust.clone(),
             robust_k: self.robust_k,
@@ -105,6 +115,42 @@ enum Op {
     ScreenScale { x: Vec<f64> },
     /// The screening's second pass against the scale `sigma`.
     ScreenCount { x: Vec<f64>, sigma: f64 },
+    /// Each image's attitude correction at the solution `x` (`--attitude-out`,
+    /// docs/spec.md §8.7), its σ scaled by the last stage's `variance_factor`.
+    Attitudes { x: Vec<f64>, variance_factor: f64 },
+}
+
+/// One image's attitude correction (`navcal_models::problems::AttitudeCorrection`, which is
+/// not serialisable) as a part sends it.
+#[derive(Clone, Serialize, Deserialize)]
+struct AttitudeRow {
+    image: u64,
+    q: [f64; 4],
+    correction_arcsec: [f64; 3],
+    sigma_arcsec: [f64; 3],
+    rows: u64,
+}
+
+impl AttitudeRow {
+    fn of(c: &AttitudeCorrection) -> Self {
+        Self {
+            image: c.image,
+            q: c.corrected.q,
+            correction_arcsec: c.correction_arcsec,
+            sigma_arcsec: c.sigma_arcsec,
+            rows: c.rows,
+        }
+    }
+
+    fn correction(&self) -> AttitudeCorrection {
+        AttitudeCorrection {
+            image: self.image,
+            corrected: Attitude { q: self.q },
+            correction_arcsec: self.correction_arcsec,
+            sigma_arcsec: self.sigma_arcsec,
+            rows: self.rows,
+        }
+    }
 }
 
 #[derive(Clone, Serialize, Deserialize)]
@@ -124,6 +170,9 @@ struct Part {
     /// The image of each row the robust loss flagged or excluded (to order them as the CLI's
     /// image-grouped pass does).
     images: Vec<(u64, u64)>,
+    /// The attitude corrections of the part's images (`Op::Attitudes`).
+    #[serde(default)]
+    attitudes: Vec<AttitudeRow>,
 }
 
 fn estimation(e: EstimationError) -> PyErr {
@@ -170,6 +219,7 @@ fn merge_into(a: &mut Part, b: Part) -> PyResult<()> {
         (x, y) => x.or(y),
     };
     a.images.extend(b.images);
+    a.attitudes.extend(b.attitudes);
     Ok(())
 }
 
@@ -201,14 +251,38 @@ impl Job {
         origin: &str,
         first_row: u64,
     ) -> PyResult<Vec<Observation>> {
-        let borrowed = BorrowedColumns::new(columns, origin)?;
-        let (mut obs, _) = borrowed.read(origin, self.camera.detector, BadRows::Fail, first_row)?;
+        let (mut obs, _) = self.read(columns, origin, first_row)?;
+        if self.spec.centroid_sigma_from_file {
+            navcal_pipeline::check_row_sigmas(
+                &mut SliceSource::new(&obs),
+                self.spec.centroid_sigma_px.is_some(),
+            )
+            .map_err(|e| pipeline_error(&e, Some(origin)))?;
+        }
         if self.spec.attitude_sigma_arcsec.is_some() {
             // The attitude term eliminates each image's rows together; a stable sort keeps
             // them in their given order, as the CLI's grouping does.
             obs.sort_by_key(|o| o.image);
         }
         Ok(obs)
+    }
+
+    /// The part's rows validated, bad ones skipped or the error, by `skip_bad_rows`.
+    fn read(
+        &self,
+        columns: &Bound<'_, PyDict>,
+        origin: &str,
+        first_row: u64,
+    ) -> PyResult<(
+        Vec<Observation>,
+        navcal_io::observations::columns::ColumnStats,
+    )> {
+        let policy = if self.spec.skip_bad_rows {
+            BadRows::Skip
+        } else {
+            BadRows::Fail
+        };
+        BorrowedColumns::new(columns, origin)?.read(origin, self.camera.detector, policy, first_row)
     }
 
     fn run(&self, task: Task, obs: &[Observation]) -> Result<Part, EstimationError> {
@@ -234,6 +308,18 @@ impl Job {
                     &x,
                     SCREEN_K,
                 )?)
+            }
+            Op::Attitudes { x, variance_factor } => {
+                let Some(l) = &local else {
+                    return Err(EstimationError::InvalidInput(
+                        "attitude corrections need the per-image attitude term".into(),
+                    ));
+                };
+                let rows = &mut part.attitudes;
+                lin.recover_locals(&x, &[], &[], variance_factor, &mut |e| {
+                    rows.push(AttitudeRow::of(&l.correction(&e)));
+                    Ok(())
+                })?;
             }
             Op::ScreenCount { x, sigma } => {
                 part.screening = Some(screen_count(
@@ -270,7 +356,8 @@ impl Job {
     #[new]
     #[pyo3(signature = (*, camera_toml, camera_origin, from_json=None, scheme, model,
         degree=None, solver, centroid_sigma_px=None, attitude_sigma_arcsec=None, robust,
-        robust_k=None, fix=Vec::new(), free=Vec::new(), max_iterations=None))]
+        robust_k=None, fix=Vec::new(), free=Vec::new(), max_iterations=None,
+        centroid_sigma_from_file=false, skip_bad_rows=false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         camera_toml: String,
@@ -287,6 +374,8 @@ impl Job {
         fix: Vec<String>,
         free: Vec<String>,
         max_iterations: Option<usize>,
+        centroid_sigma_from_file: bool,
+        skip_bad_rows: bool,
     ) -> PyResult<Self> {
         Self::from_spec(JobSpec {
             scheme,
@@ -300,6 +389,8 @@ impl Job {
             fix,
             free,
             max_iterations,
+            centroid_sigma_from_file,
+            skip_bad_rows,
             camera_toml,
             camera_origin,
             from_json,
@@ -313,6 +404,28 @@ impl Job {
     #[staticmethod]
     fn from_bytes(data: &[u8]) -> PyResult<Self> {
         Self::from_spec(decode(data, "distributed job")?)
+    }
+
+    /// The driver's scan of a part under `skip_bad_rows` (before the first pass): its valid
+    /// rows, their distinct images (u64 bytes) and the skipped rows (JSON bytes of
+    /// `SkippedRows`, lines numbered from `first_row`).
+    fn scan<'py>(
+        &self,
+        py: Python<'py>,
+        columns: &Bound<'py, PyDict>,
+        origin: &str,
+        first_row: u64,
+    ) -> PyResult<(u64, Bound<'py, PyBytes>, Bound<'py, PyBytes>)> {
+        let (obs, stats) = self.read(columns, origin, first_row)?;
+        let mut images: Vec<u64> = obs.iter().map(|o| o.image).collect();
+        images.sort_unstable();
+        images.dedup();
+        let bytes: Vec<u8> = images.iter().flat_map(|i| i.to_le_bytes()).collect();
+        Ok((
+            stats.rows,
+            PyBytes::new(py, &bytes),
+            encode(py, &stats.skipped)?,
+        ))
     }
 
     /// Runs the pass `task` (bytes from the driver) on a part's columns: the part's bytes.
@@ -470,16 +583,38 @@ impl Linearization for Remote<'_> {
 /// in the JSON), each pass run by `run_pass`: the pipeline's scheme, solver, screening and
 /// verdict, as `navcal calibrate` on the same rows. Returns `(calibration, passes)`.
 #[pyfunction]
-#[pyo3(signature = (job, run_pass, *, rows, images, origin, allow_unconverged=false))]
-pub(crate) fn calibrate_distributed(
-    py: Python<'_>,
+#[pyo3(signature = (job, run_pass, *, rows, images, origin, allow_unconverged=false,
+    skipped=Vec::new(), attitude_out=None, attitudes=false))]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn calibrate_distributed<'py>(
+    py: Python<'py>,
     job: &Job,
-    run_pass: Bound<'_, PyAny>,
+    run_pass: Bound<'py, PyAny>,
     rows: u64,
     images: u64,
     origin: String,
     allow_unconverged: bool,
-) -> PyResult<(crate::CalibrationCore, usize)> {
+    skipped: Vec<Vec<u8>>,
+    attitude_out: Option<PathBuf>,
+    attitudes: bool,
+) -> PyResult<(crate::CalibrationCore, usize, Bound<'py, PyDict>)> {
+    let attitudes = attitudes || attitude_out.is_some();
+    if attitudes && job.spec.attitude_sigma_arcsec.is_none() {
+        return Err(raise(
+            "ConfigError",
+            "attitude corrections are estimated only with the per-image attitude term: give \
+             attitude_sigma_arcsec"
+                .into(),
+        ));
+    }
+    // The skipped rows of every part, in part order: counted, the first ones listed.
+    let mut all = SkippedRows::default();
+    for b in &skipped {
+        let part: SkippedRows = decode(b, "skipped rows")?;
+        all.count += part.count;
+        let room = LISTED_SKIPPED_ROWS.saturating_sub(all.listed.len());
+        all.listed.extend(part.listed.into_iter().take(room));
+    }
     let prepared = &job.prepared;
     prepared
         .check_rows(&origin, rows)
@@ -503,6 +638,27 @@ pub(crate) fn calibrate_distributed(
         return Err(e);
     }
     let summary = solved.map_err(|e| pipeline_error(&e, Some(&origin)))?;
+    let corrections = if attitudes {
+        // Scaled as the last stage's covariance is (the pipeline's --attitude-out).
+        let variance_factor = summary
+            .stages
+            .last()
+            .and_then(|(_, s)| s.diagnostics.as_ref())
+            .map_or(1.0, |d| d.variance_factor);
+        let part = remote.pass(Op::Attitudes {
+            x: summary.x.clone(),
+            variance_factor,
+        });
+        let mut rows = match (part, remote.failed.take()) {
+            (_, Some(e)) => return Err(e),
+            (p, None) => p.map_err(estimation)?.attitudes,
+        };
+        // Parts come back in any order; the file lists images by id.
+        rows.sort_by_key(|r| r.image);
+        Some(rows)
+    } else {
+        None
+    };
     let screening = if prepared.cfg.screen {
         let x = summary.x.clone();
         let part = remote.pass(Op::ScreenScale { x: x.clone() });
@@ -530,10 +686,42 @@ pub(crate) fn calibrate_distributed(
         obs_file: origin.clone(),
         rows,
         images,
-        skipped_rows: 0,
-        skipped: Vec::new(),
+        skipped_rows: all.count,
+        skipped: all
+            .listed
+            .iter()
+            .take(SKIPPED_ROWS_IN_JSON)
+            .cloned()
+            .collect(),
     };
     let calib = prepared.finish(&run, input);
     let core = crate::finish_core(py, calib, &run, allow_unconverged)?;
-    Ok((core, remote.passes))
+    let extras = PyDict::new(py);
+    extras.set_item("skipped_report", all.report_lines(Path::new(&origin)))?;
+    extras.set_item("skipped_rows", all.count)?;
+    if let Some(rows) = &corrections {
+        // Written only when the calibration is (as the CLI does), through its writer.
+        if let Some(path) = &attitude_out {
+            let mut w = AttitudeWriter::create(path).map_err(|e| file_error(&e))?;
+            for r in rows {
+                w.write(&r.correction()).map_err(|e| file_error(&e))?;
+            }
+            w.commit().map_err(|e| file_error(&e))?;
+        }
+        let table = PyDict::new(py);
+        let col = |f: &dyn Fn(&AttitudeRow) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+        table.set_item("image", rows.iter().map(|r| r.image).collect::<Vec<u64>>())?;
+        for k in 0..4 {
+            table.set_item(format!("q{k}"), col(&|r| r.q[k]))?;
+        }
+        for (k, axis) in ["x", "y", "z"].into_iter().enumerate() {
+            table.set_item(format!("d{axis}_arcsec"), col(&|r| r.correction_arcsec[k]))?;
+        }
+        for (k, axis) in ["x", "y", "z"].into_iter().enumerate() {
+            table.set_item(format!("sigma_{axis}_arcsec"), col(&|r| r.sigma_arcsec[k]))?;
+        }
+        table.set_item("rows", rows.iter().map(|r| r.rows).collect::<Vec<u64>>())?;
+        extras.set_item("attitudes", table)?;
+    }
+    Ok((core, remote.passes, extras))
 }

@@ -67,7 +67,7 @@ DIAG_REL = 1e-8
 CORR_ABS = 1e-12
 
 
-def assert_close(a, b, path="", skip=("obs_file",)):
+def assert_close(a, b, path="", skip=("obs_file",), step_abs=STEP_ABS):
     if path.endswith(".top_correlations"):
         pairs = lambda t: {(c["a"], c["b"]): c["correlation"] for c in t}
         a, b = pairs(a), pairs(b)
@@ -75,15 +75,15 @@ def assert_close(a, b, path="", skip=("obs_file",)):
         assert set(a) == set(b), f"{path}: keys {sorted(set(a) ^ set(b))}"
         for k in a:
             if k not in skip:
-                assert_close(a[k], b[k], f"{path}.{k}", skip)
+                assert_close(a[k], b[k], f"{path}.{k}", skip, step_abs)
     elif isinstance(a, list):
         assert len(a) == len(b), path
         for i, (x, y) in enumerate(zip(a, b)):
-            assert_close(x, y, f"{path}[{i}]", skip)
+            assert_close(x, y, f"{path}[{i}]", skip, step_abs)
     elif isinstance(a, float) or isinstance(b, float):
         rel, tol = REL, ABS
         if ".history[" in path and path.endswith(".step"):
-            tol = STEP_ABS
+            tol = step_abs
         elif ".diagnostics." in path or path.startswith(".formal"):
             rel = DIAG_REL
         elif ".correlation" in path or ".top_correlations" in path:
@@ -202,3 +202,90 @@ def test_spark_bad_row_names_partition_and_line(spark, sim):
     df = spark.createDataFrame(pdf)
     with pytest.raises(navcal.InputError, match=r"partition 1:3002:6 \(column `s`\)"):
         navcal.spark.calibrate(df, sim / "camera.toml")
+
+
+# The options of issue 14's second round: per-row σ, skipped bad rows, attitude corrections.
+
+
+def test_spark_row_sigmas_equal_cli(spark, sim, tmp_path):
+    import numpy as np
+
+    pdf = pd.read_csv(sim / "obs.csv")
+    rng = np.random.default_rng(14)
+    pdf["sigma_s"] = rng.uniform(0.2, 0.5, len(pdf))
+    pdf["sigma_l"] = rng.uniform(0.2, 0.5, len(pdf))
+    obs = tmp_path / "obs-sigma.csv"
+    pdf.to_csv(obs, index=False, float_format="%.17g")
+    out = tmp_path / "cli.json"
+    run_cli("calibrate", "--camera", sim / "camera.toml", "--obs", obs, "--out", out,
+            "--threads", "1", "--centroid-sigma-from-file")
+    cli = json.loads(out.read_text())
+    assert cli["options"]["centroid_sigma_from_file"] is True
+    cal = navcal.spark.calibrate(spark.createDataFrame(pd.read_csv(obs)), sim / "camera.toml",
+                                 centroid_sigma_from_file=True)
+    # Weights spread over 0.2–0.5 px make the external stage's scaled steps more sensitive to
+    # the order of the sums: the CLI's own --threads 2 moves its second step by 1.0e-9
+    # (measured), so the iteration log's steps are compared to 1e-8 here.
+    assert_close(json.loads(cal.to_json()), cli, step_abs=1e-8)
+    # A row without its σ (and no centroid_sigma_px to fall back on) is the CLI's error.
+    pdf.loc[2500, "sigma_s"] = float("nan")
+    with pytest.raises(navcal.NavcalError, match=r"2502.*no sigma_s, sigma_l"):
+        navcal.spark.calibrate(spark.createDataFrame(pdf), sim / "camera.toml",
+                               centroid_sigma_from_file=True)
+
+
+def test_spark_skip_bad_rows_equals_cli(spark, sim, tmp_path):
+    pdf = pd.read_csv(sim / "obs.csv")
+    # Bad the same way in a file and in a DataFrame: off the detector, not a unit quaternion.
+    pdf.loc[10, "s"] = 9999.0
+    pdf.loc[2900, "q0"] = 2.0
+    pdf.loc[4100, "l"] = -50.0
+    obs = tmp_path / "obs-bad.csv"
+    pdf.to_csv(obs, index=False, float_format="%.17g")
+    out = tmp_path / "cli.json"
+    r = run_cli("calibrate", "--camera", sim / "camera.toml", "--obs", obs, "--out", out,
+                "--threads", "1", "--skip-bad-rows")
+    cli = json.loads(out.read_text())
+    assert cli["input"]["skipped_rows"] == 3
+    df = spark.createDataFrame(pd.read_csv(obs))
+    assert df.rdd.getNumPartitions() >= 2
+    with pytest.warns(UserWarning, match="navcal: skipped 3 bad rows") as w:
+        cal = navcal.spark.calibrate(df, sim / "camera.toml", skip_bad_rows=True,
+                                     origin=str(obs))
+    assert_close(json.loads(cal.to_json()), cli)
+    # The CLI's stderr report, line for line (partition names aside).
+    ours = [m for m in w if str(m.message).startswith("navcal: skipped")]
+    report = str(ours[0].message).splitlines()
+    cli_lines = [l for l in r.stderr.splitlines() if "skipped" in l or f"{obs}:" in l]
+    assert report[0] == cli_lines[0].replace(str(obs), str(obs))
+    for got, want in zip(report[1:], cli_lines[1:]):
+        assert got.split(": ", 1)[1] == want.split(": ", 1)[1], (got, want)
+    assert len(report) == 4
+    # Not fatal: without skip_bad_rows a bad row is the error (of whichever partition
+    # fails first).
+    with pytest.raises(navcal.InputError,
+                       match=r"partition \d+:(12:6 \(column `s`\)|2902:2 \(column `q0`\)|4102:7 \(column `l`\))"):
+        navcal.spark.calibrate(df, sim / "camera.toml")
+
+
+def test_spark_attitude_out_equals_cli(spark, sim, tmp_path):
+    cli_att = tmp_path / "cli-att.csv"
+    cli = cli_json(sim, tmp_path, "--attitude-sigma-arcsec", "3", "--attitude-out", cli_att)
+    out = tmp_path / "spark-att.csv"
+    cal = navcal.spark.calibrate(by_image(spark, sim, parts=3), sim / "camera.toml",
+                                 attitude_sigma_arcsec=3.0, attitude_out=out)
+    assert_close(json.loads(cal.to_json()), cli)
+    a, b = pd.read_csv(out), pd.read_csv(cli_att)
+    assert list(a.columns) == list(b.columns)
+    assert len(a) == len(b) == cli["input"]["images"]
+    assert (a["image"] == b["image"]).all() and (a["rows"] == b["rows"]).all()
+    # The corrections are a few arcsec with σ ~1″: to the solution's rounding (1e-10
+    # relative in the parameters, through H_ll⁻¹).
+    for c in a.columns[1:-1]:
+        for x, y in zip(a[c], b[c]):
+            assert math.isclose(x, y, rel_tol=1e-8, abs_tol=1e-9), (c, x, y)
+    # Collected on the driver: the same numbers as the file.
+    for c in a.columns:
+        assert list(cal.attitudes[c]) == list(a[c]), c
+    with pytest.raises(navcal.ConfigError, match="attitude_sigma_arcsec"):
+        navcal.spark.calibrate(by_image(spark, sim), sim / "camera.toml", attitude_out=out)

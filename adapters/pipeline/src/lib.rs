@@ -388,7 +388,7 @@ pub fn finish_run(
 /// Before a run weighted by each row's own σ (one pass): every row's `sigma_s, sigma_l` must
 /// be finite and > 0, and a row without them needs the `--centroid-sigma-px` fallback; the
 /// first row that breaks either is the error, named by its line.
-fn check_row_sigmas<S: ObservationSource<Observation>>(
+pub fn check_row_sigmas<S: ObservationSource<Observation>>(
     source: &mut S,
     fallback: bool,
 ) -> Result<(), PipelineError> {
