@@ -15,6 +15,7 @@ from navcal._errors import SolveError as SolveError
 __version__: str
 REQUIRED_COLUMNS: tuple[str, ...]
 VELOCITY_COLUMNS: tuple[str, ...]
+SIGMA_COLUMNS: tuple[str, ...]
 
 PathLike = Union[str, os.PathLike[str]]
 # A pandas DataFrame, a pyarrow Table or RecordBatch, or a dict of arrays.
@@ -79,6 +80,7 @@ def calibrate(
     spill: bool = True,
     allow_unconverged: bool = False,
     max_iterations: Optional[int] = None,
+    centroid_sigma_from_file: bool = False,
 ) -> Calibration: ...
 
 class Accumulator:
@@ -114,3 +116,8 @@ class Accumulator:
     def to_bytes(self) -> bytes: ...
     @classmethod
     def from_bytes(cls, data: bytes) -> "Accumulator": ...
+
+# The images front end (navcal/images.py, docs/spec.md §14).
+from navcal.images import Identification as Identification
+from navcal.images import extract as extract
+from navcal.images import identify as identify
