@@ -4,7 +4,8 @@
 //! are read by navcal-io (files, or borrowed numpy columns: `observations::columns`), lines
 //! of sight are the calibration file's back-projection (eq. 13, docs/spec.md §8.4), and the
 //! accumulator is the estimator's `NormalEquations` folded by the models' problem
-//! (`Accumulator`). No library crate depends on this one.
+//! (`Accumulator`); the images front end (`images`: extract, identify, lost in space) is
+//! navcal-images' drivers. No library crate depends on this one.
 
 mod accumulator;
 mod distributed;
