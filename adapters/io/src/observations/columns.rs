@@ -267,4 +267,51 @@ mod tests {
         assert_eq!((obs[0].t, obs[0].temp_c), (Some(10.0), None));
         assert!((obs[0].s - 100.0).abs() < 1e-15);
     }
+
+    /// `sigma_s, sigma_l` are carried per row as a file's are: a row has its σ only when
+    /// both are finite; a column of another length is an error naming it.
+    #[test]
+    fn row_sigmas_are_carried_when_both_are_finite() {
+        let one = [1.0, 1.0];
+        let zero = [0.0, 0.0];
+        let s = [100.0, 110.0];
+        let l = [200.0, 200.0];
+        let ra = [10.0, 11.0];
+        let dec = [5.0, 6.0];
+        let image = [7u64, 7];
+        let ss = [0.25, f64::NAN];
+        let sl = [0.5, 0.3];
+        let mut cols = ObservationColumns {
+            image: ImageIds::U64(Column {
+                position: 1,
+                name: "image",
+                values: &image,
+            }),
+            required: [
+                col(2, "q0", &one),
+                col(3, "q1", &zero),
+                col(4, "q2", &zero),
+                col(5, "q3", &zero),
+                col(6, "s", &s),
+                col(7, "l", &l),
+                col(8, "ra_deg", &ra),
+                col(9, "dec_deg", &dec),
+            ],
+            velocity: None,
+            t: None,
+            temp_c: None,
+            sigma: Some([col(10, "sigma_s", &ss), col(11, "sigma_l", &sl)]),
+        };
+        let origin = Path::new("<dict>");
+        let (obs, _) = cols.read(origin, DET, BadRows::Fail).unwrap();
+        assert_eq!(obs[0].centroid_sigma_px, Some([0.25, 0.5]));
+        assert_eq!(obs[1].centroid_sigma_px, None);
+        let short = [0.1];
+        cols.sigma = Some([col(10, "sigma_s", &ss), col(11, "sigma_l", &short)]);
+        let e = cols.read(origin, DET, BadRows::Fail).unwrap_err();
+        assert!(
+            e.to_string().contains("column `sigma_l` has 1 values"),
+            "{e}"
+        );
+    }
 }
