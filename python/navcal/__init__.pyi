@@ -16,6 +16,7 @@ __version__: str
 REQUIRED_COLUMNS: tuple[str, ...]
 VELOCITY_COLUMNS: tuple[str, ...]
 TIME_COLUMNS: tuple[str, ...]
+SIGMA_COLUMNS: tuple[str, ...]
 
 PathLike = Union[str, os.PathLike[str]]
 # A pandas DataFrame, a pyarrow Table or RecordBatch, or a dict of arrays.
@@ -88,6 +89,7 @@ def calibrate(
     spill: bool = True,
     allow_unconverged: bool = False,
     max_iterations: Optional[int] = None,
+    centroid_sigma_from_file: bool = False,
 ) -> Calibration: ...
 
 class Accumulator:
@@ -107,6 +109,7 @@ class Accumulator:
         fix: Union[str, Sequence[str]] = (),
         free: Union[str, Sequence[str]] = (),
         max_iterations: Optional[int] = None,
+        centroid_sigma_from_file: bool = False,
     ) -> None: ...
     def fold(self, batch: Any, first_row: int = 0) -> "Accumulator": ...
     def merge(self, other: "Accumulator") -> "Accumulator": ...
@@ -142,3 +145,8 @@ class Accumulator:
     def to_bytes(self) -> bytes: ...
     @classmethod
     def from_bytes(cls, data: bytes) -> "Accumulator": ...
+
+# The images front end (navcal/images.py, docs/spec.md §14).
+from navcal.images import Identification as Identification
+from navcal.images import extract as extract
+from navcal.images import identify as identify

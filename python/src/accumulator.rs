@@ -362,7 +362,7 @@ impl Accumulator {
     #[pyo3(signature = (*, camera_toml, camera_origin, from_json=None, x=None, stage, scheme,
         model, degree=None, centroid_sigma_px=None, attitude_sigma_arcsec=None,
         robust="none".to_string(), robust_k=None, fix=Vec::new(), free=Vec::new(),
-        max_iterations=None))]
+        max_iterations=None, centroid_sigma_from_file=false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         camera_toml: String,
@@ -380,6 +380,7 @@ impl Accumulator {
         fix: Vec<String>,
         free: Vec<String>,
         max_iterations: Option<usize>,
+        centroid_sigma_from_file: bool,
     ) -> PyResult<Self> {
         let job = Arc::new(Job::from_spec(JobSpec {
             scheme,
@@ -393,6 +394,9 @@ impl Accumulator {
             fix,
             free,
             max_iterations,
+            centroid_sigma_from_file,
+            // A user's batch is folded whole: a bad row is an error naming it.
+            skip_bad_rows: false,
             camera_toml,
             camera_origin,
             from_json,

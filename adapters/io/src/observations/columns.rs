@@ -40,6 +40,9 @@ pub struct ObservationColumns<'a> {
     /// absent), what a parameter's dependence is evaluated at (docs/spec.md §15).
     pub t: Option<Column<'a, f64>>,
     pub temp_c: Option<Column<'a, f64>>,
+    /// `sigma_s, sigma_l` (px), when given: each row's centroid σ, carried as a file's (a row
+    /// has one only when both are finite), what `--centroid-sigma-from-file` weights by.
+    pub sigma: Option<[Column<'a, f64>; 2]>,
 }
 
 /// What reading the columns found.
@@ -63,7 +66,8 @@ impl ObservationColumns<'_> {
             .iter()
             .chain(self.velocity.iter().flatten())
             .chain(self.t.iter())
-            .chain(self.temp_c.iter());
+            .chain(self.temp_c.iter())
+            .chain(self.sigma.iter().flatten());
         for c in others {
             if c.values.len() != n {
                 return Err(FileError::new(
@@ -156,8 +160,10 @@ impl ObservationColumns<'_> {
                     .map(|v| [v[0].values[i], v[1].values[i], v[2].values[i]]),
                 star_id: None,
                 mag: None,
-                // In-memory columns do not carry sigma_s/sigma_l yet (docs/spec.md §8.1).
-                centroid_sigma_px: None,
+                centroid_sigma_px: self
+                    .sigma
+                    .map(|c| [c[0].values[i], c[1].values[i]])
+                    .filter(|v| v.iter().all(|x| x.is_finite())),
                 t: carried(self.t, i),
                 temp_c: carried(self.temp_c, i),
             };
@@ -243,6 +249,7 @@ mod tests {
             velocity: None,
             t: Some(col(10, "t", &ra)),
             temp_c: None,
+            sigma: None,
         };
         let origin = Path::new("<dict>");
         let e = cols.read(origin, DET, BadRows::Fail).unwrap_err();
@@ -259,5 +266,52 @@ mod tests {
         assert_eq!(obs[0].line, 2);
         assert_eq!((obs[0].t, obs[0].temp_c), (Some(10.0), None));
         assert!((obs[0].s - 100.0).abs() < 1e-15);
+    }
+
+    /// `sigma_s, sigma_l` are carried per row as a file's are: a row has its σ only when
+    /// both are finite; a column of another length is an error naming it.
+    #[test]
+    fn row_sigmas_are_carried_when_both_are_finite() {
+        let one = [1.0, 1.0];
+        let zero = [0.0, 0.0];
+        let s = [100.0, 110.0];
+        let l = [200.0, 200.0];
+        let ra = [10.0, 11.0];
+        let dec = [5.0, 6.0];
+        let image = [7u64, 7];
+        let ss = [0.25, f64::NAN];
+        let sl = [0.5, 0.3];
+        let mut cols = ObservationColumns {
+            image: ImageIds::U64(Column {
+                position: 1,
+                name: "image",
+                values: &image,
+            }),
+            required: [
+                col(2, "q0", &one),
+                col(3, "q1", &zero),
+                col(4, "q2", &zero),
+                col(5, "q3", &zero),
+                col(6, "s", &s),
+                col(7, "l", &l),
+                col(8, "ra_deg", &ra),
+                col(9, "dec_deg", &dec),
+            ],
+            velocity: None,
+            t: None,
+            temp_c: None,
+            sigma: Some([col(10, "sigma_s", &ss), col(11, "sigma_l", &sl)]),
+        };
+        let origin = Path::new("<dict>");
+        let (obs, _) = cols.read(origin, DET, BadRows::Fail).unwrap();
+        assert_eq!(obs[0].centroid_sigma_px, Some([0.25, 0.5]));
+        assert_eq!(obs[1].centroid_sigma_px, None);
+        let short = [0.1];
+        cols.sigma = Some([col(10, "sigma_s", &ss), col(11, "sigma_l", &short)]);
+        let e = cols.read(origin, DET, BadRows::Fail).unwrap_err();
+        assert!(
+            e.to_string().contains("column `sigma_l` has 1 values"),
+            "{e}"
+        );
     }
 }
