@@ -1,17 +1,18 @@
-//! `navcal track`: parses, wires `navcal_pipeline::track::track`, writes the CSV
-//! (docs/spec.md §15 "Tracking").
+//! `navcal track`: parses, wires `navcal_pipeline::track::track_source` to the observation
+//! file read as it comes, writes the CSV as the points come (docs/spec.md §15 "Tracking").
 
-use std::io::Write;
+use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
+use navcal_io::atomic::AtomicFile;
 use navcal_io::calib_file::Calibration;
 use navcal_io::camera_file::CameraFile;
 use navcal_io::observations::arrow::ObservationInput;
 use navcal_models::dependence::Conditions;
 use navcal_models::problems::CalibrationProblem;
-use navcal_pipeline::track::{track, TrackConfig};
+use navcal_pipeline::track::{track_source, TrackConfig};
 use navcal_sim::simulate::Truth;
 
 #[derive(Args, Debug)]
@@ -24,7 +25,8 @@ pub struct TrackArgs {
     /// Start from an earlier calibration (JSON) instead of the camera file's values.
     #[arg(long)]
     pub start: Option<PathBuf>,
-    /// Observations (CSV or Arrow), rows of an image together, images in time order.
+    /// Observations (CSV, Arrow or Parquet), rows of an image together, images in time
+    /// order; read as the batches come, never held whole.
     #[arg(long)]
     pub obs: PathBuf,
     /// Output CSV: t, images, then each tracked parameter and its σ (display units).
@@ -59,10 +61,7 @@ pub fn track_cmd(a: TrackArgs) -> Result<()> {
         }
         None => (camera.mounting, camera.internal.clone()),
     };
-    let obs = match ObservationInput::open(&a.obs, camera.detector)? {
-        ObservationInput::Csv(f) => f.read_all()?,
-        ObservationInput::Arrow(f) => f.read_all()?,
-    };
+    let mut obs = ObservationInput::open(&a.obs, camera.detector)?;
     let truth = a.truth.as_ref().map(|p| Truth::read(p)).transpose()?;
     let cfg = TrackConfig {
         lambda: a.lambda,
@@ -94,8 +93,6 @@ pub fn track_cmd(a: TrackArgs) -> Result<()> {
         }
         Some(x)
     };
-    let mut text = String::new();
-    let mut header_done = false;
     let names: Vec<usize>;
     {
         let params = problem.parameters_owned();
@@ -103,21 +100,23 @@ pub fn track_cmd(a: TrackArgs) -> Result<()> {
             .map_err(|e| anyhow::anyhow!("--free: {e}"))?;
         names = (0..params.len()).filter(|&i| mask.is_free(i)).collect();
     }
-    let tracked = track(&mounting0, internal0.as_ref(), &obs, &cfg, &mut |p| {
-        if !header_done {
-            let mut h = vec!["t".to_string(), "images".to_string()];
-            for &i in &names {
-                let f = &units[i].field;
-                h.push(f.clone());
-                h.push(format!("{f}_sigma"));
-                if truth.is_some() {
-                    h.push(format!("{f}_truth"));
-                }
-            }
-            text.push_str(&h.join(","));
-            text.push('\n');
-            header_done = true;
+    let out =
+        AtomicFile::create(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let mut out = BufWriter::new(out);
+    let mut header = vec!["t".to_string(), "images".to_string()];
+    for &i in &names {
+        let f = &units[i].field;
+        header.push(f.clone());
+        header.push(format!("{f}_sigma"));
+        if truth.is_some() {
+            header.push(format!("{f}_truth"));
         }
+    }
+    let write_err = |e: std::io::Error| {
+        navcal_pipeline::PipelineError::Config(format!("writing {}: {e}", a.out.display()))
+    };
+    writeln!(out, "{}", header.join(",")).map_err(write_err)?;
+    let summary = track_source(&mounting0, internal0.as_ref(), &mut obs, &cfg, &mut |p| {
         let tx = truth_at(p.t);
         let mut row = vec![format!("{}", p.t), p.images.to_string()];
         for (k, &i) in names.iter().enumerate() {
@@ -130,18 +129,19 @@ pub fn track_cmd(a: TrackArgs) -> Result<()> {
                 );
             }
         }
-        text.push_str(&row.join(","));
-        text.push('\n');
-        Ok(())
-    })?;
-    let mut f =
-        std::fs::File::create(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    f.write_all(text.as_bytes())
+        writeln!(out, "{}", row.join(",")).map_err(write_err)
+    })
+    .with_context(|| format!("tracking over {}", a.obs.display()))?;
+    out.into_inner()
+        .map_err(|e| e.into_error())
+        .and_then(AtomicFile::commit)
         .with_context(|| format!("writing {}", a.out.display()))?;
     eprintln!(
-        "navcal: tracked {} parameters over {} rows, written to {}",
-        tracked.len(),
-        obs.len(),
+        "navcal: tracked {} parameters over {} rows in {} batches (at most {} rows held), written to {}",
+        summary.units.len(),
+        summary.rows,
+        summary.batches,
+        summary.held_rows_max,
         a.out.display()
     );
     Ok(())
