@@ -10,6 +10,7 @@ use navcal_io::atomic::AtomicFile;
 use navcal_io::calib_file::Calibration;
 use navcal_io::camera_file::CameraFile;
 use navcal_io::observations::arrow::ObservationInput;
+use navcal_lab::plots::{plot_track, TrackedSeries};
 use navcal_models::dependence::Conditions;
 use navcal_models::problems::CalibrationProblem;
 use navcal_pipeline::track::{track_source, TrackConfig};
@@ -46,6 +47,10 @@ pub struct TrackArgs {
     /// Per-image attitude error prior (0: none).
     #[arg(long, default_value_t = 3.0)]
     pub attitude_sigma_arcsec: f64,
+    /// Also draw the track (SVG): one panel per tracked parameter against time, its ±σ band
+    /// and, with --truth, its true value.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
     /// A simulation's truth.json: adds each parameter's true value at the batch's time
     /// (columns NAME_truth; the drift of a `[drift]` scenario included).
     #[arg(long)]
@@ -116,6 +121,18 @@ pub fn track_cmd(a: TrackArgs) -> Result<()> {
         navcal_pipeline::PipelineError::Config(format!("writing {}: {e}", a.out.display()))
     };
     writeln!(out, "{}", header.join(",")).map_err(write_err)?;
+    // The plot's series (a few numbers per batch), kept only when a plot is asked for.
+    let mut times = Vec::new();
+    let mut series: Vec<TrackedSeries> = names
+        .iter()
+        .map(|&i| TrackedSeries {
+            field: units[i].field.clone(),
+            unit: units[i].unit.clone(),
+            values: Vec::new(),
+            sigmas: Vec::new(),
+            truth: truth.as_ref().map(|_| Vec::new()),
+        })
+        .collect();
     let summary = track_source(&mounting0, internal0.as_ref(), &mut obs, &cfg, &mut |p| {
         let tx = truth_at(p.t);
         let mut row = vec![format!("{}", p.t), p.images.to_string()];
@@ -129,9 +146,29 @@ pub fn track_cmd(a: TrackArgs) -> Result<()> {
                 );
             }
         }
+        if a.plot.is_some() {
+            times.push(p.t);
+            for (k, (s, &i)) in series.iter_mut().zip(&names).enumerate() {
+                s.values.push(p.values[k]);
+                s.sigmas.push(p.sigmas[k]);
+                if let (Some(st), Some(tx)) = (s.truth.as_mut(), &tx) {
+                    st.push(tx.get(i).map_or(f64::NAN, |v| units[i].show(*v)));
+                }
+            }
+        }
         writeln!(out, "{}", row.join(",")).map_err(write_err)
     })
     .with_context(|| format!("tracking over {}", a.obs.display()))?;
+    // The plot first: a track whose plot fails leaves no CSV either.
+    if let Some(plot) = &a.plot {
+        let title = format!(
+            "{}: λ = {}, {} images a batch",
+            a.obs.display(),
+            a.lambda,
+            a.batch_images
+        );
+        plot_track(&times, &series, "t (s)", &title, plot)?;
+    }
     out.into_inner()
         .map_err(|e| e.into_error())
         .and_then(AtomicFile::commit)

@@ -126,10 +126,7 @@ impl ImageBatcher {
         Ok(())
     }
 
-    fn flush(
-        &mut self,
-        on_batch: &mut OnBatch<'_>,
-    ) -> Result<(), PipelineError> {
+    fn flush(&mut self, on_batch: &mut OnBatch<'_>) -> Result<(), PipelineError> {
         if self.pending.is_empty() {
             return Ok(());
         }
