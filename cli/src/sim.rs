@@ -225,6 +225,24 @@ pub fn run_cmd(a: RunArgs) -> Result<()> {
         r.map.rms_arcsec,
         r.check.mean_arcsec
     );
+    if !r.coefficients.is_empty() {
+        // The dependence's coefficients against the scenario's drift (docs/spec.md §15).
+        println!();
+        println!("| coefficient | unit | estimate | σ | truth | z |");
+        println!("|---|---|---:|---:|---:|---:|");
+        let opt = |v: Option<f64>, f: &dyn Fn(f64) -> String| v.map_or("-".into(), f);
+        for c in &r.coefficients {
+            println!(
+                "| {} | {} | {:.6e} | {} | {} | {} |",
+                c.name,
+                c.unit,
+                c.value,
+                opt(c.sigma, &|v| format!("{v:.3e}")),
+                opt(c.truth, &|v| format!("{v:.6e}")),
+                opt(c.z(), &|v| format!("{v:+.2}")),
+            );
+        }
+    }
     for p in &r.curve {
         println!(
             "images {:>5}: map max {:.3}\" rms {:.3}\"",

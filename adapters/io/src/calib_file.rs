@@ -264,11 +264,7 @@ impl Calibration {
             CalibrationProblem::start(&self.mounting(), self.internal.as_ref()),
             Some(&values),
         );
-        let mut b = vec![0.0; values.len()];
-        let mut eff = vec![0.0; problem.n_base()];
-        problem.dependence().effective(&x, at, &mut b, &mut eff)?;
-        let camera = problem.camera_at(&eff).map_err(|e| e.0)?;
-        Ok((Mounting::from_array(&eff[..3]), camera))
+        problem.model_at(&x, at)
     }
 
     /// Unit line of sight of pixel `(s, l)` in the ADCS frame: `Mᵀ u_cam`.

@@ -9,6 +9,7 @@ use std::time::Instant;
 
 use navcal_estimator::{GaussNewton, RobustLoss, Scheme, SliceSource, Solver};
 use navcal_models::camera::CameraModel;
+use navcal_models::dependence::Dependence;
 use navcal_models::frames::Mounting;
 use navcal_models::Observation;
 use serde::{Deserialize, Serialize};
@@ -85,6 +86,12 @@ pub struct CalibrationSpec {
     pub robust: RobustLoss,
     #[serde(default = "default_start")]
     pub start: Start,
+    /// Parameters that depend on temperature and time (docs/spec.md §15), in the camera
+    /// file's `[dependence]` form (`[calibration.dependence]`). Absent: the dependence that
+    /// describes the scenario's `[drift]` when it has one (what `simulate` writes into
+    /// `camera.toml`), else constants; `dependence = {}` calibrates constants on a drift.
+    #[serde(default)]
+    pub dependence: Option<Dependence>,
 }
 
 fn default_scheme() -> Scheme {
@@ -112,7 +119,7 @@ impl CalibrationSpec {
             attitude_sigma_arcsec: self.attitude_sigma_arcsec,
             robust: self.robust,
             screen: false,
-            dependence: Default::default(),
+            dependence: self.dependence.clone().unwrap_or_default(),
         }
     }
 }
@@ -172,8 +179,64 @@ pub struct Evaluated {
     pub iterations: Vec<(String, usize)>,
     pub scaled_condition: Vec<(String, f64)>,
     pub seconds: f64,
+    /// The dependence coefficients (docs/spec.md §15) against the scenario's drift; empty
+    /// for constants.
+    #[serde(default)]
+    pub coefficients: Vec<CoefficientEstimate>,
     #[serde(skip)]
     pub focal_plane: Option<FocalPlaneMap>,
+}
+
+/// One estimated dependence coefficient against its truth, in `unit` (the parameter file
+/// field's unit per basis unit; arcsec for the mounting's).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CoefficientEstimate {
+    pub name: String,
+    pub unit: String,
+    pub value: f64,
+    /// Formal 1-σ, when the stage that estimated it reported one.
+    pub sigma: Option<f64>,
+    /// The scenario's true value, when its drift has this coefficient.
+    pub truth: Option<f64>,
+}
+
+impl CoefficientEstimate {
+    /// `(value − truth)/σ`, when both are known.
+    pub fn z(&self) -> Option<f64> {
+        Some((self.value - self.truth?) / self.sigma?)
+    }
+}
+
+/// The run's dependence coefficients with their σ and the true ones of `truth`.
+pub fn coefficient_estimates(
+    run: &CalibrationRun,
+    truth: Option<&navcal_sim::drift::DriftTruth>,
+) -> Vec<CoefficientEstimate> {
+    let problem = run.problem();
+    let params = problem.parameters_owned();
+    let units = problem.display_units();
+    let sigma = navcal_pipeline::formal_std_devs(run);
+    let x = run.x();
+    (problem.n_base()..params.len())
+        .map(|i| {
+            let u = &units[i];
+            // Angles' coefficients in arcsec: a mounting term is a few of them.
+            let (unit, per) = match u.unit.strip_prefix("deg") {
+                Some(rest) => (format!("arcsec{rest}"), u.per_internal * 3600.0),
+                None => (u.unit.clone(), u.per_internal),
+            };
+            let name = &params[i].name;
+            CoefficientEstimate {
+                name: name.clone(),
+                unit,
+                value: x[i] * per,
+                sigma: sigma[i].map(|s| s * per),
+                truth: truth
+                    .and_then(|t| t.coefficients.iter().find(|(n, _)| n == name))
+                    .map(|(_, v)| v * per),
+            }
+        })
+        .collect()
 }
 
 /// Calibrate on all images and on the first 1, 2, 5, ... (the accuracy curve), evaluate
@@ -246,6 +309,7 @@ pub fn calibrate_and_evaluate(
             })
             .collect(),
         seconds: t0.elapsed().as_secs_f64(),
+        coefficients: Vec::new(),
         focal_plane: Some(map),
     };
     Ok((ev, run))
@@ -344,7 +408,12 @@ fn calibrate_scenario(
         Start::Ground => ground.mounting(),
         Start::TrueExternal => true_m,
     };
-    let cal = cfg.calibration.config();
+    let mut cal = cfg.calibration.config();
+    if cfg.calibration.dependence.is_none() {
+        if let Some(d) = &sim.truth.drift {
+            cal.dependence = d.terms.clone();
+        }
+    }
     let camera0 = starting_camera(ground.model().as_ref(), cal.model).map_err(|source| {
         ExperimentError::Calibration {
             id: cfg.name.clone(),
@@ -357,7 +426,7 @@ fn calibrate_scenario(
         check: &check,
         ifov_rad: ground.ifov_rad(),
     };
-    calibrate_and_evaluate(
+    let (mut result, run) = calibrate_and_evaluate(
         &cfg.name,
         &cfg.name,
         obs,
@@ -366,7 +435,9 @@ fn calibrate_scenario(
         &cal,
         &judge,
         cfg.curve,
-    )
+    )?;
+    result.coefficients = coefficient_estimates(&run, sim.truth.drift.as_ref());
+    Ok((result, run))
 }
 
 /// The `experiment paper` config (docs/experiments/paper.toml).

@@ -164,6 +164,15 @@ impl CalibrationRun {
         x.extend_from_slice(&self.coefficients);
         x
     }
+
+    /// The mounting and camera at the conditions `at` (docs/spec.md §15): `mounting` and
+    /// `internal` moved by the estimated dependences (unchanged without one).
+    pub fn at(
+        &self,
+        at: navcal_models::dependence::Conditions,
+    ) -> Result<(Mounting, Box<dyn CameraModel>), String> {
+        self.problem().model_at(&self.x(), at)
+    }
 }
 
 /// Run a calibration from `mounting0` and `camera0` (already of the kind to estimate) over a

@@ -93,14 +93,22 @@ pub fn check_stars(
     if check.is_empty() {
         return Err(EvalError::NoCheckStars);
     }
-    let e = check_star_errors(model, mounting, check);
-    let n = e.len() as f64;
-    Ok(CheckStats {
-        stars: e.len(),
-        mean_arcsec: e.iter().sum::<f64>() / n,
-        rms_arcsec: (e.iter().map(|v| v * v).sum::<f64>() / n).sqrt(),
-        max_arcsec: e.iter().copied().fold(0.0, f64::max),
-    })
+    Ok(CheckStats::from_errors(&check_star_errors(
+        model, mounting, check,
+    )))
+}
+
+impl CheckStats {
+    /// The statistics of check-star errors (arcsec); NaN means for none.
+    pub fn from_errors(e: &[f64]) -> Self {
+        let n = e.len() as f64;
+        Self {
+            stars: e.len(),
+            mean_arcsec: e.iter().sum::<f64>() / n,
+            rms_arcsec: (e.iter().map(|v| v * v).sum::<f64>() / n).sqrt(),
+            max_arcsec: e.iter().copied().fold(0.0, f64::max),
+        }
+    }
 }
 
 /// Focal-plane map statistics, in arcsec and in nominal pixels (arcsec / IFOV).

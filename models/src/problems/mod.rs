@@ -210,6 +210,21 @@ impl CalibrationProblem {
             .map_err(|e| EvalError(e.to_string()))?;
         Ok(cam)
     }
+
+    /// The mounting and camera of the full vector `x` (`[mounting | camera | coefficients]`)
+    /// at the conditions `at` (docs/spec.md §15): the constants moved by their dependences;
+    /// the error names a condition the dependence needs and `at` lacks.
+    pub fn model_at(
+        &self,
+        x: &[f64],
+        at: Conditions,
+    ) -> Result<(Mounting, Box<dyn CameraModel>), String> {
+        let mut b = vec![0.0; self.dependence.coefficients().len()];
+        let mut eff = vec![0.0; self.n_base()];
+        self.dependence.effective(x, at, &mut b, &mut eff)?;
+        let camera = self.camera_at(&eff).map_err(|e| e.0)?;
+        Ok((Mounting::from_array(&eff[..N_EXTERNAL]), camera))
+    }
 }
 
 /// [`CalibrationProblem`] at one parameter vector: the camera with its internal part, the
