@@ -7,9 +7,7 @@ use clap::Args;
 
 use navcal_estimator::EstimationError;
 use navcal_images::batch::{extract_batch, list_images};
-use navcal_images::extract::ExtractOptions;
 use navcal_images::identify::catalog_choice::open_catalog;
-use navcal_images::identify::IdentifyOptions;
 use navcal_io::attitude_file::AttitudeWriter;
 use navcal_io::calib_file::{Calibration, InputInfo, SKIPPED_ROWS_IN_JSON};
 use navcal_io::camera_file::CameraFile;
@@ -59,6 +57,12 @@ pub struct CalibrateArgs {
     /// With --images: the catalog file's format (tycho2 | hip2 | gaia | csv; detected when omitted).
     #[arg(long, requires = "catalog")]
     pub catalog_format: Option<String>,
+    /// With --images: how the stars are extracted (as `navcal extract`).
+    #[command(flatten)]
+    pub extract: crate::extract::ExtractFlags,
+    /// With --images: how they are identified (as `navcal identify`).
+    #[command(flatten)]
+    pub identify: crate::identify::IdentifyFlags,
     /// Calibration result to write (JSON).
     #[arg(long)]
     pub out: PathBuf,
@@ -375,8 +379,8 @@ grouped by image through the scratch file for the per-image attitude term",
     Ok(())
 }
 
-/// `--images`: extract and identify with the defaults of `navcal extract` and `navcal
-/// identify`, writing the stars, observation and report files beside `--out`; returns the
+/// `--images`: extract and identify with the extraction and identification flags (those of
+/// `navcal extract` and `navcal identify`, the same defaults), writing the stars, observation and report files beside `--out`; returns the
 /// observation file to calibrate from.
 fn front_half(a: &CalibrateArgs, camera: &CameraFile) -> Result<PathBuf> {
     let beside = |suffix: &str| {
@@ -392,12 +396,14 @@ fn front_half(a: &CalibrateArgs, camera: &CameraFile) -> Result<PathBuf> {
         beside(".obs.csv"),
         beside(".identify.csv"),
     );
+    let extract = a.extract.options();
+    extract.validate().map_err(|e| anyhow::anyhow!("--{e}"))?;
     let images = list_images(&a.images)?;
     let progress = Progress::bar(images.len() as u64, "extracting");
     let ex = extract_batch(
         camera,
         &images,
-        &ExtractOptions::default(),
+        &extract,
         &stars,
         &mut |s| progress.println(&crate::extract::skip_line(s)),
         &mut |done, _| progress.set(done as u64),
@@ -413,7 +419,7 @@ fn front_half(a: &CalibrateArgs, camera: &CameraFile) -> Result<PathBuf> {
     let spec = a.catalog.as_deref().expect("clap requires --catalog");
     let catalog = open_catalog(spec, a.catalog_format.as_deref())
         .with_context(|| format!("catalog {spec}"))?;
-    let opts = IdentifyOptions::default();
+    let opts = a.identify.options();
     let id = crate::identify::identify_with_bar(
         camera,
         &stars,

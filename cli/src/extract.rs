@@ -30,6 +30,15 @@ pub struct ExtractArgs {
     /// Image files, or directories whose image files (by extension) are read in name order.
     #[arg(required = true, value_name = "IMAGE_OR_DIR")]
     pub inputs: Vec<PathBuf>,
+    #[command(flatten)]
+    pub flags: ExtractFlags,
+}
+
+/// The extraction flags, shared by `navcal extract` and `navcal calibrate --images` (one
+/// definition, the same names and defaults).
+#[derive(Args, Debug, Clone)]
+#[command(next_help_heading = "Extraction")]
+pub struct ExtractFlags {
     /// Detection threshold in σ of the matched-filtered noise.
     #[arg(long, default_value_t = 5.0)]
     pub threshold_sigma: f64,
@@ -58,7 +67,7 @@ fn parse_centroider(s: &str) -> Result<Centroider, String> {
     s.parse()
 }
 
-impl ExtractArgs {
+impl ExtractFlags {
     /// The extraction settings of the flags.
     pub fn options(&self) -> ExtractOptions {
         ExtractOptions {
@@ -76,7 +85,7 @@ impl ExtractArgs {
 
 pub fn extract_cmd(a: ExtractArgs) -> Result<()> {
     let camera = navcal_io::camera_file::read_camera(&a.camera)?;
-    let opts = a.options();
+    let opts = a.flags.options();
     opts.validate().map_err(|e| anyhow::anyhow!("--{e}"))?;
     let images = list_images(&a.inputs)?;
     let progress = Progress::bar(images.len() as u64, "extracting");

@@ -87,6 +87,15 @@ pub struct IdentifyArgs {
     /// Per-image report CSV (default: the --out path with `.report.csv`).
     #[arg(long)]
     pub report: Option<PathBuf>,
+    #[command(flatten)]
+    pub flags: IdentifyFlags,
+}
+
+/// The identification flags, shared by `navcal identify` and `navcal calibrate --images`
+/// (one definition, the same names and defaults).
+#[derive(Args, Debug, Clone)]
+#[command(next_help_heading = "Identification")]
+pub struct IdentifyFlags {
     /// common | per-image | auto
     #[arg(long, default_value = "auto", value_parser = |s: &str| s.parse::<PriorMode>())]
     pub prior: PriorMode,
@@ -113,7 +122,7 @@ pub struct IdentifyArgs {
     pub min_snr: f64,
 }
 
-impl IdentifyArgs {
+impl IdentifyFlags {
     /// The identification settings of the flags.
     pub fn options(&self) -> IdentifyOptions {
         IdentifyOptions {
@@ -127,6 +136,13 @@ impl IdentifyArgs {
             min_snr: self.min_snr,
             ..IdentifyOptions::default()
         }
+    }
+}
+
+impl IdentifyArgs {
+    /// The identification settings of the flags.
+    pub fn options(&self) -> IdentifyOptions {
+        self.flags.options()
     }
 }
 
@@ -244,7 +260,7 @@ fn lost_in_space(
                     fov_min_deg: lo,
                     fov_max_deg: hi,
                     mag_limit: a.lis_mag_limit,
-                    epoch_jyear: a.epoch,
+                    epoch_jyear: a.flags.epoch,
                     ..BuildParams::default()
                 },
             )?;
