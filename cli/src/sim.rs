@@ -239,26 +239,34 @@ pub fn run_cmd(a: RunArgs) -> Result<()> {
   navcal experiment paper                  # E1, E2, E3 of docs/spec.md §7, report in out/paper/
   navcal experiment paper --out report/ --config docs/experiments/paper.toml
   navcal experiment images --config docs/experiments/images-small.toml --out out/images-small
+  navcal experiment thermal --out out/thermal --figures docs/img/thermal   # docs/time-varying.md
 `experiment images` (docs/images.md \"End to end\"): the paper's scenario rendered as star images,
 extracted, identified and calibrated, beside the calibration from the star list with the same
 centroid errors; its report, results.json and figures in OUT (default out/images; the shipped
 config docs/experiments/images.toml renders 300 images per setting).")]
 pub struct ExperimentArgs {
-    /// Which experiment: `paper` or `images`.
+    /// Which experiment: `paper`, `images` or `thermal`.
     pub name: String,
-    /// Config (TOML); default: the shipped docs/experiments/paper.toml (images: images.toml).
+    /// Config (TOML); default: the shipped docs/experiments/paper.toml (images: images.toml,
+    /// thermal: thermal.toml).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Report directory (default out/paper, out/images).
+    /// Report directory (default out/paper, out/images, out/thermal).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// `images` only: also copy the report's figures (SVG) into this directory (docs/images.md's
-    /// pictures: `--figures docs/img/images`).
+    /// `images` and `thermal`: also copy the report's figures (SVG) into this directory
+    /// (docs/images.md's pictures: `--figures docs/img/images`).
     #[arg(long, value_name = "DIR")]
     pub figures: Option<PathBuf>,
+    /// `thermal` only: Monte Carlo runs (default: the config's, 30).
+    #[arg(long)]
+    pub runs: Option<usize>,
+    /// `thermal` only: the config's `[quick]` size (720 images, 6 runs, three λ).
+    #[arg(long)]
+    pub quick: bool,
 }
 
-fn read_config(p: &Option<PathBuf>) -> Result<Option<(String, String)>> {
+pub(crate) fn read_config(p: &Option<PathBuf>) -> Result<Option<(String, String)>> {
     Ok(match p {
         Some(p) => Some((
             std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
@@ -269,6 +277,9 @@ fn read_config(p: &Option<PathBuf>) -> Result<Option<(String, String)>> {
 }
 
 fn experiment_images(a: ExperimentArgs) -> Result<()> {
+    if a.runs.is_some() || a.quick {
+        bail!("--runs and --quick are for `experiment thermal`");
+    }
     let cfg = match read_config(&a.config)? {
         Some((text, origin)) => ImagesConfig::parse(&text, &origin)?,
         None => ImagesConfig::parse(ImagesConfig::DEFAULT_TOML, "docs/experiments/images.toml")?,
@@ -324,10 +335,14 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
     match a.name.as_str() {
         "paper" => {}
         "images" => return experiment_images(a),
-        other => bail!("unknown experiment `{other}` (available: paper, images)"),
+        "thermal" => return crate::study::experiment_thermal(a),
+        other => bail!("unknown experiment `{other}` (available: paper, images, thermal)"),
+    }
+    if a.runs.is_some() || a.quick {
+        bail!("--runs and --quick are for `experiment thermal`");
     }
     if a.figures.is_some() {
-        bail!("--figures is for `experiment images`");
+        bail!("--figures is for `experiment images` and `experiment thermal`");
     }
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from("out/paper"));
     let cfg = match &a.config {

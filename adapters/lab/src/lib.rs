@@ -16,3 +16,4 @@ pub mod prediction;
 pub mod report;
 pub mod stats;
 pub mod study;
+pub mod thermal_experiment;

@@ -45,6 +45,7 @@ use navcal_estimator::{
     StreamingLinearization,
 };
 use navcal_models::camera::{fit_polynomial, CameraModel, PointingPolynomial};
+use navcal_models::dependence::{Conditions, Dependence};
 use navcal_models::frames::Mounting;
 use navcal_models::problems::{AttitudeNuisance, CalibrationProblem, N_EXTERNAL};
 use navcal_models::{ModelError, Observation};
@@ -532,4 +533,87 @@ pub fn accuracy_bound(
         joint_dropped_directions: joint.dropped_directions,
         unit_weight,
     })
+}
+
+/// The Cramér-Rao bound of an **augmented** model (docs/spec.md §15): the parameters
+/// `[mounting | camera | coefficients]` of a calibration problem whose parameters depend on
+/// temperature and time through `dependence`, linearised at `mounting`, `camera` and the
+/// coefficient values `coefficients` (the truth), each row evaluated at its own `t`/`temp_c`.
+/// The coefficients' Jacobian columns are in the Fisher information beside the base
+/// parameters', and the per-image attitude rotations are eliminated at each row's mounting
+/// ([`AttitudeNuisance::for_problem`]). `free` indexes that vector; directions the data do
+/// not see (the mounting–principal-point near-degeneracy) are dropped as in
+/// [`BoundParameters::Joint`]. An attitude σ of 0 gives the bound with the attitude known.
+pub fn augmented_covariance(
+    obs: &[Observation],
+    mounting: &Mounting,
+    camera: &dyn CameraModel,
+    dependence: &Dependence,
+    coefficients: &[f64],
+    noise: &NoiseModel,
+    free: &[usize],
+) -> Result<ParameterCovariance, CrbError> {
+    noise.check()?;
+    if obs.is_empty() {
+        return Err(CrbError::NoObservations);
+    }
+    let problem =
+        CalibrationProblem::new(camera, sigma_t(camera, noise)).with_dependence(dependence)?;
+    let x = problem.full_start(
+        CalibrationProblem::start(mounting, camera),
+        Some(coefficients),
+    );
+    let normals = if noise.attitude_sigma_arcsec > 0.0 {
+        let local = AttitudeNuisance::for_problem(noise.attitude_sigma_arcsec, &problem);
+        let mut lin =
+            StreamingLinearization::new(&problem, SliceSource::new(obs)).with_local(&local);
+        lin.normals(&x, free)?
+    } else {
+        let mut lin = StreamingLinearization::new(&problem, SliceSource::new(obs));
+        lin.normals(&x, free)?
+    };
+    let (covariance, dropped) = scaled_inverse(&normals.matrix(), true)?;
+    let params = problem.parameters_owned();
+    Ok(ParameterCovariance {
+        names: free.iter().map(|&i| params[i].name.clone()).collect(),
+        free: free.to_vec(),
+        covariance,
+        dropped_directions: dropped,
+    })
+}
+
+/// [`los_jacobian`] of the augmented model at the conditions `at`: the base columns at the
+/// parameters in effect there (`x[..n_base] + Σ cₖ bₖ(at)`), and a coefficient's column its
+/// base's times its basis value, `∂L/∂cₖ = ∂L/∂p · bₖ(at)`. `x` is the full vector of
+/// `problem` (`[mounting | camera | coefficients]`), `free` indexes it.
+pub fn augmented_los_jacobian(
+    problem: &CalibrationProblem,
+    x: &[f64],
+    free: &[usize],
+    at: Conditions,
+    s: f64,
+    l: f64,
+) -> Result<Vec<[f64; 3]>, CrbError> {
+    let dep = problem.dependence();
+    let n_base = problem.n_base();
+    let mut b = vec![0.0; dep.coefficients().len()];
+    let mut eff = vec![0.0; n_base];
+    let fail = |reason: String| CrbError::Evaluation { index: 0, reason };
+    dep.effective(x, at, &mut b, &mut eff).map_err(fail)?;
+    let camera = problem.camera_at(&eff).map_err(|e| fail(e.0))?;
+    let mounting = Mounting::from_array(&eff[..N_EXTERNAL]);
+    let all: Vec<usize> = (0..n_base).collect();
+    let base = los_jacobian(camera.as_ref(), &mounting, &all, s, l);
+    Ok(free
+        .iter()
+        .map(|&c| {
+            if c < n_base {
+                base[c]
+            } else {
+                let k = c - n_base;
+                let g = base[dep.coefficients()[k].base];
+                [g[0] * b[k], g[1] * b[k], g[2] * b[k]]
+            }
+        })
+        .collect())
 }

@@ -32,12 +32,14 @@ mod bars;
 mod focal_plane;
 mod heatmap;
 mod images;
+mod thermal;
 
 pub use accuracy::{plot_accuracy_curves, AccuracyMetric};
 pub use bars::plot_bars;
 pub use focal_plane::{plot_focal_plane_map, plot_focal_plane_vectors};
 pub use heatmap::plot_matrix_heatmap;
 pub use images::{plot_centroid_accuracy, plot_detections, Crop, Mark};
+pub use thermal::{plot_lines, Line};
 
 /// Number of colour steps drawn in a colour bar (one `<rect>` each).
 pub const COLOUR_BAR_STEPS: usize = 64;
