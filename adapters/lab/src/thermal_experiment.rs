@@ -40,6 +40,7 @@ use navcal_sim::drift::{DriftSection, DriftTruth};
 use navcal_sim::evaluate::{angle_between, ARCSEC_PER_RAD};
 use navcal_sim::scenario::Scenario;
 use navcal_sim::simulate::{simulate, Simulation};
+use plotters::prelude::SeriesLabelPosition;
 use serde::{Deserialize, Serialize};
 
 use crate::experiment::ExperimentError;
@@ -1291,6 +1292,7 @@ pub fn write_thermal_report(
             ],
             ("t (min)", false),
             ("focal-plane error (arcsec)", true),
+            SeriesLabelPosition::MiddleRight,
             "Constant against time-varying calibration of a drifting camera",
             p,
         )
@@ -1339,6 +1341,7 @@ pub fn write_thermal_report(
             &lines,
             ("t (min)", false),
             ("pitch − reference (arcsec)", false),
+            SeriesLabelPosition::UpperRight,
             "Tracked pitch against its truth (exponential forgetting)",
             p,
         )
@@ -1387,6 +1390,7 @@ pub fn write_thermal_report(
             &lines,
             ("orbits", true),
             ("σ of the once-per-orbit amplitude (arcsec)", true),
+            SeriesLabelPosition::LowerLeft,
             "Orbit-periodic mounting against the per-image attitude error",
             p,
         )

@@ -38,6 +38,12 @@
 //! estimates after the external step); [`BoundParameters::Joint`] frees all 23 and uses
 //! the Jacobi-scaled eigen-decomposition with the unseen directions dropped, which is exact
 //! for the map when `G` has no component along them. Both give the same map bound (tested).
+//!
+//! **Parameters that change with temperature and time** (docs/spec.md §15).
+//! [`augmented_covariance`] is the bound of the augmented vector `[mounting | camera |
+//! coefficients]`: each row linearised at its own conditions, so a coefficient's column is
+//! its base's times the basis value, and the attitude rotations eliminated at the row's
+//! mounting. [`augmented_los_jacobian`] is `G` at given conditions, for the map at a time.
 
 use nalgebra::{DMatrix, DVector, SymmetricEigen, Vector3};
 use navcal_estimator::{

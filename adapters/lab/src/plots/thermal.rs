@@ -23,11 +23,13 @@ pub struct Line {
 }
 
 /// Lines against a common x axis; `log_x`/`log_y` plot log10 of the values (points that
-/// cannot be placed, non-finite or non-positive on a log axis, are left out).
+/// cannot be placed, non-finite or non-positive on a log axis, are left out); the legend
+/// where the lines leave room.
 pub fn plot_lines(
     lines: &[Line],
     (x_desc, log_x): (&str, bool),
     (y_desc, log_y): (&str, bool),
+    legend: SeriesLabelPosition,
     title: &str,
     path: &Path,
 ) -> Result<(), PlotError> {
@@ -83,7 +85,7 @@ pub fn plot_lines(
         }
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
+            .position(legend)
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .label_font((FONT, 13))
