@@ -239,7 +239,7 @@ pub fn run_cmd(a: RunArgs) -> Result<()> {
   navcal experiment paper                  # E1, E2, E3 of docs/spec.md §7, report in out/paper/
   navcal experiment paper --out report/ --config docs/experiments/paper.toml
   navcal experiment images --config docs/experiments/images-small.toml --out out/images-small
-  navcal experiment thermal --out out/thermal --figures docs/img/thermal   # docs/time-varying.md
+  navcal experiment thermal --quick --out out/thermal-quick   # docs/time-varying.md (full: no --quick)
 `experiment images` (docs/images.md \"End to end\"): the paper's scenario rendered as star images,
 extracted, identified and calibrated, beside the calibration from the star list with the same
 centroid errors; its report, results.json and figures in OUT (default out/images; the shipped
