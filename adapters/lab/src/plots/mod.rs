@@ -32,6 +32,7 @@ mod bars;
 mod focal_plane;
 mod heatmap;
 mod images;
+mod thermal;
 mod track;
 
 pub use accuracy::{plot_accuracy_curves, AccuracyMetric};
@@ -39,6 +40,7 @@ pub use bars::plot_bars;
 pub use focal_plane::{plot_focal_plane_map, plot_focal_plane_vectors};
 pub use heatmap::plot_matrix_heatmap;
 pub use images::{plot_centroid_accuracy, plot_detections, Crop, Mark};
+pub use thermal::{plot_lines, Line};
 pub use track::{plot_track, TrackedSeries};
 
 /// Number of colour steps drawn in a colour bar (one `<rect>` each).
