@@ -204,7 +204,7 @@ def test_spark_bad_row_names_partition_and_line(spark, sim):
         navcal.spark.calibrate(df, sim / "camera.toml")
 
 
-# The options of issue 14's second round: per-row σ, skipped bad rows, attitude corrections.
+# Spark with per-row σ, skipped bad rows and attitude corrections, each against the CLI.
 
 
 def test_spark_row_sigmas_equal_cli(spark, sim, tmp_path):

@@ -1,0 +1,452 @@
+//! The report of `experiment thermal`: the Markdown tables (the text docs/time-varying.md
+//! pastes), `results.json`, one CSV per table and the SVG figures.
+
+use super::*;
+
+fn write(path: &Path, text: &str) -> Result<(), ExperimentError> {
+    navcal_io::atomic::write_atomic(path, text)
+        .map_err(|e| ExperimentError::Evaluation(format!("writing {}: {e}", path.display())))
+}
+
+fn plot_err(e: PlotError) -> ExperimentError {
+    ExperimentError::Evaluation(e.to_string())
+}
+
+/// The report's Markdown tables (the text docs/time-varying.md pastes).
+pub fn thermal_markdown(r: &ThermalReport) -> String {
+    let mut md = String::new();
+    let d = r.scenario.drift.unwrap_or_default();
+    let c = &r.comparison;
+    let _ = writeln!(
+        md,
+        "## Constant against time-varying calibration\n\n\
+         Focal-plane error (angle between calibrated and true line of sight, ADCS frame, over a \
+         {g} × {g} pixel grid), arcsec, over the first orbit (seed {seed}; the statistics over \
+         all {n} samples of the {o:.1} orbits):\n",
+        g = r.grid,
+        seed = r.scenario.seed,
+        n = c.samples.len(),
+        o = r.orbits,
+    );
+    let _ = writeln!(
+        md,
+        "| t (min) | T (°C) | constant RMS | constant max | time-varying RMS | time-varying max |\n|---:|---:|---:|---:|---:|---:|"
+    );
+    for s in c.samples.iter().take_while(|s| s.t_s < d.orbit_period_s) {
+        let _ = writeln!(
+            md,
+            "| {:.1} | {:.1} | {:.2} | {:.2} | {:.3} | {:.3} |",
+            s.t_s / 60.0,
+            s.temp_c,
+            s.constant_rms,
+            s.constant_max,
+            s.varying_rms,
+            s.varying_max
+        );
+    }
+    let _ = writeln!(
+        md,
+        "| all samples (RMS; worst max) | | **{:.2}** | {:.2} | **{:.3}** | {:.3} |\n",
+        c.constant_rms, c.constant_worst, c.varying_rms, c.varying_worst
+    );
+    let _ = writeln!(
+        md,
+        "Recovered coefficients (seed {}, formal σ of the calibration):\n\n| coefficient | unit | truth | estimate | σ | z |\n|---|---|---:|---:|---:|---:|",
+        r.scenario.seed
+    );
+    for k in &c.recovered {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.2} | {:.2} | {:.2} | {:+.2} |",
+            k.name, k.unit, k.truth, k.estimate, k.formal_sigma, k.z
+        );
+    }
+    let vf: Vec<String> = c
+        .variance_factors
+        .iter()
+        .map(|(n, v)| format!("{n} {v:.2}"))
+        .collect();
+    let _ = writeln!(
+        md,
+        "\nA posteriori variance factor σ0² per stage (the formal σ are scaled by √σ0²): {}.",
+        vf.join(", ")
+    );
+    let m = &r.monte_carlo;
+    let _ = writeln!(
+        md,
+        "\n## Monte Carlo against the Cramér–Rao bound of the augmented model\n\n\
+         {} seeds; focal-plane RMS over the grid and the sample times; the bound over the {} \
+         parameters the stages freed ({} unseen direction(s) dropped), coefficients included, \
+         propagated to the same pixels and times.\n\n\
+         | | arcsec |\n|---|---:|\n| Monte Carlo RMS | {:.4} |\n| Cramér–Rao bound | {:.4} |\n| ratio | **{:.3} ± {:.3}** |\n",
+        m.runs,
+        m.free.len(),
+        m.dropped_directions,
+        m.mc_rms,
+        m.crb_rms,
+        m.ratio,
+        m.ratio_std_error
+    );
+    let _ = writeln!(
+        md,
+        "| coefficient | unit | truth | mean error | MC RMS | CRB σ | formal σ | MC / CRB |\n|---|---|---:|---:|---:|---:|---:|---:|"
+    );
+    for k in &m.coefficients {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.2} | {:+.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            k.name, k.unit, k.truth, k.mean_error, k.mc_rms, k.crb_sigma, k.formal_sigma, k.ratio
+        );
+    }
+    let t = &r.tracking;
+    let _ = writeln!(
+        md,
+        "\n## Tracking: exponential forgetting\n\n\
+         Pitch, roll and yaw tracked ({} image(s) a batch, internal model held at the constant \
+         calibration, per-image attitude term), the pitch's once-per-orbit term ({:.0}″) measured \
+         after start-up (one orbit or five memories) by a fitted sinusoid: its gain and delay, \
+         the RMS about it (noise), beside the exponential filter's theory; σ₁ = {:.2}″ (one \
+         batch's pitch σ, from the tracker's steady-state information).\n\n\
+         | λ | memory (batches) | gain | theory | delay (min) | theory | λ/(1−λ) (min) | noise ″ | theory ″ | error RMS ″ | formal σ ″ |\n|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        t.batch_images,
+        d.mounting_amplitude_arcsec[0],
+        t.batch_sigma_arcsec
+    );
+    for k in &t.rows {
+        let _ = writeln!(
+            md,
+            "| {} | {:.0} | {:.3} | {:.3} | {:.1} | {:.1} | {:.1} | {:.3} | {:.3} | {:.2} | {:.3} |",
+            k.lambda,
+            k.memory_batches,
+            k.gain,
+            k.gain_theory,
+            k.delay_min,
+            k.delay_theory_min,
+            k.delay_approx_min,
+            k.noise_arcsec,
+            k.noise_theory_arcsec,
+            k.error_rms_arcsec,
+            k.formal_sigma_arcsec
+        );
+    }
+    let s = &r.separation;
+    let _ = writeln!(
+        md,
+        "\n## How many orbits separate an orbit-periodic misalignment from the attitude error\n\n\
+         The time-varying calibration on the first N orbits (seed {}). Per Fourier coefficient: \
+         the calibration's formal σ, the Cramér–Rao σ with the per-image attitude rotations \
+         eliminated and with the attitude known, and ρ = √(1 − σ²_known/σ²), the multiple \
+         correlation of the coefficient with the attitude rotations. Detected: the true \
+         amplitude over {} formal σ of the amplitude.\n",
+        r.scenario.seed, s.detect_sigmas
+    );
+    let _ = writeln!(
+        md,
+        "| orbits | images | coefficient | estimate ″ | formal σ ″ | CRB σ ″ | CRB σ, attitude known ″ | ρ |\n|---:|---:|---|---:|---:|---:|---:|---:|"
+    );
+    for row in &s.rows {
+        for k in &row.coefficients {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {:+.2} | {:.2} | {:.2} | {:.3} | {:.3} |",
+                row.orbits,
+                row.images,
+                k.name,
+                k.estimate_arcsec,
+                k.formal_sigma_arcsec,
+                k.crb_sigma_arcsec,
+                k.crb_sigma_known_attitude_arcsec,
+                k.attitude_correlation
+            );
+        }
+    }
+    let _ = writeln!(
+        md,
+        "\nσ of the amplitude, arcsec (true amplitude / σ), formal and Cramér–Rao:\n\n| orbits | pitch formal | pitch CRB | roll formal | roll CRB | yaw formal | yaw CRB |\n|---:|---:|---:|---:|---:|---:|---:|"
+    );
+    for row in &s.rows {
+        let cell = |sd: f64, snr: f64| format!("{sd:.2} ({snr:.1})");
+        let cells: Vec<String> = (0..3)
+            .flat_map(|a| {
+                [
+                    cell(row.amplitude_sigma_arcsec[a], row.amplitude_snr[a]),
+                    cell(row.amplitude_crb_sigma_arcsec[a], row.amplitude_crb_snr[a]),
+                ]
+            })
+            .collect();
+        let _ = writeln!(md, "| {} | {} |", row.orbits, cells.join(" | "));
+    }
+    let _ = writeln!(md);
+    for (a, name) in AXES.iter().enumerate() {
+        let _ = writeln!(
+            md,
+            "- {name} ({:.0}″): over {:.0} formal σ from {} orbits ({:.1} with σ ∝ 1/√N from the longest run); over {:.0} Cramér–Rao σ from {} orbits ({:.1})",
+            d.mounting_amplitude_arcsec[a],
+            s.detect_sigmas,
+            s.detected_at[a].map_or("none of the".to_string(), |n| n.to_string()),
+            s.detected_extrapolated[a],
+            s.detect_sigmas,
+            s.detected_at_crb[a].map_or("none of the".to_string(), |n| n.to_string()),
+            s.detected_extrapolated_crb[a]
+        );
+    }
+    md
+}
+
+/// Writes `report.md`, `results.json`, the tables as CSV and the figures into `out`;
+/// returns the files.
+pub fn write_thermal_report(
+    r: &ThermalReport,
+    out: &Path,
+) -> Result<Vec<PathBuf>, ExperimentError> {
+    std::fs::create_dir_all(out)
+        .map_err(|e| ExperimentError::Evaluation(format!("{}: {e}", out.display())))?;
+    let mut files = Vec::new();
+    let mut put = |name: &str, text: String| -> Result<(), ExperimentError> {
+        let p = out.join(name);
+        write(&p, &text)?;
+        files.push(p);
+        Ok(())
+    };
+    put(
+        "results.json",
+        navcal_io::nonfinite::to_string_pretty(r)
+            .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}")),
+    )?;
+    let mut csv = String::from("t_s,temp_c,constant_rms_arcsec,constant_max_arcsec,varying_rms_arcsec,varying_max_arcsec\n");
+    for s in &r.comparison.samples {
+        let _ = writeln!(
+            csv,
+            "{},{:.4},{:.6},{:.6},{:.6},{:.6}",
+            s.t_s, s.temp_c, s.constant_rms, s.constant_max, s.varying_rms, s.varying_max
+        );
+    }
+    put("error-vs-time.csv", csv)?;
+    let mut csv = String::from(
+        "coefficient,unit,truth,mean_error,mc_rms,crb_sigma,formal_sigma,mc_over_crb\n",
+    );
+    for k in &r.monte_carlo.coefficients {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{}",
+            k.name, k.unit, k.truth, k.mean_error, k.mc_rms, k.crb_sigma, k.formal_sigma, k.ratio
+        );
+    }
+    put("monte-carlo.csv", csv)?;
+    let mut csv = String::from("lambda,memory_batches,gain,gain_theory,delay_min,delay_theory_min,delay_approx_min,noise_arcsec,noise_theory_arcsec,error_rms_arcsec,formal_sigma_arcsec\n");
+    for k in &r.tracking.rows {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{},{},{},{}",
+            k.lambda,
+            k.memory_batches,
+            k.gain,
+            k.gain_theory,
+            k.delay_min,
+            k.delay_theory_min,
+            k.delay_approx_min,
+            k.noise_arcsec,
+            k.noise_theory_arcsec,
+            k.error_rms_arcsec,
+            k.formal_sigma_arcsec
+        );
+    }
+    put("tracking.csv", csv)?;
+    let mut csv = String::from("orbits,images,coefficient,estimate_arcsec,formal_sigma_arcsec,crb_sigma_arcsec,crb_sigma_known_attitude_arcsec,attitude_correlation\n");
+    for row in &r.separation.rows {
+        for k in &row.coefficients {
+            let _ = writeln!(
+                csv,
+                "{},{},{},{},{},{},{},{}",
+                row.orbits,
+                row.images,
+                k.name,
+                k.estimate_arcsec,
+                k.formal_sigma_arcsec,
+                k.crb_sigma_arcsec,
+                k.crb_sigma_known_attitude_arcsec,
+                k.attitude_correlation
+            );
+        }
+    }
+    put("orbits.csv", csv)?;
+
+    let mut figure = |name: &str, draw: &dyn Fn(&Path) -> Result<(), PlotError>| {
+        let p = out.join(name);
+        draw(&p).map_err(plot_err)?;
+        files.push(p);
+        Ok::<(), ExperimentError>(())
+    };
+    let minutes = |v: &[(f64, f64)]| v.iter().map(|&(t, y)| (t / 60.0, y)).collect::<Vec<_>>();
+    let c = &r.comparison;
+    let series = |f: fn(&TimeSample) -> f64| -> Vec<(f64, f64)> {
+        c.samples.iter().map(|s| (s.t_s / 60.0, f(s))).collect()
+    };
+    figure("thermal-error.svg", &|p| {
+        plot_lines(
+            &[
+                Line {
+                    name: "constant: RMS".into(),
+                    points: series(|s| s.constant_rms),
+                    dashed: false,
+                    markers: false,
+                    colour: 3,
+                },
+                Line {
+                    name: "constant: max".into(),
+                    points: series(|s| s.constant_max),
+                    dashed: true,
+                    markers: false,
+                    colour: 3,
+                },
+                Line {
+                    name: "time-varying: RMS".into(),
+                    points: series(|s| s.varying_rms),
+                    dashed: false,
+                    markers: false,
+                    colour: 0,
+                },
+                Line {
+                    name: "time-varying: max".into(),
+                    points: series(|s| s.varying_max),
+                    dashed: true,
+                    markers: false,
+                    colour: 0,
+                },
+            ],
+            ("t (min)", false),
+            ("focal-plane error (arcsec)", true),
+            SeriesLabelPosition::MiddleRight,
+            "Constant against time-varying calibration of a drifting camera",
+            p,
+        )
+    })?;
+    let m = &r.monte_carlo;
+    figure("thermal-mc.svg", &|p| {
+        plot_bars(
+            &m.coefficients
+                .iter()
+                .map(|k| k.name.clone())
+                .chain(std::iter::once("focal plane".to_string()))
+                .collect::<Vec<_>>(),
+            &m.coefficients
+                .iter()
+                .map(|k| k.ratio)
+                .chain(std::iter::once(m.ratio))
+                .collect::<Vec<_>>(),
+            false,
+            "Monte Carlo RMS / Cramér–Rao σ",
+            &format!(
+                "Time-varying calibration, {} seeds, against the augmented bound",
+                m.runs
+            ),
+            p,
+        )
+    })?;
+    let t = &r.tracking;
+    figure("thermal-track.svg", &|p| {
+        let mut lines = vec![Line {
+            name: "truth".into(),
+            points: minutes(&t.truth),
+            dashed: true,
+            markers: false,
+            colour: 7,
+        }];
+        for (k, (lambda, s)) in t.series.iter().enumerate() {
+            lines.push(Line {
+                name: format!("tracked, λ = {lambda}"),
+                points: minutes(s),
+                dashed: false,
+                markers: false,
+                colour: k,
+            });
+        }
+        plot_lines(
+            &lines,
+            ("t (min)", false),
+            ("pitch − reference (arcsec)", false),
+            SeriesLabelPosition::UpperRight,
+            "Tracked pitch against its truth (exponential forgetting)",
+            p,
+        )
+    })?;
+    let s = &r.separation;
+    figure("thermal-orbits.svg", &|p| {
+        let mut lines = Vec::new();
+        for (a, name) in AXES.iter().enumerate() {
+            let pts: Vec<(f64, f64)> = s
+                .rows
+                .iter()
+                .map(|row| (row.orbits as f64, row.amplitude_sigma_arcsec[a]))
+                .collect();
+            let amp = r
+                .scenario
+                .drift
+                .unwrap_or_default()
+                .mounting_amplitude_arcsec[a];
+            lines.push(Line {
+                name: format!("{name}: formal σ of the amplitude"),
+                points: pts.clone(),
+                dashed: false,
+                markers: true,
+                colour: a,
+            });
+            lines.push(Line {
+                name: format!("{name}: Cramér–Rao σ"),
+                points: s
+                    .rows
+                    .iter()
+                    .map(|row| (row.orbits as f64, row.amplitude_crb_sigma_arcsec[a]))
+                    .collect(),
+                dashed: true,
+                markers: true,
+                colour: a,
+            });
+            lines.push(Line {
+                name: format!("{name}: {amp:.0}″ / {:.0}", s.detect_sigmas),
+                points: pts.iter().map(|q| (q.0, amp / s.detect_sigmas)).collect(),
+                dashed: true,
+                markers: false,
+                colour: a,
+            });
+        }
+        plot_lines(
+            &lines,
+            ("orbits", true),
+            ("σ of the once-per-orbit amplitude (arcsec)", true),
+            SeriesLabelPosition::LowerLeft,
+            "Orbit-periodic mounting against the per-image attitude error",
+            p,
+        )
+    })?;
+    let mut md = format!(
+        "# A drifting camera (`navcal experiment thermal`{})\n\n\
+         The scenario: the paper's camera and sky, {} images ({} rows) one every {:.0} s \
+         ({:.1} orbits of {:.0} min), the optics' temperature {:.0} ± {:.0} °C once per orbit, the \
+         focal length {:.0} µm/K, the mounting {:?}″ once per orbit (phases {:?}°); centroid σ \
+         {} px, attitude σ {}″ per image. {:.0} s.\n\n",
+        if r.quick { " --quick" } else { "" },
+        r.images,
+        r.rows,
+        r.scenario.drift.unwrap_or_default().image_interval_s,
+        r.orbits,
+        r.scenario.drift.unwrap_or_default().orbit_period_s / 60.0,
+        r.scenario.drift.unwrap_or_default().temp_mean_c,
+        r.scenario.drift.unwrap_or_default().temp_amplitude_k,
+        r.scenario.drift.unwrap_or_default().focal_um_per_k,
+        r.scenario
+            .drift
+            .unwrap_or_default()
+            .mounting_amplitude_arcsec,
+        r.scenario.drift.unwrap_or_default().mounting_phase_deg,
+        r.scenario.noise.centroid_sigma_px,
+        r.scenario.noise.attitude_sigma_arcsec,
+        r.seconds
+    );
+    md.push_str(&thermal_markdown(r));
+    md.push_str("\n![error against time](thermal-error.svg)\n\n![Monte Carlo / bound](thermal-mc.svg)\n\n![tracker](thermal-track.svg)\n\n![orbits](thermal-orbits.svg)\n");
+    let p = out.join("report.md");
+    write(&p, &md)?;
+    files.push(p);
+    Ok(files)
+}
