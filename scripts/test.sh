@@ -16,8 +16,8 @@
 # 4. The heavy examples of the help texts and docs (`#[ignore]`d in cli/tests/examples.rs:
 #    a 1.6 GB CSV, a minutes-long comparison) run with `--ignored`: never skipped.
 # 5. The Python package (python/): a virtual environment in target/py-venv gets maturin,
-#    pytest, numpy, pandas, pyarrow, pyspark and matplotlib from PyPI, `maturin develop` builds
-#    the package into it, and pytest runs python/tests against the CLI binary (NAVCAL_BIN).
+#    pytest, numpy, pandas, pyarrow, pyspark and matplotlib from PyPI, `maturin build` makes the
+#    wheel, pip installs it, and pytest runs python/tests against the CLI binary (NAVCAL_BIN).
 #    Without python3, venv, pip or the network, each Python test is reported as skipped by
 #    name — unless NAVCAL_REQUIRE_PYTHON=1, when that fails the run. The Spark tests
 #    (python/tests/test_spark.py) need Java as well: without it pytest skips them with the
@@ -79,8 +79,13 @@ python_ready() {
         "$venv/bin/python" -m pip install -q maturin pytest numpy pandas pyarrow pyspark matplotlib
 }
 if python_ready; then
+    # The wheel a user installs: built by maturin (the test profile: optimised, and its
+    # dependencies shared with the Rust tests' build) and installed by pip, so the tests
+    # import what `pip install navcal-*.whl` gives, not the source tree.
+    rm -rf target/py-wheel
     (cd python && VIRTUAL_ENV="$PWD/../$venv" PATH="$PWD/../$venv/bin:$PATH" \
-        "../$venv/bin/maturin" develop -q)
+        "../$venv/bin/maturin" build -q --profile test --out ../target/py-wheel)
+    "$venv/bin/python" -m pip install -q --force-reinstall --no-deps target/py-wheel/navcal-*.whl
     [[ -x target/debug/navcal ]] || cargo build -p navcal
     # Spark's Python workers must run the venv's interpreter (it has navcal and pyarrow).
     report="$(mktemp)"
