@@ -79,12 +79,12 @@ python_ready() {
         "$venv/bin/python" -m pip install -q maturin pytest numpy pandas pyarrow pyspark matplotlib
 }
 if python_ready; then
-    # The wheel a user installs: built by maturin (the test profile: optimised, and its
-    # dependencies shared with the Rust tests' build) and installed by pip, so the tests
-    # import what `pip install navcal-*.whl` gives, not the source tree.
+    # The wheel a user installs, built by maturin and installed by pip, so the tests import
+    # what `pip install navcal-*.whl` gives, not the source tree. (The dev profile: cargo's
+    # `test` profile would build the library as a test harness, an executable.)
     rm -rf target/py-wheel
     (cd python && VIRTUAL_ENV="$PWD/../$venv" PATH="$PWD/../$venv/bin:$PATH" \
-        "../$venv/bin/maturin" build -q --profile test --out ../target/py-wheel)
+        "../$venv/bin/maturin" build -q --out ../target/py-wheel)
     "$venv/bin/python" -m pip install -q --force-reinstall --no-deps target/py-wheel/navcal-*.whl
     [[ -x target/debug/navcal ]] || cargo build -p navcal
     # Spark's Python workers must run the venv's interpreter (it has navcal and pyarrow).
