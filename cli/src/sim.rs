@@ -1,6 +1,6 @@
 //! `simulate`, `evaluate`, `run` and `experiment`: the commands that reproduce the paper.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -294,6 +294,19 @@ pub(crate) fn read_config(p: &Option<PathBuf>) -> Result<Option<(String, String)
     })
 }
 
+/// Copies the SVG figures among an experiment's written `files` into `dir` (`--figures`).
+pub(crate) fn copy_figures(files: &[PathBuf], dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    for f in files
+        .iter()
+        .filter(|f| f.extension().is_some_and(|e| e == "svg"))
+    {
+        let to = dir.join(f.file_name().expect("a file name"));
+        std::fs::copy(f, &to).with_context(|| format!("copying to {}", to.display()))?;
+    }
+    Ok(())
+}
+
 fn experiment_images(a: ExperimentArgs) -> Result<()> {
     if a.runs.is_some() || a.quick {
         bail!("--runs and --quick are for `experiment thermal`");
@@ -313,14 +326,7 @@ fn experiment_images(a: ExperimentArgs) -> Result<()> {
     let files = write_images_report(&report, &out)?;
     drop(progress);
     if let Some(dir) = &a.figures {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        for f in files
-            .iter()
-            .filter(|f| f.extension().is_some_and(|e| e == "svg"))
-        {
-            let to = dir.join(f.file_name().expect("a file name"));
-            std::fs::copy(f, &to).with_context(|| format!("copying to {}", to.display()))?;
-        }
+        copy_figures(&files, dir)?;
     }
     println!(
         "| setting | centroid RMS px | identified | map RMS images \" | per-star σ \" | star list \" | images / star list | per-star / images |"

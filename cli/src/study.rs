@@ -14,7 +14,7 @@ use navcal_lab::study::{
 use navcal_pipeline::robust_by_name;
 use navcal_sim::scenario::Scenario;
 
-use crate::sim::Progress;
+use crate::sim::{copy_figures, Progress};
 
 #[derive(Args, Debug)]
 pub struct StudyArgs {
@@ -211,14 +211,7 @@ pub fn experiment_thermal(a: crate::sim::ExperimentArgs) -> Result<()> {
     let files = write_thermal_report(&report, &out)?;
     drop(progress);
     if let Some(dir) = &a.figures {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        for f in files
-            .iter()
-            .filter(|f| f.extension().is_some_and(|e| e == "svg"))
-        {
-            let to = dir.join(f.file_name().expect("a file name"));
-            std::fs::copy(f, &to).with_context(|| format!("copying to {}", to.display()))?;
-        }
+        copy_figures(&files, dir)?;
     }
     println!("{}", thermal_markdown(&report));
     eprintln!(
