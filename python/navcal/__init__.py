@@ -259,6 +259,18 @@ class Calibration:
         )
 
 
+def _options(*, robust, fix, free, **rest):
+    """The calibration options as every entry point (calibrate, Accumulator, spark) hands them
+    to the native core: ``robust=None`` is ``"none"``, and ``fix``/``free`` are lists (a
+    string is one selector)."""
+    return dict(
+        rest,
+        robust="none" if robust is None else robust,
+        fix=[fix] if isinstance(fix, str) else list(fix),
+        free=[free] if isinstance(free, str) else list(free),
+    )
+
+
 def calibrate(
     obs,
     camera,
@@ -301,9 +313,7 @@ def calibrate(
     :class:`SolveError`, or :class:`NotConverged` (carrying the verdict and the result)
     unless ``allow_unconverged``.
     """
-    if robust is None:
-        robust = "none"
-    kw = dict(
+    kw = _options(
         scheme=scheme,
         model=model,
         degree=degree,
@@ -312,8 +322,8 @@ def calibrate(
         attitude_sigma_arcsec=attitude_sigma_arcsec,
         robust=robust,
         robust_k=robust_k,
-        fix=[fix] if isinstance(fix, str) else list(fix),
-        free=[free] if isinstance(free, str) else list(free),
+        fix=fix,
+        free=free,
         threads=threads,
         skip_bad_rows=skip_bad_rows,
         spill=spill,
@@ -401,12 +411,14 @@ class Accumulator:
             degree=degree,
             centroid_sigma_px=centroid_sigma_px,
             attitude_sigma_arcsec=attitude_sigma_arcsec,
-            robust="none" if robust is None else robust,
-            robust_k=robust_k,
-            fix=[fix] if isinstance(fix, str) else list(fix),
-            free=[free] if isinstance(free, str) else list(free),
-            max_iterations=max_iterations,
-            centroid_sigma_from_file=centroid_sigma_from_file,
+            **_options(
+                robust=robust,
+                robust_k=robust_k,
+                fix=fix,
+                free=free,
+                max_iterations=max_iterations,
+                centroid_sigma_from_file=centroid_sigma_from_file,
+            ),
         )
 
     def fold(self, batch, first_row=0):

@@ -35,7 +35,7 @@ import warnings
 import numpy as np
 import pyarrow as pa
 
-from navcal import _navcal, _camera_text, observation_columns
+from navcal import _navcal, _camera_text, _options, observation_columns
 from navcal import (
     Calibration, InputError, REQUIRED_COLUMNS, SIGMA_COLUMNS, TIME_COLUMNS, VELOCITY_COLUMNS,
 )
@@ -108,13 +108,11 @@ def calibrate(
     """
     from pyspark import TaskContext  # noqa: F401 (pyspark is needed on the driver)
 
-    if robust is None:
-        robust = "none"
     camera_toml, camera_origin = _camera_text(camera)
     from_json = None
     if from_ is not None:
         from_json = Calibration.read(from_).to_json()
-    job = _navcal.DistributedJob(
+    job = _navcal.DistributedJob(**_options(
         camera_toml=camera_toml,
         camera_origin=camera_origin,
         from_json=from_json,
@@ -126,12 +124,12 @@ def calibrate(
         attitude_sigma_arcsec=attitude_sigma_arcsec,
         robust=robust,
         robust_k=robust_k,
-        fix=[fix] if isinstance(fix, str) else list(fix),
-        free=[free] if isinstance(free, str) else list(free),
+        fix=fix,
+        free=free,
         max_iterations=max_iterations,
         centroid_sigma_from_file=centroid_sigma_from_file,
         skip_bad_rows=skip_bad_rows,
-    )
+    ))
     used = [
         c for c in df.columns
         if c in REQUIRED_COLUMNS + VELOCITY_COLUMNS + SIGMA_COLUMNS + TIME_COLUMNS
