@@ -206,6 +206,7 @@ impl CalibrateArgs {
 }
 
 pub fn calibrate(a: CalibrateArgs) -> Result<()> {
+    crate::run_files::calibrate(&a)?;
     let request = a.request();
     // The request checks the flags again in `prepare`; checking first keeps a bad flag
     // reported before any file is read.
@@ -383,19 +384,7 @@ grouped by image through the scratch file for the per-image attitude term",
 /// `navcal extract` and `navcal identify`, the same defaults), writing the stars, observation and report files beside `--out`; returns the
 /// observation file to calibrate from.
 fn front_half(a: &CalibrateArgs, camera: &CameraFile) -> Result<PathBuf> {
-    let beside = |suffix: &str| {
-        let stem = a
-            .out
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "calib".into());
-        a.out.with_file_name(format!("{stem}{suffix}"))
-    };
-    let (stars, obs, report) = (
-        beside(".stars.csv"),
-        beside(".obs.csv"),
-        beside(".identify.csv"),
-    );
+    let [(_, stars), (_, obs), (_, report)] = beside_out(&a.out);
     let extract = a.extract.options();
     extract.validate().map_err(|e| anyhow::anyhow!("--{e}"))?;
     let images = list_images(&a.images)?;
@@ -432,6 +421,17 @@ fn front_half(a: &CalibrateArgs, camera: &CameraFile) -> Result<PathBuf> {
     crate::identify::print_identification(&id, &opts, &report);
     eprintln!("navcal: calibrating from {}", obs.display());
     Ok(obs)
+}
+
+/// The stars, observation and identification files `--images` writes beside `--out`:
+/// OUT's stem with `.stars.csv`, `.obs.csv` and `.identify.csv`.
+pub(crate) fn beside_out(out: &std::path::Path) -> [(&'static str, PathBuf); 3] {
+    let stem = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "calib".into());
+    [("stars", ".stars.csv"), ("observation", ".obs.csv"), ("identification", ".identify.csv")]
+        .map(|(what, suffix)| (what, out.with_file_name(format!("{stem}{suffix}"))))
 }
 
 fn bad_rows_policy(skip: bool) -> BadRows {
@@ -529,6 +529,7 @@ pub struct ConvertArgs {
 }
 
 pub fn convert(a: ConvertArgs) -> Result<()> {
+    crate::run_files::convert(&a)?;
     use navcal_io::observations::arrow::BatchFormat;
     let parquet = match a.to.as_deref() {
         Some(to) => to == "parquet",

@@ -84,6 +84,7 @@ impl ExtractFlags {
 }
 
 pub fn extract_cmd(a: ExtractArgs) -> Result<()> {
+    crate::run_files::extract(&a)?;
     let camera = navcal_io::camera_file::read_camera(&a.camera)?;
     let opts = a.flags.options();
     opts.validate().map_err(|e| anyhow::anyhow!("--{e}"))?;

@@ -147,6 +147,12 @@ impl IdentifyArgs {
 }
 
 pub fn identify_cmd(a: IdentifyArgs) -> Result<()> {
+    crate::run_files::identify(
+        &a,
+        &a.report
+            .clone()
+            .unwrap_or_else(|| default_report_path(&a.out)),
+    )?;
     let camera = CameraFile::read(&a.camera)?;
     let catalog = open_catalog(&a.catalog, a.catalog_format.as_deref())
         .with_context(|| format!("catalog {}", a.catalog))?;

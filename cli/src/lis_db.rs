@@ -99,6 +99,7 @@ fn parse_region(s: &str) -> Result<Region, String> {
 pub fn lis_db_cmd(a: LisDbArgs) -> Result<()> {
     match a.command {
         LisDbCommand::Build(b) => {
+            crate::run_files::lis_db_build(&b)?;
             let catalog = open_catalog(&b.catalog, b.catalog_format.as_deref())
                 .with_context(|| format!("catalog {}", b.catalog))?;
             let t = std::time::Instant::now();

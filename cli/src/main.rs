@@ -12,6 +12,7 @@ mod lis_db;
 mod progress;
 mod render;
 mod report;
+mod run_files;
 mod sim;
 mod study;
 mod track;

@@ -58,6 +58,7 @@ pub struct TrackArgs {
 }
 
 pub fn track_cmd(a: TrackArgs) -> Result<()> {
+    crate::run_files::track(&a)?;
     let camera = CameraFile::read(&a.camera)?;
     let (mounting0, internal0) = match &a.start {
         Some(p) => {

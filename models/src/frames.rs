@@ -185,6 +185,11 @@ pub struct Detector {
 }
 
 impl Detector {
+    /// The largest detector side a camera file may give (docs/spec.md §9): 65536 px, four
+    /// times today's largest astronomical sensors; beyond it a file is refused, so no
+    /// per-pixel structure is ever sized from a header's absurd width.
+    pub const MAX_SIDE_PX: u32 = 65_536;
+
     /// Centred coordinates `x = s − (W−1)/2`, `y = l − (H−1)/2` (docs/spec.md §2).
     #[inline]
     pub fn centred(&self, s: f64, l: f64) -> (f64, f64) {

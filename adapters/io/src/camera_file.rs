@@ -307,11 +307,12 @@ impl Ctx<'_> {
 
     fn size(&self, key: &str, v: &Spanned<i64>) -> Result<u32, FileError> {
         let x = *v.get_ref();
+        let most = navcal_models::frames::Detector::MAX_SIDE_PX;
         match u32::try_from(x) {
-            Ok(n) if n > 0 => Ok(n),
+            Ok(n) if n > 0 && n <= most => Ok(n),
             _ => Err(self.invalid(
                 v.span(),
-                format!("`{key}` must be a pixel count > 0, got {x}"),
+                format!("`{key}` must be a pixel count from 1 to {most}, got {x}"),
             )),
         }
     }

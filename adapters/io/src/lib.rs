@@ -16,5 +16,6 @@ pub mod kind;
 pub mod nonfinite;
 pub mod observations;
 pub mod pixels;
+pub mod run_files;
 
 pub use error::{FileError, FileErrorKind};

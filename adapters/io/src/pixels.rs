@@ -298,6 +298,11 @@ pub fn run_los(
 /// [`run_los`] for a calibration whose parameters depend on temperature and time: each row
 /// at its own `t`/`temp_c` columns, else at `defaults` (docs/spec.md §15). A row whose
 /// conditions the dependence needs and that has none is an error at its line.
+///
+/// Validate first, then write: a first pass reads every row and computes and checks every
+/// line of sight; only when all are good does a second pass write them, so a failure never
+/// leaves a header and some rows on stdout (a `> los.csv` redirect would keep them). Both
+/// passes stream: constant memory in the number of pixels.
 pub fn run_los_at(
     calib: &Calibration,
     pixels_path: impl AsRef<Path>,
@@ -306,17 +311,85 @@ pub fn run_los_at(
     out: &mut impl Write,
 ) -> Result<u64, LosError> {
     let path = pixels_path.as_ref();
+    let checked = for_each_pixel::<LosError>(calib, path, frame, &mut |row, _, _| {
+        checked_line_of_sight(calib, path, row, frame, defaults).map(|_| ())
+    })?;
     let mut w = BufWriter::with_capacity(1 << 16, out);
     w.write_all(b"s,l,x,y,z\n").map_err(LosError::Output)?;
     let rows = for_each_pixel::<LosError>(calib, path, frame, &mut |row, s, l| {
-        let u = line_of_sight_at(calib, row, frame, defaults)
-            .map_err(|m| FileError::new(path, FileErrorKind::Invalid(m)).at_line(row.line))?;
+        let u = checked_line_of_sight(calib, path, row, frame, defaults)?;
         w.write_all(s)
             .and_then(|_| w.write_all(b","))
             .and_then(|_| w.write_all(l))
             .and_then(|_| writeln!(w, ",{:.16e},{:.16e},{:.16e}", u.x, u.y, u.z))
             .map_err(LosError::Output)
     })?;
+    if rows != checked {
+        return Err(FileError::new(
+            path,
+            FileErrorKind::Invalid(format!(
+                "the file changed while it was read: {checked} rows, then {rows}"
+            )),
+        )
+        .into());
+    }
     w.flush().map_err(LosError::Output)?;
     Ok(rows)
+}
+
+/// How far from 1 the norm of a computed line of sight may be: the models return unit
+/// vectors to rounding, so anything farther is a calibration whose numbers overflowed.
+const UNIT_TOLERANCE: f64 = 1e-9;
+
+/// The line of sight of `row`, refused unless it is a finite unit vector (a calibration
+/// with extreme coefficients, e.g. `k1 = 1e308` or `pixel_pitch_mm = 1e308`, gives NaN or
+/// a zero vector: never written as a number).
+fn checked_line_of_sight(
+    calib: &Calibration,
+    path: &Path,
+    row: &PixelRow,
+    frame: Frame,
+    defaults: Conditions,
+) -> Result<Vector3<f64>, FileError> {
+    let at_row = |m: String| FileError::new(path, FileErrorKind::Invalid(m)).at_line(row.line);
+    let u = line_of_sight_at(calib, row, frame, defaults).map_err(at_row)?;
+    let finite = u.iter().all(|v| v.is_finite());
+    if finite && (u.norm() - 1.0).abs() <= UNIT_TOLERANCE {
+        return Ok(u);
+    }
+    Err(at_row(format!(
+        "the calibration gives no line of sight at pixel (s, l) = ({}, {}): ({}, {}, {}){}; its parameters are out of any usable range ({})",
+        row.s,
+        row.l,
+        u.x,
+        u.y,
+        u.z,
+        if finite { format!(", norm {}", u.norm()) } else { String::new() },
+        extreme_parameters(calib)
+    )))
+}
+
+/// The calibration's largest parameters by magnitude, for the diagnostic.
+fn extreme_parameters(calib: &Calibration) -> String {
+    let model = &calib.internal;
+    let d = model.detector();
+    let mut all: Vec<(String, f64)> = model
+        .parameters()
+        .iter()
+        .map(|p| p.name.to_string())
+        .zip(model.values())
+        .collect();
+    all.push(("pixel_pitch_mm".into(), d.pixel_pitch_mm));
+    all.sort_by(|a, b| b.1.abs().total_cmp(&a.1.abs()));
+    let listed: Vec<String> = all
+        .iter()
+        .filter(|(_, v)| !v.is_finite() || v.abs() > 1e6)
+        .take(3)
+        .map(|(n, v)| format!("{n} = {v:e}"))
+        .collect();
+    if listed.is_empty() {
+        format!("model `{}`", model.kind())
+    } else {
+        format!("model `{}`: {}", model.kind(), listed.join(", "))
+    }
 }

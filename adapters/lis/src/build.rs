@@ -55,6 +55,10 @@ impl Region {
     }
 }
 
+/// The epochs a database may be built for, Julian years: a century around the catalogs'
+/// epochs (Hipparcos 1991.25, Gaia 2016), beyond which linear proper motion is no model.
+pub const EPOCH_RANGE_JYEAR: (f64, f64) = (1900.0, 2200.0);
+
 /// What a database is built for.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BuildParams {
@@ -95,6 +99,7 @@ impl BuildParams {
         out
     }
 
+    /// Refuses a parameter out of range (NaN included: every comparison with it is false).
     fn check(&self) -> Result<(), LisError> {
         let bad = |m: String| Err(LisError::Parameter(m));
         if !(self.fov_min_deg > 0.0
@@ -106,8 +111,17 @@ impl BuildParams {
                 self.fov_min_deg, self.fov_max_deg
             ));
         }
-        if !self.mag_limit.is_finite() || !self.epoch_jyear.is_finite() {
-            return bad("the magnitude limit and the epoch must be finite".into());
+        if !(-30.0..=30.0).contains(&self.mag_limit) {
+            return bad(format!(
+                "the magnitude limit must be a number in [-30, 30], got {}",
+                self.mag_limit
+            ));
+        }
+        if !(EPOCH_RANGE_JYEAR.0..=EPOCH_RANGE_JYEAR.1).contains(&self.epoch_jyear) {
+            return bad(format!(
+                "the epoch must be a Julian year in [{}, {}] (proper motions are propagated from the catalog's epoch), got {}",
+                EPOCH_RANGE_JYEAR.0, EPOCH_RANGE_JYEAR.1, self.epoch_jyear
+            ));
         }
         if !(2..=255).contains(&self.pattern_bins) {
             return bad(format!(
@@ -116,9 +130,14 @@ impl BuildParams {
             ));
         }
         if let Some(r) = self.region {
-            if !(r.radius_deg > 0.0 && r.radius_deg < 180.0 && r.dec_deg.abs() <= 90.0) {
+            if !(r.radius_deg > 0.0
+                && r.radius_deg < 180.0
+                && r.dec_deg.abs() <= 90.0
+                && (0.0..=360.0).contains(&r.ra_deg))
+            {
                 return bad(format!(
-                    "region radius must be in (0, 180) deg and declination in [-90, 90], got {r:?}"
+                    "region right ascension must be in [0, 360] deg, declination in [-90, 90] and radius in (0, 180), got RA {} dec {} radius {}",
+                    r.ra_deg, r.dec_deg, r.radius_deg
                 ));
             }
         }

@@ -11,8 +11,21 @@ use nalgebra::{DMatrix, DVector};
 use super::polynomial::{monomials_scaled, n_terms};
 use super::{CameraModel, ModelError, PointingPolynomial};
 
+/// Most grid points along one detector axis of the fit: the fit's cost and memory do not
+/// grow with the detector (a 65536 × 65536 detector on an 8 px grid would be 67 million rows
+/// of the design matrix). Detectors up to 2048 px keep the asked step.
+pub const MAX_FIT_POINTS_PER_AXIS: u32 = 257;
+
+/// The grid step: `asked`, widened so neither axis has more than
+/// [`MAX_FIT_POINTS_PER_AXIS`] points.
+fn fit_step(detector: &crate::frames::Detector, asked: u32) -> u32 {
+    let side = detector.width.max(detector.height).saturating_sub(1);
+    asked.max(side.div_ceil(MAX_FIT_POINTS_PER_AXIS - 1))
+}
+
 /// Least-squares polynomial of total degree `degree` reproducing `model`'s tangents on the
-/// grid `model.detector().grid(grid_step_px)`.
+/// grid `model.detector().grid(step)`, the step `grid_step_px` or wider on a large detector
+/// ([`MAX_FIT_POINTS_PER_AXIS`]).
 pub fn fit_polynomial(
     model: &dyn CameraModel,
     degree: u32,
@@ -26,7 +39,7 @@ pub fn fit_polynomial(
             "fit: grid step must be at least 1 px".into(),
         ));
     }
-    let grid = detector.grid(grid_step_px);
+    let grid = detector.grid(fit_step(&detector, grid_step_px));
     let n = n_terms(degree);
     if grid.len() < n {
         return Err(ModelError::Invalid(format!(

@@ -174,7 +174,7 @@ impl Default for ExtractOptions {
     }
 }
 
-/// Settings that cannot be used.
+/// Settings that cannot be used, or an image whose numbers cannot be measured.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ExtractError {
     #[error("{name} must be {what}, got {value}")]
@@ -183,6 +183,60 @@ pub enum ExtractError {
         what: &'static str,
         value: f64,
     },
+    /// A pixel is NaN or ±inf (a FITS float image, or a BZERO/BSCALE beyond f32's range).
+    #[error("{count} pixel(s) are not finite numbers (the first at s = {s}, l = {l}: {value}); navcal extracts from finite pixel values only")]
+    NonFinitePixels {
+        count: usize,
+        s: usize,
+        l: usize,
+        value: f32,
+    },
+    /// A measured star came out NaN or ±inf (pixel values too large to sum or square).
+    #[error("the star at s = {s}, l = {l} has a non-finite {field} ({value}); the pixel values are too large to measure")]
+    NonFiniteStar {
+        s: f64,
+        l: f64,
+        field: &'static str,
+        value: f64,
+    },
+}
+
+/// Refuses an image with a NaN or infinite pixel, naming the first.
+fn check_finite_pixels(image: &Image) -> Result<(), ExtractError> {
+    let px = image.pixels();
+    let Some(first) = px.iter().position(|v| !v.is_finite()) else {
+        return Ok(());
+    };
+    let w = image.width().max(1);
+    Err(ExtractError::NonFinitePixels {
+        count: px[first..].iter().filter(|v| !v.is_finite()).count(),
+        s: first % w,
+        l: first / w,
+        value: px[first],
+    })
+}
+
+/// Refuses a star with a non-finite measured value: it would be written as a number.
+fn check_finite_star(star: &Star) -> Result<(), ExtractError> {
+    let fields = [
+        ("s", star.s),
+        ("l", star.l),
+        ("sigma_s", star.sigma_s),
+        ("sigma_l", star.sigma_l),
+        ("flux", star.flux),
+        ("snr", star.snr),
+        ("fwhm_px", star.fwhm_px),
+        ("peak", star.peak),
+    ];
+    match fields.iter().find(|(_, v)| !v.is_finite()) {
+        None => Ok(()),
+        Some(&(field, value)) => Err(ExtractError::NonFiniteStar {
+            s: star.s,
+            l: star.l,
+            field,
+            value,
+        }),
+    }
 }
 
 impl ExtractOptions {
@@ -237,6 +291,7 @@ pub fn extract_with_background(
     opts: &ExtractOptions,
 ) -> Result<Extraction, ExtractError> {
     opts.validate()?;
+    check_finite_pixels(image)?;
     let settings = DetectSettings {
         threshold_sigma: opts.threshold_sigma,
         min_area: opts.min_area,
@@ -280,6 +335,7 @@ pub fn extract_with_background(
         }
     }
     let mut stars: Vec<Star> = stars.into_iter().flatten().collect();
+    stars.iter().try_for_each(check_finite_star)?;
     stars.sort_by(|a, b| b.flux.total_cmp(&a.flux));
     Ok(Extraction {
         stars,

@@ -8,7 +8,7 @@
 //! cards followed by the big-endian data — reading and writing that format in one small
 //! module keeps the card rules in one place instead of two libraries' worth.
 
-use super::{to_u16, to_u8, HeaderCard, HeaderValue, ImageErrorKind, SampleType};
+use super::{to_u16, to_u8, HeaderCard, HeaderValue, ImageErrorKind, SampleType, SizeBound};
 use crate::raster::Image;
 
 const BLOCK: usize = 2880;
@@ -54,6 +54,23 @@ fn float(key: &str, card: &str) -> Result<f64, ImageErrorKind> {
         .map_err(|_| malformed(format!("header keyword {key} = {v:?} is not a number")))
 }
 
+/// One 80-byte header card as text. FITS headers are ASCII (FITS 4.0 §4.1.1: bytes 0x20 to
+/// 0x7E), checked byte by byte: a multi-byte UTF-8 character is no card, and slicing one at
+/// the keyword's column 8 would split it.
+fn ascii_card(raw: &[u8], offset: usize) -> Result<&str, ImageErrorKind> {
+    if let Some(i) = raw.iter().position(|b| !(0x20..=0x7e).contains(b)) {
+        let key = String::from_utf8_lossy(&raw[..8.min(i)]).trim_end().to_string();
+        return Err(malformed(format!(
+            "header card {} (at byte {offset}{}) has the non-ASCII byte 0x{:02x} in column {}; FITS header cards are printable ASCII",
+            offset / CARD + 1,
+            if key.is_empty() { String::new() } else { format!(", keyword {key}") },
+            raw[i],
+            i + 1
+        )));
+    }
+    Ok(std::str::from_utf8(raw).expect("ASCII is UTF-8"))
+}
+
 /// Parses the header starting at `bytes[0]`.
 fn parse_header(bytes: &[u8], at: usize) -> Result<Header, ImageErrorKind> {
     let mut h = Header {
@@ -69,8 +86,7 @@ fn parse_header(bytes: &[u8], at: usize) -> Result<Header, ImageErrorKind> {
                 "the header starting at byte {at} has no END card before the end of the file"
             )));
         }
-        let card = std::str::from_utf8(&bytes[pos..pos + CARD])
-            .map_err(|_| malformed(format!("header card at byte {} is not ASCII", at + pos)))?;
+        let card = ascii_card(&bytes[pos..pos + CARD], at + pos)?;
         pos += CARD;
         let key = card[..8].trim_end();
         match key {
@@ -155,8 +171,14 @@ impl Header {
 }
 
 /// Decodes the first HDU with image data: the primary HDU, or else the first
-/// `XTENSION = 'IMAGE'` extension.
+/// `XTENSION = 'IMAGE'` extension, of at most [`super::MAX_PIXELS`] pixels.
 pub fn decode(bytes: &[u8]) -> Result<Image, ImageErrorKind> {
+    decode_bounded(bytes, SizeBound::Limit)
+}
+
+/// As [`decode`], the image's NAXIS1 × NAXIS2 checked against `bound` (and the data against
+/// the file's length) before the pixels are allocated.
+pub fn decode_bounded(bytes: &[u8], bound: SizeBound) -> Result<Image, ImageErrorKind> {
     let mut at = 0;
     let mut first = true;
     loop {
@@ -171,14 +193,19 @@ pub fn decode(bytes: &[u8]) -> Result<Image, ImageErrorKind> {
         let data_len = h.data_len()?;
         let is_image = first || h.xtension.as_deref() == Some("IMAGE");
         if is_image && data_len > 0 {
-            return decode_data(&h, &bytes[data_start.min(bytes.len())..], data_start);
+            return decode_data(&h, &bytes[data_start.min(bytes.len())..], data_start, bound);
         }
         first = false;
         at = data_start + data_len.div_ceil(BLOCK) * BLOCK;
     }
 }
 
-fn decode_data(h: &Header, data: &[u8], start: usize) -> Result<Image, ImageErrorKind> {
+fn decode_data(
+    h: &Header,
+    data: &[u8],
+    start: usize,
+    bound: SizeBound,
+) -> Result<Image, ImageErrorKind> {
     if h.naxis.len() < 2 {
         return Err(ImageErrorKind::Unsupported(format!(
             "a FITS image with NAXIS = {} (navcal reads 2-D images)",
@@ -197,6 +224,7 @@ fn decode_data(h: &Header, data: &[u8], start: usize) -> Result<Image, ImageErro
             "BITPIX = 64 (64-bit integers); navcal reads BITPIX 8, 16, 32, -32, -64".into(),
         ));
     }
+    bound.check(h.naxis[0], h.naxis[1])?;
     let (w, hh) = (h.naxis[0] as usize, h.naxis[1] as usize);
     let per = h.bytes_per_value()?;
     // Cannot overflow: data_len() checked the product of the axes.
@@ -357,7 +385,7 @@ pub fn encode(
 pub fn header_values(bytes: &[u8]) -> Vec<(String, String)> {
     let mut out = Vec::new();
     for c in bytes.chunks_exact(CARD) {
-        let Ok(card) = std::str::from_utf8(c) else {
+        let Ok(card) = ascii_card(c, 0) else {
             break;
         };
         let key = card[..8].trim_end();
@@ -369,4 +397,55 @@ pub fn header_values(bytes: &[u8]) -> Vec<(String, String)> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with_card(raw: &[u8]) -> Vec<u8> {
+        let img = Image::new(2, 2, vec![1.0; 4]).unwrap();
+        let mut bytes = encode(&img, SampleType::U8, &[]).unwrap();
+        // Card 6 (after SIMPLE, BITPIX, NAXIS, NAXIS1, NAXIS2) is END: put ours there.
+        let at = 5 * CARD;
+        let mut card = raw.to_vec();
+        card.resize(CARD, b' ');
+        bytes.splice(at..at, card);
+        bytes.drain(2880..2880 + CARD);
+        bytes
+    }
+
+    #[test]
+    fn a_non_ascii_card_is_an_error_naming_it_wherever_the_byte_is() {
+        let e = decode(&with_card("COMMENT\u{e9}".as_bytes()))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("header card 6") && e.contains("keyword COMMENT") && e.contains("column 8"),
+            "{e}"
+        );
+        let e = decode(&with_card("OBSERVER= 'Jos\u{e9}'".as_bytes()))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("keyword OBSERVER") && e.contains("column 15"), "{e}");
+        assert!(decode(&with_card(b"COMMENT plain ASCII")).is_ok());
+        assert!(header_values(&with_card("COMMENT\u{e9}".as_bytes())).len() == 5);
+    }
+
+    #[test]
+    fn axes_beyond_the_bound_are_refused_before_the_data() {
+        let img = Image::new(3, 2, vec![1.0; 6]).unwrap();
+        let bytes = encode(&img, SampleType::U8, &[]).unwrap();
+        let bound = SizeBound::Detector {
+            width: 2,
+            height: 2,
+        };
+        let e = decode_bounded(&bytes, bound).unwrap_err().to_string();
+        assert!(e.contains("declares 3 x 2"), "{e}");
+        let transposed = SizeBound::Detector {
+            width: 2,
+            height: 3,
+        };
+        assert!(decode_bounded(&bytes, transposed).is_ok());
+    }
 }

@@ -189,6 +189,55 @@ impl WriteOptions {
     }
 }
 
+/// The most pixels navcal decodes from one image file without a camera to check it against
+/// (docs/spec.md §14.1): 2²⁸, a 16384 × 16384 detector, 1 GiB of `f32` samples. A header
+/// declaring more is refused before anything is allocated.
+pub const MAX_PIXELS: u64 = 1 << 28;
+
+/// What a decoder may allocate for one image, checked against the header's declared size
+/// BEFORE the pixel buffer is allocated (a 74-byte PNG can declare 200000 × 200000).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SizeBound {
+    /// The camera's detector, width × height (after the readout orientation; a transposing
+    /// readout stores height × width, which is accepted too).
+    Detector { width: usize, height: usize },
+    /// No camera: at most [`MAX_PIXELS`].
+    Limit,
+}
+
+impl SizeBound {
+    /// Refuses a declared `w` × `h` the bound does not allow.
+    pub(crate) fn check(self, w: u64, h: u64) -> Result<(), ImageErrorKind> {
+        match self {
+            SizeBound::Detector { width, height } => {
+                let (dw, dh) = (width as u64, height as u64);
+                if (w, h) == (dw, dh) || (w, h) == (dh, dw) {
+                    Ok(())
+                } else {
+                    Err(ImageErrorKind::WrongSize(format!(
+                        "the header declares {w} x {h} pixels, the camera's detector is {width} x {height} (checked before decoding)"
+                    )))
+                }
+            }
+            SizeBound::Limit => match w.checked_mul(h) {
+                Some(n) if n <= MAX_PIXELS => Ok(()),
+                _ => Err(ImageErrorKind::Unsupported(format!(
+                    "the header declares {w} x {h} pixels, more than navcal's limit of {MAX_PIXELS} (16384 x 16384) pixels per image"
+                ))),
+            },
+        }
+    }
+
+    /// The most decoded bytes of `per` bytes per sample this bound allows.
+    pub(crate) fn max_bytes(self, per: u64) -> u64 {
+        let px = match self {
+            SizeBound::Detector { width, height } => (width as u64).saturating_mul(height as u64),
+            SizeBound::Limit => MAX_PIXELS,
+        };
+        px.saturating_mul(per)
+    }
+}
+
 /// Pixel values as stored: rounded to the nearest integer and clamped to the type's range
 /// for the integer types (the caller decides the scaling; a renderer's ADU already are).
 pub(crate) fn to_u16(v: f32) -> u16 {
@@ -200,16 +249,22 @@ pub(crate) fn to_u8(v: f32) -> u8 {
 }
 
 /// Reads an image file of any supported format (recognised by its magic bytes, whatever
-/// its extension), with no readout transform (the file's raster as stored).
+/// its extension), with no readout transform (the file's raster as stored), of at most
+/// [`MAX_PIXELS`] pixels.
 pub fn read_raw(path: impl AsRef<Path>) -> Result<Image, ImageFileError> {
+    read_raw_bounded(path, SizeBound::Limit)
+}
+
+/// As [`read_raw`], the header's size checked against `bound` before decoding.
+pub fn read_raw_bounded(path: impl AsRef<Path>, bound: SizeBound) -> Result<Image, ImageFileError> {
     let path = path.as_ref();
     let bytes =
         std::fs::read(path).map_err(|e| ImageFileError::new(path, ImageErrorKind::Io(e)))?;
     let err = |kind| ImageFileError::new(path, kind);
     match Format::from_magic(&bytes) {
-        Some(Format::Fits) => fits::decode(&bytes).map_err(err),
-        Some(Format::Tiff) => tiff::decode(&bytes).map_err(err),
-        Some(Format::Png) => png::decode(&bytes).map_err(err),
+        Some(Format::Fits) => fits::decode_bounded(&bytes, bound).map_err(err),
+        Some(Format::Tiff) => tiff::decode_bounded(&bytes, bound).map_err(err),
+        Some(Format::Png) => png::decode_bounded(&bytes, bound).map_err(err),
         None => Err(err(ImageErrorKind::NotAnImage)),
     }
 }
@@ -229,7 +284,8 @@ pub fn read_image_for(
     height: usize,
 ) -> Result<Image, ImageFileError> {
     let path = path.as_ref();
-    let img = read_image(path, readout)?;
+    let bound = SizeBound::Detector { width, height };
+    let img = readout::apply(readout, read_raw_bounded(path, bound)?);
     if img.width() != width || img.height() != height {
         return Err(ImageFileError::new(
             path,

@@ -4,9 +4,9 @@
 
 use std::io::Cursor;
 
-use png::{BitDepth, ColorType, Decoder, Encoder, Transformations};
+use png::{BitDepth, ColorType, Decoder, Encoder, Limits, Transformations};
 
-use super::{to_u16, to_u8, ImageErrorKind, SampleType};
+use super::{to_u16, to_u8, ImageErrorKind, SampleType, SizeBound};
 use crate::raster::Image;
 
 fn decode_err(e: png::DecodingError) -> ImageErrorKind {
@@ -18,9 +18,20 @@ fn decode_err(e: png::DecodingError) -> ImageErrorKind {
     }
 }
 
-/// Decodes a greyscale PNG.
+/// Decodes a greyscale PNG of at most [`super::MAX_PIXELS`] pixels.
 pub fn decode(bytes: &[u8]) -> Result<Image, ImageErrorKind> {
-    let mut dec = Decoder::new(Cursor::new(bytes));
+    decode_bounded(bytes, SizeBound::Limit)
+}
+
+/// Decodes a greyscale PNG whose IHDR size `bound` allows; the size is checked before any
+/// pixel buffer is allocated, and the png crate's own allocations are limited to it.
+pub fn decode_bounded(bytes: &[u8], bound: SizeBound) -> Result<Image, ImageErrorKind> {
+    // 16-bit samples, plus the decoder's line buffers.
+    let limit = bound.max_bytes(2).saturating_add(1 << 20);
+    let limits = Limits {
+        bytes: usize::try_from(limit).unwrap_or(usize::MAX),
+    };
+    let mut dec = Decoder::new_with_limits(Cursor::new(bytes), limits);
     // Keep the stored samples: no expansion to 8 bits, no palette lookup.
     dec.set_transformations(Transformations::IDENTITY);
     let mut reader = dec.read_info().map_err(decode_err)?;
@@ -37,6 +48,7 @@ pub fn decode(bytes: &[u8]) -> Result<Image, ImageErrorKind> {
             depth as u8
         )));
     }
+    bound.check(u64::from(w), u64::from(h))?;
     let size = reader
         .output_buffer_size()
         .ok_or_else(|| ImageErrorKind::Malformed(format!("PNG of {w} x {h} is too large")))?;
@@ -93,4 +105,53 @@ pub fn encode(image: &Image, sample: SampleType) -> Result<Vec<u8>, ImageErrorKi
         writer.finish().map_err(err)?;
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A greyscale PNG whose IHDR declares `w` x `h` but holds a few bytes of data.
+    fn declaring(w: u32, h: u32) -> Vec<u8> {
+        let img = Image::new(2, 2, vec![1.0; 4]).unwrap();
+        let mut bytes = encode(&img, SampleType::U8).unwrap();
+        // IHDR data starts after the signature (8), length (4) and type (4).
+        bytes[16..20].copy_from_slice(&w.to_be_bytes());
+        bytes[20..24].copy_from_slice(&h.to_be_bytes());
+        let crc = crc32(&bytes[12..29]);
+        bytes[29..33].copy_from_slice(&crc.to_be_bytes());
+        bytes
+    }
+
+    fn crc32(data: &[u8]) -> u32 {
+        let mut c = !0u32;
+        for &b in data {
+            c ^= u32::from(b);
+            for _ in 0..8 {
+                c = if c & 1 != 0 { 0xedb8_8320 ^ (c >> 1) } else { c >> 1 };
+            }
+        }
+        !c
+    }
+
+    #[test]
+    fn a_declared_size_beyond_the_bound_is_refused_before_allocation() {
+        let bomb = declaring(200_000, 200_000);
+        let e = decode(&bomb).unwrap_err().to_string();
+        assert!(e.contains("200000 x 200000") && e.contains("limit"), "{e}");
+        let bound = SizeBound::Detector {
+            width: 64,
+            height: 48,
+        };
+        let e = decode_bounded(&bomb, bound).unwrap_err().to_string();
+        assert!(e.contains("the camera's detector is 64 x 48"), "{e}");
+        // The true size passes the bound (and then fails on its missing data, cleanly).
+        assert!(decode_bounded(&declaring(64, 48), bound).is_err());
+        let good = encode(&Image::new(2, 2, vec![3.0; 4]).unwrap(), SampleType::U8).unwrap();
+        let two = SizeBound::Detector {
+            width: 2,
+            height: 2,
+        };
+        assert_eq!(decode_bounded(&good, two).unwrap().pixels(), &[3.0; 4]);
+    }
 }

@@ -9,7 +9,7 @@ use tiff::decoder::{Decoder, DecodingResult};
 use tiff::encoder::{colortype, Compression, DeflateLevel, TiffEncoder};
 use tiff::ColorType;
 
-use super::{to_u16, to_u8, ImageErrorKind, SampleType};
+use super::{to_u16, to_u8, ImageErrorKind, SampleType, SizeBound};
 use crate::raster::Image;
 
 /// The TIFF compressions navcal writes.
@@ -37,9 +37,21 @@ fn colour_name(c: ColorType) -> String {
     format!("{c:?}")
 }
 
-/// Decodes the first image of a TIFF file.
+/// Decodes the first image of a TIFF file of at most [`super::MAX_PIXELS`] pixels.
 pub fn decode(bytes: &[u8]) -> Result<Image, ImageErrorKind> {
-    let mut dec = Decoder::new(Cursor::new(bytes)).map_err(decode_err)?;
+    decode_bounded(bytes, SizeBound::Limit)
+}
+
+/// Decodes the first image of a TIFF file whose declared size `bound` allows (checked
+/// before the samples are decoded; the tiff crate's buffers are limited to it).
+pub fn decode_bounded(bytes: &[u8], bound: SizeBound) -> Result<Image, ImageErrorKind> {
+    let mut limits = tiff::decoder::Limits::default();
+    let most = usize::try_from(bound.max_bytes(2)).unwrap_or(usize::MAX);
+    limits.decoding_buffer_size = most;
+    limits.intermediate_buffer_size = most;
+    let mut dec = Decoder::new(Cursor::new(bytes))
+        .map_err(decode_err)?
+        .with_limits(limits);
     let colour = dec.colortype().map_err(decode_err)?;
     match colour {
         ColorType::Gray(8) | ColorType::Gray(16) => {}
@@ -56,6 +68,7 @@ pub fn decode(bytes: &[u8]) -> Result<Image, ImageErrorKind> {
         }
     }
     let (w, h) = dec.dimensions().map_err(decode_err)?;
+    bound.check(u64::from(w), u64::from(h))?;
     let pixels: Vec<f32> = match dec.read_image().map_err(decode_err)? {
         DecodingResult::U8(v) => v.into_iter().map(f32::from).collect(),
         DecodingResult::U16(v) => v.into_iter().map(f32::from).collect(),

@@ -45,6 +45,7 @@ use crate::observations::skipped::{BadRows, SkippedRows};
 use crate::observations::spill::ObservationSpill;
 use crate::observations::validate::{PassTotals, RowField, RowValidator};
 
+mod bounds;
 mod input;
 mod writer;
 
@@ -431,6 +432,8 @@ fn open_reader(path: &Path) -> Result<Batches, FileError> {
             None => Err(invalid(path, "not a valid Parquet file (corrupt metadata)")),
         };
     }
+    let mut file = file;
+    bounds::check_ipc_sizes(path, &mut file)?;
     match decode(|| FileReader::try_new(BufReader::with_capacity(1 << 20, file), None)) {
         Some(Ok(r)) => Ok(Batches::Ipc(r)),
         Some(Err(e)) => Err(invalid(path, format!("not a valid Arrow IPC file: {e}"))),
