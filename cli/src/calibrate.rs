@@ -430,8 +430,12 @@ pub(crate) fn beside_out(out: &std::path::Path) -> [(&'static str, PathBuf); 3] 
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "calib".into());
-    [("stars", ".stars.csv"), ("observation", ".obs.csv"), ("identification", ".identify.csv")]
-        .map(|(what, suffix)| (what, out.with_file_name(format!("{stem}{suffix}"))))
+    [
+        ("stars", ".stars.csv"),
+        ("observation", ".obs.csv"),
+        ("identification", ".identify.csv"),
+    ]
+    .map(|(what, suffix)| (what, out.with_file_name(format!("{stem}{suffix}"))))
 }
 
 fn bad_rows_policy(skip: bool) -> BadRows {

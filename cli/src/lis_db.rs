@@ -114,7 +114,9 @@ pub fn lis_db_cmd(a: LisDbArgs) -> Result<()> {
                     pattern_bins: b.pattern_bins,
                 },
             )?;
-            db.write(&b.out)?;
+            // The CLI's outputs all go through the one atomic writer (unnamed until complete).
+            navcal_io::atomic::write_atomic(&b.out, db.bytes())
+                .with_context(|| format!("writing {}", b.out.display()))?;
             let h = db.header();
             eprintln!(
                 "navcal: wrote {} ({:.1} MB): {} patterns over {} scales, {} stars, from {} in {:.1} s",

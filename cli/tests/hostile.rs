@@ -44,7 +44,11 @@ const H: usize = 80;
 fn star_image(path: &Path, seed: u64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let noise = Normal::new(0.0, 8.0).unwrap();
-    let stars = [(20.3, 15.7, 30_000.0), (70.6, 40.1, 12_000.0), (40.0, 62.4, 6_000.0)];
+    let stars = [
+        (20.3, 15.7, 30_000.0),
+        (70.6, 40.1, 12_000.0),
+        (40.0, 62.4, 6_000.0),
+    ];
     let mut px = Vec::with_capacity(W * H);
     for l in 0..H {
         for s in 0..W {
@@ -75,7 +79,11 @@ fn no_temporaries(dir: &Path) {
         .into_iter()
         .filter(|n| n.ends_with(".tmp") || n.starts_with('.'))
         .collect();
-    assert!(left.is_empty(), "left behind in {}: {left:?}", dir.display());
+    assert!(
+        left.is_empty(),
+        "left behind in {}: {left:?}",
+        dir.display()
+    );
 }
 
 /// Ten good images and one hostile file (last): the batch reports and skips the hostile one,
@@ -91,7 +99,15 @@ fn batch_skips(hostile_file: &Path, needles: &[&str]) {
     }
     inputs.push(hostile_file.to_path_buf());
     let out = dir.path().join("stars.csv");
-    let mut args = vec!["extract", "--camera", s(&cam), "--out", s(&out), "--psf-sigma-px", "1.2"];
+    let mut args = vec![
+        "extract",
+        "--camera",
+        s(&cam),
+        "--out",
+        s(&out),
+        "--psf-sigma-px",
+        "1.2",
+    ];
     args.extend(inputs.iter().map(|p| s(p)));
     let t = Instant::now();
     let o = run(&args);
@@ -102,7 +118,10 @@ fn batch_skips(hostile_file: &Path, needles: &[&str]) {
     for n in needles {
         assert!(err.contains(n), "stderr lacks {n:?}:\n{err}");
     }
-    assert!(!err.contains("panicked") && !err.contains("internal error"), "{err}");
+    assert!(
+        !err.contains("panicked") && !err.contains("internal error"),
+        "{err}"
+    );
     let rows = read_stars(&out).unwrap();
     assert_eq!(rows.len(), 30, "three stars in each of the ten good images");
     assert!(rows.iter().all(|r| r.image < 10));
@@ -150,7 +169,14 @@ fn an_image_of_non_finite_pixels_is_an_error_not_nan_stars() {
     ] {
         let out = dir.path().join("stars.csv");
         let err = fails_with(
-            &["extract", "--camera", s(&cam), "--out", s(&out), s(&hostile(name))],
+            &[
+                "extract",
+                "--camera",
+                s(&cam),
+                "--out",
+                s(&out),
+                s(&hostile(name)),
+            ],
             &[name, "not finite numbers", first, "no image could be read"],
         );
         assert!(!err.to_lowercase().contains("nan,"), "{err}");
@@ -182,7 +208,11 @@ fn a_huge_detector_neither_aborts_nor_hangs() {
             ],
             &["obs.csv"],
         );
-        assert!(t.elapsed() < Duration::from_secs(20), "{name}: {:?}", t.elapsed());
+        assert!(
+            t.elapsed() < Duration::from_secs(20),
+            "{name}: {:?}",
+            t.elapsed()
+        );
     }
     fails_with(
         &[
@@ -209,7 +239,14 @@ fn obs_csv(path: &Path, rows: usize) {
     for i in 0..rows {
         let s = (i % 500) as f64 + 0.25;
         let l = (i % 300) as f64 + 0.5;
-        writeln!(f, "{},1,0,0,0,{s},{l},{},{}", i / 20, (i % 360) as f64, 10.0).unwrap();
+        writeln!(
+            f,
+            "{},1,0,0,0,{s},{l},{},{}",
+            i / 20,
+            (i % 360) as f64,
+            10.0
+        )
+        .unwrap();
     }
 }
 
@@ -237,7 +274,11 @@ fn an_arrow_footer_declaring_more_than_the_file_is_refused_at_once() {
             ],
             &[name, "not a valid Arrow IPC file", needle],
         );
-        assert!(t.elapsed() < Duration::from_secs(5), "{name}: {:?}", t.elapsed());
+        assert!(
+            t.elapsed() < Duration::from_secs(5),
+            "{name}: {:?}",
+            t.elapsed()
+        );
     }
     no_temporaries(dir.path());
 }
@@ -258,13 +299,23 @@ fn lis_db_build_refuses_a_nan_region_and_an_absurd_epoch() {
         "--out",
         s(&out),
     ];
+    // `[flag, value]` added, or replacing the base's value of that flag.
     let with = |extra: &[&'static str]| {
         let mut v = base.to_vec();
-        v.extend_from_slice(extra);
+        match v.iter().position(|a| *a == extra[0]) {
+            Some(i) => v[i + 1] = extra[1],
+            None => v.extend_from_slice(extra),
+        }
         v
     };
-    fails_with(&with(&["--region", "NaN,20,5"]), &["right ascension", "NaN"]);
-    fails_with(&with(&["--region", "400,20,5"]), &["right ascension", "400"]);
+    fails_with(
+        &with(&["--region", "NaN,20,5"]),
+        &["right ascension", "NaN"],
+    );
+    fails_with(
+        &with(&["--region", "400,20,5"]),
+        &["right ascension", "400"],
+    );
     fails_with(&with(&["--epoch", "1e308"]), &["epoch", "1900", "2200"]);
     fails_with(&with(&["--mag-limit", "NaN"]), &["magnitude limit"]);
     assert!(!out.exists());
@@ -283,8 +334,21 @@ fn no_output_overwrites_an_input_of_the_same_run() {
     let cam = camera(d, 1024, 1024);
     let dotted = d.join(".").join("obs.csv");
     fails_with(
-        &["calibrate", "--camera", s(&cam), "--obs", s(&obs), "--out", s(&dotted)],
-        &["--out", "--obs", "is the same file as", "never writes over an input"],
+        &[
+            "calibrate",
+            "--camera",
+            s(&cam),
+            "--obs",
+            s(&obs),
+            "--out",
+            s(&dotted),
+        ],
+        &[
+            "--out",
+            "--obs",
+            "is the same file as",
+            "never writes over an input",
+        ],
     );
     fails_with(
         &[
@@ -302,18 +366,38 @@ fn no_output_overwrites_an_input_of_the_same_run() {
         ],
         &["--out", "--attitude-out", "are the same file"],
     );
-    fails_with(&["convert", s(&obs), s(&obs)], &["OUTPUT", "INPUT", "is the same file as"]);
+    fails_with(
+        &["convert", s(&obs), s(&obs)],
+        &["OUTPUT", "INPUT", "is the same file as"],
+    );
     let hard = d.join("hard.arrow");
     std::fs::hard_link(&obs, &hard).unwrap();
-    fails_with(&["convert", s(&obs), s(&hard)], &["OUTPUT", "INPUT", "hard.arrow"]);
+    fails_with(
+        &["convert", s(&obs), s(&hard)],
+        &["OUTPUT", "INPUT", "hard.arrow"],
+    );
     let sym = d.join("sym.arrow");
     std::os::unix::fs::symlink(&obs, &sym).unwrap();
-    fails_with(&["convert", s(&obs), s(&sym)], &["OUTPUT", "INPUT", "sym.arrow"]);
     fails_with(
-        &["extract", "--camera", s(&cam), "--out", s(&cam), s(&hostile("inf-pixel.fits"))],
+        &["convert", s(&obs), s(&sym)],
+        &["OUTPUT", "INPUT", "sym.arrow"],
+    );
+    fails_with(
+        &[
+            "extract",
+            "--camera",
+            s(&cam),
+            "--out",
+            s(&cam),
+            s(&hostile("inf-pixel.fits")),
+        ],
         &["--out", "--camera", "is the same file as"],
     );
-    assert_eq!(std::fs::read(&obs).unwrap(), before, "the input is untouched");
+    assert_eq!(
+        std::fs::read(&obs).unwrap(),
+        before,
+        "the input is untouched"
+    );
     assert!(!d.join("calib.json").exists());
     no_temporaries(d);
 }
@@ -328,9 +412,21 @@ fn a_missing_output_folder_is_named() {
     let cam = camera(dir.path(), 1024, 1024);
     for args in [
         vec!["convert", s(&obs), "nodir/sub/x.arrow"],
-        vec!["calibrate", "--camera", s(&cam), "--obs", s(&obs), "--out", "nodir/sub/x.json"],
+        vec![
+            "calibrate",
+            "--camera",
+            s(&cam),
+            "--obs",
+            s(&obs),
+            "--out",
+            "nodir/sub/x.json",
+        ],
     ] {
-        let o = navcal().args(&args).current_dir(dir.path()).output().unwrap();
+        let o = navcal()
+            .args(&args)
+            .current_dir(dir.path())
+            .output()
+            .unwrap();
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(1), "{err}");
         assert!(err.contains("directory nodir/sub does not exist"), "{err}");
@@ -382,12 +478,16 @@ fn a_process_killed_mid_write_leaves_nothing_behind() {
     let fds = PathBuf::from(format!("/proc/{}/fd", child.id()));
     let folder = std::fs::canonicalize(dir.path()).unwrap();
     let writing = || {
-        std::fs::read_dir(&fds).into_iter().flatten().flatten().any(|e| {
-            std::fs::read_link(e.path()).is_ok_and(|t| {
-                t.parent() == Some(folder.as_path())
-                    && t.to_string_lossy().ends_with("(deleted)")
+        std::fs::read_dir(&fds)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .any(|e| {
+                std::fs::read_link(e.path()).is_ok_and(|t| {
+                    t.parent() == Some(folder.as_path())
+                        && t.to_string_lossy().ends_with("(deleted)")
+                })
             })
-        })
     };
     let t = Instant::now();
     while !writing() {
@@ -410,12 +510,16 @@ fn a_process_killed_mid_write_leaves_nothing_behind() {
 #[test]
 fn los_writes_nothing_when_any_row_is_bad() {
     let dir = tempfile::tempdir().unwrap();
-    let calib = hostile("calib-pinhole.json");
+    let calib = hostile("calib-strict.json");
     let pixels = dir.path().join("pixels.csv");
     std::fs::write(&pixels, "s,l\n10,20\n30,40\n5000,5000\n").unwrap();
     let o = run(&["los", "--calib", s(&calib), "--pixels", s(&pixels)]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
-    assert!(o.stdout.is_empty(), "stdout: {}", String::from_utf8_lossy(&o.stdout));
+    assert!(
+        o.stdout.is_empty(),
+        "stdout: {}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     assert!(stderr(&o).contains("pixels.csv:4"), "{}", stderr(&o));
     std::fs::write(&pixels, "s,l\n10,20\n30,40\n").unwrap();
     let o = ok(&["los", "--calib", s(&calib), "--pixels", s(&pixels)]);
@@ -436,7 +540,11 @@ fn los_refuses_a_calibration_whose_numbers_overflow() {
         let o = run(&["los", "--calib", s(&hostile(name)), "--pixels", s(&pixels)]);
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(1), "{name}: {err}");
-        assert!(o.stdout.is_empty(), "{name}: {}", String::from_utf8_lossy(&o.stdout));
+        assert!(
+            o.stdout.is_empty(),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stdout)
+        );
         assert!(err.contains("pixels.csv:2"), "{err}");
         assert!(err.contains("gives no line of sight"), "{err}");
         assert!(err.contains(param), "{name}: {err}");

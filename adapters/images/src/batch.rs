@@ -111,7 +111,9 @@ pub fn extract_batch(
     for (i, path) in images.iter().enumerate() {
         let result = read_image_for(path, camera.readout, d.width as usize, d.height as usize)
             .map_err(|e| e.to_string())
-            .and_then(|img| extract(&img, opts).map_err(|e| e.to_string()));
+            .and_then(|img| {
+                extract(&img, opts).map_err(|e| format!("image `{}`: {e}", path.display()))
+            });
         match result {
             Ok(ex) => {
                 for star in ex.stars {

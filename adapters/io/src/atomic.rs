@@ -49,7 +49,11 @@ fn output_dir(path: &Path) -> io::Result<PathBuf> {
         Ok(_) => {
             return Err(io::Error::new(
                 io::ErrorKind::NotADirectory,
-                format!("cannot write {}: {} is not a directory", path.display(), dir.display()),
+                format!(
+                    "cannot write {}: {} is not a directory",
+                    path.display(),
+                    dir.display()
+                ),
             ))
         }
         Err(e) if e.kind() == io::ErrorKind::NotFound => {
@@ -65,7 +69,11 @@ fn output_dir(path: &Path) -> io::Result<PathBuf> {
         Err(e) => {
             return Err(io::Error::new(
                 e.kind(),
-                format!("cannot write {}: directory {}: {e}", path.display(), dir.display()),
+                format!(
+                    "cannot write {}: directory {}: {e}",
+                    path.display(),
+                    dir.display()
+                ),
             ))
         }
     }
@@ -126,7 +134,9 @@ mod unnamed {
         match opened {
             Ok(f) => Ok(Some(f)),
             Err(e) => match e.raw_os_error() {
-                Some(libc::EOPNOTSUPP) | Some(libc::EISDIR) | Some(libc::EINVAL)
+                Some(libc::EOPNOTSUPP)
+                | Some(libc::EISDIR)
+                | Some(libc::EINVAL)
                 | Some(libc::ENOENT) => Ok(None),
                 _ => Err(e),
             },
@@ -308,7 +318,11 @@ mod tests {
     fn an_uncommitted_file_has_no_name_on_linux() {
         let dir = tempfile::tempdir().unwrap();
         let f = AtomicFile::create(dir.path().join("x.csv")).unwrap();
-        assert!(matches!(f.pending, Pending::Unnamed(_)), "O_TMPFILE on {:?}", dir.path());
+        assert!(
+            matches!(f.pending, Pending::Unnamed(_)),
+            "O_TMPFILE on {:?}",
+            dir.path()
+        );
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
     }
 
@@ -317,7 +331,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("nodir/sub/x.json");
         let e = AtomicFile::create(&p).unwrap_err().to_string();
-        let want = format!("directory {} does not exist", dir.path().join("nodir/sub").display());
+        let want = format!(
+            "directory {} does not exist",
+            dir.path().join("nodir/sub").display()
+        );
         assert!(e.contains(&want), "{e}");
         assert!(!e.contains(".tmp"), "{e}");
     }

@@ -10,7 +10,7 @@
 //! there).
 
 use std::fs::File;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, BufWriter, Seek, SeekFrom, Write};
 use std::path::Path;
 use std::str::FromStr;
 
@@ -299,10 +299,11 @@ pub fn run_los(
 /// at its own `t`/`temp_c` columns, else at `defaults` (docs/spec.md §15). A row whose
 /// conditions the dependence needs and that has none is an error at its line.
 ///
-/// Validate first, then write: a first pass reads every row and computes and checks every
-/// line of sight; only when all are good does a second pass write them, so a failure never
-/// leaves a header and some rows on stdout (a `> los.csv` redirect would keep them). Both
-/// passes stream: constant memory in the number of pixels.
+/// Validate first, then write: every row is read and every line of sight computed and
+/// checked into a spool (memory up to [`LOS_SPOOL_BYTES`], then an unnamed scratch file),
+/// which reaches `out` only when all are good — a failure never leaves a header and some
+/// rows on stdout (a `> los.csv` redirect would keep them). The pixels file is read once
+/// (a pipe works) and memory stays constant in the number of pixels.
 pub fn run_los_at(
     calib: &Calibration,
     pixels_path: impl AsRef<Path>,
@@ -311,10 +312,7 @@ pub fn run_los_at(
     out: &mut impl Write,
 ) -> Result<u64, LosError> {
     let path = pixels_path.as_ref();
-    let checked = for_each_pixel::<LosError>(calib, path, frame, &mut |row, _, _| {
-        checked_line_of_sight(calib, path, row, frame, defaults).map(|_| ())
-    })?;
-    let mut w = BufWriter::with_capacity(1 << 16, out);
+    let mut w = BufWriter::with_capacity(1 << 16, tempfile::spooled_tempfile(LOS_SPOOL_BYTES));
     w.write_all(b"s,l,x,y,z\n").map_err(LosError::Output)?;
     let rows = for_each_pixel::<LosError>(calib, path, frame, &mut |row, s, l| {
         let u = checked_line_of_sight(calib, path, row, frame, defaults)?;
@@ -324,18 +322,17 @@ pub fn run_los_at(
             .and_then(|_| writeln!(w, ",{:.16e},{:.16e},{:.16e}", u.x, u.y, u.z))
             .map_err(LosError::Output)
     })?;
-    if rows != checked {
-        return Err(FileError::new(
-            path,
-            FileErrorKind::Invalid(format!(
-                "the file changed while it was read: {checked} rows, then {rows}"
-            )),
-        )
-        .into());
-    }
-    w.flush().map_err(LosError::Output)?;
+    let mut spool = w
+        .into_inner()
+        .map_err(|e| LosError::Output(e.into_error()))?;
+    spool.seek(SeekFrom::Start(0)).map_err(LosError::Output)?;
+    io::copy(&mut spool, out).map_err(LosError::Output)?;
+    out.flush().map_err(LosError::Output)?;
     Ok(rows)
 }
+
+/// Bytes of `los` output held in memory before the spool moves to a scratch file.
+pub const LOS_SPOOL_BYTES: usize = 8 << 20;
 
 /// How far from 1 the norm of a computed line of sight may be: the models return unit
 /// vectors to rounding, so anything farther is a calibration whose numbers overflowed.

@@ -110,7 +110,11 @@ impl RunFiles {
     }
 
     /// Every file of a flag that takes many.
-    pub fn inputs<P: AsRef<Path>>(mut self, flag: &str, paths: impl IntoIterator<Item = P>) -> Self {
+    pub fn inputs<P: AsRef<Path>>(
+        mut self,
+        flag: &str,
+        paths: impl IntoIterator<Item = P>,
+    ) -> Self {
         for p in paths {
             self.inputs.push(Named::new(flag, p.as_ref()));
         }

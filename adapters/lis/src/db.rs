@@ -332,8 +332,13 @@ impl Database {
         let mut tmp = path.as_os_str().to_owned();
         tmp.push(".tmp");
         let tmp = PathBuf::from(tmp);
-        std::fs::write(&tmp, self.backing.bytes()).map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
+        let written =
+            std::fs::write(&tmp, self.backing.bytes()).and_then(|()| std::fs::rename(&tmp, path));
+        if written.is_err() {
+            // Never leave the partial file behind (the CLI uses navcal-io's atomic writer).
+            let _ = std::fs::remove_file(&tmp);
+        }
+        written.map_err(io)
     }
 
     /// The encoded bytes.

@@ -59,7 +59,9 @@ fn float(key: &str, card: &str) -> Result<f64, ImageErrorKind> {
 /// the keyword's column 8 would split it.
 fn ascii_card(raw: &[u8], offset: usize) -> Result<&str, ImageErrorKind> {
     if let Some(i) = raw.iter().position(|b| !(0x20..=0x7e).contains(b)) {
-        let key = String::from_utf8_lossy(&raw[..8.min(i)]).trim_end().to_string();
+        let key = String::from_utf8_lossy(&raw[..8.min(i)])
+            .trim_end()
+            .to_string();
         return Err(malformed(format!(
             "header card {} (at byte {offset}{}) has the non-ASCII byte 0x{:02x} in column {}; FITS header cards are printable ASCII",
             offset / CARD + 1,
@@ -427,7 +429,10 @@ mod tests {
         let e = decode(&with_card("OBSERVER= 'Jos\u{e9}'".as_bytes()))
             .unwrap_err()
             .to_string();
-        assert!(e.contains("keyword OBSERVER") && e.contains("column 15"), "{e}");
+        assert!(
+            e.contains("keyword OBSERVER") && e.contains("column 15"),
+            "{e}"
+        );
         assert!(decode(&with_card(b"COMMENT plain ASCII")).is_ok());
         assert!(header_values(&with_card("COMMENT\u{e9}".as_bytes())).len() == 5);
     }

@@ -35,7 +35,9 @@ pub(super) fn check_ipc_sizes(path: &Path, file: &mut File) -> Result<(), FileEr
     if len < 18 {
         return Err(invalid(
             path,
-            format!("not a valid Arrow IPC file: {len} bytes is too short for its header and footer"),
+            format!(
+                "not a valid Arrow IPC file: {len} bytes is too short for its header and footer"
+            ),
         ));
     }
     let trailer = read_at(file, len - 10, 10).map_err(io)?;
@@ -65,7 +67,13 @@ pub(super) fn check_ipc_sizes(path: &Path, file: &mut File) -> Result<(), FileEr
         .flatten()
         .chain(footer.dictionaries().into_iter().flatten());
     for (i, b) in blocks.enumerate() {
-        check_block(path, file, i, (b.offset(), b.metaDataLength(), b.bodyLength()), footer_start)?;
+        check_block(
+            path,
+            file,
+            i,
+            (b.offset(), b.metaDataLength(), b.bodyLength()),
+            footer_start,
+        )?;
     }
     Ok(())
 }
@@ -85,7 +93,11 @@ fn check_block(
         )
     };
     let extent = (offset >= 8 && meta >= 8 && body >= 0)
-        .then(|| (offset as u64).checked_add(meta as u64)?.checked_add(body as u64))
+        .then(|| {
+            (offset as u64)
+                .checked_add(meta as u64)?
+                .checked_add(body as u64)
+        })
         .flatten();
     match extent {
         Some(stop) if stop <= end => {}
@@ -121,7 +133,10 @@ fn check_block(
         for buf in rb.buffers().into_iter().flatten() {
             let fits = buf.offset() >= 0
                 && buf.length() >= 0
-                && buf.offset().checked_add(buf.length()).is_some_and(|e| e <= body);
+                && buf
+                    .offset()
+                    .checked_add(buf.length())
+                    .is_some_and(|e| e <= body);
             if !fits {
                 return Err(bad(format!(
                     "declares a buffer of {} bytes at {} in a {body}-byte body",
