@@ -336,6 +336,6 @@ mod tests {
             dir.path().join("nodir/sub").display()
         );
         assert!(e.contains(&want), "{e}");
-        assert!(!e.contains(".tmp"), "{e}");
+        assert!(!e.contains(".x.json."), "no temporary name: {e}");
     }
 }
