@@ -550,3 +550,49 @@ fn los_refuses_a_calibration_whose_numbers_overflow() {
         assert!(err.contains(param), "{name}: {err}");
     }
 }
+
+/// `calibrate --images` over a rendered batch with the PNG bomb and the FITS card among its
+/// images: both are reported and skipped, the calibration is written, nothing else is left.
+#[test]
+fn calibrate_images_skips_hostile_images_and_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let config =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../adapters/images/configs/render-small.toml");
+    let r = d.join("r");
+    ok(&["render", s(&config), "--out", s(&r)]);
+    for name in ["bomb-200000x200000.png", "comment-utf8.fits"] {
+        std::fs::copy(hostile(name), r.join(format!("zz_{name}"))).unwrap();
+    }
+    let out = d.join("calib.json");
+    let o = ok(&[
+        "calibrate",
+        "--camera",
+        s(&r.join("camera.toml")),
+        "--images",
+        s(&r),
+        "--attitude",
+        s(&r.join("attitude.csv")),
+        "--catalog",
+        "synthetic",
+        "--out",
+        s(&out),
+        "--model",
+        "pinhole",
+        "--scheme",
+        "external-only",
+        "--quiet",
+    ]);
+    let err = stderr(&o);
+    for n in [
+        "zz_bomb-200000x200000.png",
+        "zz_comment-utf8.fits",
+        "non-ASCII byte",
+    ] {
+        assert!(err.contains(n), "stderr lacks {n:?}:\n{err}");
+    }
+    assert!(err.contains("skipped image"), "{err}");
+    assert!(out.exists());
+    no_temporaries(d);
+    no_temporaries(&r);
+}

@@ -773,7 +773,8 @@ fn bad_toml_syntax_and_values_are_located() {
 
     let e = camera_error(&SPEC_CAMERA.replace("width = 512", "width = 0"));
     assert!(
-        e.to_string().contains("`width` must be a pixel count from 1 to 65536"),
+        e.to_string()
+            .contains("`width` must be a pixel count from 1 to 65536"),
         "{e}"
     );
     assert_eq!((e.line, e.column), (Some(2), Some(9)), "{e}");
