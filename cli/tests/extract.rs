@@ -7,12 +7,7 @@ use common::{run, stderr};
 
 use std::path::Path;
 
-use navcal_images::extract::psf::pixel_fraction;
 use navcal_images::extract::read_stars;
-use navcal_images::formats::{write_image, Format, SampleType, WriteOptions};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
 
 const W: usize = 96;
 const H: usize = 80;
@@ -37,20 +32,7 @@ fn camera(dir: &Path) -> String {
 
 /// A 16-bit PNG of the three stars with seeded Gaussian noise.
 fn star_image(path: &Path, seed: u64) {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let noise = Normal::new(0.0, 8.0).unwrap();
-    let mut px = Vec::with_capacity(W * H);
-    for l in 0..H {
-        for s in 0..W {
-            let mut v = 1000.0 + noise.sample(&mut rng);
-            for (s0, l0, f) in STARS {
-                v += f * pixel_fraction(s as f64, l as f64, s0, l0, 1.2);
-            }
-            px.push(v.round().clamp(0.0, 65535.0) as f32);
-        }
-    }
-    let img = navcal_images::Image::new(W, H, px).unwrap();
-    write_image(path, &img, Format::Png, &WriteOptions::new(SampleType::U16)).unwrap();
+    common::star_png(path, W, H, &STARS, seed);
 }
 
 #[test]

@@ -10,12 +10,7 @@ use common::{fails_with, navcal, ok, run, s, stderr};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use navcal_images::extract::psf::pixel_fraction;
 use navcal_images::extract::read_stars;
-use navcal_images::formats::{write_image, Format, SampleType, WriteOptions};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
 
 /// A checked-in hostile input.
 fn hostile(name: &str) -> PathBuf {
@@ -40,27 +35,14 @@ fn camera(dir: &Path, w: usize, h: usize) -> PathBuf {
 const W: usize = 96;
 const H: usize = 80;
 
-/// A 16-bit PNG of three stars (σ 1.2 px) on a 1000 ADU sky with seeded noise.
+/// A 16-bit PNG of three stars on a noisy sky (`common::star_png`).
 fn star_image(path: &Path, seed: u64) {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let noise = Normal::new(0.0, 8.0).unwrap();
     let stars = [
         (20.3, 15.7, 30_000.0),
         (70.6, 40.1, 12_000.0),
         (40.0, 62.4, 6_000.0),
     ];
-    let mut px = Vec::with_capacity(W * H);
-    for l in 0..H {
-        for s in 0..W {
-            let mut v = 1000.0 + noise.sample(&mut rng);
-            for (s0, l0, f) in stars {
-                v += f * pixel_fraction(s as f64, l as f64, s0, l0, 1.2);
-            }
-            px.push(v.round().clamp(0.0, 65535.0) as f32);
-        }
-    }
-    let img = navcal_images::Image::new(W, H, px).unwrap();
-    write_image(path, &img, Format::Png, &WriteOptions::new(SampleType::U16)).unwrap();
+    common::star_png(path, W, H, &stars, seed);
 }
 
 /// The names in `dir`, sorted.

@@ -79,3 +79,26 @@ pub fn num(row: &HashMap<String, String>, key: &str) -> f64 {
         .parse()
         .unwrap_or_else(|e| panic!("{key} = {:?}: {e}", row[key]))
 }
+
+/// A 16-bit PNG of `stars` (s, l, flux in ADU; Gaussian PSF σ 1.2 px) on a 1000 ADU sky with
+/// seeded Gaussian noise of σ 8 ADU, `w` x `h` pixels.
+pub fn star_png(path: &Path, w: usize, h: usize, stars: &[(f64, f64, f64)], seed: u64) {
+    use navcal_images::extract::psf::pixel_fraction;
+    use navcal_images::formats::{write_image, Format, SampleType, WriteOptions};
+    use rand::SeedableRng;
+    use rand_distr::Distribution;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let noise = rand_distr::Normal::new(0.0, 8.0).unwrap();
+    let mut px = Vec::with_capacity(w * h);
+    for l in 0..h {
+        for s in 0..w {
+            let mut v = 1000.0 + noise.sample(&mut rng);
+            for &(s0, l0, f) in stars {
+                v += f * pixel_fraction(s as f64, l as f64, s0, l0, 1.2);
+            }
+            px.push(v.round().clamp(0.0, 65535.0) as f32);
+        }
+    }
+    let img = navcal_images::Image::new(w, h, px).unwrap();
+    write_image(path, &img, Format::Png, &WriteOptions::new(SampleType::U16)).unwrap();
+}
