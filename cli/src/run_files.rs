@@ -12,6 +12,7 @@ use crate::calibrate::{CalibrateArgs, ConvertArgs};
 use crate::extract::ExtractArgs;
 use crate::identify::IdentifyArgs;
 use crate::lis_db::BuildArgs;
+use crate::sim::EvaluateArgs;
 use crate::track::TrackArgs;
 
 /// A `--catalog` that names a file (not `synthetic…`).
@@ -93,6 +94,16 @@ pub fn lis_db_build(a: &BuildArgs) -> Result<()> {
     RunFiles::new()
         .input_opt("--catalog", catalog_file(&a.catalog))
         .output("--out", &a.out)
+        .check()?;
+    Ok(())
+}
+
+pub fn evaluate(a: &EvaluateArgs) -> Result<()> {
+    RunFiles::new()
+        .input("--calib", &a.calib)
+        .input("--truth", &a.truth)
+        .input("--check", &a.check)
+        .output_opt("--map-csv", a.map_csv.as_ref())
         .check()?;
     Ok(())
 }

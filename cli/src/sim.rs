@@ -97,6 +97,7 @@ pub struct EvaluateArgs {
 }
 
 pub fn evaluate_cmd(a: EvaluateArgs) -> Result<()> {
+    crate::run_files::evaluate(&a)?;
     let calib = Calibration::read(&a.calib)?;
     let truth = Truth::read(&a.truth)?;
     let check = read_all(&a.check, truth.true_camera.detector)?;

@@ -375,6 +375,20 @@ fn no_output_overwrites_an_input_of_the_same_run() {
         ],
         &["--out", "--camera", "is the same file as"],
     );
+    fails_with(
+        &[
+            "evaluate",
+            "--calib",
+            s(&cam),
+            "--truth",
+            s(&cam),
+            "--check",
+            s(&obs),
+            "--map-csv",
+            s(&obs),
+        ],
+        &["--map-csv", "--check", "is the same file as"],
+    );
     assert_eq!(
         std::fs::read(&obs).unwrap(),
         before,
