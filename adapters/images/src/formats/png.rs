@@ -9,6 +9,10 @@ use png::{BitDepth, ColorType, Decoder, Encoder, Limits, Transformations};
 use super::{to_u16, to_u8, ImageErrorKind, SampleType, SizeBound};
 use crate::raster::Image;
 
+/// The largest expansion of deflate (RFC 1951: a 258-byte match in a 2-bit code gives at
+/// most 1032 bytes out per byte in).
+const MAX_DEFLATE_RATIO: u64 = 1032;
+
 fn decode_err(e: png::DecodingError) -> ImageErrorKind {
     match e {
         png::DecodingError::IoError(io) if io.kind() == std::io::ErrorKind::UnexpectedEof => {
@@ -52,6 +56,14 @@ pub fn decode_bounded(bytes: &[u8], bound: SizeBound) -> Result<Image, ImageErro
     let size = reader
         .output_buffer_size()
         .ok_or_else(|| ImageErrorKind::Malformed(format!("PNG of {w} x {h} is too large")))?;
+    // Deflate expands at most 1032-fold, so the file's length bounds what it can decode to.
+    let most = (bytes.len() as u64).saturating_mul(MAX_DEFLATE_RATIO);
+    if size as u64 > most {
+        return Err(ImageErrorKind::Truncated(format!(
+            "the header declares {w} x {h} pixels ({size} bytes), more than the file's {} bytes can hold (deflate expands at most {MAX_DEFLATE_RATIO}-fold)",
+            bytes.len()
+        )));
+    }
     let mut buf = vec![0u8; size];
     let out = reader.next_frame(&mut buf).map_err(decode_err)?;
     let data = &buf[..out.buffer_size()];
@@ -149,8 +161,16 @@ mod tests {
         };
         let e = decode_bounded(&bomb, bound).unwrap_err().to_string();
         assert!(e.contains("the camera's detector is 64 x 48"), "{e}");
-        // The true size passes the bound (and then fails on its missing data, cleanly).
-        assert!(decode_bounded(&declaring(64, 48), bound).is_err());
+        // The true size passes the bound (then fails cleanly on its missing data); a size
+        // the file's length cannot hold (deflate) is refused before allocation.
+        let e = decode_bounded(&declaring(64, 48), bound)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not have enough data"), "{e}");
+        let e = decode(&declaring(11_599_872, 64)).unwrap_err().to_string();
+        assert!(e.contains("limit"), "{e}");
+        let e = decode(&declaring(8192, 8192)).unwrap_err().to_string();
+        assert!(e.contains("1032-fold"), "{e}");
         let good = encode(&Image::new(2, 2, vec![3.0; 4]).unwrap(), SampleType::U8).unwrap();
         let two = SizeBound::Detector {
             width: 2,
