@@ -213,6 +213,26 @@ fn a_huge_detector_neither_aborts_nor_hangs() {
     );
 }
 
+/// A scenario's detector has the camera file's limit too: `simulate` and `render` would
+/// size per-pixel work from it.
+#[test]
+fn a_scenario_detector_beyond_the_limit_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let sc = dir.path().join("scenario.toml");
+    std::fs::write(
+        &sc,
+        "seed = 1\nimages = 2\n[camera.detector]\nwidth = 70000\nheight = 512\npixel_pitch_mm = 0.021\n",
+    )
+    .unwrap();
+    fails_with(
+        &["simulate", s(&sc), "--out", s(&dir.path().join("sim"))],
+        &[
+            "camera.detector",
+            "from 2 x 2 to 65536 x 65536 px, got 70000 x 512",
+        ],
+    );
+}
+
 /// A small valid observation CSV (no camera needed to convert it).
 fn obs_csv(path: &Path, rows: usize) {
     use std::io::Write;

@@ -499,11 +499,12 @@ impl Scenario {
             d.check().map_err(|(k, m)| invalid(k, m))?;
         }
         let d = &self.camera.detector;
-        if d.width < 2 || d.height < 2 {
+        let most = Detector::MAX_SIDE_PX;
+        if d.width < 2 || d.height < 2 || d.width > most || d.height > most {
             return Err(invalid(
                 "camera.detector",
                 format!(
-                    "detector must be at least 2 x 2 px, got {} x {}",
+                    "detector must be from 2 x 2 to {most} x {most} px, got {} x {}",
                     d.width, d.height
                 ),
             ));
