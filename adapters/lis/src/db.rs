@@ -175,6 +175,17 @@ pub(crate) fn checksum(bytes: &[u8]) -> u64 {
     h
 }
 
+/// Writes into the last 8 bytes of `bytes` the checksum of those before them, as a database
+/// file ends: a file edited by hand (or by a fuzzer) then passes the checksum check and meets
+/// the checks behind it. A file shorter than 8 bytes is left as it is.
+pub fn seal(bytes: &mut [u8]) {
+    let Some(end) = bytes.len().checked_sub(8) else {
+        return;
+    };
+    let sum = checksum(&bytes[..end]);
+    bytes[end..].copy_from_slice(&sum.to_le_bytes());
+}
+
 fn header_size(name: &str) -> usize {
     (FIXED_HEADER + name.len()).div_ceil(8) * 8
 }

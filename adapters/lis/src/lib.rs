@@ -22,7 +22,7 @@ mod solve;
 mod verify;
 
 pub use build::{build_database, BuildParams, Region};
-pub use db::{Database, DbHeader, FORMAT_VERSION, MAGIC};
+pub use db::{seal, Database, DbHeader, FORMAT_VERSION, MAGIC};
 pub use solve::{solve, Field, Solution, SolveOutcome, SolveParams, Unsolved};
 pub use verify::binomial_tail;
 

@@ -1,0 +1,9 @@
+#![no_main]
+//! `pixels_csv`: see navcal_fuzz_targets::pixels_csv and docs/fuzzing.md.
+
+#[path = "../hook.rs"]
+mod hook;
+
+libfuzzer_sys::fuzz_target!(init: hook::install(), |data: &[u8]| {
+    let _ = navcal_fuzz_targets::pixels_csv(data);
+});
