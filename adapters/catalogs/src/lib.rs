@@ -32,7 +32,8 @@ pub use gaia::{
 pub use hipparcos::{read_hip2, read_hip2_from, HIP2_RECORD_BYTES};
 pub use index::{CubeGrid, IndexedCatalog};
 pub use synthetic::{
-    SyntheticCatalog, BRIGHTEST_MAG, LOG_COUNT_SLOPE, TYCHO2_LIKE_COUNT, TYCHO2_LIKE_MAG_LIMIT,
+    SyntheticCatalog, BRIGHTEST_MAG, LOG_COUNT_SLOPE, MAX_SYNTHETIC_STARS, TYCHO2_LIKE_COUNT,
+    TYCHO2_LIKE_MAG_LIMIT,
 };
 pub use tycho2::{read_tycho2, read_tycho2_from, tycho2_id, TYCHO2_RECORD_BYTES};
 

@@ -39,6 +39,11 @@ pub struct SyntheticCatalog {
     index: IndexedCatalog,
 }
 
+/// The most stars a synthetic catalog may have: 10 times Tycho-2-like, 1 GB of star table.
+/// A config asking for more (a typo, a hostile file) is an error before anything is
+/// allocated, not an allocation of up to 160 GB.
+pub const MAX_SYNTHETIC_STARS: usize = 25_000_000;
+
 impl SyntheticCatalog {
     /// `count` stars brighter than `mag_limit` (which must exceed −1, the brightest), drawn
     /// from `seed`.
@@ -49,9 +54,10 @@ impl SyntheticCatalog {
                  {BRIGHTEST_MAG}"
             )));
         }
-        if count >= u32::MAX as usize {
+        if count > MAX_SYNTHETIC_STARS {
             return Err(CatalogError::InvalidParameter(format!(
-                "synthetic catalog of {count} stars exceeds the index's limit"
+                "synthetic catalog of {count} stars: at most {MAX_SYNTHETIC_STARS} (40 bytes \
+                 each, held in memory)"
             )));
         }
         Ok(Self::generate(seed, count, mag_limit))
@@ -174,6 +180,10 @@ mod tests {
         );
         assert!(SyntheticCatalog::new(5, 10, -2.0).is_err());
         assert!(SyntheticCatalog::new(5, 10, f64::NAN).is_err());
+        // A count beyond the limit is refused before the star table is allocated (4·10⁹
+        // stars would be 160 GB).
+        let e = SyntheticCatalog::new(5, 4_000_000_000, 12.0).err().unwrap();
+        assert!(e.to_string().contains("at most 25000000"), "{e}");
     }
 
     /// The default has Tycho-2's census: 2.5 M stars below 12 (exact by construction),

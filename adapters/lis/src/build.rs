@@ -20,7 +20,10 @@ use std::collections::HashSet;
 use nalgebra::Vector3;
 use navcal_catalogs::{Catalog, CatalogStar};
 
-use crate::db::{ra_dec_deg, CellLayout, Contents, Database, DbHeader, Slot, FORMAT_VERSION};
+use crate::db::{
+    ra_dec_deg, CellLayout, Contents, Database, DbHeader, Slot, FORMAT_VERSION, MAX_CELL_DEG,
+    MIN_CELL_DEG,
+};
 use crate::grid::SphereGrid;
 use crate::pattern::{self, fine};
 use crate::LisError;
@@ -200,7 +203,7 @@ pub fn build_database(catalog: &dyn Catalog, p: &BuildParams) -> Result<Database
         .collect();
 
     // The star table: the union, sorted by cell.
-    let cell_deg = (0.5 * p.fov_min_deg).clamp(0.1, 2.0);
+    let cell_deg = (0.5 * p.fov_min_deg).clamp(MIN_CELL_DEG, MAX_CELL_DEG);
     let layout = CellLayout::new(cell_deg);
     let mut band_starts = vec![0u32];
     for &n in &layout.bins {

@@ -33,6 +33,9 @@ const FIXED_HEADER: usize = 144;
 pub(crate) const STAR_BYTES: usize = 40;
 pub(crate) const SLOT_BYTES: usize = 28;
 pub(crate) const EMPTY: u32 = u32::MAX;
+/// The cell sizes `build_database` chooses from (half the smallest field of view, clamped).
+pub(crate) const MIN_CELL_DEG: f64 = 0.1;
+pub(crate) const MAX_CELL_DEG: f64 = 2.0;
 
 /// What a database was built from and how.
 #[derive(Clone, Debug, PartialEq)]
@@ -420,19 +423,22 @@ impl Database {
             catalog_name: String::from_utf8_lossy(&b[FIXED_HEADER..FIXED_HEADER + name_len])
                 .into_owned(),
         };
-        let a8 = |x: usize| x.div_ceil(8) * 8;
-        let stars_at = hsize;
-        let bands_at = stars_at + star_count as usize * STAR_BYTES;
-        let cells_at = a8(bands_at + 4 * (band_count as usize + 1));
-        let slots_at = a8(cells_at + 4 * (cell_count as usize + 1));
-        let end = a8(slots_at + slot_count as usize * SLOT_BYTES);
-        if end + 8 != b.len() {
+        let Some(Sections {
+            stars_at,
+            bands_at,
+            cells_at,
+            slots_at,
+            end,
+        }) = Sections::of(hsize, star_count, band_count, cell_count, slot_count)
+            .filter(|s| s.end.checked_add(8) == Some(b.len()))
+        else {
             return Err(bad(format!(
-                "truncated or padded: the header's section sizes need {} bytes, the file has {}",
-                end + 8,
+                "truncated or padded: the header's section sizes ({star_count} stars, \
+                 {band_count} bands, {cell_count} cells, {slot_count} slots) do not fit the \
+                 file's {} bytes",
                 b.len()
             )));
-        }
+        };
         let stored = u64_at(b, end);
         if checksum(&b[..end]) != stored {
             return Err(bad(
@@ -440,10 +446,13 @@ impl Database {
                     .into(),
             ));
         }
+        // The ranges `build_database` makes: a cell size outside them would make the cell
+        // layout below as large as the header asks (billions of bands).
         let ok_params = header.fov_min_deg > 0.0
             && header.fov_min_deg <= header.fov_max_deg
-            && header.cell_deg > 0.0
-            && header.pattern_bins >= 2
+            && header.fov_max_deg <= 60.0
+            && (MIN_CELL_DEG..=MAX_CELL_DEG).contains(&header.cell_deg)
+            && (2..=255).contains(&header.pattern_bins)
             && slot_count > 0;
         if !ok_params {
             return Err(bad("invalid build parameters in the header".into()));
@@ -464,7 +473,18 @@ impl Database {
             cells_at,
             slots_at,
         };
-        // The cell table indexes the star table: check it once so a look-up cannot go out.
+        // The band table indexes the cell table, the cell table the star table, the slots
+        // the star table: check them once so that no look-up can go out.
+        let mut first = 0u64;
+        for (band, &bins) in db.layout.bins.iter().enumerate() {
+            if u64::from(db.band_start(band as u32)) != first {
+                return Err(bad("the band index does not match the cell layout".into()));
+            }
+            first += u64::from(bins);
+        }
+        if u64::from(db.band_start(band_count)) != cell_count {
+            return Err(bad("the band index does not match the cell layout".into()));
+        }
         let mut prev = 0;
         for k in 0..=cell_count as usize {
             let s = db.cell_start(k);
@@ -472,6 +492,14 @@ impl Database {
                 return Err(bad("the cell index is out of order".into()));
             }
             prev = s;
+        }
+        for k in 0..slot_count {
+            let slot = db.slot(k);
+            if slot.stars[0] != EMPTY && slot.stars.iter().any(|&i| u64::from(i) >= star_count) {
+                return Err(bad(format!(
+                    "pattern slot {k} names a star beyond the {star_count} of the star table"
+                )));
+            }
         }
         Ok(db)
     }
@@ -529,6 +557,35 @@ impl Database {
 
     pub(crate) fn slot_count(&self) -> u64 {
         self.header.slot_count
+    }
+}
+
+/// Where each section of a file starts, from the header's counts (`None`: the counts
+/// overflow, so they cannot fit any file).
+struct Sections {
+    stars_at: usize,
+    bands_at: usize,
+    cells_at: usize,
+    slots_at: usize,
+    end: usize,
+}
+
+impl Sections {
+    fn of(header: usize, stars: u64, bands: u32, cells: u64, slots: u64) -> Option<Self> {
+        let size = |count: u64, bytes: usize| usize::try_from(count).ok()?.checked_mul(bytes);
+        let a8 = |x: usize| x.checked_next_multiple_of(8);
+        let stars_at = header;
+        let bands_at = stars_at.checked_add(size(stars, STAR_BYTES)?)?;
+        let cells_at = a8(bands_at.checked_add(size(u64::from(bands) + 1, 4)?)?)?;
+        let slots_at = a8(cells_at.checked_add(size(cells.checked_add(1)?, 4)?)?)?;
+        let end = a8(slots_at.checked_add(size(slots, SLOT_BYTES)?)?)?;
+        Some(Self {
+            stars_at,
+            bands_at,
+            cells_at,
+            slots_at,
+            end,
+        })
     }
 }
 

@@ -293,6 +293,83 @@ fn corrupt_truncated_and_wrong_version_databases_are_clear_errors() {
     assert!(e.contains("missing.lis"), "{e}");
 }
 
+/// Files with the right checksum (`seal`) whose header or tables cannot be right: each is a
+/// clear error at open, never an overflow, a huge allocation or a look-up out of the file.
+#[test]
+fn sealed_databases_with_impossible_tables_are_clear_errors() {
+    let good = db_8_16().bytes().to_vec();
+    let u32_at = |b: &[u8], at: usize| u32::from_le_bytes(b[at..at + 4].try_into().unwrap());
+    let u64_at = |b: &[u8], at: usize| u64::from_le_bytes(b[at..at + 8].try_into().unwrap());
+    let a8 = |x: usize| x.div_ceil(8) * 8;
+    let hsize = u32_at(&good, 12) as usize;
+    let (stars, bands, cells, slots) = (
+        u64_at(&good, 88) as usize,
+        u32_at(&good, 96) as usize,
+        u64_at(&good, 104) as usize,
+        u64_at(&good, 112) as usize,
+    );
+    let bands_at = hsize + 40 * stars;
+    let cells_at = a8(bands_at + 4 * (bands + 1));
+    let slots_at = a8(cells_at + 4 * (cells + 1));
+    let first_slot = (0..slots)
+        .map(|k| slots_at + 28 * k)
+        .find(|&at| u32_at(&good, at) != u32::MAX)
+        .unwrap();
+    let edits: [(&str, usize, Vec<u8>, &str); 6] = [
+        (
+            "star count 2^61 (the section sizes overflow)",
+            88,
+            (1u64 << 61).to_le_bytes().to_vec(),
+            "do not fit",
+        ),
+        (
+            "slot count u64::MAX",
+            112,
+            u64::MAX.to_le_bytes().to_vec(),
+            "do not fit",
+        ),
+        (
+            "cell size 1e-300 deg (billions of bands)",
+            72,
+            1e-300f64.to_le_bytes().to_vec(),
+            "invalid build parameters",
+        ),
+        (
+            "pattern bins u32::MAX",
+            80,
+            u32::MAX.to_le_bytes().to_vec(),
+            "invalid build parameters",
+        ),
+        (
+            "the second band starting past the cells",
+            bands_at + 4,
+            (cells as u32 + 7).to_le_bytes().to_vec(),
+            "band index",
+        ),
+        (
+            "a pattern naming star u32::MAX - 1",
+            first_slot + 4,
+            (u32::MAX - 1).to_le_bytes().to_vec(),
+            "beyond",
+        ),
+    ];
+    for (what, at, bytes, expected) in edits {
+        let mut v = good.clone();
+        v[at..at + bytes.len()].copy_from_slice(&bytes);
+        navcal_lis::seal(&mut v);
+        let e = Database::from_bytes(v, "edited.lis")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("edited.lis") && e.contains(expected),
+            "{what}: {e}"
+        );
+    }
+    let mut resealed = good.clone();
+    navcal_lis::seal(&mut resealed);
+    assert_eq!(resealed, good, "seal writes the checksum the builder wrote");
+}
+
 #[test]
 fn solves_noisy_fields_with_false_and_missing_stars_and_a_rough_fov() {
     let db = db_8_16();

@@ -601,6 +601,12 @@ impl Scenario {
         if self.catalog.count == 0 {
             return Err(invalid("catalog.count", "must be > 0"));
         }
+        if self.catalog.count > navcal_catalogs::MAX_SYNTHETIC_STARS {
+            return Err(invalid(
+                "catalog.count",
+                format!("must be at most {}", navcal_catalogs::MAX_SYNTHETIC_STARS),
+            ));
+        }
         if let Some(v) = self.velocity_kms {
             for c in v {
                 finite("velocity_kms", c)?;

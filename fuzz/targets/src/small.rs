@@ -46,10 +46,15 @@ pub fn camera_toml(data: &[u8]) -> Outcome {
         let _ = camera.internal.line_of_sight(s, l);
     }
     let _ = camera.to_toml_string();
-    CalibrationRequest::default()
-        .prepare(&camera, None)
-        .map(|_| ())
-        .map_err(message)
+    // The default model, and the file's own (a `[dependence]` may name its parameters only).
+    for model in ["polynomial", camera.internal.kind()] {
+        let request = CalibrationRequest {
+            model: model.to_string(),
+            ..CalibrationRequest::default()
+        };
+        let _ = request.prepare(&camera, None);
+    }
+    Ok(())
 }
 
 /// A calibration file, read as `los` reads it, and lines of sight from it at conditions.
@@ -82,18 +87,18 @@ const CALIBRATIONS: [&str; 2] = [
 /// A pixels file, answered by `los` in both frames, with and without a dependence.
 pub fn pixels_csv(data: &[u8]) -> Outcome {
     let path = scratch::file("pixels.csv", data);
-    let mut first = Ok(());
+    let mut outcomes = Vec::new();
     for text in CALIBRATIONS {
         let calib = Calibration::parse(text, "calib.json").expect("the built-in calibration");
         for frame in [Frame::Adcs, Frame::Inertial] {
             let mut out = Vec::new();
             let r = run_los_at(&calib, &path, frame, Conditions::default(), &mut out);
-            if first.is_ok() {
-                first = r.map(|_| ()).map_err(message);
-            }
+            outcomes.push(r.map(|_| ()).map_err(message));
         }
     }
-    first
+    // The query without a dependence in the ADCS frame decides: the others need columns
+    // (`q0..q3`, `t`, `temp_c`) a valid pixels file may leave out.
+    outcomes.swap_remove(0)
 }
 
 /// An attitude-corrections file (`calibrate --attitude-out`, read back by `track` and tools).
