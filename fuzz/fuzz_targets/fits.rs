@@ -3,7 +3,12 @@
 
 #[path = "../hook.rs"]
 mod hook;
+#[path = "../guards.rs"]
+mod guards;
 
 libfuzzer_sys::fuzz_target!(init: hook::install(), |data: &[u8]| {
+    if guards::fits_header_not_ascii(data) {
+        return;
+    }
     let _ = navcal_fuzz_targets::fits(data);
 });

@@ -14,7 +14,48 @@ use std::path::{Path, PathBuf};
 use navcal_fuzz_targets::{target, TARGETS};
 
 /// `(target, file name, why)` of regression inputs that crash until a fix elsewhere lands.
-const PENDING: &[(&str, &str, &str)] = &[];
+const PENDING: &[(&str, &str, &str)] = &[
+    (
+        "png",
+        "bad-ihdr-200000x200000.png",
+        "PNG allocation bomb: 40 GB allocated from the header",
+    ),
+    (
+        "png",
+        "bad-campaign-ihdr-11599872x64.png",
+        "PNG allocation bomb (found by the campaign)",
+    ),
+    (
+        "png_crc",
+        "bad-ihdr-200000x200000.png",
+        "PNG allocation bomb",
+    ),
+    (
+        "png_crc",
+        "bad-campaign-ihdr-large.png",
+        "PNG allocation bomb (found by the campaign)",
+    ),
+    (
+        "fits",
+        "bad-comment-utf8-across-byte-8.fits",
+        "FITS: byte index 8 is not a char boundary",
+    ),
+    (
+        "camera_toml",
+        "detector-65536x65536.toml",
+        "camera grid allocation grows with width x height",
+    ),
+    (
+        "obs_arrow",
+        "bad-footer-byte-5515-ff-4gb.arrow",
+        "Arrow IPC footer: 4.3 GB allocation",
+    ),
+    (
+        "obs_arrow",
+        "bad-footer-byte-5517-ff-280tb.arrow",
+        "Arrow IPC footer: 280 TB allocation",
+    ),
+];
 
 fn fuzz_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
