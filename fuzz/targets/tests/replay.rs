@@ -55,6 +55,11 @@ const PENDING: &[(&str, &str, &str)] = &[
         "bad-footer-byte-5517-ff-280tb.arrow",
         "Arrow IPC footer: 280 TB allocation",
     ),
+    (
+        "obs_arrow",
+        "bad-campaign-footer-216pb.arrow",
+        "Arrow IPC footer: 216 PB (found by the campaign)",
+    ),
 ];
 
 fn fuzz_dir() -> PathBuf {
