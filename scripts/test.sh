@@ -15,7 +15,8 @@
 #    cli/tests/real_images.rs) run with `--ignored`.
 # 4. The heavy examples of the help texts and docs (`#[ignore]`d in cli/tests/examples.rs:
 #    a 1.6 GB CSV, a minutes-long comparison) run with `--ignored`: never skipped.
-# 5. The Python package (python/): a virtual environment in target/py-venv gets maturin,
+# 5. The Python package (python/): a virtual environment in cargo's target directory
+#    (TARGET/py-venv; TARGET as `cargo metadata` gives it, CARGO_TARGET_DIR honoured) gets maturin,
 #    pytest, numpy, pandas, pyarrow, pyspark and matplotlib from PyPI, `maturin build` makes the
 #    wheel, pip installs it, and pytest runs python/tests against the CLI binary (NAVCAL_BIN).
 #    Without python3, venv, pip or the network, each Python test is reported as skipped by
@@ -71,7 +72,11 @@ else
 fi
 
 # The Python package: build it into a venv and run its tests, or name each as skipped.
-venv=target/py-venv
+# Everything goes under cargo's target directory, wherever CARGO_TARGET_DIR (or a cargo
+# config) puts it: cargo says where (an absolute path).
+target_dir="$(cargo metadata --format-version 1 --no-deps |
+    sed -n 's/.*"target_directory":"\([^"]*\)".*/\1/p')"
+venv=$target_dir/py-venv
 # What the machine or the network may lack (then: skipped); the build itself must work.
 python_ready() {
     command -v python3 >/dev/null &&
@@ -82,14 +87,14 @@ if python_ready; then
     # The wheel a user installs, built by maturin and installed by pip, so the tests import
     # what `pip install navcal-*.whl` gives, not the source tree. (The dev profile: cargo's
     # `test` profile would build the library as a test harness, an executable.)
-    rm -rf target/py-wheel
-    (cd python && VIRTUAL_ENV="$PWD/../$venv" PATH="$PWD/../$venv/bin:$PATH" \
-        "../$venv/bin/maturin" build -q --out ../target/py-wheel)
-    "$venv/bin/python" -m pip install -q --force-reinstall --no-deps target/py-wheel/navcal-*.whl
-    [[ -x target/debug/navcal ]] || cargo build -p navcal
+    rm -rf "$target_dir/py-wheel"
+    (cd python && VIRTUAL_ENV="$venv" PATH="$venv/bin:$PATH" \
+        "$venv/bin/maturin" build -q --out "$target_dir/py-wheel")
+    "$venv/bin/python" -m pip install -q --force-reinstall --no-deps "$target_dir"/py-wheel/navcal-*.whl
+    [[ -x $target_dir/debug/navcal ]] || cargo build -p navcal
     # Spark's Python workers must run the venv's interpreter (it has navcal and pyarrow).
     report="$(mktemp)"
-    NAVCAL_BIN="$PWD/target/debug/navcal" PYSPARK_PYTHON="$PWD/$venv/bin/python" \
+    NAVCAL_BIN="$target_dir/debug/navcal" PYSPARK_PYTHON="$venv/bin/python" \
         "$venv/bin/python" -m pytest -v -rs python/tests | tee "$report"
     # pytest -v prints "FILE::TEST SKIPPED (reason)" for each test that did not run (no Java).
     while IFS= read -r line; do

@@ -34,39 +34,20 @@ use crate::progress::Progress;
 From star images (docs/spec.md §14.6; after `navcal render adapters/images/configs/render-small.toml --out render/`):
   navcal calibrate --camera render/camera.toml --images render/ --attitude render/attitude.csv --catalog synthetic --out calib.json --model pinhole --scheme external-only
   (writes calib.stars.csv, calib.obs.csv and calib.identify.csv beside calib.json)")]
+#[command(group(clap::ArgGroup::new("input").args(["obs", "images"]).required(true)))]
 pub struct CalibrateArgs {
     /// Camera description (TOML, docs/spec.md §9): detector, initial external and internal parameters.
     #[arg(long)]
     pub camera: PathBuf,
     /// Observations (CSV, docs/spec.md §8; or an Arrow IPC file with the same columns, recognised
     /// by a .arrow extension or its magic bytes — see `navcal convert`).
-    #[arg(long, required_unless_present = "images", conflicts_with = "images")]
+    #[arg(long)]
     pub obs: Option<PathBuf>,
-    /// Star images instead of --obs (files, or directories of image files in name order;
-    /// docs/spec.md §14.6): extracted and identified with the defaults of `navcal extract`
-    /// and `navcal identify`, writing OUT's stem `.stars.csv`, `.obs.csv` and `.identify.csv`
-    /// beside --out, then calibrated from that observation file. Needs --attitude and --catalog.
-    #[arg(long, value_name = "IMAGE_OR_DIR", num_args = 1.., requires_all = ["attitude", "catalog"])]
-    pub images: Vec<PathBuf>,
-    /// With --images: the telemetry attitudes (`image,file,q0,q1,q2,q3[,t]`, docs/spec.md §14.4).
-    #[arg(long, requires = "images")]
-    pub attitude: Option<PathBuf>,
-    /// With --images: the catalog to identify against (as `navcal identify --catalog`).
-    #[arg(long, requires = "images")]
-    pub catalog: Option<String>,
-    /// With --images: the catalog file's format (tycho2 | hip2 | gaia | csv; detected when omitted).
-    #[arg(long, requires = "catalog")]
-    pub catalog_format: Option<String>,
-    /// With --images: how the stars are extracted (as `navcal extract`).
-    #[command(flatten)]
-    pub extract: crate::extract::ExtractFlags,
-    /// With --images: how they are identified (as `navcal identify`).
-    #[command(flatten)]
-    pub identify: crate::identify::IdentifyFlags,
     /// Calibration result to write (JSON).
     #[arg(long)]
     pub out: PathBuf,
-    /// stepwise | joint | internal-only | external-only
+    /// stepwise | joint | internal-only | external-only | stepwise-xN (the stepwise stages
+    /// alternated N times)
     #[arg(long, default_value = "stepwise")]
     pub scheme: String,
     #[arg(long, default_value = "polynomial", help = model_help(), value_parser = model_name)]
@@ -109,7 +90,7 @@ pub struct CalibrateArgs {
     /// Threads that fold each pass (0: one per core). 1 gives the sequential fold; more
     /// agree with it to rounding (~1e-12 relative) and are reproducible for a given count.
     #[arg(long, default_value_t = 0)]
-    pub threads: usize,
+    pub threads: i64,
     /// Re-read the observation file on every solver pass instead of spilling the validated
     /// observations once to a binary scratch file (120 bytes a row, in $TMPDIR or
     /// --scratch-dir). Either way memory stays constant in the number of rows.
@@ -136,7 +117,31 @@ pub struct CalibrateArgs {
     /// and counted in the JSON (`input.skipped_rows`, docs/spec.md §8.4).
     #[arg(long)]
     pub skip_bad_rows: bool,
+    /// Star images instead of --obs (files, or directories of image files in name order;
+    /// docs/spec.md §14.6): extracted and identified with the defaults of `navcal extract`
+    /// and `navcal identify`, writing OUT's stem `.stars.csv`, `.obs.csv` and `.identify.csv`
+    /// beside --out, then calibrated from that observation file. Needs --attitude and --catalog.
+    #[arg(long, value_name = "IMAGE_OR_DIR", num_args = 1.., requires_all = ["attitude", "catalog"], help_heading = IMAGES)]
+    pub images: Vec<PathBuf>,
+    /// With --images: the telemetry attitudes (`image,file,q0,q1,q2,q3[,t]`, docs/spec.md §14.4).
+    #[arg(long, requires = "images", conflicts_with = "obs", help_heading = IMAGES)]
+    pub attitude: Option<PathBuf>,
+    /// With --images: the catalog to identify against (as `navcal identify --catalog`).
+    #[arg(long, requires = "images", conflicts_with = "obs", help_heading = IMAGES)]
+    pub catalog: Option<String>,
+    /// With --images: the catalog file's format (tycho2 | hip2 | gaia | csv; detected when omitted).
+    #[arg(long, requires = "catalog", conflicts_with = "obs", help_heading = IMAGES)]
+    pub catalog_format: Option<String>,
+    /// With --images: how the stars are extracted (as `navcal extract`).
+    #[command(flatten)]
+    pub extract: crate::extract::ExtractFlags,
+    /// With --images: how they are identified (as `navcal identify`).
+    #[command(flatten)]
+    pub identify: crate::identify::IdentifyFlags,
 }
+
+/// The help heading of `--images` and the flags that only go with it.
+const IMAGES: &str = "From images (instead of --obs)";
 
 /// A solve that stopped at its iteration cap (exit status 3, docs/spec.md §10).
 #[derive(Debug)]
@@ -199,13 +204,19 @@ impl CalibrateArgs {
             robust_k: self.robust_k,
             fix: self.fix.clone(),
             free: self.free.clone(),
-            threads: self.threads,
+            threads: usize::try_from(self.threads).unwrap_or(0),
             max_iterations: None,
         }
     }
 }
 
 pub fn calibrate(a: CalibrateArgs) -> Result<()> {
+    if a.threads < 0 {
+        bail!(
+            "--threads must be 0 (one per core) or a positive number of threads, not {}",
+            a.threads
+        );
+    }
     let request = a.request();
     // The request checks the flags again in `prepare`; checking first keeps a bad flag
     // reported before any file is read.
@@ -250,6 +261,9 @@ grouped by image through the scratch file for the per-image attitude term",
         }
     }
     prepared.check_rows(&obs.display().to_string(), stats.rows)?;
+    for w in prepared.warnings(&obs.display().to_string(), stats.rows) {
+        eprintln!("navcal: warning: {w}");
+    }
     let mut attitude_file = match &a.attitude_out {
         Some(p) => Some(AttitudeWriter::create(p)?),
         None => None,
@@ -296,10 +310,9 @@ grouped by image through the scratch file for the per-image attitude term",
             ));
             // The thread count changes the rounding of the merged sums; a resumed run must
             // use the one it started with to give the identical result.
-            let resolved = if a.threads == 0 {
-                rayon::current_num_threads()
-            } else {
-                a.threads
+            let resolved = match request.threads {
+                0 => rayon::current_num_threads(),
+                n => n,
             };
             if resolved != 1 {
                 fp.text(&format!("threads={resolved}"));
@@ -394,7 +407,7 @@ fn front_half(a: &CalibrateArgs, camera: &CameraFile) -> Result<PathBuf> {
     let (stars, obs, report) = (
         beside(".stars.csv"),
         beside(".obs.csv"),
-        beside(".identify.csv"),
+        navcal_images::batch::default_report_path(&a.out),
     );
     let extract = a.extract.options();
     extract.validate().map_err(|e| anyhow::anyhow!("--{e}"))?;
@@ -522,20 +535,31 @@ pub struct ConvertArgs {
     /// stderr as FILE:LINE:COLUMN: reason (as `calibrate --skip-bad-rows`).
     #[arg(long)]
     pub skip_bad_rows: bool,
-    /// The format to write: arrow (IPC) or parquet; default: parquet for a `.parquet` output,
-    /// else arrow.
+    /// The format to write: arrow (IPC) or parquet; default: by the output's extension,
+    /// `.parquet` or `.arrow` (also `.feather`, `.ipc`); any other is an error without --to.
     #[arg(long, value_parser = ["arrow", "parquet"])]
     pub to: Option<String>,
 }
 
 pub fn convert(a: ConvertArgs) -> Result<()> {
     use navcal_io::observations::arrow::BatchFormat;
-    let parquet = match a.to.as_deref() {
-        Some(to) => to == "parquet",
-        None => a
-            .output
-            .extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("parquet")),
+    let extension = a
+        .output
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    let parquet = match (a.to.as_deref(), extension.as_deref()) {
+        (Some(to), _) => to == "parquet",
+        (None, Some("parquet")) => true,
+        (None, Some("arrow" | "feather" | "ipc")) => false,
+        (None, other) => bail!(
+            "{}: cannot tell the format to write from {}: name the file .arrow (Arrow IPC) or \
+.parquet, or give --to arrow|parquet",
+            a.output.display(),
+            match other {
+                Some(e) => format!("the extension `.{e}`"),
+                None => "a name without an extension".into(),
+            }
+        ),
     };
     let format = if parquet {
         BatchFormat::Parquet

@@ -99,8 +99,8 @@ pub fn extract_cmd(a: ExtractArgs) -> Result<()> {
     )?;
     drop(progress);
     let skipped = summary.skipped.len();
-    println!(
-        "extracted {} stars from {} image(s){} -> {}",
+    eprintln!(
+        "navcal: extracted {} stars from {} image(s){} -> {}",
         summary.stars,
         summary.extracted,
         if skipped > 0 {

@@ -84,7 +84,8 @@ pub struct IdentifyArgs {
     /// Observation file to write (CSV, docs/spec.md §8.1, with star_id, mag, sigma_s, sigma_l).
     #[arg(long)]
     pub out: PathBuf,
-    /// Per-image report CSV (default: the --out path with `.report.csv`).
+    /// Per-image report CSV (default: OUT's stem and `.identify.csv` beside it, as
+    /// `calibrate --images` names it: `--out ident.csv` → `ident.identify.csv`).
     #[arg(long)]
     pub report: Option<PathBuf>,
     #[command(flatten)]

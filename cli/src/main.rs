@@ -18,7 +18,7 @@ mod track;
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -80,7 +80,8 @@ fn main() -> ExitCode {
             eprintln!("navcal: internal error (please report): {info}");
         }
     }));
-    let cli = Cli::parse();
+    let cli = Cli::from_arg_matches(&negatives_are_values(Cli::command()).get_matches())
+        .unwrap_or_else(|e| e.exit());
     progress::set_quiet(cli.quiet);
     let result = match cli.command {
         Command::Calibrate(a) => calibrate::calibrate(*a),
@@ -102,10 +103,41 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("navcal: error: {e:#}");
+            eprintln!("navcal: error: {}", paragraph(&e));
             ExitCode::from(exit_status(&e))
         }
     }
+}
+
+/// Every flag that takes a value takes a negative number too (`--threads -1`,
+/// `--saturation -5`), so the value reaches the flag's range check instead of being read as
+/// an unknown flag (docs/spec.md §9).
+fn negatives_are_values(cmd: clap::Command) -> clap::Command {
+    cmd.mut_args(|a| {
+        if a.get_action().takes_values() {
+            a.allow_negative_numbers(true)
+        } else {
+            a
+        }
+    })
+    .mut_subcommands(negatives_are_values)
+}
+
+/// The error and its causes as one paragraph, `a: b: c`. A message that already ends with
+/// its cause's text (a library error quoting its `source`) does not repeat it.
+fn paragraph(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.ends_with(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
 }
 
 /// The exit status of an error (docs/spec.md §10): 3 a solve stopped at its iteration cap,

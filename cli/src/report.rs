@@ -5,7 +5,7 @@
 //! parameters in the unit the calibration file holds them in (the model says which:
 //! `CameraModel::display_units`). The numbers come from the run; this module only words them.
 
-use navcal_models::problems::CalibrationProblem;
+use navcal_models::problems::N_EXTERNAL;
 use navcal_pipeline::residuals::ResidualRms;
 use navcal_pipeline::{self as pipeline, CalibrateConfig, CalibrationRun};
 
@@ -34,7 +34,7 @@ pub fn stage_lines(run: &CalibrationRun, cfg: &CalibrateConfig, focal_px: f64) -
                 ""
             };
             let whitened = match rms.whitened {
-                Some(w) => format!(", whitened {w:.4} (1 when the σ's are right)"),
+                Some(w) => format!(", whitened {w:.4} (1 when the σ's are right{})", assumed_sigma(cfg)),
                 None => String::new(),
             };
             let cond = match &s.diagnostics {
@@ -60,12 +60,25 @@ pub fn stage_lines(run: &CalibrationRun, cfg: &CalibrateConfig, focal_px: f64) -
         .collect()
 }
 
+/// The centroid σ the whitening assumed when none was given (an attitude σ alone), named.
+fn assumed_sigma(cfg: &CalibrateConfig) -> String {
+    if cfg.centroid_sigma_px.is_none() && !cfg.centroid_sigma_from_file {
+        format!(
+            "; centroid σ {} px assumed: give --centroid-sigma-px",
+            pipeline::residuals::DEFAULT_CENTROID_SIGMA_PX
+        )
+    } else {
+        String::new()
+    }
+}
+
 /// A header and one line per parameter, `name (file field) = value ± σ`: value and formal
 /// 1-σ in the unit of the calibration file's field (the model's
-/// [`CalibrationProblem::display_units`]: degrees for the strict model's φ, ω, κ), external
+/// `CalibrationProblem::display_units`: degrees for the strict model's φ, ω, κ), external
 /// σ's in arcseconds.
 pub fn parameter_lines(run: &CalibrationRun) -> Vec<String> {
-    let problem = CalibrationProblem::new(run.internal.as_ref(), 1.0);
+    // The run's own problem: mounting, camera and the dependence coefficients.
+    let problem = run.problem();
     let params = problem.parameters_owned();
     let units = problem.display_units();
     let formal = pipeline::formal_std_devs(run);
@@ -76,13 +89,35 @@ pub fn parameter_lines(run: &CalibrationRun) -> Vec<String> {
         .collect();
     let width = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0);
     let mut lines = vec!["parameters (value ± formal 1-σ):".to_string()];
-    for ((((p, u), label), &x), sd) in params
+    if run.internal.kind() == "polynomial" {
+        lines.push(
+            "  (polynomial coefficients in the scaled convention of the calibration file, \
+docs/spec.md §3.3: tangent per monomial of u = x/hx, v = y/hy; the paper's raw-pixel \
+coefficient of x^i y^j is the value / (hx^i hy^j))"
+                .into(),
+        );
+    }
+    // A whole camera model held at its start (external-only) is one line, not one per
+    // coefficient.
+    let camera = problem.n_base() - N_EXTERNAL;
+    let camera_held = (N_EXTERNAL..problem.n_base()).all(|i| formal[i].is_none());
+    for (i, ((((p, u), label), &x), sd)) in params
         .iter()
         .zip(&units)
         .zip(&labels)
         .zip(&run.summary.x)
         .zip(formal)
+        .enumerate()
     {
+        if camera_held && (N_EXTERNAL..problem.n_base()).contains(&i) {
+            if i == N_EXTERNAL {
+                lines.push(format!(
+                    "  {} model: its {camera} parameters held fixed at their start values (in the calibration file)",
+                    run.internal.kind()
+                ));
+            }
+            continue;
+        }
         let (value, sd_text) = if p.group == "external" {
             let v = format!("{:.9} {}", u.show(x), u.unit);
             (v, sd.map(|s| format!("{:.3} arcsec", u.show(s) * 3600.0)))

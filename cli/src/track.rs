@@ -42,6 +42,8 @@ pub struct TrackArgs {
     /// Tracked parameters: groups or names, comma-separated (as --free of calibrate).
     #[arg(long, value_delimiter = ',', default_value = "external")]
     pub free: Vec<String>,
+    /// Centroid noise σ per axis, px: with the attitude prior it sets the weights (as
+    /// `calibrate --centroid-sigma-px`).
     #[arg(long, default_value_t = 0.3)]
     pub centroid_sigma_px: f64,
     /// Per-image attitude error prior (0: none).

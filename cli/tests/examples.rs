@@ -8,6 +8,15 @@
 //! tested without editing this file. Two runs are too large for the default pass (a 1.6 GB
 //! CSV; the 20-run comparison that takes minutes): they are `#[ignore]`d here and run by the
 //! README's test command (`scripts/test.sh`) with `--ignored`, so they are never skipped.
+//!
+//! The prose is covered too (`every_command_in_the_prose_runs`): every inline code span of
+//! the docs and the README that is a `navcal …` command or a `--flag value`, and every
+//! `navcal` line of a fenced block. A bare command name must be a command; a command is run
+//! (a `calibrate` or `track` fragment completed with the fixtures' camera, observations and
+//! an output); a flag must be one some command has, and a `calibrate` flag with a value is
+//! run as `navcal calibrate` on the fixtures. Syntax (placeholders such as `N`, `FILE.svg`,
+//! `a|b`, `[…]`) is only checked for its flags. What cannot run here is listed, with the
+//! reason, in [`PROSE_NOT_RUN`].
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -311,4 +320,373 @@ fn normalise_drops_comments_and_the_cargo_prefix() {
         normalise("    printf 's,l\\n0,0\\n' > pixels.csv"),
         "printf 's,l\\n0,0\\n' > pixels.csv"
     );
+}
+
+/// Prose snippets (normalised: `target/release/navcal` is `navcal`, continuation lines
+/// joined) that are not run, and why. Everything else command-like in the prose runs.
+const PROSE_NOT_RUN: &[(&str, &str)] = &[
+    (
+        "navcal study mc --seeds 50",
+        "the full-size study behind docs/results.md (minutes); `study mc`'s --help example runs",
+    ),
+    (
+        "--seeds 200",
+        "the same study at 200 seeds (docs/accuracy.md's numbers)",
+    ),
+    (
+        "--max-rows 10000000",
+        "the heavy bench example (HEAVY, run by the --ignored pass)",
+    ),
+    (
+        "navcal bench extract --images 8 --peer sep,photutils",
+        "needs SEP and photutils in a venv (docs/benchmarks.md says how)",
+    ),
+    (
+        "navcal bench extract --peer sep,photutils",
+        "needs SEP and photutils in a venv",
+    ),
+    (
+        "navcal bench lis --catalog $NAVCAL_HIP2_FILE --images 500 --cedar-python target/cedar-venv/bin/python",
+        "needs Hipparcos and cedar-solve",
+    ),
+    ("navcal bench lis --catalog hip2.dat", "needs Hipparcos (hip2.dat)"),
+    (
+        "navcal bench --peer docs/bench/peer.py",
+        "needs numpy and scipy (docs/bench/requirements.txt)",
+    ),
+    (
+        "navcal bench --generate target/tmp/py-bench --rows 1000000",
+        "a benchmark's 10⁶-row data set for python/bench (docs/benchmarks.md)",
+    ),
+    (
+        "navcal calibrate --obs part-0000.parquet",
+        "a part file a Spark job writes (docs/distributed.md)",
+    ),
+    (
+        "navcal calibrate --model radial-pinhole",
+        "the model docs/extending.md adds (registered in tests/tests/toy, not in the binary)",
+    ),
+    (
+        "--solver dogleg",
+        "the solver docs/extending.md shows how to add",
+    ),
+    (
+        "navcal los --t --temp-c",
+        "names two flags of `los`, not a command",
+    ),
+    (
+        "--obs calib.obs.csv",
+        "the file `calibrate --images` writes (its --help example runs it)",
+    ),
+    (
+        "--attitude-out attitude.csv",
+        "needs --attitude-sigma-arcsec, as the sentence says; the README walk-through runs both",
+    ),
+    (
+        "--scheme internal-only --attitude-sigma-arcsec 3600 --fix x0,y0",
+        "the real images' flags (pinhole/strict, Hipparcos): cli/tests/real_images.rs runs them",
+    ),
+    (
+        "--truth truth.json",
+        "a flag of `track` (and `evaluate`), run in their examples",
+    ),
+    (
+        "navcal experiment images --out out/images --figures docs/img/images",
+        "the full-size run that writes docs/img (minutes); the small config runs in the README",
+    ),
+    (
+        "navcal experiment thermal --out out/thermal --figures docs/img/thermal",
+        "the full-size run that writes docs/img (minutes); --quick runs in the README",
+    ),
+    (
+        "navcal extract --camera $R/camera.toml --out stars.csv $R/*.tiff --psf-sigma-px 0.7 --saturation 65535",
+        "needs Hipparcos: cli/tests/real_images.rs runs exactly these",
+    ),
+    (
+        "navcal identify --camera $R/camera.toml --stars stars.csv --attitude $R/attitude.csv --catalog $NAVCAL_HIP2_FILE --mag-limit 8 --prior per-image --tolerance-px 6 --out ident.csv",
+        "needs Hipparcos: cli/tests/real_images.rs runs exactly these",
+    ),
+    (
+        "navcal calibrate --camera $R/camera.toml --obs ident.csv --out calib.json --model pinhole --scheme internal-only --attitude-sigma-arcsec 3600 --fix x0,y0",
+        "needs Hipparcos: cli/tests/real_images.rs runs exactly these",
+    ),
+    (
+        "navcal simulate docs/experiments/thermal-scenario.toml --out sim",
+        "the 1500-image figure of docs/img/thermal (with the sed line between, a script, not one command); tests/tests/tracking.rs checks the tracker",
+    ),
+    (
+        "navcal calibrate --camera sim/camera-const.toml --obs sim/obs.csv --out const.json --model strict --attitude-sigma-arcsec 3 --centroid-sigma-px 0.3",
+        "the same figure's script",
+    ),
+    (
+        "navcal track --camera sim/camera-const.toml --start const.json --obs sim/obs.csv --out track.csv --truth sim/truth.json --lambda 0.95 --batch-images 5 --plot track.svg",
+        "the same figure's script",
+    ),
+];
+
+/// Flags the prose names that belong to other programs, and whose.
+const FOREIGN_FLAGS: &[(&str, &str)] = &[
+    ("--ignored", "cargo test"),
+    ("--archives", "spark-submit"),
+    ("--py-files", "spark-submit"),
+];
+
+/// A snippet, from the prose or a fenced block.
+#[derive(Debug, Clone)]
+struct Snippet {
+    source: String,
+    text: String,
+}
+
+/// The inline code spans of a markdown file's prose (paragraphs joined, so a span may break
+/// across lines) and the lines of its fenced blocks (continuations joined), command-like
+/// ones only: `navcal …` (also `target/release/navcal …`) or `--flag …`.
+fn prose_snippets(file: &Path) -> Vec<Snippet> {
+    let text = std::fs::read_to_string(file).unwrap();
+    let mut out = Vec::new();
+    let mut para: Vec<&str> = Vec::new();
+    let mut para_start = 0;
+    let mut fence = false;
+    let mut continued = String::new();
+    let keep = |t: &str| {
+        let t = t.trim();
+        let t = t
+            .strip_prefix("target/release/")
+            .or_else(|| t.strip_prefix("target/debug/"))
+            .unwrap_or(t);
+        // `navcal` then a command word (not the crate diagram's `navcal (cli/)`), or a flag.
+        let command = t
+            .strip_prefix("navcal ")
+            .is_some_and(|r| r.starts_with(|c: char| c.is_ascii_lowercase() || c == '<'));
+        (command || (t.starts_with("--") && t.len() > 2)).then(|| t.to_string())
+    };
+    let mut flush = |para: &mut Vec<&str>, start: usize, out: &mut Vec<Snippet>| {
+        let joined = para.iter().map(|l| l.trim()).collect::<Vec<_>>().join(" ");
+        for (k, span) in joined.split('`').enumerate() {
+            if k % 2 == 1 {
+                if let Some(t) = keep(span) {
+                    out.push(Snippet {
+                        source: format!("{}:{start} (inline)", file.display()),
+                        text: t,
+                    });
+                }
+            }
+        }
+        para.clear();
+    };
+    for (n, line) in text.lines().enumerate() {
+        if line.starts_with("```") {
+            flush(&mut para, para_start, &mut out);
+            fence = !fence;
+            continue;
+        }
+        if fence {
+            let body = line.trim_end();
+            match body.strip_suffix('\\') {
+                Some(head) => continued.push_str(head),
+                None => {
+                    continued.push_str(body);
+                    let whole = normalise(&continued)
+                        .split_whitespace()
+                        .collect::<Vec<_>>()
+                        .join(" ");
+                    if let Some(t) = keep(&whole) {
+                        out.push(Snippet {
+                            source: format!("{}:{} (fenced)", file.display(), n + 1),
+                            text: t,
+                        });
+                    }
+                    continued.clear();
+                }
+            }
+            continue;
+        }
+        if line.trim().is_empty() || (para.is_empty() && line.starts_with("    ")) {
+            flush(&mut para, para_start, &mut out);
+            continue;
+        }
+        if para.is_empty() {
+            para_start = n + 1;
+        }
+        para.push(line);
+    }
+    flush(&mut para, para_start, &mut out);
+    out
+}
+
+/// Whether a word is syntax rather than a value: an upper-case placeholder (`N`, `FILE.svg`,
+/// `ATT.csv`), alternatives, optional parts, `<…>` or an ellipsis.
+fn is_placeholder(word: &str) -> bool {
+    let head = word.split('.').next().unwrap_or(word);
+    (!head.is_empty() && head.chars().all(|c| c.is_ascii_uppercase() || c == '_'))
+        || word.contains(['|', '[', ']', '<', '>'])
+        || word.contains("...")
+        || word.contains('…')
+}
+
+/// Every long flag a help text lists.
+fn flags_of(help: &str) -> Vec<String> {
+    help.lines()
+        .filter_map(|l| {
+            let t = l.trim_start();
+            let t = t
+                .strip_prefix("-h, ")
+                .or_else(|| t.strip_prefix("-V, "))
+                .unwrap_or(t);
+            t.starts_with("--")
+                .then(|| t.split([' ', '=', ',']).next().unwrap().to_string())
+        })
+        .collect()
+}
+
+/// Every command path (`calibrate`, `study mc`, `lis-db build`) with its flags.
+fn command_flags() -> Vec<(String, Vec<String>)> {
+    let mut out = Vec::new();
+    let mut queue: Vec<Vec<String>> = subcommands(&help(&[]))
+        .into_iter()
+        .map(|c| vec![c])
+        .collect();
+    while let Some(path) = queue.pop() {
+        let args: Vec<&str> = path.iter().map(String::as_str).collect();
+        let text = help(&args);
+        for sub in subcommands(&text) {
+            let mut p = path.clone();
+            p.push(sub);
+            queue.push(p);
+        }
+        out.push((path.join(" "), flags_of(&text)));
+    }
+    out
+}
+
+/// A `calibrate` or `track` fragment completed with the fixtures: the camera, the
+/// observations and an output file it lacks.
+fn completed(words: &[&str], out: &str) -> String {
+    let has = |f: &str| words.contains(&f);
+    let mut cmd = words.join(" ");
+    if let Some(sub) = words.get(1).filter(|s| ["calibrate", "track"].contains(s)) {
+        if !has("--camera") {
+            cmd.push_str(" --camera camera.toml");
+        }
+        if !has("--obs") && !has("--images") {
+            cmd.push_str(" --obs obs.csv");
+        }
+        if !has("--out") {
+            let ext = if *sub == "calibrate" { "json" } else { "csv" };
+            cmd.push_str(&format!(" --out {out}.{ext}"));
+        }
+    }
+    cmd
+}
+
+#[test]
+fn every_command_in_the_prose_runs() {
+    let commands = command_flags();
+    let all_flags: Vec<&str> = commands
+        .iter()
+        .flat_map(|(_, f)| f.iter().map(String::as_str))
+        .collect();
+    let calibrate_flags = &commands.iter().find(|(c, _)| c == "calibrate").unwrap().1;
+    let mut files: Vec<PathBuf> = std::fs::read_dir(repo().join("docs"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        // The spec gives syntax and error examples (`--scheme sideways`), not commands.
+        .filter(|p| p.extension().is_some_and(|e| e == "md") && !p.ends_with("spec.md"))
+        .collect();
+    files.sort();
+    files.push(repo().join("README.md"));
+    let snippets: Vec<Snippet> = files.iter().flat_map(|f| prose_snippets(f)).collect();
+    assert!(snippets.len() >= 60, "found only {snippets:?}");
+    let dir = scratch();
+    help_fixtures(dir.path());
+    let mut skipped_used = Vec::new();
+    let (mut ran, mut named) = (0, 0);
+    for (k, sn) in snippets.iter().enumerate() {
+        let words: Vec<&str> = sn.text.split_whitespace().collect();
+        for w in words.iter().filter(|w| w.starts_with("--")) {
+            let flag = w.split('=').next().unwrap();
+            assert!(
+                all_flags.contains(&flag) || FOREIGN_FLAGS.iter().any(|(f, _)| *f == flag),
+                "{}: `{}` names {flag}, which no navcal command has",
+                sn.source,
+                sn.text
+            );
+        }
+        if let Some((_, _why)) = PROSE_NOT_RUN.iter().find(|(t, _)| *t == sn.text) {
+            skipped_used.push(sn.text.clone());
+            continue;
+        }
+        if words.iter().any(|w| is_placeholder(w)) || words.len() == 1 {
+            continue; // syntax, or a lone flag: its name is checked above
+        }
+        let run_it = |cmd: String| {
+            run(
+                dir.path(),
+                &Example {
+                    source: sn.source.clone(),
+                    command: cmd,
+                },
+            )
+        };
+        if words[0] == "navcal" {
+            // `navcal calibrate`, `navcal bench lis`: a command, or a command with arguments.
+            let path: Vec<&str> = words[1..]
+                .iter()
+                .take_while(|w| !w.starts_with('-'))
+                .copied()
+                .collect();
+            let named_command = commands.iter().any(|(c, _)| *c == path.join(" "));
+            if named_command && path.len() + 1 == words.len() {
+                named += 1;
+                continue;
+            }
+            assert!(
+                commands.iter().any(|(c, _)| c == path[0]),
+                "{}: `{}` is not a navcal command",
+                sn.source,
+                sn.text
+            );
+            run_it(completed(&words, &format!("prose-{k}")));
+            ran += 1;
+        } else if words
+            .iter()
+            .filter(|w| w.starts_with("--"))
+            .all(|w| calibrate_flags.iter().any(|f| f == w))
+        {
+            // `--scheme stepwise-x2`: what the prose says calibrate accepts, it accepts.
+            let mut full = vec!["navcal", "calibrate"];
+            full.extend(&words);
+            run_it(completed(&full, &format!("prose-{k}")));
+            ran += 1;
+        }
+    }
+    assert!(ran >= 8 && named >= 20, "ran {ran}, named {named}");
+    for (t, why) in PROSE_NOT_RUN {
+        assert!(
+            skipped_used.iter().any(|u| u == t),
+            "`{t}` ({why}) is no longer in the docs: remove it from PROSE_NOT_RUN"
+        );
+    }
+}
+
+#[test]
+fn prose_snippets_join_lines_and_fenced_continuations() {
+    let dir = tempfile::tempdir().unwrap();
+    let md = dir.path().join("x.md");
+    std::fs::write(
+        &md,
+        "Run `navcal\nbench extract` and `--scheme stepwise-x2`, not `cargo test`.\n\n    navcal indented --skipped\n\n```\nnavcal calibrate --camera c.toml \\\n    --obs o.csv  # why\n```\n",
+    )
+    .unwrap();
+    let got: Vec<String> = prose_snippets(&md).into_iter().map(|s| s.text).collect();
+    assert_eq!(
+        got,
+        vec![
+            "navcal bench extract",
+            "--scheme stepwise-x2",
+            "navcal calibrate --camera c.toml --obs o.csv",
+        ]
+    );
+    assert!(is_placeholder("FILE.svg") && is_placeholder("N") && is_placeholder("a|b"));
+    assert!(!is_placeholder("obs.csv") && !is_placeholder("0.3") && !is_placeholder("x0,y0"));
 }

@@ -115,7 +115,7 @@ fn identify_writes_observations_calibrate_accepts() {
         }
         assert_eq!(r["sigma_s"], "0.3");
     }
-    let report = csv_rows(&dir.join("identified.csv.report.csv"));
+    let report = csv_rows(&dir.join("identified.identify.csv"));
     assert_eq!(report.len(), images);
     eprintln!(
         "identified {} of {} rows, {wrong} wrong; {err}",

@@ -137,7 +137,7 @@ fn identifies_projected_fields_with_no_attitude_and_a_wrong_focal_length() {
 
     // The true horizontal field: 2 atan(512 px · pitch / f).
     let true_fov = 2.0 * (512.0 * PITCH_MM / TRUE_FOCAL_MM).atan().to_degrees();
-    let report = csv_rows(&dir.join("obs.csv.report.csv"));
+    let report = csv_rows(&dir.join("obs.identify.csv"));
     assert_eq!(report.len(), images);
     for r in &report {
         assert_eq!(r["lis_status"], "solved", "{r:?}");

@@ -117,11 +117,10 @@ fn front_half() -> &'static FrontHalf {
     })
 }
 
-/// The identification report (`OBS.report.csv`) of an observation file, by image.
+/// The identification report (`OBS_STEM.identify.csv`) of an observation file, by image.
 fn report(ident: &Path) -> Vec<HashMap<String, String>> {
-    let mut p = ident.as_os_str().to_owned();
-    p.push(".report.csv");
-    let rows = csv_rows(Path::new(&p));
+    let stem = ident.file_stem().unwrap().to_string_lossy();
+    let rows = csv_rows(&ident.with_file_name(format!("{stem}.identify.csv")));
     assert_eq!(rows.len(), 2, "one report row per image");
     rows
 }

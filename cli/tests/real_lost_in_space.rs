@@ -124,12 +124,11 @@ fn real_images_solved_lost_in_space() {
             )
         })
         .collect();
-    let prior_report: HashMap<String, HashMap<String, String>> =
-        csv_rows(Path::new(&format!("{}.report.csv", prior.display())))
-            .into_iter()
-            .map(|r| (r["image"].clone(), r))
-            .collect();
-    let report = csv_rows(Path::new(&format!("{}.report.csv", lis.display())));
+    let prior_report: HashMap<String, HashMap<String, String>> = csv_rows(&identify_report(&prior))
+        .into_iter()
+        .map(|r| (r["image"].clone(), r))
+        .collect();
+    let report = csv_rows(&identify_report(&lis));
     assert_eq!(report.len(), 2);
     const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
     for r in &report {
@@ -161,4 +160,11 @@ fn real_images_solved_lost_in_space() {
         assert!(diff.to_degrees() < 0.02, "{} deg", diff.to_degrees());
         assert!(num(r, "matched") >= 40.0, "{r:?}");
     }
+}
+
+/// The identification report `identify` writes beside `obs` by default: its stem and
+/// `.identify.csv`.
+fn identify_report(obs: &Path) -> std::path::PathBuf {
+    let stem = obs.file_stem().unwrap().to_string_lossy();
+    obs.with_file_name(format!("{stem}.identify.csv"))
 }

@@ -50,7 +50,7 @@ pub use registry::{solver_by_name, Entry, MakeSolver, Registry, UnknownName, SOL
 pub use robust::{MakeLoss, RobustLoss, RobustState, LOSSES};
 pub use scheme::{Scheme, SchemeState, SchemeSummary, Stage};
 pub use screening::{
-    screen, screen_count, screen_scale, screen_scale_part, screen_scale_state, Screening,
+    screen, screen_count, screen_scale, screen_scale_part, screen_scale_state, Screening, FAR_Z,
 };
 pub use solver::{
     drive, GaussNewton, GaussNewtonSteps, Progress, Solver, SolverState, Step, StepMachine,

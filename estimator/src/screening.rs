@@ -20,11 +20,18 @@ pub struct Screening {
     pub observations: u64,
     /// Observations with ‖r‖/σ̂ > k.
     pub beyond: u64,
+    /// Observations with ‖r‖/σ̂ > [`FAR_Z`], whatever `k`: each is worth a look.
+    #[serde(default)]
+    pub far: u64,
     /// Observations that could not be evaluated at the solution, by label.
     pub unevaluable: Vec<u64>,
     /// The largest ‖r‖/σ̂, largest first, as (label, z); at most the number asked for.
     pub worst: Vec<(u64, f64)>,
 }
+
+/// A residual this many robust σ out is not noise under any reasonable model (a Gaussian
+/// sample of 10⁹ rows has none beyond 7σ): one such row is reported even when few are.
+pub const FAR_Z: f64 = 10.0;
 
 impl Screening {
     /// Fraction of the evaluated observations beyond `k` σ̂.
@@ -117,6 +124,7 @@ pub fn screen_count<P: Problem, S: ObservationSource<P::Obs>>(
         k,
         observations: 0,
         beyond: 0,
+        far: 0,
         unevaluable: Vec::new(),
         worst: Vec::new(),
     };
@@ -134,6 +142,9 @@ pub fn screen_count<P: Problem, S: ObservationSource<P::Obs>>(
             out.observations += 1;
             if z > k {
                 out.beyond += 1;
+            }
+            if z > FAR_Z {
+                out.far += 1;
             }
             out.keep_worst(label, z, keep);
         }
@@ -157,6 +168,7 @@ impl Screening {
     pub fn merge(&mut self, part: &Screening, keep: usize) {
         self.observations += part.observations;
         self.beyond += part.beyond;
+        self.far += part.far;
         self.unevaluable.extend_from_slice(&part.unevaluable);
         for &(label, z) in &part.worst {
             self.keep_worst(label, z, keep);

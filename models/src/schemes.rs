@@ -77,9 +77,20 @@ pub static SCHEMES: Registry<MakeScheme> = Registry::new(
     ],
 );
 
-/// The scheme named `name` in [`SCHEMES`].
+/// The scheme named `name` in [`SCHEMES`], or `stepwise-xN`: the stepwise stages
+/// alternated N ≥ 1 times ([`stepwise`]).
 pub fn by_name(name: &str) -> Result<Scheme, UnknownName> {
-    SCHEMES.parse(name).map(|make| make())
+    let rounds = name
+        .strip_prefix("stepwise-x")
+        .and_then(|n| n.parse::<usize>().ok())
+        .filter(|&r| r >= 1);
+    if let Some(r) = rounds {
+        return Ok(stepwise(r));
+    }
+    SCHEMES.parse(name).map(|make| make()).map_err(|mut e| {
+        e.valid.push("stepwise-xN");
+        e
+    })
 }
 
 /// `base` with every stage's groups expanded to parameter names, minus `fixed`, plus

@@ -1,8 +1,9 @@
 """Shared data for the Python tests: the CLI binary (``NAVCAL_BIN``, set by scripts/test.sh;
-else target/debug/navcal of this workspace) and one simulated data set (``navcal simulate``,
-the paper's setup, seeded by its scenario)."""
+else debug/navcal in this workspace's cargo target directory, as ``cargo metadata`` gives it)
+and one simulated data set (``navcal simulate``, the paper's setup, seeded by its scenario)."""
 
 import functools
+import json
 import math
 import os
 import pathlib
@@ -23,12 +24,24 @@ REL = 1e-12
 EST_ABS = 1e-15
 
 
+def target_dir():
+    """Cargo's target directory (CARGO_TARGET_DIR or a cargo config may move it): cargo says."""
+    try:
+        meta = subprocess.run(
+            ["cargo", "metadata", "--format-version", "1", "--no-deps"],
+            cwd=ROOT, capture_output=True, text=True, check=True,
+        )
+        return pathlib.Path(json.loads(meta.stdout)["target_directory"])
+    except (OSError, subprocess.CalledProcessError, ValueError, KeyError):
+        return ROOT / "target"
+
+
 def navcal_bin():
     b = os.environ.get("NAVCAL_BIN")
     if b:
         return b
     for profile in ("debug", "release"):
-        p = ROOT / "target" / profile / "navcal"
+        p = target_dir() / profile / "navcal"
         if p.exists():
             return str(p)
     pytest.fail("no navcal binary: build it (cargo build) or set NAVCAL_BIN")

@@ -222,7 +222,7 @@ REPORT_COLUMNS = ["image", "file", "detections", "matched", "unmatched_detection
 
 def cli_identify(d, stars, out, *flags):
     run_cli("identify", "--camera", d / "camera.toml", "--stars", stars, "--out", out, *flags)
-    return read_csv(out), read_csv(str(out) + ".report.csv")
+    return read_csv(out), read_csv(out.with_name(out.stem + ".identify.csv"))
 
 
 def test_identify_equals_cli(rendered, tmp_path):

@@ -151,11 +151,15 @@ pub fn extract_batch(
     })
 }
 
-/// The report's default path beside an observation file: `OUT.report.csv`.
+/// The identification report's default path beside `out` (the observation file of
+/// `identify`, the calibration of `calibrate --images`): OUT's stem and `.identify.csv`
+/// (`ident.csv` → `ident.identify.csv`, `calib.json` → `calib.identify.csv`).
 pub fn default_report_path(out: &Path) -> PathBuf {
-    let mut p = out.to_path_buf().into_os_string();
-    p.push(".report.csv");
-    PathBuf::from(p)
+    let stem = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "identify".into());
+    out.with_file_name(format!("{stem}.identify.csv"))
 }
 
 /// What an identification batch found and wrote.

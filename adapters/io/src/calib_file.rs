@@ -153,18 +153,42 @@ pub struct ResidualScreen {
     pub fraction: f64,
     /// The worst rows by file line, with their residual in robust σ, largest first.
     pub worst: Vec<(u64, f64)>,
-    /// A plain least-squares solve with more than 0.5 % of rows beyond `k`: the solution has
-    /// probably absorbed outliers; `--robust cauchy` is the remedy.
+    /// A plain least-squares solve with more than 0.5 % of rows beyond `k`, or any row
+    /// beyond `far_k`: the solution has probably absorbed outliers; `--robust cauchy` is the
+    /// remedy.
     pub warning: Option<String>,
+    /// The threshold no noise reaches (10 robust σ) and the rows beyond it, however few
+    /// (0 in files written before it).
+    #[serde(default)]
+    pub far_k: f64,
+    #[serde(default)]
+    pub far: u64,
 }
 
-/// Formal standard deviation of one estimated parameter, in file units.
+/// Formal standard deviation of one estimated parameter (docs/spec.md §8.4). `unit` and
+/// `std_dev` are as they always were: degrees for the external angles (and their
+/// dependence coefficients), the internal unit (§3.4) for the rest. The explicitly named
+/// fields say the same σ in both conventions; they are absent in files written before them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FormalEntry {
     pub name: String,
     /// `deg`, `px`, `mm`, `1`, `px^-2`, ...
     pub unit: String,
     pub std_dev: f64,
+    /// The unit of the parameter vector (§3.4: `rad` for every angle), that of
+    /// `stages[].summary.x` and `dependence.coefficients[].value`, and σ in it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub internal_unit: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub internal_std_dev: Option<f64>,
+    /// The file field that holds the value (`pitch_deg`, `kappa_deg`, `focal_mm`, `ax[3]`,
+    /// `pitch_deg.cos1`), its unit and σ in it: what `calibrate` prints.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub field: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub field_unit: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub field_std_dev: Option<f64>,
 }
 
 /// Formal standard deviations of the final parameters (docs/spec.md §4: formal covariance).
@@ -181,6 +205,10 @@ pub struct CoefficientValue {
     /// Internal unit: `mm/K`, `rad`, `px/s`, ...
     pub unit: String,
     pub value: f64,
+    /// Formal σ in `unit`, as `value` (`formal` has it too, external ones in degrees);
+    /// absent when no stage freed it and in files written before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub std_dev: Option<f64>,
 }
 
 /// The dependences of a calibration's parameters on temperature and time, and their

@@ -482,14 +482,24 @@ fn basis_toml(b: &Basis) -> Result<String, String> {
 }
 
 /// Degrees whose conversion back to radians (`to_radians`) gives exactly `rad`, so angles
-/// survive a write → read bit for bit. Such a double exists for most angles (~90% of uniform ones); where
+/// survive a write → read bit for bit, and of those the one with the fewest significant
+/// digits, so an angle a person typed is written back as typed (`30`, not the
+/// `29.999999999999996` that `to_degrees` gives for `30f64.to_radians()`). Such a double
+/// exists for most angles (~90% of uniform ones); where
 /// the degree grid is coarser than the radian grid (when the binary exponents of degrees
 /// and radians differ by 6, since 64·π/180 > 1) the nearest degrees are returned, 1 ulp
 /// of radians (~1e-17 rad) away at most.
 pub fn exact_degrees(rad: f64) -> f64 {
     let d0 = rad.to_degrees();
-    if !d0.is_finite() || d0.to_radians() == rad {
+    if !d0.is_finite() {
         return d0;
+    }
+    // d0 rounded to 1, 2, … 17 significant digits (17 gives d0 itself).
+    for digits in 0..17 {
+        let d: f64 = format!("{d0:.digits$e}").parse().unwrap_or(d0);
+        if d.to_radians() == rad {
+            return d;
+        }
     }
     let (mut up, mut down) = (d0, d0);
     for _ in 0..64 {

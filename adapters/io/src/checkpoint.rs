@@ -86,6 +86,14 @@ impl CheckpointDir {
         dir: &Path,
         fingerprint: String,
     ) -> Result<(Self, Option<SchemeState>), CheckpointError> {
+        if dir.exists() && !dir.is_dir() {
+            return Err(CheckpointError::Io {
+                path: dir.display().to_string(),
+                message: "is a file, not a directory: a checkpoint is a directory that holds \
+the run's state.json (created when missing)"
+                    .into(),
+            });
+        }
         std::fs::create_dir_all(dir).map_err(|e| CheckpointError::Io {
             path: dir.display().to_string(),
             message: e.to_string(),

@@ -129,6 +129,7 @@ fn calibration() -> Calibration {
                 "pitch.cos1" => (20.0f64 / 3600.0).to_radians(),
                 _ => 0.0,
             },
+            std_dev: None,
         })
         .collect();
     Calibration {

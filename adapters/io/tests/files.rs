@@ -694,6 +694,14 @@ fn exact_degrees_round_trips_radians() {
         let r = f64::to_radians(deg);
         assert_eq!(exact_degrees(r).to_radians(), r);
     }
+    // An angle a person typed comes back as typed, not as `to_degrees` gives it
+    // (30f64.to_radians().to_degrees() is 29.999999999999996).
+    assert_ne!(30f64.to_radians().to_degrees(), 30.0);
+    for deg in [
+        30.0, 20.0, 15.0, -45.0, 0.1, 30.004, 20.005, -14.997, 89.9, 1e-3,
+    ] {
+        assert_eq!(exact_degrees(deg.to_radians()), deg);
+    }
 }
 
 #[test]
@@ -879,6 +887,11 @@ fn calibration(internal: Box<dyn CameraModel>) -> Calibration {
                 name: "pitch".into(),
                 unit: "deg".into(),
                 std_dev: 1e-5,
+                internal_unit: Some("rad".into()),
+                internal_std_dev: Some(1e-5f64.to_radians()),
+                field: Some("pitch_deg".into()),
+                field_unit: Some("deg".into()),
+                field_std_dev: Some(1e-5),
             }],
         }),
         verdict: None,

@@ -182,6 +182,12 @@ pub fn table3(r: &PaperReport) -> String {
     }
     let _ = writeln!(
         s,
+        "In the paper's raw convention (monomials of centred pixels, x³ up to ~1.7e7), not the \
+scaled one `navcal calibrate` prints and files (monomials of x/hx, y/hy in [−1, 1]; \
+docs/spec.md §3.3): raw = scaled / (hx^i hy^j).\n"
+    );
+    let _ = writeln!(
+        s,
         "| coefficient | navcal E2 | paper table 3 (a6↔a7, b6↔b7 swapped to eq. 11's order) |"
     );
     let _ = writeln!(s, "|---|---|---|");
@@ -236,6 +242,51 @@ const EXPLANATION: &str = r#"## Why navcal's numbers differ from the paper's
 * **Units**: one pixel of this camera subtends 2.063" (21 µm / 2100 mm), not the "about
   4 arcsec" the paper states; "px" columns divide arcseconds by that nominal IFOV.
 "#;
+
+/// Why E1 and E2 give the same map, with this run's numbers: how many significant digits
+/// their focal-plane RMS and max share, and how the pictures tell them apart. Empty when
+/// either is missing.
+pub fn e1_e2_note(r: &PaperReport) -> String {
+    let (Some(e1), Some(e2)) = (find(r, "E1"), find(r, "E2")) else {
+        return String::new();
+    };
+    let digits = |a: f64, b: f64| {
+        if a == b {
+            16.0
+        } else {
+            (-((a - b).abs() / a.abs().max(b.abs())).log10()).floor()
+        }
+    };
+    let same = digits(e1.map.rms_arcsec, e2.map.rms_arcsec)
+        .min(digits(e1.map.max_arcsec, e2.map.max_arcsec));
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        "* **E1 and E2** give focal-plane maps of RMS {:.6}\" and {:.6}\", max {:.6}\" and \
+{:.6}\"",
+        e1.map.rms_arcsec, e2.map.rms_arcsec, e1.map.max_arcsec, e2.map.max_arcsec
+    );
+    if same >= 5.0 {
+        let _ = write!(
+            s,
+            ": the same to {same:.0} significant digits. That is expected, not a slip: the \
+cubic's constant and linear terms are, to first order, a small rotation of the camera, so \
+E2's internal stage absorbs whatever mounting error its external stage left, and the line \
+of sight of every pixel comes out as in E1, where the mounting was known. (The mounting \
+angles differ; the map, which is what a user gets, does not.) The same holds for \
+E1-navcal and E2-navcal. In the accuracy pictures E2 is drawn as rings around E1's dots \
+(E2-navcal around E1-navcal's), the legend saying so."
+        );
+    } else {
+        let _ = write!(
+            s,
+            ": they differ from the {:.0}th significant digit.",
+            same + 1.0
+        );
+    }
+    s.push_str("\n");
+    s
+}
 
 /// Write `report.md`, `results.json` and the SVG pictures into `dir`; returns the files.
 pub fn write_paper_report(r: &PaperReport, dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
@@ -355,6 +406,7 @@ pub fn write_paper_report(r: &PaperReport, dir: &Path) -> Result<Vec<PathBuf>, R
         md.push('\n');
     }
     md.push_str(EXPLANATION);
+    md.push_str(&e1_e2_note(r));
     let t3 = table3(r);
     if !t3.is_empty() {
         let _ = writeln!(md, "\n## E2 coefficients beside table 3\n");

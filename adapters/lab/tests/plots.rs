@@ -352,6 +352,47 @@ fn accuracy_curves_place_points_on_log_axes() {
 }
 
 #[test]
+fn a_series_identical_to_an_earlier_one_is_drawn_as_rings_and_says_so() {
+    // The paper's E1 and E2 agree to 7 digits: drawn plainly, E1 vanished under E2.
+    let d = dir();
+    let path = d.path().join("same.svg");
+    let counts = [10usize, 100, 1000];
+    let e2: Vec<AccuracyPoint> = counts.iter().map(|&n| point(n, 3.0 / n as f64)).collect();
+    let mut e1 = e2.clone();
+    for p in &mut e1 {
+        p.map_max_arcsec *= 1.0 + 1e-7;
+    }
+    let other: Vec<AccuracyPoint> = counts.iter().map(|&n| point(n, 9.0 / n as f64)).collect();
+    let series = vec![
+        ("E2".to_string(), e2),
+        ("E1".to_string(), e1),
+        ("other".to_string(), other),
+    ];
+    plot_accuracy_curves(&series, AccuracyMetric::MapMax, &[], true, "t", &path).unwrap();
+    let svg = read_svg(&path);
+    let all = elements(&svg, "circle");
+    assert_eq!(all.len(), 9, "one marker per point");
+    let radius = |c: &HashMap<String, String>| num(c, "r");
+    // E2's and the distinct series' dots are filled, r = 4; E1's are rings, r = 8, on E2's.
+    let (rings, dots): (Vec<_>, Vec<_>) = all.iter().partition(|c| radius(c) > 6.0);
+    assert_eq!((rings.len(), dots.len()), (3, 6), "{all:?}");
+    for r in &rings {
+        assert_eq!(r.get("fill").map(String::as_str), Some("none"), "{r:?}");
+        assert!(
+            dots.iter()
+                .any(|d| (num(d, "cx") - num(r, "cx")).abs() < 1.0
+                    && (num(d, "cy") - num(r, "cy")).abs() < 1.0),
+            "a ring around a dot: {r:?}"
+        );
+    }
+    assert!(
+        svg.contains("E1 (= E2 on every point)"),
+        "the legend says so"
+    );
+    assert!(!svg.contains("other (="), "a distinct series is not marked");
+}
+
+#[test]
 fn accuracy_curves_skip_unplaceable_points() {
     let d = dir();
     let path = d.path().join("acc_nan.svg");

@@ -14,7 +14,7 @@ pub mod track;
 use navcal_estimator::thread_pool;
 use navcal_estimator::{
     EstimationError, GaussNewton, Linearization, ObservationSource, RobustLoss, Scheme,
-    SchemeState, SchemeSummary, Screening, SolveSummary, Solver, Termination,
+    SchemeState, SchemeSummary, Screening, SolveSummary, Solver, Termination, FAR_Z,
 };
 use navcal_models::camera::CameraModel;
 use navcal_models::dependence::Dependence;
@@ -541,22 +541,35 @@ pub fn worst_lines(sc: &Screening) -> String {
 /// The screening as the calibration file records it, with the warning a plain least-squares
 /// solve gets when many rows sit beyond [`SCREEN_K`] robust σ.
 pub fn residual_screen(sc: &Screening, robust: RobustLoss) -> ResidualScreen {
-    let warning = (robust == RobustLoss::None && sc.fraction() > SCREEN_WARN_FRACTION).then(|| {
-        format!(
+    let plain = robust == RobustLoss::None;
+    let warning = if plain && sc.fraction() > SCREEN_WARN_FRACTION {
+        Some(format!(
             "{} of {} rows ({:.2} %) sit beyond {} robust σ after a plain least-squares solve, which has probably absorbed outliers (misidentified stars?); worst: {}; rerun with `--robust cauchy`",
             sc.beyond,
             sc.observations,
             100.0 * sc.fraction(),
             sc.k,
             worst_lines(sc)
-        )
-    });
+        ))
+    } else if plain && sc.far > 0 {
+        // Few, but far: a handful of misidentified stars can double the RMS.
+        Some(format!(
+            "{} of {} rows sit beyond {FAR_Z} robust σ after a plain least-squares solve, which they pull on (misidentified stars?); worst: {}; rerun with `--robust cauchy` or remove them",
+            sc.far,
+            sc.observations,
+            worst_lines(sc)
+        ))
+    } else {
+        None
+    };
     ResidualScreen {
         k: sc.k,
         beyond: sc.beyond,
         fraction: sc.fraction(),
         worst: sc.worst.clone(),
         warning,
+        far_k: FAR_Z,
+        far: sc.far,
     }
 }
 
@@ -584,24 +597,30 @@ pub fn to_calibration(
     input: InputInfo,
 ) -> Calibration {
     let (robust, robust_k) = cfg.robust_name();
-    let params = run.problem().parameters_owned();
+    let problem = run.problem();
+    let params = problem.parameters_owned();
+    let display = problem.display_units();
+    let sds = formal_std_devs(run);
     let n_base = params.len() - run.coefficients.len();
     let dependence = (!run.dependence.is_empty()).then(|| DependenceResult {
         terms: run.dependence.clone(),
         coefficients: params[n_base..]
             .iter()
             .zip(&run.coefficients)
-            .map(|(p, &value)| CoefficientValue {
+            .zip(&sds[n_base..])
+            .map(|((p, &value), &std_dev)| CoefficientValue {
                 name: p.name.clone(),
                 unit: p.unit.clone(),
                 value,
+                std_dev,
             })
             .collect(),
     });
     let formal: Vec<FormalEntry> = params
         .iter()
-        .zip(formal_std_devs(run))
-        .filter_map(|(p, sd)| {
+        .zip(&display)
+        .zip(&sds)
+        .filter_map(|((p, d), &sd)| {
             let sd = sd?;
             let (unit, std_dev) = if p.group == "external" {
                 ("deg".to_string(), sd.to_degrees())
@@ -612,6 +631,11 @@ pub fn to_calibration(
                 name: p.name.clone(),
                 unit,
                 std_dev,
+                internal_unit: Some(p.unit.clone()),
+                internal_std_dev: Some(sd),
+                field: Some(d.field.clone()),
+                field_unit: Some(d.unit.clone()),
+                field_std_dev: Some(d.show(sd)),
             })
         })
         .collect();

@@ -222,6 +222,11 @@ fn with_max_iterations(
 }
 
 /// A checked request with its starting point: what [`Prepared::run`] solves from.
+/// Internal parameters that are, to first order, a rotation of the camera: the principal
+/// point `x0, y0` shifts every star like a rotation about the camera's x and y axes, `kappa`
+/// (the strict model's detector rotation) is one about its boresight.
+pub const ROTATION_TWINS: &[&str] = &["x0", "y0", "kappa"];
+
 #[derive(Debug)]
 pub struct Prepared {
     pub cfg: CalibrateConfig,
@@ -249,6 +254,54 @@ impl Prepared {
             })
             .max()
             .unwrap_or(0)
+    }
+
+    /// What a person should know before trusting the solve, one sentence each: too little
+    /// redundancy (fewer than two residuals per free parameter: the fit follows the noise
+    /// and its formal σ's are optimistic), and internal parameters that move every star like
+    /// a small rotation of its image ([`ROTATION_TWINS`]) left free beside the per-image
+    /// attitude term, which then measures them only through its prior.
+    pub fn warnings(&self, origin: &str, rows: u64) -> Vec<String> {
+        let mut out = Vec::new();
+        let free = self.max_free();
+        let residuals = 2 * rows as usize;
+        if residuals < 2 * free {
+            out.push(format!(
+                "{origin}: {rows} rows give {residuals} residuals for {free} free parameters \
+(redundancy {}): the solution can follow the noise and its formal σ's are optimistic; use \
+fewer parameters (a lower --degree, --fix) or more images",
+                residuals.saturating_sub(free)
+            ));
+        }
+        if let Some(sigma) = self.cfg.attitude_sigma_arcsec {
+            let twins: Vec<&str> = ROTATION_TWINS
+                .iter()
+                .copied()
+                .filter(|name| self.is_free(name))
+                .collect();
+            if !twins.is_empty() {
+                out.push(format!(
+                    "{} move every star like a small rotation of its image, which the per-image \
+attitude term also estimates: they are measured only through its prior ({sigma}″ per image); \
+with a loose prior hold them (--fix {}), as φ and ω are held by default",
+                    twins.join(", "),
+                    twins.join(",")
+                ));
+            }
+        }
+        out
+    }
+
+    /// Whether some stage frees the parameter `name`.
+    fn is_free(&self, name: &str) -> bool {
+        let Some(i) = self.params.iter().position(|p| p.name == name) else {
+            return false;
+        };
+        self.cfg
+            .scheme
+            .stages
+            .iter()
+            .any(|st| Mask::from_selectors(&self.params, &st.free).is_ok_and(|m| m.is_free(i)))
     }
 
     /// The too-few-rows check: `rows` observations of `origin` give two residuals each,

@@ -13,7 +13,7 @@ pub const ARCSEC_PER_RAD: f64 = 180.0 * 3600.0 / std::f64::consts::PI;
 
 /// The paper's centroid noise (px), the relative weight of an attitude prior given without a
 /// centroid σ.
-const DEFAULT_CENTROID_SIGMA_PX: f64 = 0.3;
+pub const DEFAULT_CENTROID_SIGMA_PX: f64 = 0.3;
 
 /// Whether the run is weighted by σ's (docs/spec.md §4 "Weights").
 pub fn weighted(cfg: &CalibrateConfig) -> bool {

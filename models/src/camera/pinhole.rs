@@ -45,7 +45,7 @@ impl TryFrom<PinholeFile> for Pinhole {
 
 crate::register_camera_model!(ModelKind {
     name: "pinhole",
-    about: "pinhole (principal point and focal length)",
+    about: "ground model: principal point and focal length",
     degrees: None,
     camera_file: true,
     start: start_pinhole,

@@ -269,7 +269,7 @@ fn raw_to_scaled_factors(d: &Detector, degree: u32) -> Vec<f64> {
 
 crate::register_camera_model!(ModelKind {
     name: "polynomial",
-    about: "pointing-angle polynomial of total degree N (--degree N, `polynomial-N` in configs)",
+    about: "pointing-angle polynomial of total degree N: --degree N, `polynomial-N` in configs",
     degrees: Some(DEGREES),
     camera_file: false,
     start: start_polynomial,

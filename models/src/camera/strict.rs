@@ -208,7 +208,7 @@ impl StrictCamera {
 
 crate::register_camera_model!(ModelKind {
     name: "strict",
-    about: "strict physical model (principal point, focal length, detector rotation, scale, distortion)",
+    about: "physical model: principal point, focal length, detector rotation, scale, distortion",
     degrees: None,
     camera_file: true,
     start: start_strict,

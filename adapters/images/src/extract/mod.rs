@@ -203,8 +203,8 @@ impl ExtractOptions {
         if let Some(g) = self.gain.filter(|g| !(*g > 0.0 && g.is_finite())) {
             return bad("gain", "positive", g);
         }
-        if let Some(s) = self.saturation.filter(|s| !s.is_finite()) {
-            return bad("saturation", "finite", s);
+        if let Some(s) = self.saturation.filter(|s| !(*s > 0.0 && s.is_finite())) {
+            return bad("saturation", "positive", s);
         }
         if self.deblend_sigma.is_nan() || self.deblend_sigma < 0.0 {
             return bad("deblend sigma", "non-negative", self.deblend_sigma);

@@ -179,18 +179,12 @@ impl Combination {
 
 /// A scheme by the names of the config.
 pub fn scheme_by_name(name: &str) -> Result<Scheme, String> {
-    if let Some(n) = name.strip_prefix("stepwise-x") {
-        return match n.parse::<usize>() {
-            Ok(r) if r >= 1 => Ok(navcal_models::schemes::stepwise(r)),
-            _ => Err(format!(
-                "scheme `{name}`: alternation rounds must be a whole number >= 1"
-            )),
-        };
-    }
-    navcal_models::schemes::by_name(name).map_err(|_| {
-        format!(
-            "unknown scheme `{name}` (joint, stepwise, stepwise-xN, internal-only, external-only)"
-        )
+    navcal_models::schemes::by_name(name).map_err(|e| {
+        if name.starts_with("stepwise-x") {
+            format!("scheme `{name}`: alternation rounds must be a whole number >= 1")
+        } else {
+            e.to_string()
+        }
     })
 }
 

@@ -97,19 +97,31 @@ pub fn plot_accuracy_curves(
             .draw()?;
         for (k, ((name, _), pts)) in series.iter().zip(&placed).enumerate() {
             let colour = SERIES_COLOURS[k % SERIES_COLOURS.len()];
+            // A series drawn on top of an earlier one with the same points (the paper's E1
+            // and E2) would vanish under it: its markers become rings around the earlier
+            // series' dots, and the legend says whose points they share.
+            // Within 0.2 % of the axes: about a pixel of the 900 × 620 picture.
+            let tol = (0.002 * (x.hi - x.lo), 0.002 * (y.hi - y.lo));
+            let under = (0..k).find(|&j| coincide(&placed[j], pts, tol));
             for run in pts.split(Option::is_none).filter(|r| r.len() >= 2) {
                 chart.draw_series(LineSeries::new(
                     run.iter().flatten().copied(),
                     colour.stroke_width(2),
                 ))?;
             }
+            let label = match under {
+                Some(j) => format!("{name} (= {} on every point)", series[j].0),
+                None => name.clone(),
+            };
+            let style = if under.is_some() {
+                colour.stroke_width(2)
+            } else {
+                colour.filled()
+            };
+            let radius = if under.is_some() { 8 } else { 4 };
             chart
-                .draw_series(
-                    pts.iter()
-                        .flatten()
-                        .map(|&p| Circle::new(p, 4, colour.filled())),
-                )?
-                .label(name.as_str())
+                .draw_series(pts.iter().flatten().map(|&p| Circle::new(p, radius, style)))?
+                .label(label)
                 .legend(move |(lx, ly)| {
                     PathElement::new(vec![(lx, ly), (lx + 20, ly)], colour.stroke_width(2))
                 });
@@ -145,4 +157,16 @@ pub fn plot_accuracy_curves(
         }
         Ok(())
     })
+}
+
+/// Whether two series put every point within `tol` (x, y) of each other (same length,
+/// same placeable points): drawn plainly, the later one would hide the earlier.
+fn coincide(a: &[Option<(f64, f64)>], b: &[Option<(f64, f64)>], tol: (f64, f64)) -> bool {
+    a.len() == b.len()
+        && a.iter().any(Option::is_some)
+        && a.iter().zip(b).all(|(p, q)| match (p, q) {
+            (Some(p), Some(q)) => (p.0 - q.0).abs() <= tol.0 && (p.1 - q.1).abs() <= tol.1,
+            (None, None) => true,
+            _ => false,
+        })
 }

@@ -64,6 +64,16 @@ impl ObservationInput {
     /// Opens `path` as Arrow ([`is_arrow_file`]) or CSV.
     pub fn open(path: impl AsRef<Path>, detector: Detector) -> Result<Self, FileError> {
         let path = path.as_ref();
+        if path.is_dir() {
+            return Err(FileError::new(
+                path,
+                crate::error::FileErrorKind::Invalid(
+                    "is a directory, not an observation file (CSV, Arrow or Parquet; \
+docs/spec.md §8.1, §8.2)"
+                        .into(),
+                ),
+            ));
+        }
         if is_arrow_file(path) {
             Ok(Self::Arrow(ArrowObservationFile::open(path, detector)?))
         } else {
