@@ -80,8 +80,10 @@ fn main() -> ExitCode {
             eprintln!("navcal: internal error (please report): {info}");
         }
     }));
-    let cli = Cli::from_arg_matches(&negatives_are_values(Cli::command()).get_matches())
-        .unwrap_or_else(|e| e.exit());
+    let cli = negatives_are_values(Cli::command())
+        .try_get_matches()
+        .and_then(|m| Cli::from_arg_matches(&m))
+        .unwrap_or_else(|e| parse_error(e));
     progress::set_quiet(cli.quiet);
     let result = match cli.command {
         Command::Calibrate(a) => calibrate::calibrate(*a),
@@ -121,6 +123,28 @@ fn negatives_are_values(cmd: clap::Command) -> clap::Command {
         }
     })
     .mut_subcommands(negatives_are_values)
+}
+
+/// A parse error. A negative whole number given to a flag that counts (`--min-area -1`,
+/// `--degree -2`) is a value out of range, said in words with status 1 (docs/spec.md §9,
+/// §10); every other one is the parser's own, status 2.
+fn parse_error(e: clap::Error) -> ! {
+    use clap::error::{ContextKind, ContextValue, ErrorKind};
+    if e.kind() == ErrorKind::ValueValidation {
+        if let (Some(ContextValue::String(arg)), Some(ContextValue::String(value))) = (
+            e.get(ContextKind::InvalidArg),
+            e.get(ContextKind::InvalidValue),
+        ) {
+            let text = e.to_string();
+            let unsigned = text.contains("invalid digit") || text.contains("is not in 0..=");
+            if unsigned && value.parse::<i64>().is_ok_and(|v| v < 0) {
+                let flag = arg.split_whitespace().next().unwrap_or(arg);
+                eprintln!("navcal: error: {flag} {value}: must be a whole number, 0 or more");
+                std::process::exit(1);
+            }
+        }
+    }
+    e.exit()
 }
 
 /// The error and its causes as one paragraph, `a: b: c`. A message that already ends with

@@ -89,7 +89,11 @@ pub fn parameter_lines(run: &CalibrationRun) -> Vec<String> {
         .collect();
     let width = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0);
     let mut lines = vec!["parameters (value ± formal 1-σ):".to_string()];
-    if run.internal.kind() == "polynomial" {
+    // A whole camera model held at its start (external-only) is one line, not one per
+    // coefficient.
+    let camera = problem.n_base() - N_EXTERNAL;
+    let camera_held = (N_EXTERNAL..problem.n_base()).all(|i| formal[i].is_none());
+    if run.internal.kind() == "polynomial" && !camera_held {
         lines.push(
             "  (polynomial coefficients in the scaled convention of the calibration file, \
 docs/spec.md §3.3: tangent per monomial of u = x/hx, v = y/hy; the paper's raw-pixel \
@@ -97,10 +101,6 @@ coefficient of x^i y^j is the value / (hx^i hy^j))"
                 .into(),
         );
     }
-    // A whole camera model held at its start (external-only) is one line, not one per
-    // coefficient.
-    let camera = problem.n_base() - N_EXTERNAL;
-    let camera_held = (N_EXTERNAL..problem.n_base()).all(|i| formal[i].is_none());
     for (i, ((((p, u), label), &x), sd)) in params
         .iter()
         .zip(&units)

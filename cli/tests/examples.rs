@@ -18,8 +18,12 @@
 //! `a|b`, `[…]`) is only checked for its flags. What cannot run here is listed, with the
 //! reason, in [`PROSE_NOT_RUN`].
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
+
+use common::{command_helps, help, subcommands};
 
 /// Examples run only by the `--ignored` pass (exact text, after the `navcal` prefix is
 /// normalised and comments are dropped), and why.
@@ -73,45 +77,11 @@ fn is_heavy(cmd: &str) -> bool {
     HEAVY.iter().any(|(h, _)| *h == cmd)
 }
 
-fn help(args: &[&str]) -> String {
-    let o = Command::new(env!("CARGO_BIN_EXE_navcal"))
-        .args(args)
-        .arg("--help")
-        .output()
-        .expect("navcal runs");
-    assert!(o.status.success(), "navcal {args:?} --help failed");
-    String::from_utf8(o.stdout).unwrap()
-}
-
-/// The subcommand names of a help text's `Commands:` list (without `help`).
-fn subcommands(help: &str) -> Vec<String> {
-    help.lines()
-        .skip_while(|l| !l.starts_with("Commands:"))
-        .skip(1)
-        .take_while(|l| !l.trim().is_empty())
-        .filter_map(|l| l.split_whitespace().next())
-        .filter(|c| *c != "help")
-        .map(str::to_string)
-        .collect()
-}
-
 /// Every `navcal …` line of every command's help, commands in the order `navcal --help`
 /// lists them (nested commands such as `study mc` included).
 fn help_examples() -> Vec<Example> {
     let mut out = Vec::new();
-    let mut queue: Vec<Vec<String>> = subcommands(&help(&[]))
-        .into_iter()
-        .map(|c| vec![c])
-        .collect();
-    while !queue.is_empty() {
-        let path = queue.remove(0);
-        let args: Vec<&str> = path.iter().map(String::as_str).collect();
-        let text = help(&args);
-        for (i, sub) in subcommands(&text).into_iter().enumerate() {
-            let mut p = path.clone();
-            p.push(sub);
-            queue.insert(i, p);
-        }
+    for (path, text) in command_helps() {
         for line in text.lines() {
             if line.trim_start().starts_with("navcal ") {
                 out.push(Example {
@@ -460,7 +430,7 @@ fn prose_snippets(file: &Path) -> Vec<Snippet> {
             .is_some_and(|r| r.starts_with(|c: char| c.is_ascii_lowercase() || c == '<'));
         (command || (t.starts_with("--") && t.len() > 2)).then(|| t.to_string())
     };
-    let mut flush = |para: &mut Vec<&str>, start: usize, out: &mut Vec<Snippet>| {
+    let flush = |para: &mut Vec<&str>, start: usize, out: &mut Vec<Snippet>| {
         let joined = para.iter().map(|l| l.trim()).collect::<Vec<_>>().join(" ");
         for (k, span) in joined.split('`').enumerate() {
             if k % 2 == 1 {
@@ -541,22 +511,10 @@ fn flags_of(help: &str) -> Vec<String> {
 
 /// Every command path (`calibrate`, `study mc`, `lis-db build`) with its flags.
 fn command_flags() -> Vec<(String, Vec<String>)> {
-    let mut out = Vec::new();
-    let mut queue: Vec<Vec<String>> = subcommands(&help(&[]))
+    command_helps()
         .into_iter()
-        .map(|c| vec![c])
-        .collect();
-    while let Some(path) = queue.pop() {
-        let args: Vec<&str> = path.iter().map(String::as_str).collect();
-        let text = help(&args);
-        for sub in subcommands(&text) {
-            let mut p = path.clone();
-            p.push(sub);
-            queue.push(p);
-        }
-        out.push((path.join(" "), flags_of(&text)));
-    }
-    out
+        .map(|(path, text)| (path.join(" "), flags_of(&text)))
+        .collect()
 }
 
 /// A `calibrate` or `track` fragment completed with the fixtures: the camera, the

@@ -11,7 +11,7 @@ mod common;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use common::{exits_with, fails_with, ok, run, s, stderr};
+use common::{command_helps, exits_with, fails_with, help, ok, run, s, stderr};
 
 /// A small noisy simulation (0.3 px centroids, 3″ attitude) of `images` images in `dir/sim`,
 /// about 1.5 stars an image (a sparse catalog, quick to build).
@@ -34,45 +34,9 @@ fn simulate_with(dir: &Path, images: usize, more: &str) -> PathBuf {
     out
 }
 
-fn help(args: &[&str]) -> String {
-    let mut a = args.to_vec();
-    a.push("--help");
-    String::from_utf8_lossy(&ok(&a).stdout).into_owned()
-}
-
-/// The subcommands a help text lists (without `help`).
-fn subcommands(help: &str) -> Vec<String> {
-    help.lines()
-        .skip_while(|l| !l.starts_with("Commands:"))
-        .skip(1)
-        .take_while(|l| !l.trim().is_empty())
-        .filter_map(|l| l.split_whitespace().next())
-        .filter(|c| *c != "help")
-        .map(str::to_string)
-        .collect()
-}
-
-/// Every command path of the binary (`calibrate`, `study mc`, `lis-db build`).
+/// Every command path of the binary (`calibrate`, `study`, `study mc`, `lis-db build`).
 fn command_paths() -> Vec<Vec<String>> {
-    let mut out = Vec::new();
-    let mut queue: Vec<Vec<String>> = subcommands(&help(&[]))
-        .into_iter()
-        .map(|c| vec![c])
-        .collect();
-    while let Some(path) = queue.pop() {
-        let args: Vec<&str> = path.iter().map(String::as_str).collect();
-        let subs = subcommands(&help(&args));
-        if subs.is_empty() {
-            out.push(path);
-        } else {
-            for sub in subs {
-                let mut p = path.clone();
-                p.push(sub);
-                queue.push(p);
-            }
-        }
-    }
-    out
+    command_helps().into_iter().map(|(path, _)| path).collect()
 }
 
 /// A help text's sections (`Options:`, `Extraction:`, …) and the long flags in each.
@@ -232,6 +196,28 @@ fn negative_numbers_reach_the_range_check_on_every_flag() {
     let tmp = tempfile::tempdir().unwrap();
     let sim = simulate(tmp.path(), 20);
     let cam = sim.join("camera.toml");
+    // A count given a negative number: out of range, in words, status 1.
+    for (flag, args) in [
+        (
+            "--degree",
+            vec!["calibrate", "--camera", "c", "--obs", "o", "--out", "x"],
+        ),
+        (
+            "--min-area",
+            vec!["extract", "--camera", "c", "--out", "s.csv", "d/"],
+        ),
+        (
+            "--batch-images",
+            vec!["track", "--camera", "c", "--obs", "o", "--out", "t.csv"],
+        ),
+    ] {
+        let mut a = args.clone();
+        a.extend([flag, "-2"]);
+        fails_with(
+            &a,
+            &[&format!("{flag} -2: must be a whole number, 0 or more")],
+        );
+    }
     let obs = sim.join("obs.csv");
     let out = tmp.path().join("o.json");
     fails_with(
@@ -543,7 +529,7 @@ fn calibrate_names_its_assumptions_and_says_when_the_result_is_weak() {
     a.extend(["--fix", "x0,y0"]);
     let err = stderr(&run(&a));
     assert!(
-        err.contains("warning: kappa move every star like a small rotation")
+        err.contains("warning: kappa moves every star like a small rotation")
             && err.contains("--fix kappa"),
         "{err}"
     );
@@ -593,7 +579,11 @@ fn number_after(line: &str, key: &str) -> f64 {
         .unwrap_or_else(|| panic!("{key:?} in {line:?}"));
     line[at + key.len()..]
         .split_whitespace()
-        .find_map(|w| w.parse().ok())
+        .find_map(|w| {
+            w.trim_end_matches(|c: char| !c.is_ascii_digit())
+                .parse()
+                .ok()
+        })
         .unwrap_or_else(|| panic!("number after {key:?} in {line:?}"))
 }
 
@@ -715,6 +705,52 @@ fn the_readme_gives_the_measured_offset_of_the_render_small_mounting() {
             .unwrap();
     let said = format!("{arcsec:.1}″ ({:.4}°) off the truth", angle.to_degrees());
     assert!(readme.contains(&said), "README should say {said:?}");
+    // What the walk-through then shows: identify's common correction and calibrate's σ of
+    // yaw, as the README quotes them.
+    let (stars, ident) = (tmp.path().join("stars.csv"), tmp.path().join("ident.csv"));
+    let camera = render.join("camera.toml");
+    ok(&[
+        "extract",
+        "--camera",
+        s(&camera),
+        "--out",
+        s(&stars),
+        s(&render),
+    ]);
+    let err = stderr(&ok(&[
+        "identify",
+        "--camera",
+        s(&camera),
+        "--stars",
+        s(&stars),
+        "--attitude",
+        s(&render.join("attitude.csv")),
+        "--catalog",
+        "synthetic",
+        "--out",
+        s(&ident),
+    ]));
+    let correction = number_after(&err, "common correction ");
+    let said = format!("finds a common correction,\n{correction:.1}″");
+    assert!(readme.contains(&said), "README should say {said:?}:\n{err}");
+    let (err, _) = {
+        let out = tmp.path().join("c.json");
+        let err = stderr(&ok(&[
+            "calibrate",
+            "--camera",
+            s(&camera),
+            "--obs",
+            s(&ident),
+            "--out",
+            s(&out),
+            "--scheme",
+            "external-only",
+        ]));
+        (err, out)
+    };
+    let yaw = err.lines().find(|l| l.contains("yaw (yaw_deg)")).unwrap();
+    let said = format!("formal σ of yaw, {:.0}″", number_after(yaw, "±"));
+    assert!(readme.contains(&said), "README should say {said:?}:\n{yaw}");
 }
 
 #[test]

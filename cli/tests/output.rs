@@ -1,7 +1,8 @@
 //! What the commands print a person, through the real binary: `calibrate`'s stage lines in
 //! words with px and arcsec (the same physical RMS whatever the weighting) and its parameter
 //! table with 1-σ and units; `simulate`'s image counts; help texts that say what the
-//! command does (evaluate's CSV, every output file of compare, a text for every flag);
+//! command does (evaluate's CSV, every output file of compare; a text for every flag of
+//! every command is cli/tests/first_use.rs's);
 //! `bench` without internal target notes, and `bench --peer` failing before measuring when
 //! the peer's Python lacks numpy/scipy.
 
@@ -210,37 +211,7 @@ fn help_texts_say_what_the_commands_do() {
     ] {
         assert!(cmp.contains(f), "compare --help lacks {f}:\n{cmp}");
     }
-    // Every flag of every command has a text: the line after an option's name is not blank.
-    for cmd in [
-        &["calibrate"][..],
-        &["los"],
-        &["simulate"],
-        &["evaluate"],
-        &["run"],
-        &["experiment"],
-        &["compare"],
-        &["study", "mc"],
-        &["study", "robust"],
-        &["bench"],
-        &["convert"],
-    ] {
-        let h = help(cmd);
-        let lines: Vec<&str> = h.lines().collect();
-        for (i, l) in lines.iter().enumerate() {
-            let t = l.trim_start();
-            if t.starts_with("--") || t.starts_with("-h,") {
-                // Short help: the text follows on the same line after two spaces; long
-                // help: on the next line.
-                let same = t.split_once("  ").map(|(_, r)| r.trim()).unwrap_or("");
-                let next = lines.get(i + 1).map(|n| n.trim()).unwrap_or("");
-                assert!(
-                    !same.is_empty() || (!next.is_empty() && !next.starts_with('-')),
-                    "navcal {cmd:?}: {} has no help text:\n{h}",
-                    l.trim()
-                );
-            }
-        }
-    }
+    // That every flag of every command has a text: cli/tests/first_use.rs.
 }
 
 #[test]

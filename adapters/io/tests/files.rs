@@ -698,7 +698,7 @@ fn exact_degrees_round_trips_radians() {
     // (30f64.to_radians().to_degrees() is 29.999999999999996).
     assert_ne!(30f64.to_radians().to_degrees(), 30.0);
     for deg in [
-        30.0, 20.0, 15.0, -45.0, 0.1, 30.004, 20.005, -14.997, 89.9, 1e-3,
+        30.0f64, 20.0, 15.0, -45.0, 0.1, 30.004, 20.005, -14.997, 89.9, 1e-3,
     ] {
         assert_eq!(exact_degrees(deg.to_radians()), deg);
     }

@@ -280,11 +280,17 @@ fewer parameters (a lower --degree, --fix) or more images",
                 .filter(|name| self.is_free(name))
                 .collect();
             if !twins.is_empty() {
+                let (verb, pronoun) = if twins.len() == 1 {
+                    ("moves", "it is")
+                } else {
+                    ("move", "they are")
+                };
                 out.push(format!(
-                    "{} move every star like a small rotation of its image, which the per-image \
-attitude term also estimates: they are measured only through its prior ({sigma}″ per image); \
-with a loose prior hold them (--fix {}), as φ and ω are held by default",
+                    "{} {verb} every star like a small rotation of its image, which the per-image \
+attitude term also estimates: {pronoun} measured only through its prior ({sigma}″ per image); \
+with a loose prior hold {} (--fix {}), as φ and ω are held by default",
                     twins.join(", "),
+                    if twins.len() == 1 { "it" } else { "them" },
                     twins.join(",")
                 ));
             }

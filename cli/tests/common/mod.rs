@@ -79,3 +79,48 @@ pub fn num(row: &HashMap<String, String>, key: &str) -> f64 {
         .parse()
         .unwrap_or_else(|e| panic!("{key} = {:?}: {e}", row[key]))
 }
+
+/// `navcal ARGS --help`, which must succeed: its text.
+pub fn help(args: &[&str]) -> String {
+    let o = navcal()
+        .args(args)
+        .arg("--help")
+        .output()
+        .expect("navcal runs");
+    assert!(o.status.success(), "navcal {args:?} --help failed");
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// The subcommand names of a help text's `Commands:` list (without `help`).
+pub fn subcommands(help: &str) -> Vec<String> {
+    help.lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| !l.trim().is_empty())
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|c| *c != "help")
+        .map(str::to_string)
+        .collect()
+}
+
+/// Every command of the binary (`calibrate`, `study`, `study mc`, …) with its help text, in
+/// the order `navcal --help` lists them, each followed by its subcommands.
+pub fn command_helps() -> Vec<(Vec<String>, String)> {
+    let mut out = Vec::new();
+    let mut queue: Vec<Vec<String>> = subcommands(&help(&[]))
+        .into_iter()
+        .map(|c| vec![c])
+        .collect();
+    while !queue.is_empty() {
+        let path = queue.remove(0);
+        let args: Vec<&str> = path.iter().map(String::as_str).collect();
+        let text = help(&args);
+        for (i, sub) in subcommands(&text).into_iter().enumerate() {
+            let mut p = path.clone();
+            p.push(sub);
+            queue.insert(i, p);
+        }
+        out.push((path, text));
+    }
+    out
+}
