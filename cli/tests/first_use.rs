@@ -536,6 +536,13 @@ fn calibrate_names_its_assumptions_and_says_when_the_result_is_weak() {
     fixed.extend(["--fix", "x0,y0,kappa"]);
     let err = stderr(&run(&fixed));
     assert!(!err.contains("small rotation"), "{err}");
+    // A tight prior (an ADCS's 3″) measures them: no warning.
+    let tight: Vec<&str> = a
+        .iter()
+        .map(|&w| if w == "3600" { "3" } else { w })
+        .collect();
+    let err = stderr(&run(&tight));
+    assert!(!err.contains("small rotation"), "{err}");
 }
 
 #[test]

@@ -284,7 +284,7 @@ E1-navcal and E2-navcal. In the accuracy pictures E2 is drawn as rings around E1
             same + 1.0
         );
     }
-    s.push_str("\n");
+    s.push('\n');
     s
 }
 

@@ -222,6 +222,11 @@ fn with_max_iterations(
 }
 
 /// A checked request with its starting point: what [`Prepared::run`] solves from.
+/// An attitude prior this loose (a minute of arc or more; an ADCS is good to a few
+/// arcseconds, docs/images.md uses 3600″ for images without one) leaves each image's
+/// attitude in effect free, and with it every [`ROTATION_TWINS`] parameter unmeasured.
+pub const LOOSE_ATTITUDE_ARCSEC: f64 = 60.0;
+
 /// Internal parameters that are, to first order, a rotation of the camera: the principal
 /// point `x0, y0` shifts every star like a rotation about the camera's x and y axes, `kappa`
 /// (the strict model's detector rotation) is one about its boresight.
@@ -259,8 +264,8 @@ impl Prepared {
     /// What a person should know before trusting the solve, one sentence each: too little
     /// redundancy (fewer than two residuals per free parameter: the fit follows the noise
     /// and its formal σ's are optimistic), and internal parameters that move every star like
-    /// a small rotation of its image ([`ROTATION_TWINS`]) left free beside the per-image
-    /// attitude term, which then measures them only through its prior.
+    /// a small rotation of its image ([`ROTATION_TWINS`]) left free beside a per-image
+    /// attitude term whose prior is loose ([`LOOSE_ATTITUDE_ARCSEC`]): nothing measures them.
     pub fn warnings(&self, origin: &str, rows: u64) -> Vec<String> {
         let mut out = Vec::new();
         let free = self.max_free();
@@ -273,7 +278,11 @@ fewer parameters (a lower --degree, --fix) or more images",
                 residuals.saturating_sub(free)
             ));
         }
-        if let Some(sigma) = self.cfg.attitude_sigma_arcsec {
+        if let Some(sigma) = self
+            .cfg
+            .attitude_sigma_arcsec
+            .filter(|&s| s >= LOOSE_ATTITUDE_ARCSEC)
+        {
             let twins: Vec<&str> = ROTATION_TWINS
                 .iter()
                 .copied()
@@ -287,8 +296,8 @@ fewer parameters (a lower --degree, --fix) or more images",
                 };
                 out.push(format!(
                     "{} {verb} every star like a small rotation of its image, which the per-image \
-attitude term also estimates: {pronoun} measured only through its prior ({sigma}″ per image); \
-with a loose prior hold {} (--fix {}), as φ and ω are held by default",
+attitude term also estimates, and its prior ({sigma}″ per image) leaves the attitudes in effect \
+free: {pronoun} hardly measured; hold {} (--fix {}), as φ and ω are held by default",
                     twins.join(", "),
                     if twins.len() == 1 { "it" } else { "them" },
                     twins.join(",")
