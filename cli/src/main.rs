@@ -19,7 +19,7 @@ mod track;
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -81,7 +81,10 @@ fn main() -> ExitCode {
             eprintln!("navcal: internal error (please report): {info}");
         }
     }));
-    let cli = Cli::parse();
+    let cli = negatives_are_values(Cli::command())
+        .try_get_matches()
+        .and_then(|m| Cli::from_arg_matches(&m))
+        .unwrap_or_else(|e| parse_error(e));
     progress::set_quiet(cli.quiet);
     let result = match cli.command {
         Command::Calibrate(a) => calibrate::calibrate(*a),
@@ -103,10 +106,63 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("navcal: error: {e:#}");
+            eprintln!("navcal: error: {}", paragraph(&e));
             ExitCode::from(exit_status(&e))
         }
     }
+}
+
+/// Every flag that takes a value takes a negative number too (`--threads -1`,
+/// `--saturation -5`), so the value reaches the flag's range check instead of being read as
+/// an unknown flag (docs/spec.md §9).
+fn negatives_are_values(cmd: clap::Command) -> clap::Command {
+    cmd.mut_args(|a| {
+        if a.get_action().takes_values() {
+            a.allow_negative_numbers(true)
+        } else {
+            a
+        }
+    })
+    .mut_subcommands(negatives_are_values)
+}
+
+/// A parse error. A negative whole number given to a flag that counts (`--min-area -1`,
+/// `--degree -2`) is a value out of range, said in words with status 1 (docs/spec.md §9,
+/// §10); every other one is the parser's own, status 2.
+fn parse_error(e: clap::Error) -> ! {
+    use clap::error::{ContextKind, ContextValue, ErrorKind};
+    if e.kind() == ErrorKind::ValueValidation {
+        if let (Some(ContextValue::String(arg)), Some(ContextValue::String(value))) = (
+            e.get(ContextKind::InvalidArg),
+            e.get(ContextKind::InvalidValue),
+        ) {
+            let text = e.to_string();
+            let unsigned = text.contains("invalid digit") || text.contains("is not in 0..=");
+            if unsigned && value.parse::<i64>().is_ok_and(|v| v < 0) {
+                let flag = arg.split_whitespace().next().unwrap_or(arg);
+                eprintln!("navcal: error: {flag} {value}: must be a whole number, 0 or more");
+                std::process::exit(1);
+            }
+        }
+    }
+    e.exit()
+}
+
+/// The error and its causes as one paragraph, `a: b: c`. A message that already ends with
+/// its cause's text (a library error quoting its `source`) does not repeat it.
+fn paragraph(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.ends_with(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
 }
 
 /// The exit status of an error (docs/spec.md §10): 3 a solve stopped at its iteration cap,
