@@ -1,0 +1,442 @@
+//! The C ABI of the core (`include/navcal_onboard.h`, docs/onboard.md "C API"): the caller
+//! owns the state's memory (a buffer of [`navcal_onboard_state_size`] bytes, 8-aligned, e.g.
+//! a static array), chooses the configuration (degree 1..=5, 0..=2 orbit harmonics) at
+//! `init`, and drives the passes. Every function checks its pointers and the state's tag
+//! and returns a status; none can unwind or abort.
+
+use core::ffi::c_void;
+use core::mem::{align_of, size_of};
+
+use crate::engine::{Calibrator, Config, StageHealth, Star, Step};
+use crate::status::Status;
+
+/// Marks an initialised state ("navcalOB").
+const MAGIC: u64 = 0x6e61_7663_616c_4f42;
+
+/// The most polynomial terms per axis (degree 5) and harmonic coefficients (2 per angle).
+pub const MAX_TERMS: usize = 21;
+pub const MAX_ORBIT: usize = 12;
+
+/// What [`navcal_onboard_result`] writes (C: `navcal_onboard_result`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NavcalResult {
+    pub degree: u32,
+    pub harmonics: u32,
+    /// Terms per axis: the first `terms` entries of `ax`, `ay` are meaningful.
+    pub terms: u32,
+    /// 1 while a pass or stage is still to run, 0 when the calibration has finished.
+    pub running: u32,
+    /// Pitch, roll, yaw, rad (ADCS → camera `M = Ry(p)·Rx(r)·Rz(y)ᵀ`).
+    pub mounting_rad: [f64; 3],
+    /// Harmonic coefficients, rad: `pitch.cos1, pitch.sin1, [pitch.cos2, pitch.sin2,] roll…`.
+    pub orbit_rad: [f64; MAX_ORBIT],
+    /// Polynomial coefficients on the scaled coordinates, rad.
+    pub ax: [f64; MAX_TERMS],
+    pub ay: [f64; MAX_TERMS],
+}
+
+/// The state buffer: the tag, then the configuration's calibrator.
+#[repr(C)]
+struct Slot<C> {
+    magic: u64,
+    degree: u32,
+    harmonics: u32,
+    cal: C,
+}
+
+/// The head every slot starts with (read before the configuration is known).
+#[repr(C)]
+struct Head {
+    magic: u64,
+    degree: u32,
+    harmonics: u32,
+}
+
+/// The calls a configuration answers, monomorphised per configuration.
+trait Engine {
+    fn begin_pass(&mut self) -> Status;
+    fn add_star(&mut self, s: &Star) -> Status;
+    fn end_pass(&mut self) -> Status;
+    fn result(&self, degree: u32, harmonics: u32) -> NavcalResult;
+    fn health(&self, step: Step) -> StageHealth;
+}
+
+impl<const NT: usize, const N2: usize, const NE: usize> Engine for Calibrator<NT, N2, NE> {
+    fn begin_pass(&mut self) -> Status {
+        Calibrator::begin_pass(self)
+    }
+    fn add_star(&mut self, s: &Star) -> Status {
+        Calibrator::add_star(self, s)
+    }
+    fn end_pass(&mut self) -> Status {
+        Calibrator::end_pass(self)
+    }
+    fn result(&self, degree: u32, harmonics: u32) -> NavcalResult {
+        let mut out = NavcalResult {
+            degree,
+            harmonics,
+            terms: NT as u32,
+            running: u32::from(self.step().is_some()),
+            mounting_rad: [0.0; 3],
+            orbit_rad: [0.0; MAX_ORBIT],
+            ax: [0.0; MAX_TERMS],
+            ay: [0.0; MAX_TERMS],
+        };
+        let ext = self.external();
+        for (dst, v) in out.mounting_rad.iter_mut().zip(ext.iter()) {
+            *dst = *v;
+        }
+        for (dst, v) in out.orbit_rad.iter_mut().zip(ext.iter().skip(3)) {
+            *dst = *v;
+        }
+        let (ax, ay) = self.coefficients();
+        for (dst, v) in out.ax.iter_mut().zip(ax.iter()) {
+            *dst = *v;
+        }
+        for (dst, v) in out.ay.iter_mut().zip(ay.iter()) {
+            *dst = *v;
+        }
+        out
+    }
+    fn health(&self, step: Step) -> StageHealth {
+        *Calibrator::health(self, step)
+    }
+}
+
+/// Calls `$body` with `$t` the calibrator type of `(degree, harmonics)`, or evaluates
+/// `$none` for an unsupported pair.
+macro_rules! with_config {
+    ($degree:expr, $harmonics:expr, $t:ident => $body:expr, $none:expr) => {
+        match ($degree, $harmonics) {
+            (1, 0) => {
+                type $t = Calibrator<3, 6, 3>;
+                $body
+            }
+            (2, 0) => {
+                type $t = Calibrator<6, 12, 3>;
+                $body
+            }
+            (3, 0) => {
+                type $t = Calibrator<10, 20, 3>;
+                $body
+            }
+            (4, 0) => {
+                type $t = Calibrator<15, 30, 3>;
+                $body
+            }
+            (5, 0) => {
+                type $t = Calibrator<21, 42, 3>;
+                $body
+            }
+            (1, 1) => {
+                type $t = Calibrator<3, 6, 9>;
+                $body
+            }
+            (2, 1) => {
+                type $t = Calibrator<6, 12, 9>;
+                $body
+            }
+            (3, 1) => {
+                type $t = Calibrator<10, 20, 9>;
+                $body
+            }
+            (4, 1) => {
+                type $t = Calibrator<15, 30, 9>;
+                $body
+            }
+            (5, 1) => {
+                type $t = Calibrator<21, 42, 9>;
+                $body
+            }
+            (1, 2) => {
+                type $t = Calibrator<3, 6, 15>;
+                $body
+            }
+            (2, 2) => {
+                type $t = Calibrator<6, 12, 15>;
+                $body
+            }
+            (3, 2) => {
+                type $t = Calibrator<10, 20, 15>;
+                $body
+            }
+            (4, 2) => {
+                type $t = Calibrator<15, 30, 15>;
+                $body
+            }
+            (5, 2) => {
+                type $t = Calibrator<21, 42, 15>;
+                $body
+            }
+            _ => $none,
+        }
+    };
+}
+
+/// Bytes of the state of `(degree, harmonics)`, 0 for an unsupported pair.
+#[no_mangle]
+pub extern "C" fn navcal_onboard_state_size(degree: u32, harmonics: u32) -> usize {
+    with_config!(degree, harmonics, T => size_of::<Slot<T>>(), 0)
+}
+
+/// The checked head of an initialised state buffer.
+///
+/// # Safety
+/// `state` is null or points to at least `size_of::<Head>()` readable bytes.
+unsafe fn head(state: *const c_void) -> Result<(u32, u32), Status> {
+    if state.is_null() {
+        return Err(Status::NullPointer);
+    }
+    if !(state as usize).is_multiple_of(align_of::<u64>()) {
+        return Err(Status::BadAlignment);
+    }
+    // SAFETY: non-null and aligned; the caller gives a buffer at least a head long.
+    let h = unsafe { &*(state as *const Head) };
+    if h.magic != MAGIC {
+        return Err(Status::BadState);
+    }
+    Ok((h.degree, h.harmonics))
+}
+
+/// Runs `f` on the calibrator of an initialised state.
+///
+/// # Safety
+/// `state` is null or a buffer [`navcal_onboard_init`] initialised and nothing else aliases.
+unsafe fn with_engine(state: *mut c_void, f: impl FnOnce(&mut dyn Engine) -> Status) -> Status {
+    // SAFETY: forwarded from the caller.
+    let (degree, harmonics) = match unsafe { head(state) } {
+        Ok(dh) => dh,
+        Err(s) => return s,
+    };
+    with_config!(
+        degree,
+        harmonics,
+        T => {
+            // SAFETY: the tag says `init` wrote a `Slot<T>` here.
+            let slot = unsafe { &mut *(state as *mut Slot<T>) };
+            f(&mut slot.cal)
+        },
+        Status::BadState
+    )
+}
+
+/// Initialise `state` (`size` bytes, 8-aligned) for a calibration of a polynomial of
+/// `degree` with `harmonics` orbit harmonics of the mounting, from the start `mounting_rad`
+/// (3), `ax`, `ay` (`(degree+1)(degree+2)/2` each) and `orbit_rad` (`6·harmonics`; may be
+/// null when 0).
+///
+/// # Safety
+/// Each pointer is null or valid for the reads (and `state` for `size` bytes of writes).
+#[no_mangle]
+pub unsafe extern "C" fn navcal_onboard_init(
+    state: *mut c_void,
+    size: usize,
+    cfg: *const Config,
+    degree: u32,
+    harmonics: u32,
+    mounting_rad: *const f64,
+    ax: *const f64,
+    ay: *const f64,
+    orbit_rad: *const f64,
+) -> i32 {
+    if state.is_null() || cfg.is_null() || mounting_rad.is_null() || ax.is_null() || ay.is_null() {
+        return Status::NullPointer as i32;
+    }
+    if !(state as usize).is_multiple_of(align_of::<u64>()) {
+        return Status::BadAlignment as i32;
+    }
+    let status = with_config!(
+        degree,
+        harmonics,
+        T => {
+            if size < size_of::<Slot<T>>() {
+                Status::BufferTooSmall
+            } else {
+                // SAFETY: the pointers are non-null and valid for these reads (the caller).
+                unsafe { init_slot::<T>(state, cfg, degree, harmonics, mounting_rad, ax, ay, orbit_rad) }
+            }
+        },
+        Status::BadConfig
+    );
+    status as i32
+}
+
+/// A configuration's constructor, as [`navcal_onboard_init`] calls it.
+trait FromStart: Sized {
+    fn from_start(
+        cfg: Config,
+        m: [f64; 3],
+        ax: &[f64],
+        ay: &[f64],
+        orbit: &[f64],
+    ) -> Result<Self, Status>;
+    fn terms() -> usize;
+    fn orbit_len() -> usize;
+}
+
+impl<const NT: usize, const N2: usize, const NE: usize> FromStart for Calibrator<NT, N2, NE> {
+    fn from_start(
+        cfg: Config,
+        m: [f64; 3],
+        ax: &[f64],
+        ay: &[f64],
+        orbit: &[f64],
+    ) -> Result<Self, Status> {
+        let mut a = [0.0; NT];
+        let mut b = [0.0; NT];
+        for (d, v) in a.iter_mut().zip(ax.iter()) {
+            *d = *v;
+        }
+        for (d, v) in b.iter_mut().zip(ay.iter()) {
+            *d = *v;
+        }
+        Calibrator::new(cfg, m, a, b, orbit)
+    }
+    fn terms() -> usize {
+        NT
+    }
+    fn orbit_len() -> usize {
+        NE.saturating_sub(3)
+    }
+}
+
+/// # Safety
+/// As [`navcal_onboard_init`], with the pointers checked non-null and `state` big enough.
+#[allow(clippy::too_many_arguments)]
+unsafe fn init_slot<T: FromStart>(
+    state: *mut c_void,
+    cfg: *const Config,
+    degree: u32,
+    harmonics: u32,
+    mounting_rad: *const f64,
+    ax: *const f64,
+    ay: *const f64,
+    orbit_rad: *const f64,
+) -> Status {
+    let n = T::terms();
+    let no = T::orbit_len();
+    if no > 0 && orbit_rad.is_null() {
+        return Status::NullPointer;
+    }
+    // SAFETY: non-null, and the caller gives arrays of these lengths.
+    let (cfg, m, ax, ay) = unsafe {
+        (
+            *cfg,
+            core::slice::from_raw_parts(mounting_rad, 3),
+            core::slice::from_raw_parts(ax, n),
+            core::slice::from_raw_parts(ay, n),
+        )
+    };
+    let orbit: &[f64] = if no == 0 {
+        &[]
+    } else {
+        // SAFETY: non-null (checked), `no` entries (the caller).
+        unsafe { core::slice::from_raw_parts(orbit_rad, no) }
+    };
+    let mounting = [
+        m.first().copied().unwrap_or(f64::NAN),
+        m.get(1).copied().unwrap_or(f64::NAN),
+        m.get(2).copied().unwrap_or(f64::NAN),
+    ];
+    match T::from_start(cfg, mounting, ax, ay, orbit) {
+        Ok(cal) => {
+            let slot = Slot {
+                magic: MAGIC,
+                degree,
+                harmonics,
+                cal,
+            };
+            // SAFETY: aligned and big enough for a `Slot<T>` (checked by the caller).
+            unsafe { core::ptr::write(state as *mut Slot<T>, slot) };
+            Status::Ok
+        }
+        Err(s) => s,
+    }
+}
+
+/// Start a pass over the stored stars.
+///
+/// # Safety
+/// `state` is null or a state [`navcal_onboard_init`] initialised.
+#[no_mangle]
+pub unsafe extern "C" fn navcal_onboard_begin_pass(state: *mut c_void) -> i32 {
+    // SAFETY: forwarded from the caller.
+    unsafe { with_engine(state, |e| e.begin_pass()) as i32 }
+}
+
+/// Fold one star into the pass under way.
+///
+/// # Safety
+/// `state` as [`navcal_onboard_begin_pass`]; `star` null or valid for a read.
+#[no_mangle]
+pub unsafe extern "C" fn navcal_onboard_add_star(state: *mut c_void, star: *const Star) -> i32 {
+    if star.is_null() {
+        return Status::NullPointer as i32;
+    }
+    // SAFETY: non-null, valid for a read (the caller).
+    let star = unsafe { *star };
+    // SAFETY: forwarded from the caller.
+    unsafe { with_engine(state, |e| e.add_star(&star)) as i32 }
+}
+
+/// End the pass: `NAVCAL_ONBOARD_CONTINUE` (replay the stars again), `NAVCAL_ONBOARD_DONE`,
+/// or a failure.
+///
+/// # Safety
+/// As [`navcal_onboard_begin_pass`].
+#[no_mangle]
+pub unsafe extern "C" fn navcal_onboard_end_pass(state: *mut c_void) -> i32 {
+    // SAFETY: forwarded from the caller.
+    unsafe { with_engine(state, |e| e.end_pass()) as i32 }
+}
+
+/// The current iterate (the result once `end_pass` said done).
+///
+/// # Safety
+/// `state` as [`navcal_onboard_begin_pass`]; `out` null or valid for a write.
+#[no_mangle]
+pub unsafe extern "C" fn navcal_onboard_result(state: *mut c_void, out: *mut NavcalResult) -> i32 {
+    if out.is_null() {
+        return Status::NullPointer as i32;
+    }
+    // SAFETY: forwarded from the caller.
+    let (degree, harmonics) = match unsafe { head(state) } {
+        Ok(dh) => dh,
+        Err(s) => return s as i32,
+    };
+    // SAFETY: forwarded from the caller; `out` is non-null and writable.
+    unsafe {
+        with_engine(state, |e| {
+            *out = e.result(degree, harmonics);
+            Status::Ok
+        }) as i32
+    }
+}
+
+/// The health of stage 0 (external) or 1 (internal).
+///
+/// # Safety
+/// `state` as [`navcal_onboard_begin_pass`]; `out` null or valid for a write.
+#[no_mangle]
+pub unsafe extern "C" fn navcal_onboard_health(
+    state: *mut c_void,
+    stage: u32,
+    out: *mut StageHealth,
+) -> i32 {
+    if out.is_null() {
+        return Status::NullPointer as i32;
+    }
+    let step = match stage {
+        0 => Step::External,
+        1 => Step::Internal,
+        _ => return Status::BadConfig as i32,
+    };
+    // SAFETY: forwarded from the caller; `out` is non-null and writable.
+    unsafe {
+        with_engine(state, |e| {
+            *out = e.health(step);
+            Status::Ok
+        }) as i32
+    }
+}
