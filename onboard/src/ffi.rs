@@ -440,3 +440,185 @@ pub unsafe extern "C" fn navcal_onboard_health(
         }) as i32
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const HEADER: &str = include_str!("../include/navcal_onboard.h");
+
+    /// `#define NAME VALUE` of the header, the value without its `u` suffix or parentheses.
+    fn define(name: &str) -> Option<i64> {
+        HEADER.lines().find_map(|l| {
+            let mut it = l.split_whitespace();
+            (it.next() == Some("#define") && it.next() == Some(name)).then(|| {
+                let v = it.next().unwrap().trim_matches(|c| c == '(' || c == ')');
+                v.trim_end_matches('u').parse().unwrap()
+            })
+        })
+    }
+
+    #[test]
+    fn the_header_states_the_statuses_stages_and_sizes_of_the_library() {
+        let statuses = [
+            ("OK", Status::Ok),
+            ("CONTINUE", Status::Continue),
+            ("DONE", Status::Done),
+            ("NULL_POINTER", Status::NullPointer),
+            ("BAD_ALIGNMENT", Status::BadAlignment),
+            ("BUFFER_TOO_SMALL", Status::BufferTooSmall),
+            ("BAD_CONFIG", Status::BadConfig),
+            ("BAD_STATE", Status::BadState),
+            ("BAD_STAR", Status::BadStar),
+            ("BEHIND_CAMERA", Status::BehindCamera),
+            ("TOO_FEW_STARS", Status::TooFewStars),
+            ("SINGULAR", Status::Singular),
+            ("NOT_FINITE", Status::NotFinite),
+            ("REJECTED", Status::Rejected),
+        ];
+        for (name, s) in statuses {
+            assert_eq!(
+                define(&format!("NAVCAL_ONBOARD_{name}")),
+                Some(s as i64),
+                "{name}"
+            );
+        }
+        use crate::engine::*;
+        for (name, v) in [
+            ("STAGES_EXTERNAL", STAGES_EXTERNAL),
+            ("STAGES_INTERNAL", STAGES_INTERNAL),
+            ("STAGES_STEPWISE", STAGES_STEPWISE),
+            ("STAGE_NOT_RUN", STAGE_NOT_RUN),
+            ("STAGE_RUNNING", STAGE_RUNNING),
+            ("STAGE_CONVERGED_STEP", STAGE_CONVERGED_STEP),
+            ("STAGE_CONVERGED_STALL", STAGE_CONVERGED_STALL),
+            ("STAGE_ITERATION_CAP", STAGE_ITERATION_CAP),
+            ("STAGE_FAILED", STAGE_FAILED),
+        ] {
+            assert_eq!(
+                define(&format!("NAVCAL_ONBOARD_{name}")),
+                Some(i64::from(v)),
+                "{name}"
+            );
+        }
+        assert_eq!(
+            define("NAVCAL_ONBOARD_MAX_ITERATIONS"),
+            Some(MAX_ITERATIONS as i64)
+        );
+        assert_eq!(define("NAVCAL_ONBOARD_MAX_TERMS"), Some(MAX_TERMS as i64));
+        assert_eq!(define("NAVCAL_ONBOARD_MAX_ORBIT"), Some(MAX_ORBIT as i64));
+        for d in 1..=5u32 {
+            let want = navcal_onboard_state_size(d, 0) as i64;
+            assert_eq!(
+                define(&format!("NAVCAL_ONBOARD_STATE_BYTES_D{d}")),
+                Some(want),
+                "D{d}"
+            );
+        }
+        // Every exported function is declared, with the parameter count of the Rust side.
+        for (f, params) in [
+            ("navcal_onboard_state_size(", 2),
+            ("navcal_onboard_init(", 9),
+            ("navcal_onboard_begin_pass(", 1),
+            ("navcal_onboard_add_star(", 2),
+            ("navcal_onboard_end_pass(", 1),
+            ("navcal_onboard_result(", 2),
+            ("navcal_onboard_health(", 3),
+        ] {
+            let at = HEADER.find(f).unwrap_or_else(|| panic!("{f} not declared"));
+            let decl = &HEADER[at..at + HEADER[at..].find(')').unwrap()];
+            assert_eq!(decl.matches(',').count() + 1, params, "{decl}");
+        }
+    }
+
+    /// The state per configuration (docs/onboard.md quotes this table); the paper's
+    /// stepwise cubic with the attitude term fits in 16 KiB.
+    #[test]
+    fn state_sizes_per_configuration() {
+        println!("| degree | harmonics | state bytes |");
+        for h in 0..=2u32 {
+            for d in 1..=5u32 {
+                println!("| {d} | {h} | {} |", navcal_onboard_state_size(d, h));
+            }
+        }
+        assert!(navcal_onboard_state_size(3, 0) <= 16 * 1024);
+        assert_eq!(navcal_onboard_state_size(6, 0), 0);
+        assert_eq!(navcal_onboard_state_size(3, 3), 0);
+        assert_eq!(
+            navcal_onboard_state_size(3, 0),
+            size_of::<crate::engine::Degree3>() + 16
+        );
+    }
+
+    #[test]
+    fn bad_pointers_and_buffers_are_statuses() {
+        let cfg = Config::paper(1024, 1024);
+        let m = [0.5, 0.3, 0.2];
+        let a = [0.0; 10];
+        let mut buf = vec![0u64; 4096];
+        let p = buf.as_mut_ptr() as *mut c_void;
+        unsafe {
+            let init = |state: *mut c_void, size: usize, degree: u32| {
+                navcal_onboard_init(
+                    state,
+                    size,
+                    &cfg,
+                    degree,
+                    0,
+                    m.as_ptr(),
+                    a.as_ptr(),
+                    a.as_ptr(),
+                    core::ptr::null(),
+                )
+            };
+            assert_eq!(
+                init(core::ptr::null_mut(), 1 << 15, 3),
+                Status::NullPointer as i32
+            );
+            assert_eq!(init(p, 16, 3), Status::BufferTooSmall as i32);
+            assert_eq!(
+                init((p as *mut u8).add(1) as *mut c_void, 1 << 15, 3),
+                Status::BadAlignment as i32
+            );
+            assert_eq!(init(p, 1 << 15, 7), Status::BadConfig as i32);
+            // Not initialised: every call refuses the state.
+            assert_eq!(navcal_onboard_begin_pass(p), Status::BadState as i32);
+            assert_eq!(init(p, 1 << 15, 3), Status::Ok as i32);
+            let star = Star {
+                image: 0,
+                q: [1.0, 0.0, 0.0, 0.0],
+                v: [0.0, 0.0, 1.0],
+                s: 1.0,
+                l: 1.0,
+                t: 0.0,
+            };
+            assert_eq!(navcal_onboard_add_star(p, &star), Status::BadState as i32);
+            assert_eq!(navcal_onboard_end_pass(p), Status::BadState as i32);
+            assert_eq!(navcal_onboard_begin_pass(p), Status::Ok as i32);
+            assert_eq!(navcal_onboard_begin_pass(p), Status::BadState as i32);
+            assert_eq!(
+                navcal_onboard_add_star(p, core::ptr::null()),
+                Status::NullPointer as i32
+            );
+            let bad = Star {
+                s: f64::NAN,
+                ..star
+            };
+            assert_eq!(navcal_onboard_add_star(p, &bad), Status::BadStar as i32);
+            let mut h = core::mem::zeroed::<StageHealth>();
+            assert_eq!(navcal_onboard_health(p, 0, &mut h), Status::Ok as i32);
+            assert_eq!(h.stars_skipped, 1);
+            assert_eq!(
+                navcal_onboard_health(p, 2, &mut h),
+                Status::BadConfig as i32
+            );
+            // Too few stars for three angles: a failure status, and the state stays usable.
+            assert_eq!(navcal_onboard_end_pass(p), Status::TooFewStars as i32);
+            assert_eq!(navcal_onboard_begin_pass(p), Status::BadState as i32);
+            let mut r = core::mem::zeroed::<NavcalResult>();
+            assert_eq!(navcal_onboard_result(p, &mut r), Status::Ok as i32);
+            assert_eq!((r.degree, r.terms, r.running), (3, 10, 0));
+            assert_eq!(r.mounting_rad, m);
+        }
+    }
+}

@@ -25,8 +25,15 @@
     )
 )]
 
+#[cfg(feature = "host")]
+extern crate std;
+
 pub mod engine;
 pub mod ffi;
+/// Ground code (never in the staticlib): std, and indexing into host vectors.
+#[cfg(feature = "host")]
+#[allow(clippy::indexing_slicing)]
+pub mod host;
 pub mod linalg;
 pub mod polynomial;
 pub mod rotation;

@@ -231,9 +231,9 @@ mod tests {
         let m = [[4.0, 1.0, 0.5], [0.0, 3.0, 0.2], [0.0, 0.0, 2.0]];
         let rhs = [1.0, 2.0, 3.0];
         let (x, c) = scaled_solve(&m, &rhs).unwrap();
-        for i in 0..3 {
-            let ax: f64 = (0..3).map(|j| sym(&m, i, j) * x[j]).sum();
-            assert!((ax - rhs[i]).abs() < 1e-14, "{i}: {ax}");
+        for (i, r) in rhs.iter().enumerate() {
+            let ax: f64 = x.iter().enumerate().map(|(j, xj)| sym(&m, i, j) * xj).sum();
+            assert!((ax - r).abs() < 1e-14, "{i}: {ax}");
         }
         assert_eq!(c.rank, 3);
         assert!(c.pivot_ratio >= 1.0 && c.pivot_ratio < 10.0);
