@@ -136,6 +136,11 @@ pub struct CalibrateArgs {
     /// and counted in the JSON (`input.skipped_rows`, docs/spec.md §8.4).
     #[arg(long)]
     pub skip_bad_rows: bool,
+    /// host (navcal's estimator) | onboard (the no_std flight core of docs/onboard.md: the
+    /// stepwise, internal-only or external-only scheme, the polynomial model, Gauss-Newton,
+    /// optionally --attitude-sigma-arcsec; any other option is an error naming it).
+    #[arg(long, default_value = "host", value_parser = ["host", "onboard"])]
+    pub engine: String,
 }
 
 /// A solve that stopped at its iteration cap (exit status 3, docs/spec.md §10).
@@ -225,6 +230,10 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     let prepared = request.prepare(&camera, from.as_ref().map(|(p, c)| (*p, c)))?;
     let (degree, robust_k) = (prepared.degree, prepared.robust_k);
     let cfg = &prepared.cfg;
+    if a.engine == "onboard" {
+        onboard_flags(&a)?;
+        navcal_onboard::host::plan(prepared.start.as_ref(), cfg)?;
+    }
     let mut file = ObservationInput::open(&obs, camera.detector)?
         .with_bad_rows(bad_rows_policy(a.skip_bad_rows));
     let stats = file.scan(!a.no_spill, a.scratch_dir.as_deref())?;
@@ -265,6 +274,15 @@ grouped by image through the scratch file for the per-image attitude term",
         None => None,
     };
     let run = match &a.checkpoint {
+        None if a.engine == "onboard" => {
+            let mut file = file;
+            navcal_onboard::host::calibrate(
+                &prepared.mounting0,
+                prepared.start.as_ref(),
+                &mut file,
+                cfg,
+            )
+        }
         None => prepared.run(file, None, &mut |_| Ok(()), attitudes),
         Some(dir) => {
             let mut fp = Fingerprint::new();
@@ -375,6 +393,21 @@ grouped by image through the scratch file for the per-image attitude term",
             stats.rows,
             a.out.display()
         );
+    }
+    Ok(())
+}
+
+/// The flags `--engine onboard` cannot honour (the core keeps no checkpoint, does not
+/// recover attitudes, folds on one thread).
+fn onboard_flags(a: &CalibrateArgs) -> Result<()> {
+    for (given, flag) in [
+        (a.checkpoint.is_some(), "--checkpoint"),
+        (a.attitude_out.is_some(), "--attitude-out"),
+        (a.threads > 1, "--threads above 1"),
+    ] {
+        if given {
+            bail!("--engine onboard does not support {flag} (docs/onboard.md); use --engine host");
+        }
     }
     Ok(())
 }

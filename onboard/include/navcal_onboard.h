@@ -128,9 +128,9 @@ int32_t navcal_onboard_add_star(void *state, const navcal_onboard_star *star);
 
 int32_t navcal_onboard_end_pass(void *state);
 
-int32_t navcal_onboard_result(void *state, navcal_onboard_result *out);
+int32_t navcal_onboard_get_result(void *state, navcal_onboard_result *out);
 
-int32_t navcal_onboard_health(void *state, uint32_t stage, navcal_onboard_health *out);
+int32_t navcal_onboard_get_health(void *state, uint32_t stage, navcal_onboard_health *out);
 
 #ifdef __cplusplus
 }

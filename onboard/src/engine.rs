@@ -270,6 +270,8 @@ struct Frame {
     da: [Mat3; 3],
     /// Basis values of the harmonics at the image's time: cos 1θ, sin 1θ, cos 2θ, sin 2θ.
     basis: [f64; 2 * MAX_HARMONICS],
+    /// The angles `m` and `d` are of.
+    mounting_at: Option<[f64; 3]>,
 }
 
 /// The calibration state: `NT` polynomial terms per axis, `N2 = 2·NT` internal parameters,
@@ -398,6 +400,7 @@ impl<const NT: usize, const N2: usize, const NE: usize> Calibrator<NT, N2, NE> {
                 ma: [[0.0; 3]; 3],
                 da: [[[0.0; 3]; 3]; 3],
                 basis: [0.0; 2 * MAX_HARMONICS],
+                mounting_at: None,
             },
             health: Health {
                 external: StageHealth::NEW,
@@ -539,12 +542,20 @@ impl<const NT: usize, const N2: usize, const NE: usize> Calibrator<NT, N2, NE> {
                 }
             }
         }
-        let (m, d) = mounting(&eff);
+        // Constant angles: the pass's mounting (six sines and cosines once per pass, not
+        // per image).
+        if Self::HARMONICS > 0 || self.frame.mounting_at != Some(eff) {
+            (self.frame.m, self.frame.d) = mounting(&eff);
+            self.frame.mounting_at = Some(eff);
+        }
         self.frame.a = a;
-        self.frame.m = m;
-        self.frame.d = d;
-        self.frame.ma = mul(&m, &a);
-        self.frame.da = d.map(|dc| mul(&dc, &a));
+        if !self.general() {
+            self.frame.ma = mul(&self.frame.m, &a);
+            if self.step == Some(Step::External) {
+                let d = self.frame.d;
+                self.frame.da = d.map(|dc| mul(&dc, &a));
+            }
+        }
         self.frame.key = key;
         Ok(())
     }

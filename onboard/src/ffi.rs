@@ -17,7 +17,7 @@ const MAGIC: u64 = 0x6e61_7663_616c_4f42;
 pub const MAX_TERMS: usize = 21;
 pub const MAX_ORBIT: usize = 12;
 
-/// What [`navcal_onboard_result`] writes (C: `navcal_onboard_result`).
+/// What [`navcal_onboard_get_result`] writes (C: `navcal_onboard_result`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NavcalResult {
@@ -396,7 +396,10 @@ pub unsafe extern "C" fn navcal_onboard_end_pass(state: *mut c_void) -> i32 {
 /// # Safety
 /// `state` as [`navcal_onboard_begin_pass`]; `out` null or valid for a write.
 #[no_mangle]
-pub unsafe extern "C" fn navcal_onboard_result(state: *mut c_void, out: *mut NavcalResult) -> i32 {
+pub unsafe extern "C" fn navcal_onboard_get_result(
+    state: *mut c_void,
+    out: *mut NavcalResult,
+) -> i32 {
     if out.is_null() {
         return Status::NullPointer as i32;
     }
@@ -419,7 +422,7 @@ pub unsafe extern "C" fn navcal_onboard_result(state: *mut c_void, out: *mut Nav
 /// # Safety
 /// `state` as [`navcal_onboard_begin_pass`]; `out` null or valid for a write.
 #[no_mangle]
-pub unsafe extern "C" fn navcal_onboard_health(
+pub unsafe extern "C" fn navcal_onboard_get_health(
     state: *mut c_void,
     stage: u32,
     out: *mut StageHealth,
@@ -522,8 +525,8 @@ mod tests {
             ("navcal_onboard_begin_pass(", 1),
             ("navcal_onboard_add_star(", 2),
             ("navcal_onboard_end_pass(", 1),
-            ("navcal_onboard_result(", 2),
-            ("navcal_onboard_health(", 3),
+            ("navcal_onboard_get_result(", 2),
+            ("navcal_onboard_get_health(", 3),
         ] {
             let at = HEADER.find(f).unwrap_or_else(|| panic!("{f} not declared"));
             let decl = &HEADER[at..at + HEADER[at..].find(')').unwrap()];
@@ -606,17 +609,17 @@ mod tests {
             };
             assert_eq!(navcal_onboard_add_star(p, &bad), Status::BadStar as i32);
             let mut h = core::mem::zeroed::<StageHealth>();
-            assert_eq!(navcal_onboard_health(p, 0, &mut h), Status::Ok as i32);
+            assert_eq!(navcal_onboard_get_health(p, 0, &mut h), Status::Ok as i32);
             assert_eq!(h.stars_skipped, 1);
             assert_eq!(
-                navcal_onboard_health(p, 2, &mut h),
+                navcal_onboard_get_health(p, 2, &mut h),
                 Status::BadConfig as i32
             );
             // Too few stars for three angles: a failure status, and the state stays usable.
             assert_eq!(navcal_onboard_end_pass(p), Status::TooFewStars as i32);
             assert_eq!(navcal_onboard_begin_pass(p), Status::BadState as i32);
             let mut r = core::mem::zeroed::<NavcalResult>();
-            assert_eq!(navcal_onboard_result(p, &mut r), Status::Ok as i32);
+            assert_eq!(navcal_onboard_get_result(p, &mut r), Status::Ok as i32);
             assert_eq!((r.degree, r.terms, r.running), (3, 10, 0));
             assert_eq!(r.mounting_rad, m);
         }

@@ -456,7 +456,9 @@ fn summarise(
             solver: "gauss-newton".into(),
             termination,
             iterations,
-            passes: h.passes as usize,
+            // The host counts one pass per Gauss-Newton iteration (its linear internal step
+            // answers the second from the first pass); the core counts the passes it read.
+            passes: h.iterations as usize,
             x: x.clone(),
             free: free_params.iter().map(|p| p.name.clone()).collect(),
             initial_cost: h.initial_cost,
