@@ -52,6 +52,9 @@ cargo test --workspace --test examples -- --ignored
 # Lost in space: 10 000 projected fields of 5–20° (~1 min) and the narrow-field
 # solve-rate sweep, on the synthetic catalog.
 cargo test --workspace --test lis -- --ignored
+# The onboard core's staticlib, its `nm -u` symbol check, the C example against the host on
+# the paper's E1/E2/E3, and the internal step's throughput bench (docs/onboard.md).
+bash scripts/onboard-check.sh
 
 if [[ $catalogs == 1 ]]; then
     cargo test "${CATALOG_TESTS[@]}" -- --ignored

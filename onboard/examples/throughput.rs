@@ -52,7 +52,7 @@ fn main() {
     ax[1] = -0.256;
     ay[2] = -0.256;
     let mut best = f64::INFINITY;
-    for _ in 0..15 {
+    for _ in 0..60 {
         let mut cal = Degree3::new(cfg, [0.0; 3], ax, ay, &[]).expect("a valid configuration");
         assert_eq!(cal.begin_pass(), Status::Ok);
         let t0 = Instant::now();

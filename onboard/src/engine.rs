@@ -281,6 +281,8 @@ struct Frame {
 pub struct Calibrator<const NT: usize, const N2: usize, const NE: usize> {
     cfg: Config,
     scaling: Scaling,
+    /// `1/σ_t` (the rows' whitening) and `1/σ_t²` (the block's weight), as the host forms them.
+    weights: [f64; 2],
     ext: [f64; NE],
     coef: [[f64; NT]; 2],
     step: Option<Step>,
@@ -375,6 +377,7 @@ impl<const NT: usize, const N2: usize, const NE: usize> Calibrator<NT, N2, NE> {
         let mut out = Self {
             cfg,
             scaling,
+            weights: [1.0 / cfg.sigma_t, 1.0 / (cfg.sigma_t * cfg.sigma_t)],
             ext,
             coef: [ax, ay],
             step: Some(step),
@@ -570,7 +573,7 @@ impl<const NT: usize, const N2: usize, const NE: usize> Calibrator<NT, N2, NE> {
         }
         self.frame_for(star)?;
         let general = self.general();
-        let iw = 1.0 / self.cfg.sigma_t;
+        let iw = self.weights[0];
         let mono = self.scaling.monomials::<NT>(star.s, star.l);
         let t = [dot(&self.coef[0], &mono), dot(&self.coef[1], &mono)];
         let f = &self.frame;
@@ -713,12 +716,18 @@ impl<const NT: usize, const N2: usize, const NE: usize> Calibrator<NT, N2, NE> {
     /// The shared block of `internal_fast`: residuals about the pass's coefficients,
     /// weight `1/σ²`.
     fn fold_block(&mut self, mono: &[f64; NT], r: [f64; 2]) {
-        let w = 1.0 / (self.cfg.sigma_t * self.cfg.sigma_t);
+        let w = self.weights[1];
         let b = &mut self.block;
+        // Row `a` from column `a` rounded down to even, so the updates are whole pairs
+        // (they vectorise); the entries left of the diagonal are scratch, never read, and
+        // each upper entry is the host's `(w m_a) m_b` sum.
         for (a, (row, ma)) in b.g.iter_mut().zip(mono.iter()).enumerate() {
             let wa = w * ma;
-            for (dst, mb) in row.iter_mut().zip(mono.iter()).skip(a) {
-                *dst += wa * mb;
+            let from = a & !1;
+            if let (Some(dst), Some(src)) = (row.get_mut(from..), mono.get(from..)) {
+                for (d, mb) in dst.iter_mut().zip(src.iter()) {
+                    *d += wa * mb;
+                }
             }
         }
         let mut s = 0.0;

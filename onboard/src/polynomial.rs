@@ -70,9 +70,18 @@ impl Scaling {
     /// The `NT` scaled monomials at pixel `(s, l)`.
     #[inline(always)]
     pub fn monomials<const NT: usize>(&self, s: f64, l: f64) -> [f64; NT] {
-        let pu = powers((s - self.hx) / self.hx);
-        let pv = powers((l - self.hy) / self.hy);
+        let u = (s - self.hx) / self.hx;
+        let v = (l - self.hy) / self.hy;
         let mut out = [0.0; NT];
+        if let Ok(cubic) = <&mut [f64; 10]>::try_from(out.as_mut_slice()) {
+            // The paper's cubic written out (the internal step's hot path); the same
+            // products as the power table gives.
+            let (uu, vv) = (u * u, v * v);
+            *cubic = [1.0, u, v, u * v, uu, vv, uu * v, u * vv, uu * u, vv * v];
+            return out;
+        }
+        let pu = powers(u);
+        let pv = powers(v);
         for (o, &(i, j)) in out.iter_mut().zip(EXPONENTS.iter()) {
             let a = pu.get(i).copied().unwrap_or(f64::NAN);
             let b = pv.get(j).copied().unwrap_or(f64::NAN);
@@ -82,7 +91,7 @@ impl Scaling {
     }
 }
 
-/// `Σ c_k m_k`, summed in term order.
+/// `Σ c_k m_k`, summed in term order (as the host).
 #[inline(always)]
 pub fn dot<const NT: usize>(c: &[f64; NT], m: &[f64; NT]) -> f64 {
     let mut t = 0.0;
