@@ -31,6 +31,7 @@ use crate::progress::Progress;
   navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --attitude-sigma-arcsec 3 --centroid-sigma-px 0.3
   navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --attitude-sigma-arcsec 3 --centroid-sigma-px 0.3 --attitude-out attitude.csv
   navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --centroid-sigma-from-file --centroid-sigma-px 0.3
+  navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --engine onboard
 From star images (docs/spec.md §14.6; after `navcal render adapters/images/configs/render-small.toml --out render/`):
   navcal calibrate --camera render/camera.toml --images render/ --attitude render/attitude.csv --catalog synthetic --out calib.json --model pinhole --scheme external-only
   (writes calib.stars.csv, calib.obs.csv and calib.identify.csv beside calib.json)")]
