@@ -1,11 +1,11 @@
 //! The internal step's throughput on one core (docs/onboard.md "Throughput"): star updates
 //! per second of `add_star` in the degree-3 internal pass (the shared-block fold), on a
-//! synthetic pass of 100 000 stars in 5 000 images, best of several repeats. Exits 1 below
-//! the target of 20 M star updates per second, so scripts/test.sh fails on a regression.
+//! synthetic pass of 100 000 stars in 5 000 images, best of several repeats, timed in the
+//! thread's CPU time (so the other processes of a shared machine do not count; its caches
+//! and hyperthread siblings still do). Exits 1 below the target of 20 M star updates per
+//! second, so scripts/test.sh fails on a regression.
 //!
 //! `cargo run --release -p navcal-onboard --example throughput [-- TARGET_MSTARS_PER_S]`
-
-use std::time::Instant;
 
 use navcal_onboard::{Config, Degree3, Star, Status, STAGES_INTERNAL};
 
@@ -39,6 +39,18 @@ fn stars() -> Vec<Star> {
     out
 }
 
+/// CPU time of the calling thread, s.
+fn thread_cpu_s() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid timespec to write; the clock id is a constant.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
 fn main() {
     let target: f64 = std::env::args()
         .nth(1)
@@ -55,12 +67,12 @@ fn main() {
     for _ in 0..60 {
         let mut cal = Degree3::new(cfg, [0.0; 3], ax, ay, &[]).expect("a valid configuration");
         assert_eq!(cal.begin_pass(), Status::Ok);
-        let t0 = Instant::now();
+        let t0 = thread_cpu_s();
         for s in &stars {
             let st = cal.add_star(std::hint::black_box(s));
             debug_assert_eq!(st, Status::Ok);
         }
-        best = best.min(t0.elapsed().as_secs_f64());
+        best = best.min(thread_cpu_s() - t0);
         assert_eq!(
             cal.health(navcal_onboard::Step::Internal).stars_used,
             stars.len() as u64

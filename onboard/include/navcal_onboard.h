@@ -57,11 +57,11 @@ extern "C" {
 #define NAVCAL_ONBOARD_MAX_ORBIT 12
 
 /* State sizes in bytes per configuration (degree, orbit harmonics). */
-#define NAVCAL_ONBOARD_STATE_BYTES_D1 3816u
-#define NAVCAL_ONBOARD_STATE_BYTES_D2 5232u
-#define NAVCAL_ONBOARD_STATE_BYTES_D3 8240u
-#define NAVCAL_ONBOARD_STATE_BYTES_D4 13800u
-#define NAVCAL_ONBOARD_STATE_BYTES_D5 23112u
+#define NAVCAL_ONBOARD_STATE_BYTES_D1 3864u
+#define NAVCAL_ONBOARD_STATE_BYTES_D2 5280u
+#define NAVCAL_ONBOARD_STATE_BYTES_D3 8288u
+#define NAVCAL_ONBOARD_STATE_BYTES_D4 13848u
+#define NAVCAL_ONBOARD_STATE_BYTES_D5 23160u
 
 typedef struct navcal_onboard_config {
     uint32_t width;           /* detector size, px */

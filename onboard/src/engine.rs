@@ -521,7 +521,9 @@ impl<const NT: usize, const N2: usize, const NE: usize> Calibrator<NT, N2, NE> {
                 0
             },
         ];
-        if key == self.frame.key {
+        let k = &self.frame.key;
+        // Element by element: `==` on the arrays calls `bcmp`, a sixth of a star's time.
+        if key[0] == k[0] && key[1] == k[1] && key[2] == k[2] && key[3] == k[3] && key[4] == k[4] {
             return Ok(());
         }
         let a = attitude(&star.q).ok_or(Status::BadStar)?;
