@@ -72,10 +72,9 @@ static int read_doubles(FILE *f, double *out, size_t n) {
     return 1;
 }
 
-static int read_feed(const char *path, navcal_onboard_config *cfg, uint32_t *degree,
-                     uint32_t *harmonics, double m[3], double ax[NAVCAL_ONBOARD_MAX_TERMS],
-                     double ay[NAVCAL_ONBOARD_MAX_TERMS], double orbit[NAVCAL_ONBOARD_MAX_ORBIT],
+static int read_feed(const char *path, navcal_onboard_config *cfg, navcal_onboard_start *start,
                      size_t *n_stars) {
+    uint32_t *degree = &start->degree, *harmonics = &start->harmonics;
     FILE *f = fopen(path, "r");
     char magic[32];
     unsigned version = 0, n = 0;
@@ -102,8 +101,9 @@ static int read_feed(const char *path, navcal_onboard_config *cfg, uint32_t *deg
     cfg->orbit_t0_s = c[6];
     n = (*degree + 1u) * (*degree + 2u) / 2u;
     if (n > NAVCAL_ONBOARD_MAX_TERMS || 6u * *harmonics > NAVCAL_ONBOARD_MAX_ORBIT ||
-        !read_doubles(f, m, 3) || !read_doubles(f, ax, n) || !read_doubles(f, ay, n) ||
-        !read_doubles(f, orbit, 6u * *harmonics) || fscanf(f, "%31s %u", magic, &n) != 2 ||
+        !read_doubles(f, start->mounting_rad, 3) || !read_doubles(f, start->ax, n) ||
+        !read_doubles(f, start->ay, n) || !read_doubles(f, start->orbit_rad, 6u * *harmonics) ||
+        fscanf(f, "%31s %u", magic, &n) != 2 ||
         strcmp(magic, "stars") != 0 || n > MAX_STARS) {
         fprintf(stderr, "replay: %s: bad start or star count\n", path);
         fclose(f);
@@ -170,30 +170,31 @@ int main(int argc, char **argv) {
     navcal_onboard_config cfg;
     navcal_onboard_result result;
     navcal_onboard_health health;
-    uint32_t degree = 0, harmonics = 0, passes = 0;
-    double m[3], ax[NAVCAL_ONBOARD_MAX_TERMS], ay[NAVCAL_ONBOARD_MAX_TERMS];
-    double orbit[NAVCAL_ONBOARD_MAX_ORBIT];
+    navcal_onboard_start start;
+    uint32_t passes = 0;
     size_t n_stars = 0, need;
     int32_t st;
     if (argc != 2) {
         fprintf(stderr, "usage: replay FEED\n");
         return 2;
     }
-    printf("sizes config %zu star %zu health %zu result %zu\n", sizeof(navcal_onboard_config),
-           sizeof(navcal_onboard_star), sizeof(navcal_onboard_health),
-           sizeof(navcal_onboard_result));
-    if (!read_feed(argv[1], &cfg, &degree, &harmonics, m, ax, ay, orbit, &n_stars)) {
+    printf("sizes config %zu star %zu health %zu result %zu start %zu\n",
+           sizeof(navcal_onboard_config), sizeof(navcal_onboard_star),
+           sizeof(navcal_onboard_health), sizeof(navcal_onboard_result),
+           sizeof(navcal_onboard_start));
+    memset(&start, 0, sizeof start);
+    if (!read_feed(argv[1], &cfg, &start, &n_stars)) {
         return 2;
     }
-    need = navcal_onboard_state_size(degree, harmonics);
+    need = navcal_onboard_state_size(start.degree, start.harmonics);
     printf("state %zu\n", need);
     if (need == 0 || need > sizeof state) {
         fprintf(stderr, "replay: degree %" PRIu32 " with %" PRIu32 " harmonics: no state\n",
-                degree, harmonics);
+                start.degree, start.harmonics);
         return 2;
     }
     (void)paint();
-    st = navcal_onboard_init(state, sizeof state, &cfg, degree, harmonics, m, ax, ay, orbit);
+    st = navcal_onboard_init(state, sizeof state, &cfg, &start);
     note(CALL_INIT, probe());
     if (st != NAVCAL_ONBOARD_OK) {
         fprintf(stderr, "replay: init: status %" PRId32 "\n", st);

@@ -77,6 +77,15 @@ typedef struct navcal_onboard_config {
     double orbit_t0_s;
 } navcal_onboard_config;
 
+typedef struct navcal_onboard_start {
+    uint32_t degree;          /* polynomial degree 1..5 */
+    uint32_t harmonics;       /* orbit harmonics of the mounting 0..2 */
+    double mounting_rad[3];   /* start pitch, roll, yaw */
+    double orbit_rad[NAVCAL_ONBOARD_MAX_ORBIT]; /* first 6*harmonics read (0 to start) */
+    double ax[NAVCAL_ONBOARD_MAX_TERMS];        /* first (degree+1)(degree+2)/2 read */
+    double ay[NAVCAL_ONBOARD_MAX_TERMS];
+} navcal_onboard_start;
+
 typedef struct navcal_onboard_star {
     uint64_t image;           /* stars of one image are consecutive and share q and t */
     double q[4];              /* reported attitude, scalar first, inertial -> ADCS */
@@ -119,8 +128,7 @@ typedef struct navcal_onboard_result {
 size_t navcal_onboard_state_size(uint32_t degree, uint32_t harmonics);
 
 int32_t navcal_onboard_init(void *state, size_t size, const navcal_onboard_config *cfg,
-                            uint32_t degree, uint32_t harmonics, const double *mounting_rad,
-                            const double *ax, const double *ay, const double *orbit_rad);
+                            const navcal_onboard_start *start);
 
 int32_t navcal_onboard_begin_pass(void *state);
 

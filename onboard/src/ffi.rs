@@ -36,6 +36,20 @@ pub struct NavcalResult {
     pub ay: [f64; MAX_TERMS],
 }
 
+/// Where a calibration starts (C: `navcal_onboard_start`): the configuration's degree and
+/// harmonics, and the start values (the first `terms` of `ax`, `ay` and `6·harmonics` of
+/// `orbit_rad` are read).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NavcalStart {
+    pub degree: u32,
+    pub harmonics: u32,
+    pub mounting_rad: [f64; 3],
+    pub orbit_rad: [f64; MAX_ORBIT],
+    pub ax: [f64; MAX_TERMS],
+    pub ay: [f64; MAX_TERMS],
+}
+
 /// The state buffer: the tag, then the configuration's calibrator.
 #[repr(C)]
 struct Slot<C> {
@@ -221,40 +235,34 @@ unsafe fn with_engine(state: *mut c_void, f: impl FnOnce(&mut dyn Engine) -> Sta
     )
 }
 
-/// Initialise `state` (`size` bytes, 8-aligned) for a calibration of a polynomial of
-/// `degree` with `harmonics` orbit harmonics of the mounting, from the start `mounting_rad`
-/// (3), `ax`, `ay` (`(degree+1)(degree+2)/2` each) and `orbit_rad` (`6·harmonics`; may be
-/// null when 0).
+/// Initialise `state` (`size` bytes, 8-aligned) for the calibration `cfg` from `start`.
 ///
 /// # Safety
-/// Each pointer is null or valid for the reads (and `state` for `size` bytes of writes).
+/// Each pointer is null or valid for its read (and `state` for `size` bytes of writes).
 #[no_mangle]
 pub unsafe extern "C" fn navcal_onboard_init(
     state: *mut c_void,
     size: usize,
     cfg: *const Config,
-    degree: u32,
-    harmonics: u32,
-    mounting_rad: *const f64,
-    ax: *const f64,
-    ay: *const f64,
-    orbit_rad: *const f64,
+    start: *const NavcalStart,
 ) -> i32 {
-    if state.is_null() || cfg.is_null() || mounting_rad.is_null() || ax.is_null() || ay.is_null() {
+    if state.is_null() || cfg.is_null() || start.is_null() {
         return Status::NullPointer as i32;
     }
     if !(state as usize).is_multiple_of(align_of::<u64>()) {
         return Status::BadAlignment as i32;
     }
+    // SAFETY: non-null, valid for reads (the caller).
+    let (cfg, start) = unsafe { (*cfg, *start) };
     let status = with_config!(
-        degree,
-        harmonics,
+        start.degree,
+        start.harmonics,
         T => {
             if size < size_of::<Slot<T>>() {
                 Status::BufferTooSmall
             } else {
-                // SAFETY: the pointers are non-null and valid for these reads (the caller).
-                unsafe { init_slot::<T>(state, cfg, degree, harmonics, mounting_rad, ax, ay, orbit_rad) }
+                // SAFETY: aligned and at least a `Slot<T>` long (checked above).
+                unsafe { init_slot::<T>(state, &cfg, &start) }
             }
         },
         Status::BadConfig
@@ -264,90 +272,39 @@ pub unsafe extern "C" fn navcal_onboard_init(
 
 /// A configuration's constructor, as [`navcal_onboard_init`] calls it.
 trait FromStart: Sized {
-    fn from_start(
-        cfg: Config,
-        m: [f64; 3],
-        ax: &[f64],
-        ay: &[f64],
-        orbit: &[f64],
-    ) -> Result<Self, Status>;
-    fn terms() -> usize;
-    fn orbit_len() -> usize;
+    fn from_start(cfg: &Config, start: &NavcalStart) -> Result<Self, Status>;
 }
 
 impl<const NT: usize, const N2: usize, const NE: usize> FromStart for Calibrator<NT, N2, NE> {
-    fn from_start(
-        cfg: Config,
-        m: [f64; 3],
-        ax: &[f64],
-        ay: &[f64],
-        orbit: &[f64],
-    ) -> Result<Self, Status> {
+    fn from_start(cfg: &Config, start: &NavcalStart) -> Result<Self, Status> {
         let mut a = [0.0; NT];
         let mut b = [0.0; NT];
-        for (d, v) in a.iter_mut().zip(ax.iter()) {
+        for (d, v) in a.iter_mut().zip(start.ax.iter()) {
             *d = *v;
         }
-        for (d, v) in b.iter_mut().zip(ay.iter()) {
+        for (d, v) in b.iter_mut().zip(start.ay.iter()) {
             *d = *v;
         }
-        Calibrator::new(cfg, m, a, b, orbit)
-    }
-    fn terms() -> usize {
-        NT
-    }
-    fn orbit_len() -> usize {
-        NE.saturating_sub(3)
+        let orbit = start
+            .orbit_rad
+            .get(..NE.saturating_sub(3))
+            .ok_or(Status::BadConfig)?;
+        Calibrator::new(*cfg, start.mounting_rad, a, b, orbit)
     }
 }
 
 /// # Safety
-/// As [`navcal_onboard_init`], with the pointers checked non-null and `state` big enough.
-#[allow(clippy::too_many_arguments)]
-unsafe fn init_slot<T: FromStart>(
-    state: *mut c_void,
-    cfg: *const Config,
-    degree: u32,
-    harmonics: u32,
-    mounting_rad: *const f64,
-    ax: *const f64,
-    ay: *const f64,
-    orbit_rad: *const f64,
-) -> Status {
-    let n = T::terms();
-    let no = T::orbit_len();
-    if no > 0 && orbit_rad.is_null() {
-        return Status::NullPointer;
-    }
-    // SAFETY: non-null, and the caller gives arrays of these lengths.
-    let (cfg, m, ax, ay) = unsafe {
-        (
-            *cfg,
-            core::slice::from_raw_parts(mounting_rad, 3),
-            core::slice::from_raw_parts(ax, n),
-            core::slice::from_raw_parts(ay, n),
-        )
-    };
-    let orbit: &[f64] = if no == 0 {
-        &[]
-    } else {
-        // SAFETY: non-null (checked), `no` entries (the caller).
-        unsafe { core::slice::from_raw_parts(orbit_rad, no) }
-    };
-    let mounting = [
-        m.first().copied().unwrap_or(f64::NAN),
-        m.get(1).copied().unwrap_or(f64::NAN),
-        m.get(2).copied().unwrap_or(f64::NAN),
-    ];
-    match T::from_start(cfg, mounting, ax, ay, orbit) {
+/// `state` is aligned and at least `size_of::<Slot<T>>()` bytes of writable memory.
+unsafe fn init_slot<T: FromStart>(state: *mut c_void, cfg: &Config, start: &NavcalStart) -> Status {
+    match T::from_start(cfg, start) {
         Ok(cal) => {
             let slot = Slot {
                 magic: MAGIC,
-                degree,
-                harmonics,
+                degree: start.degree,
+                harmonics: start.harmonics,
                 cal,
             };
-            // SAFETY: aligned and big enough for a `Slot<T>` (checked by the caller).
+            // SAFETY: aligned and big enough for a `Slot<T>` (the caller).
             unsafe { core::ptr::write(state as *mut Slot<T>, slot) };
             Status::Ok
         }
@@ -521,7 +478,7 @@ mod tests {
         // Every exported function is declared, with the parameter count of the Rust side.
         for (f, params) in [
             ("navcal_onboard_state_size(", 2),
-            ("navcal_onboard_init(", 9),
+            ("navcal_onboard_init(", 4),
             ("navcal_onboard_begin_pass(", 1),
             ("navcal_onboard_add_star(", 2),
             ("navcal_onboard_end_pass(", 1),
@@ -557,22 +514,19 @@ mod tests {
     fn bad_pointers_and_buffers_are_statuses() {
         let cfg = Config::paper(1024, 1024);
         let m = [0.5, 0.3, 0.2];
-        let a = [0.0; 10];
+        let start = |degree| NavcalStart {
+            degree,
+            harmonics: 0,
+            mounting_rad: m,
+            orbit_rad: [0.0; MAX_ORBIT],
+            ax: [0.0; MAX_TERMS],
+            ay: [0.0; MAX_TERMS],
+        };
         let mut buf = vec![0u64; 4096];
         let p = buf.as_mut_ptr() as *mut c_void;
         unsafe {
             let init = |state: *mut c_void, size: usize, degree: u32| {
-                navcal_onboard_init(
-                    state,
-                    size,
-                    &cfg,
-                    degree,
-                    0,
-                    m.as_ptr(),
-                    a.as_ptr(),
-                    a.as_ptr(),
-                    core::ptr::null(),
-                )
+                navcal_onboard_init(state, size, &cfg, &start(degree))
             };
             assert_eq!(
                 init(core::ptr::null_mut(), 1 << 15, 3),

@@ -4,8 +4,9 @@
 //! term order of navcal-models' `camera::polynomial` (its `EXPONENTS`), so a coefficient
 //! vector means the same on board and on the ground.
 
-/// Exponents `(i, j)` of `u^i v^j` in term order, for the highest degree.
-const EXPONENTS: [(usize, usize); 21] = [
+/// Exponents `(i, j)` of `u^i v^j` in term order, for the highest degree: the host's table
+/// (navcal-models cannot be linked here; tests/tests/onboard.rs checks the two are equal).
+pub const EXPONENTS: [(usize, usize); 21] = [
     (0, 0),
     (1, 0),
     (0, 1),

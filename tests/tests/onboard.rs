@@ -213,6 +213,15 @@ fn the_cores_orbit_harmonics_give_the_hosts_answer() {
     }
 }
 
+#[test]
+fn the_core_orders_the_polynomials_terms_as_the_host() {
+    let host: Vec<(usize, usize)> = navcal_models::camera::polynomial::EXPONENTS
+        .iter()
+        .map(|&(i, j)| (i as usize, j as usize))
+        .collect();
+    assert_eq!(host, navcal_onboard::polynomial::EXPONENTS.to_vec());
+}
+
 fn paper_cfg_stepwise() -> CalibrateConfig {
     let p = PaperConfig::parse(PaperConfig::DEFAULT_TOML, "paper.toml").unwrap();
     paper_cfg(&p, schemes::stepwise(1), false)
@@ -305,12 +314,13 @@ fn c_program_gives_the_hosts_answer() {
         // The C structs have the Rust layout.
         let sizes = line(&out, "sizes");
         use navcal_onboard::engine::{Config, StageHealth, Star};
-        use navcal_onboard::ffi::NavcalResult;
+        use navcal_onboard::ffi::{NavcalResult, NavcalStart};
         let want = [
             ("config", std::mem::size_of::<Config>()),
             ("star", std::mem::size_of::<Star>()),
             ("health", std::mem::size_of::<StageHealth>()),
             ("result", std::mem::size_of::<NavcalResult>()),
+            ("start", std::mem::size_of::<NavcalStart>()),
         ];
         for (k, (name, size)) in want.iter().enumerate() {
             assert_eq!(sizes[2 * k], *name);
