@@ -20,24 +20,27 @@ fn simulate(dir: &Path) -> std::path::PathBuf {
     out
 }
 
+/// `calibrate` of the simulation's camera and observations into `out` with `engine`.
+fn calibrate_args<'a>(
+    camera: &'a Path,
+    obs: &'a Path,
+    out: &'a Path,
+    engine: &'a str,
+) -> Vec<&'a str> {
+    let files = ["--camera", s(camera), "--obs", s(obs), "--out", s(out)];
+    let mut args = vec!["calibrate"];
+    args.extend_from_slice(&files);
+    args.extend_from_slice(&["--engine", engine]);
+    args
+}
+
 /// Runs both engines with `flags`; the calibrations written.
 fn both(sim: &Path, name: &str, flags: &[&str]) -> (Calibration, Calibration) {
     let mut out = Vec::new();
+    let (camera, obs) = (sim.join("camera.toml"), sim.join("obs.csv"));
     for engine in ["host", "onboard"] {
         let json = sim.join(format!("{name}.{engine}.json"));
-        let camera = sim.join("camera.toml");
-        let obs = sim.join("obs.csv");
-        let mut args = vec![
-            "calibrate",
-            "--camera",
-            s(&camera),
-            "--obs",
-            s(&obs),
-            "--out",
-            s(&json),
-            "--engine",
-            engine,
-        ];
+        let mut args = calibrate_args(&camera, &obs, &json, engine);
         args.extend_from_slice(flags);
         exits_with(&args, 0, &[]);
         out.push(Calibration::read(&json).unwrap());
@@ -127,17 +130,7 @@ fn the_onboard_engine_names_what_it_does_not_support() {
     let camera = sim.join("camera.toml");
     let obs = sim.join("obs.csv");
     let out = dir.path().join("c.json");
-    let base = [
-        "calibrate",
-        "--camera",
-        s(&camera),
-        "--obs",
-        s(&obs),
-        "--out",
-        s(&out),
-        "--engine",
-        "onboard",
-    ];
+    let base = calibrate_args(&camera, &obs, &out, "onboard");
     let ck = dir.path().join("ck");
     for (extra, needle) in [
         (vec!["--scheme", "joint"], "scheme `joint`"),
@@ -148,7 +141,7 @@ fn the_onboard_engine_names_what_it_does_not_support() {
         (vec!["--checkpoint", s(&ck)], "--checkpoint"),
         (vec!["--threads", "2"], "--threads"),
     ] {
-        let mut args = base.to_vec();
+        let mut args = base.clone();
         args.extend_from_slice(&extra);
         fails_with(&args, &["--engine onboard", needle]);
         assert!(!out.exists(), "{extra:?} wrote a calibration");
