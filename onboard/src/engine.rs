@@ -206,7 +206,7 @@ struct Group<const N: usize> {
 }
 
 impl<const N: usize> Group<N> {
-    fn new(prior: f64) -> Self {
+    const fn new(prior: f64) -> Self {
         Self {
             key: None,
             hll: [[prior, 0.0, 0.0], [0.0, prior, 0.0], [0.0, 0.0, prior]],
@@ -344,6 +344,45 @@ impl<const NT: usize, const N2: usize, const NE: usize> Calibrator<NT, N2, NE> {
         _ => 0,
     };
 
+    /// A state that calibrates nothing yet (its step is set by [`Calibrator::reset`]): a
+    /// constant, so a state can be placed in its buffer without a copy on the stack.
+    pub const EMPTY: Self = Self {
+        cfg: Config::paper(2, 2),
+        scaling: Scaling { hx: 0.5, hy: 0.5 },
+        weights: [1.0, 1.0],
+        ext: [0.0; NE],
+        coef: [[0.0; NT]; 2],
+        step: None,
+        in_pass: false,
+        prev_cost: f64::NAN,
+        prev_rms: f64::NAN,
+        ne: Normals::ZERO,
+        ni: Normals::ZERO,
+        block: Block {
+            g: [[0.0; NT]; NT],
+            c: [[0.0; NT]; 2],
+            rtr: 0.0,
+            observations: 0,
+            a0: [[0.0; NT]; 2],
+        },
+        ge: Group::new(0.0),
+        gi: Group::new(0.0),
+        frame: Frame {
+            key: [u64::MAX; 5],
+            a: [[0.0; 3]; 3],
+            m: [[0.0; 3]; 3],
+            d: [[[0.0; 3]; 3]; 3],
+            ma: [[0.0; 3]; 3],
+            da: [[[0.0; 3]; 3]; 3],
+            basis: [0.0; 2 * MAX_HARMONICS],
+            mounting_at: None,
+        },
+        health: Health {
+            external: StageHealth::NEW,
+            internal: StageHealth::NEW,
+        },
+    };
+
     /// A calibration from the start `mounting` (rad), polynomial coefficients `ax`, `ay`
     /// and harmonic coefficients `orbit` (host order: `pitch.cos1, pitch.sin1, …, roll…`).
     pub fn new(
@@ -353,7 +392,23 @@ impl<const NT: usize, const N2: usize, const NE: usize> Calibrator<NT, N2, NE> {
         ay: [f64; NT],
         orbit: &[f64],
     ) -> Result<Self, Status> {
+        let mut out = Self::EMPTY;
+        out.reset(cfg, mounting, &ax, &ay, orbit)?;
+        Ok(out)
+    }
+
+    /// [`Calibrator::new`] in place: this state starts the calibration afresh (an error
+    /// leaves it finished, so every later call is refused).
+    pub fn reset(
+        &mut self,
+        cfg: Config,
+        mounting: [f64; 3],
+        ax: &[f64; NT],
+        ay: &[f64; NT],
+        orbit: &[f64],
+    ) -> Result<(), Status> {
         let () = Self::SIZES_OK;
+        self.step = None;
         let scaling = check_config(&cfg, Self::HARMONICS)?;
         let mut ext = [0.0; NE];
         for (dst, v) in ext.iter_mut().zip(mounting.iter().chain(orbit.iter())) {
@@ -374,44 +429,25 @@ impl<const NT: usize, const N2: usize, const NE: usize> Calibrator<NT, N2, NE> {
             Step::Internal
         };
         let prior = prior_information(&cfg);
-        let mut out = Self {
-            cfg,
-            scaling,
-            weights: [1.0 / cfg.sigma_t, 1.0 / (cfg.sigma_t * cfg.sigma_t)],
-            ext,
-            coef: [ax, ay],
-            step: Some(step),
-            in_pass: false,
-            prev_cost: f64::NAN,
-            prev_rms: f64::NAN,
-            ne: Normals::ZERO,
-            ni: Normals::ZERO,
-            block: Block {
-                g: [[0.0; NT]; NT],
-                c: [[0.0; NT]; 2],
-                rtr: 0.0,
-                observations: 0,
-                a0: [ax, ay],
-            },
-            ge: Group::new(prior),
-            gi: Group::new(prior),
-            frame: Frame {
-                key: [u64::MAX; 5],
-                a: [[0.0; 3]; 3],
-                m: [[0.0; 3]; 3],
-                d: [[[0.0; 3]; 3]; 3],
-                ma: [[0.0; 3]; 3],
-                da: [[[0.0; 3]; 3]; 3],
-                basis: [0.0; 2 * MAX_HARMONICS],
-                mounting_at: None,
-            },
-            health: Health {
-                external: StageHealth::NEW,
-                internal: StageHealth::NEW,
-            },
-        };
-        out.start_stage(step);
-        Ok(out)
+        self.cfg = cfg;
+        self.scaling = scaling;
+        self.weights = [1.0 / cfg.sigma_t, 1.0 / (cfg.sigma_t * cfg.sigma_t)];
+        self.ext = ext;
+        self.coef = [*ax, *ay];
+        self.in_pass = false;
+        self.prev_cost = f64::NAN;
+        self.prev_rms = f64::NAN;
+        self.ne = Normals::ZERO;
+        self.ni = Normals::ZERO;
+        self.block.a0 = [*ax, *ay];
+        self.ge = Group::new(prior);
+        self.gi = Group::new(prior);
+        self.frame.key = [u64::MAX; 5];
+        self.frame.mounting_at = None;
+        self.health.external = StageHealth::NEW;
+        self.health.internal = StageHealth::NEW;
+        self.start_stage(step);
+        Ok(())
     }
 
     fn start_stage(&mut self, step: Step) {

@@ -270,13 +270,16 @@ pub unsafe extern "C" fn navcal_onboard_init(
     status as i32
 }
 
-/// A configuration's constructor, as [`navcal_onboard_init`] calls it.
+/// A configuration's start in place, as [`navcal_onboard_init`] calls it.
 trait FromStart: Sized {
-    fn from_start(cfg: &Config, start: &NavcalStart) -> Result<Self, Status>;
+    const EMPTY: Self;
+    fn reset_from(&mut self, cfg: &Config, start: &NavcalStart) -> Result<(), Status>;
 }
 
 impl<const NT: usize, const N2: usize, const NE: usize> FromStart for Calibrator<NT, N2, NE> {
-    fn from_start(cfg: &Config, start: &NavcalStart) -> Result<Self, Status> {
+    const EMPTY: Self = Calibrator::EMPTY;
+
+    fn reset_from(&mut self, cfg: &Config, start: &NavcalStart) -> Result<(), Status> {
         let mut a = [0.0; NT];
         let mut b = [0.0; NT];
         for (d, v) in a.iter_mut().zip(start.ax.iter()) {
@@ -289,23 +292,34 @@ impl<const NT: usize, const N2: usize, const NE: usize> FromStart for Calibrator
             .orbit_rad
             .get(..NE.saturating_sub(3))
             .ok_or(Status::BadConfig)?;
-        Calibrator::new(*cfg, start.mounting_rad, a, b, orbit)
+        self.reset(*cfg, start.mounting_rad, &a, &b, orbit)
     }
 }
 
+/// The state is placed in the buffer as the empty constant and started there, so `init`
+/// needs no stack copy of it; the tag is written last, only when the start is valid.
+///
 /// # Safety
 /// `state` is aligned and at least `size_of::<Slot<T>>()` bytes of writable memory.
 unsafe fn init_slot<T: FromStart>(state: *mut c_void, cfg: &Config, start: &NavcalStart) -> Status {
-    match T::from_start(cfg, start) {
-        Ok(cal) => {
-            let slot = Slot {
-                magic: MAGIC,
+    let slot = state as *mut Slot<T>;
+    // SAFETY: aligned and big enough for a `Slot<T>` (the caller).
+    unsafe {
+        core::ptr::write(
+            slot,
+            Slot {
+                magic: 0,
                 degree: start.degree,
                 harmonics: start.harmonics,
-                cal,
-            };
-            // SAFETY: aligned and big enough for a `Slot<T>` (the caller).
-            unsafe { core::ptr::write(state as *mut Slot<T>, slot) };
+                cal: T::EMPTY,
+            },
+        )
+    };
+    // SAFETY: just written, and nothing else refers to it.
+    let slot = unsafe { &mut *slot };
+    match slot.cal.reset_from(cfg, start) {
+        Ok(()) => {
+            slot.magic = MAGIC;
             Status::Ok
         }
         Err(s) => s,
@@ -576,6 +590,19 @@ mod tests {
             assert_eq!(navcal_onboard_get_result(p, &mut r), Status::Ok as i32);
             assert_eq!((r.degree, r.terms, r.running), (3, 10, 0));
             assert_eq!(r.mounting_rad, m);
+            // A refused start over a used state leaves nothing to call.
+            let bad = Config {
+                sigma_t: f64::NAN,
+                ..cfg
+            };
+            assert_eq!(
+                navcal_onboard_init(p, 1 << 15, &bad, &start(3)),
+                Status::BadConfig as i32
+            );
+            assert_eq!(
+                navcal_onboard_get_result(p, &mut r),
+                Status::BadState as i32
+            );
         }
     }
 }
