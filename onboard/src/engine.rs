@@ -822,9 +822,10 @@ impl<const NT: usize, const N2: usize, const NE: usize> Calibrator<NT, N2, NE> {
     }
 
     fn iterate_external(&mut self) -> Result<Verdict, Status> {
-        let n = self.ne;
+        let n = &self.ne;
         self.prev_rms = rms(n.rtr, n.rows);
-        let (dx, verdict) = self.gauss_newton(Step::External, &n, EXTERNAL_SCALE)?;
+        let h = self.health.of_mut(Step::External);
+        let (dx, verdict) = gauss_newton(&self.cfg, h, &mut self.prev_cost, n, EXTERNAL_SCALE)?;
         for (x, d) in self.ext.iter_mut().zip(dx.iter()) {
             *x += d;
         }
@@ -832,9 +833,10 @@ impl<const NT: usize, const N2: usize, const NE: usize> Calibrator<NT, N2, NE> {
     }
 
     fn iterate_internal(&mut self) -> Result<Verdict, Status> {
-        let n = self.ni;
+        let n = &self.ni;
         self.prev_rms = rms(n.rtr, n.rows);
-        let (dx, verdict) = self.gauss_newton(Step::Internal, &n, INTERNAL_SCALE)?;
+        let h = self.health.of_mut(Step::Internal);
+        let (dx, verdict) = gauss_newton(&self.cfg, h, &mut self.prev_cost, n, INTERNAL_SCALE)?;
         self.move_coefficients(&dx);
         Ok(verdict)
     }
@@ -856,9 +858,10 @@ impl<const NT: usize, const N2: usize, const NE: usize> Calibrator<NT, N2, NE> {
     fn iterate_block(&mut self) -> Result<Verdict, Status> {
         loop {
             self.block_normals();
-            let n = self.ni;
+            let n = &self.ni;
             self.prev_rms = rms(n.rtr, n.rows);
-            let (dx, verdict) = self.gauss_newton(Step::Internal, &n, INTERNAL_SCALE)?;
+            let h = self.health.of_mut(Step::Internal);
+            let (dx, verdict) = gauss_newton(&self.cfg, h, &mut self.prev_cost, n, INTERNAL_SCALE)?;
             self.move_coefficients(&dx);
             if verdict != Verdict::Continue {
                 return Ok(verdict);
@@ -866,9 +869,11 @@ impl<const NT: usize, const N2: usize, const NE: usize> Calibrator<NT, N2, NE> {
         }
     }
 
+    /// Written in place into the internal normals (a 20×20 copy less on the stack).
     fn block_normals(&mut self) {
         let b = &self.block;
-        let mut n = Normals::<N2>::ZERO;
+        let n = &mut self.ni;
+        *n = Normals::ZERO;
         let mut rtr = b.rtr;
         for (k, ((ck, a0), a)) in
             b.c.iter()
@@ -900,61 +905,59 @@ impl<const NT: usize, const N2: usize, const NE: usize> Calibrator<NT, N2, NE> {
         n.rtr = rtr.max(0.0);
         n.observations = b.observations;
         n.rows = b.observations.saturating_mul(2);
-        self.ni = n;
     }
+}
 
-    /// One Gauss-Newton iteration on `n` (the host's `GaussNewtonSteps::next_iter`): the
-    /// step `−N⁻¹b`, its size in units of `scale`, the history, and the stopping rule.
-    fn gauss_newton<const N: usize>(
-        &mut self,
-        step: Step,
-        n: &Normals<N>,
-        scale: f64,
-    ) -> Result<([f64; N], Verdict), Status> {
-        let cfg = self.cfg;
-        let h = self.health.of_mut(step);
-        let it = h.iterations as usize;
-        h.rows = n.rows;
-        h.final_cost = n.rtr;
-        h.rms = rms(n.rtr, n.rows);
-        if it == 0 {
-            h.initial_cost = n.rtr;
-            if n.rows < N as u64 {
-                return Err(Status::TooFewStars);
-            }
+/// One Gauss-Newton iteration on `n` (the host's `GaussNewtonSteps::next_iter`): the step
+/// `−N⁻¹b`, its size in units of `scale`, the stage's history, and the stopping rule.
+fn gauss_newton<const N: usize>(
+    cfg: &Config,
+    h: &mut StageHealth,
+    prev_cost: &mut f64,
+    n: &Normals<N>,
+    scale: f64,
+) -> Result<([f64; N], Verdict), Status> {
+    let it = h.iterations as usize;
+    h.rows = n.rows;
+    h.final_cost = n.rtr;
+    h.rms = rms(n.rtr, n.rows);
+    if it == 0 {
+        h.initial_cost = n.rtr;
+        if n.rows < N as u64 {
+            return Err(Status::TooFewStars);
         }
-        let cost = n.rtr;
-        if !cost.is_finite() {
-            return Err(Status::NotFinite);
-        }
-        let prev = self.prev_cost;
-        let stalled = prev.is_finite() && (prev - cost).abs() <= cfg.cost_tolerance * prev.abs();
-        self.prev_cost = cost;
-        let neg = n.atb.map(|v| -v);
-        let (dx, cond): ([f64; N], Conditioning) =
-            scaled_solve(&n.ata, &neg).ok_or(Status::Singular)?;
-        h.pivot_ratio = cond.pivot_ratio;
-        h.rank = cond.rank;
-        let size = dx
-            .iter()
-            .map(|d| (d / scale.max(f64::MIN_POSITIVE)).abs())
-            .fold(0.0, f64::max);
-        if let (Some(c), Some(s)) = (h.history_cost.get_mut(it), h.history_step.get_mut(it)) {
-            *c = cost;
-            *s = size;
-        }
-        h.iterations = h.iterations.saturating_add(1);
-        let verdict = if size <= cfg.step_tolerance {
-            Verdict::Stop(STAGE_CONVERGED_STEP)
-        } else if stalled {
-            Verdict::Stop(STAGE_CONVERGED_STALL)
-        } else if h.iterations >= cfg.max_iterations {
-            Verdict::Stop(STAGE_ITERATION_CAP)
-        } else {
-            Verdict::Continue
-        };
-        Ok((dx, verdict))
     }
+    let cost = n.rtr;
+    if !cost.is_finite() {
+        return Err(Status::NotFinite);
+    }
+    let prev = *prev_cost;
+    let stalled = prev.is_finite() && (prev - cost).abs() <= cfg.cost_tolerance * prev.abs();
+    *prev_cost = cost;
+    let neg = n.atb.map(|v| -v);
+    let (dx, cond): ([f64; N], Conditioning) =
+        scaled_solve(&n.ata, &neg).ok_or(Status::Singular)?;
+    h.pivot_ratio = cond.pivot_ratio;
+    h.rank = cond.rank;
+    let size = dx
+        .iter()
+        .map(|d| (d / scale.max(f64::MIN_POSITIVE)).abs())
+        .fold(0.0, f64::max);
+    if let (Some(c), Some(s)) = (h.history_cost.get_mut(it), h.history_step.get_mut(it)) {
+        *c = cost;
+        *s = size;
+    }
+    h.iterations = h.iterations.saturating_add(1);
+    let verdict = if size <= cfg.step_tolerance {
+        Verdict::Stop(STAGE_CONVERGED_STEP)
+    } else if stalled {
+        Verdict::Stop(STAGE_CONVERGED_STALL)
+    } else if h.iterations >= cfg.max_iterations {
+        Verdict::Stop(STAGE_ITERATION_CAP)
+    } else {
+        Verdict::Continue
+    };
+    Ok((dx, verdict))
 }
 
 #[inline(always)]
