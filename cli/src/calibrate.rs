@@ -31,6 +31,7 @@ use crate::progress::Progress;
   navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --attitude-sigma-arcsec 3 --centroid-sigma-px 0.3
   navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --attitude-sigma-arcsec 3 --centroid-sigma-px 0.3 --attitude-out attitude.csv
   navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --centroid-sigma-from-file --centroid-sigma-px 0.3
+  navcal calibrate --camera camera.toml --obs obs.csv --out calib.json --engine onboard
 From star images (docs/spec.md §14.6; after `navcal render adapters/images/configs/render-small.toml --out render/`):
   navcal calibrate --camera render/camera.toml --images render/ --attitude render/attitude.csv --catalog synthetic --out calib.json --model pinhole --scheme external-only
   (writes calib.stars.csv, calib.obs.csv and calib.identify.csv beside calib.json)")]
@@ -138,6 +139,11 @@ pub struct CalibrateArgs {
     /// With --images: how they are identified (as `navcal identify`).
     #[command(flatten)]
     pub identify: crate::identify::IdentifyFlags,
+    /// host (navcal's estimator) | onboard (the no_std flight core of docs/onboard.md: the
+    /// stepwise, internal-only or external-only scheme, the polynomial model, Gauss-Newton,
+    /// optionally --attitude-sigma-arcsec; any other option is an error naming it).
+    #[arg(long, default_value = "host", value_parser = ["host", "onboard"])]
+    pub engine: String,
 }
 
 /// The help heading of `--images` and the flags that only go with it.
@@ -237,6 +243,10 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     let prepared = request.prepare(&camera, from.as_ref().map(|(p, c)| (*p, c)))?;
     let (degree, robust_k) = (prepared.degree, prepared.robust_k);
     let cfg = &prepared.cfg;
+    if a.engine == "onboard" {
+        onboard_flags(&a)?;
+        navcal_onboard::host::plan(prepared.start.as_ref(), cfg)?;
+    }
     let mut file = ObservationInput::open(&obs, camera.detector)?
         .with_bad_rows(bad_rows_policy(a.skip_bad_rows));
     let stats = file.scan(!a.no_spill, a.scratch_dir.as_deref())?;
@@ -280,6 +290,15 @@ grouped by image through the scratch file for the per-image attitude term",
         None => None,
     };
     let run = match &a.checkpoint {
+        None if a.engine == "onboard" => {
+            let mut file = file;
+            navcal_onboard::host::calibrate(
+                &prepared.mounting0,
+                prepared.start.as_ref(),
+                &mut file,
+                cfg,
+            )
+        }
         None => prepared.run(file, None, &mut |_| Ok(()), attitudes),
         Some(dir) => {
             let mut fp = Fingerprint::new();
@@ -389,6 +408,21 @@ grouped by image through the scratch file for the per-image attitude term",
             stats.rows,
             a.out.display()
         );
+    }
+    Ok(())
+}
+
+/// The flags `--engine onboard` cannot honour (the core keeps no checkpoint, does not
+/// recover attitudes, folds on one thread).
+fn onboard_flags(a: &CalibrateArgs) -> Result<()> {
+    for (given, flag) in [
+        (a.checkpoint.is_some(), "--checkpoint"),
+        (a.attitude_out.is_some(), "--attitude-out"),
+        (a.threads > 1, "--threads above 1"),
+    ] {
+        if given {
+            bail!("--engine onboard does not support {flag} (docs/onboard.md); use --engine host");
+        }
     }
     Ok(())
 }
