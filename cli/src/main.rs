@@ -8,6 +8,7 @@ mod calibrate;
 mod compare;
 mod extract;
 mod identify;
+mod interop;
 mod lis_db;
 mod progress;
 mod render;
@@ -43,6 +44,10 @@ enum Command {
     Calibrate(Box<calibrate::CalibrateArgs>),
     /// Print each pixel's unit line of sight from a calibration (docs/spec.md §9).
     Los(calibrate::LosArgs),
+    /// Write a calibration as SPICE kernels, a FITS WCS with SIP, or OpenCV's camera model (docs/interop.md).
+    Export(interop::ExportArgs),
+    /// Read another tool's solution: FITS WCS, astrometry.net .corr, tetra3 JSON, SPICE kernels (docs/interop.md).
+    Import(interop::ImportArgs),
     /// Simulate observations of a scenario (docs/spec.md §7): obs.csv, check.csv, camera.toml, truth.json.
     Simulate(sim::SimulateArgs),
     /// Evaluate a calibration against a simulation's truth (docs/spec.md §6).
@@ -85,6 +90,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Calibrate(a) => calibrate::calibrate(*a),
         Command::Los(a) => calibrate::los(a),
+        Command::Export(a) => interop::export_cmd(a),
+        Command::Import(a) => interop::import_cmd(a),
         Command::Simulate(a) => sim::simulate_cmd(a),
         Command::Evaluate(a) => sim::evaluate_cmd(a),
         Command::Run(a) => sim::run_cmd(a),

@@ -23,6 +23,7 @@ import numpy as np
 
 from navcal import _navcal
 from navcal._errors import ConfigError, InputError, NavcalError, NotConverged, SolveError
+from navcal._errors import NotRepresentable
 
 __all__ = [
     "Accumulator",
@@ -38,6 +39,10 @@ __all__ = [
     "Identification",
     "extract",
     "identify",
+    # Exchange formats (navcal/interop.py, docs/interop.md).
+    "NotRepresentable",
+    "export",
+    "import_solution",
 ]
 __version__ = _navcal.__version__
 
@@ -545,3 +550,6 @@ class Accumulator:
 
 # The images front end (docs/spec.md §14): extract → identify → calibrate.
 from navcal.images import Identification, extract, identify  # noqa: E402
+
+# Exchange formats (docs/interop.md): SPICE, FITS WCS with SIP, OpenCV; other tools' solutions.
+from navcal.interop import export, import_solution  # noqa: E402

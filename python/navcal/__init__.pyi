@@ -150,3 +150,8 @@ class Accumulator:
 from navcal.images import Identification as Identification
 from navcal.images import extract as extract
 from navcal.images import identify as identify
+
+# Exchange formats (navcal/interop.py, docs/interop.md).
+from navcal._errors import NotRepresentable as NotRepresentable
+from navcal.interop import export as export
+from navcal.interop import import_solution as import_solution

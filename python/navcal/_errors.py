@@ -33,3 +33,8 @@ class NotConverged(NavcalError):
 
             self.calibration = Calibration(core)
             self.verdict = self.calibration.verdict
+
+
+class NotRepresentable(NavcalError, ValueError):
+    """An export format cannot hold the calibration to the tolerance asked for (a SIP order,
+    OpenCV's five coefficients); the message states the fit residual in pixels."""

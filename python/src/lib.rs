@@ -12,6 +12,7 @@ mod accumulator;
 mod distributed;
 mod errors;
 mod images;
+mod interop;
 
 use std::path::{Path, PathBuf};
 
@@ -658,6 +659,9 @@ fn _navcal(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(images::list_images, m)?)?;
     m.add_function(wrap_pyfunction!(images::extract_images, m)?)?;
     m.add_function(wrap_pyfunction!(images::identify_stars, m)?)?;
+    // Exchange formats (docs/interop.md).
+    m.add_function(wrap_pyfunction!(interop::export_calibration, m)?)?;
+    m.add_function(wrap_pyfunction!(interop::import_solution, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

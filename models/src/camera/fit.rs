@@ -6,10 +6,11 @@
 //! solved by Householder QR, so the solve never squares the condition number as normal
 //! equations would.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Vector2};
 
 use super::polynomial::{monomials_scaled, n_terms};
 use super::{CameraModel, ModelError, PointingPolynomial};
+use crate::frames::Detector;
 
 /// Least-squares polynomial of total degree `degree` reproducing `model`'s tangents on the
 /// grid `model.detector().grid(grid_step_px)`.
@@ -18,7 +19,26 @@ pub fn fit_polynomial(
     degree: u32,
     grid_step_px: u32,
 ) -> Result<PointingPolynomial, ModelError> {
-    let detector = *model.detector();
+    fit_polynomial_to(
+        *model.detector(),
+        degree,
+        grid_step_px,
+        model.kind(),
+        |s, l| model.tangents(s, l),
+    )
+}
+
+/// Least-squares polynomial of total degree `degree` on `detector` reproducing the tangents
+/// `tangents(s, l)` on the grid `detector.grid(grid_step_px)`; `source` names what gave them
+/// in errors. This is how a foreign description of a camera (a FITS WCS, a SPICE kernel's
+/// model) becomes a navcal polynomial.
+pub fn fit_polynomial_to(
+    detector: Detector,
+    degree: u32,
+    grid_step_px: u32,
+    source: &str,
+    tangents: impl Fn(f64, f64) -> Vector2<f64>,
+) -> Result<PointingPolynomial, ModelError> {
     // Validates degree and detector before any work.
     let template = PointingPolynomial::new(detector, degree)?;
     if grid_step_px == 0 {
@@ -43,11 +63,10 @@ pub fn fit_polynomial(
         for (k, mk) in m[..n].iter().enumerate() {
             a[(r, k)] = *mk;
         }
-        let t = model.tangents(s, l);
+        let t = tangents(s, l);
         if !(t.x.is_finite() && t.y.is_finite()) {
             return Err(ModelError::Invalid(format!(
-                "fit: model `{}` gives non-finite tangents at pixel ({s}, {l})",
-                model.kind()
+                "fit: model `{source}` gives non-finite tangents at pixel ({s}, {l})"
             )));
         }
         b[(r, 0)] = t.x;
