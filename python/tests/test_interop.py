@@ -9,6 +9,7 @@ wide-field camera of docs/experiments/wide-field.toml. The CLI is the one the co
 import io
 import json
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -69,12 +70,12 @@ def los(calib, tmp_path, s, l, q=None):
     """`navcal los` of pixels (s, l): ADCS frame, or inertial for attitude q."""
     px = tmp_path / "px.csv"
     if q is None:
-        rows = "\n".join(f"{a!r},{b!r}" for a, b in zip(s, l))
+        rows = "\n".join(f"{float(a)!r},{float(b)!r}" for a, b in zip(s, l))
         px.write_text("s,l\n" + rows + "\n")
         r = run_cli("los", "--calib", calib, "--pixels", px)
     else:
         qs = ",".join(repr(float(v)) for v in q)
-        rows = "\n".join(f"{a!r},{b!r},{qs}" for a, b in zip(s, l))
+        rows = "\n".join(f"{float(a)!r},{float(b)!r},{qs}" for a, b in zip(s, l))
         px.write_text("s,l,q0,q1,q2,q3\n" + rows + "\n")
         r = run_cli("los", "--calib", calib, "--pixels", px, "--frame", "inertial")
     return np.loadtxt(io.StringIO(r.stdout), delimiter=",", skiprows=1)[:, 2:]
@@ -120,6 +121,7 @@ def test_spice_kernels_load_in_spiceypy(calibs, tmp_path, name):
     want = np.vstack([cam[0], cam[1:]])
     got = np.vstack([np.asarray(bsight) / np.linalg.norm(bsight),
                      np.asarray(bounds) / np.linalg.norm(bounds, axis=1)[:, None]])
+    print(f"spice {name}: pxform {np.abs(m - mounting_matrix(calib)).max():.1e}, getfov {angles(got, want).max():.1e} rad")
     assert angles(got, want).max() <= 1e-12
 
 
@@ -134,7 +136,10 @@ def test_fits_wcs_agrees_with_navcal_in_astropy(calibs, tmp_path, name):
     assert report["max_px"] <= 0.01
     header = fits.getheader(out)
     assert header["CTYPE1"] == "RA---TAN-SIP" and header["A_ORDER"] == report["order"]
-    w = wcs_mod.WCS(header)
+    with warnings.catch_warnings():
+        # A header without data (NAXIS = 0), as astrometry.net writes them too.
+        warnings.simplefilter("ignore", wcs_mod.FITSFixedWarning)
+        w = wcs_mod.WCS(header)
     width, height = detector(calib)
     s, l = whole_detector(width, height)
     # FITS pixels are 1-based: navcal's (s, l) is FITS (s + 1, l + 1).
@@ -143,10 +148,12 @@ def test_fits_wcs_agrees_with_navcal_in_astropy(calibs, tmp_path, name):
     sky = np.column_stack([np.cos(ra) * np.cos(dec), np.sin(ra) * np.cos(dec), np.sin(dec)])
     nav = los(calib, tmp_path, s, l, q)
     err_px = angles(sky, nav) / ifov_rad(calib, tmp_path)
+    print(f"fits-wcs {name}: SIP order {report['order']}, astropy max {err_px.max():.2e} px")
     assert err_px.max() <= LOS_PX, f"{name}: {err_px.max()} px"
     # all_world2pix inverts it.
     p1, p2 = w.all_world2pix(np.degrees(ra), np.degrees(dec), 1, tolerance=1e-8, maxiter=50)
     back = np.hypot(p1 - 1 - s, p2 - 1 - l)
+    print(f"fits-wcs {name}: all_world2pix max {back.max():.2e} px")
     assert back.max() <= LOS_PX, f"{name}: world2pix {back.max()} px"
     # The inverse polynomials AP, BP too (astropy's sip_foc2pix).
     assert w.sip is not None and w.sip.ap is not None
@@ -162,16 +169,20 @@ def test_opencv_undistort_gives_navcal_tangents(calibs, tmp_path, name, ext):
     fs = cv2.FileStorage(str(out), cv2.FILE_STORAGE_READ)
     k = fs.getNode("camera_matrix").mat()
     d = fs.getNode("distortion_coefficients").mat()
+    # The detector's rotation on its mount (OpenCV's camera matrix has none): R turns
+    # OpenCV's camera frame into navcal's.
+    r = fs.getNode("rectification_matrix").mat()
     fs.release()
-    assert k.shape == (3, 3) and d.shape == (1, 5)
+    assert k.shape == (3, 3) and d.shape == (1, 5) and r.shape == (3, 3)
     width, height = detector(calib)
     s, l = whole_detector(width, height)
     pts = np.column_stack([s, l]).reshape(-1, 1, 2).astype(np.float64)
-    und = cv2.undistortPoints(pts, k, d).reshape(-1, 2)
+    und = cv2.undistortPoints(pts, k, d, R=r).reshape(-1, 2)
     # navcal's tangents: u_C = M u_ADCS ∝ (−tx, −ty, 1).
     cam = los(calib, tmp_path, s, l) @ mounting_matrix(calib).T
     t = np.column_stack([-cam[:, 0] / cam[:, 2], -cam[:, 1] / cam[:, 2]])
     err_px = np.hypot(*(und - t).T) / ifov_rad(calib, tmp_path)
+    print(f"opencv {name}: undistortPoints max {err_px.max():.2e} px; fit {report}")
     assert err_px.max() <= LOS_PX, f"{name}: {err_px.max()} px (fit said {report})"
 
 
