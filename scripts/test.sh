@@ -76,7 +76,8 @@ venv=target/py-venv
 python_ready() {
     command -v python3 >/dev/null &&
         { [[ -x $venv/bin/python ]] || python3 -m venv "$venv"; } &&
-        "$venv/bin/python" -m pip install -q maturin pytest numpy pandas pyarrow pyspark matplotlib
+        "$venv/bin/python" -m pip install -q maturin pytest numpy pandas pyarrow pyspark matplotlib \
+            spiceypy astropy opencv-python-headless
 }
 if python_ready; then
     # The wheel a user installs, built by maturin and installed by pip, so the tests import
