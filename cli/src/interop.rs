@@ -112,7 +112,7 @@ pub enum ImportCommand {
     /// navcal polynomial fitted to it.
     #[command(
         after_help = "Example (a real astrometry.net solution of a 1280 x 960 px, 4.65 um camera):
-  navcal import wcs adapters/interop/tests/data/astrometry_net/test01.wcs --pixel-pitch-mm 0.00465 --out wcs-calib.json"
+  navcal import wcs adapters/interop/tests/data/astrometry_net/test01.wcs --pixel-pitch-mm 0.00465 --max-error-px 0.05 --out wcs-calib.json"
     )]
     Wcs {
         /// The WCS file.

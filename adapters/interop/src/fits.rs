@@ -305,7 +305,7 @@ pub fn bintable(bytes: &[u8], hdu: &Hdu, path: &Path) -> Result<BinTable, Intero
         };
         names.push(h.string(&format!("TTYPE{i}")).unwrap_or_default());
         layout.push((offset, code, numeric));
-        offset += if code == 'X' { width } else { width };
+        offset += width;
     }
     if offset != row_len {
         return Err(InteropError::input(

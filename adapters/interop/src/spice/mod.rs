@@ -443,25 +443,26 @@ fn tk_rotation(pool: &Pool, id: i64, at: &Path) -> Result<Matrix3<f64>, InteropE
                 .text(&format!("TKFRAME_{id}_UNITS"))
                 .unwrap_or_default()
                 .to_ascii_uppercase();
-            let k =
-                match units.as_str() {
-                    "DEGREES" => std::f64::consts::PI / 180.0,
-                    "RADIANS" => 1.0,
-                    "ARCSECONDS" => std::f64::consts::PI / 180.0 / 3600.0,
-                    "" => {
-                        return Err(InteropError::missing(
-                            at,
-                            format!("TKFRAME_{id}_UNITS"),
-                            "the unit of the angles",
-                        ))
-                    }
-                    u => return Err(InteropError::input(
+            let k = match units.as_str() {
+                "DEGREES" => std::f64::consts::PI / 180.0,
+                "RADIANS" => 1.0,
+                "ARCSECONDS" => std::f64::consts::PI / 180.0 / 3600.0,
+                "" => {
+                    return Err(InteropError::missing(
+                        at,
+                        format!("TKFRAME_{id}_UNITS"),
+                        "the unit of the angles",
+                    ))
+                }
+                u => {
+                    return Err(InteropError::input(
                         at,
                         format!(
                             "TKFRAME_{id}_UNITS = '{u}': navcal reads DEGREES, RADIANS, ARCSECONDS"
                         ),
-                    )),
-                };
+                    ))
+                }
+            };
             // SPICE's [θ]_i are frame rotations; TK → RELATIVE is [a1]_x1 [a2]_x2 [a3]_x3.
             let mut r = Matrix3::identity();
             for (angle, axis) in a.iter().zip(&axes) {

@@ -121,7 +121,6 @@ impl Pool {
                 PoolValue::Text(_) => None,
             })
             .collect();
-        let at = || format!("{}:{}", origin.path.display(), origin.line);
         let nums = nums.ok_or_else(|| {
             InteropError::input(
                 &origin.path,
@@ -133,10 +132,9 @@ impl Pool {
                 return Err(InteropError::input(
                     &origin.path,
                     format!(
-                        "line {}: `{name}` has {} values, navcal needs {n} ({})",
+                        "line {}: `{name}` has {} values, navcal needs {n} ({needed_for})",
                         origin.line,
-                        nums.len(),
-                        at()
+                        nums.len()
                     ),
                 ));
             }
