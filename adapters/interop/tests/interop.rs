@@ -172,6 +172,12 @@ fn sip_orders_and_the_wcs_round_trip() {
     ];
     for (c, want_order) in cases {
         let (w, rep) = sip::fit(&c, &q, sip::SipOptions::default()).unwrap();
+        eprintln!(
+            "SIP {} {}x{}: {rep:?}",
+            c.internal.kind(),
+            c.internal.detector().width,
+            c.internal.detector().height
+        );
         assert!(rep.max_px <= 0.01 && rep.inverse_max_px <= 0.01, "{rep:?}");
         assert_eq!(
             rep.order,
@@ -196,8 +202,9 @@ fn sip_orders_and_the_wcs_round_trip() {
         )
         .unwrap();
         let px = max_los_px(&c, &calib);
+        eprintln!("round trip {}: {px:.2e} px ({irep:?})", c.internal.kind());
         assert!(
-            px <= 0.03,
+            px <= 0.01,
             "LOS after navcal → WCS → navcal: {px} px ({irep:?})"
         );
     }
@@ -245,6 +252,11 @@ fn wcs_refusals_name_the_keyword() {
 fn opencv_fits_the_strict_models_and_refuses_what_it_cannot_hold() {
     for c in [paper(), wide()] {
         let (cam, rep) = opencv::fit(c.internal.as_ref(), 0.05, false).unwrap();
+        eprintln!(
+            "OpenCV {:?}: {rep:?} γ = {:.3e} deg",
+            c.internal.detector(),
+            cam.rotation_rad.to_degrees()
+        );
         assert!(
             rep.max_px <= 0.05 && rep.undistort_max_px <= 0.05,
             "{rep:?}"
