@@ -219,3 +219,11 @@ def test_python_export_and_import_equal_the_cli(calibs, tmp_path):
         navcal.export(calib, "fits-wcs", tmp_path / "x.wcs")
     with pytest.raises(navcal.InputError, match="missing keyword"):
         navcal.import_solution("spice", [rep["files"][1]], tmp_path / "y.json")
+    # The calibrated cubic of the paper's camera has terms no lens model has.
+    with pytest.raises(navcal.NotRepresentable, match="px at worst"):
+        navcal.export(calibs["paper-polynomial"], "opencv", tmp_path / "c.yml")
+    assert not (tmp_path / "c.yml").exists()
+    # astrometry.net's match list of a real frame, through Python.
+    data = ROOT / "adapters/interop/tests/data/astrometry_net"
+    imp = navcal.import_solution("corr", data / "test01.corr", tmp_path / "obs.csv")
+    assert imp["rows"] == 120 and imp["images"] == 1
