@@ -305,7 +305,9 @@ pub fn fit(
     }
     let report = check(&cam, model);
     let worst = report.max_px.max(report.undistort_max_px);
-    if !(worst <= max_error_px) && !allow_residual {
+    // A NaN residual is beyond any tolerance.
+    let within = worst <= max_error_px;
+    if !within && !allow_residual {
         return Err(InteropError::NotRepresentable {
             format: "OpenCV's (k1, k2, p1, p2, k3) model",
             max_px: worst,

@@ -410,7 +410,7 @@ fn tetra3_solutions_give_the_attitude_and_pixels_back() {
         let v =
             navcal_models::frames::star_vector(row.ra_deg.to_radians(), row.dec_deg.to_radians());
         assert!(angle(&w, &v) < 1e-12, "{}", angle(&w, &v));
-        assert_eq!(row.star_id.is_some(), true);
+        assert!(row.star_id.is_some());
     }
     // A failed solve, and a solution without matches, are refused by name.
     std::fs::write(&p, r#"{"RA": null, "Dec": null, "Roll": null}"#).unwrap();

@@ -511,7 +511,7 @@ fn detector(pool: &Pool, ins: &str, at: &Path) -> Result<Detector, InteropError>
             "the pixel pitch, mm (PIXEL_SIZE or PIXEL_PITCH)",
         )?,
     };
-    let ok = |v: f64| v.fract() == 0.0 && v >= 1.0 && v < 1e6;
+    let ok = |v: f64| v.fract() == 0.0 && (1.0..1e6).contains(&v);
     if !(ok(w) && ok(h) && pitch > 0.0) {
         return Err(InteropError::input(at, format!("{ins}: PIXEL_SAMPLES = {w}, PIXEL_LINES = {h}, pixel size {pitch} mm do not make a detector")));
     }

@@ -217,7 +217,8 @@ fn fit_inverse(
     order: u32,
     tol: f64,
 ) -> Result<([Sip; 2], u32, f64, f64), InteropError> {
-    let sample = |pts: Vec<(f64, f64)>| -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+    type Points = Vec<(f64, f64)>;
+    let sample = |pts: Points| -> (Points, Points) {
         pts.iter()
             .map(|&(s, l)| {
                 let (u, v) = wcs.offsets(s, l);
