@@ -7,35 +7,14 @@
 //! the peer's Python lacks numpy/scipy.
 
 mod common;
-use common::{navcal, ok, s};
+use common::{navcal, noisy_simulation, number_after, ok, s};
 
 use std::path::Path;
 
 /// A noisy simulation (0.3 px centroids, 3" attitude) of `images` images in `dir/sim`.
 fn simulate(dir: &Path, images: usize) -> (std::path::PathBuf, String) {
-    let sc = dir.join("scenario.toml");
-    std::fs::write(
-        &sc,
-        format!(
-            "seed = 7\nimages = {images}\n[catalog]\ncount = 400000\n[noise]\ncentroid_sigma_px = 0.3\nattitude_sigma_arcsec = 3.0\n[check]\nimages = 20\n"
-        ),
-    )
-    .unwrap();
-    let out = dir.join("sim");
-    let o = ok(&["simulate", s(&sc), "--out", s(&out)]);
+    let (out, o) = noisy_simulation(dir, images, 20, "[catalog]\ncount = 400000\n");
     (out, String::from_utf8_lossy(&o.stderr).into_owned())
-}
-
-/// The first number after `key` in `line` ("rms per axis 0.3012 px" → 0.3012 for key
-/// "rms per axis"; words between the key and the number are skipped).
-fn number_after(line: &str, key: &str) -> f64 {
-    let at = line
-        .find(key)
-        .unwrap_or_else(|| panic!("{key:?} in {line:?}"));
-    line[at + key.len()..]
-        .split_whitespace()
-        .find_map(|w| w.trim_end_matches([',', ';', ')']).parse().ok())
-        .unwrap_or_else(|| panic!("number after {key:?} in {line:?}"))
 }
 
 fn stage_lines(stderr: &str) -> Vec<&str> {

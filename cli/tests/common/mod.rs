@@ -124,3 +124,42 @@ pub fn command_helps() -> Vec<(Vec<String>, String)> {
     }
     out
 }
+
+/// A noisy simulation (0.3 px centroids, 3″ attitude, seed 7) of `images` calibration and
+/// `check` check images in `dir/sim`, with `sections` of scenario text added (`[catalog]`,
+/// `[drift]`, …): its directory and `simulate`'s output.
+pub fn noisy_simulation(
+    dir: &Path,
+    images: usize,
+    check: usize,
+    sections: &str,
+) -> (std::path::PathBuf, Output) {
+    let sc = dir.join("scenario.toml");
+    std::fs::write(
+        &sc,
+        format!(
+            "seed = 7\nimages = {images}\n{sections}[noise]\ncentroid_sigma_px = 0.3\nattitude_sigma_arcsec = 3.0\n[check]\nimages = {check}\n"
+        ),
+    )
+    .unwrap();
+    let out = dir.join("sim");
+    let o = ok(&["simulate", s(&sc), "--out", s(&out)]);
+    (out, o)
+}
+
+/// The first number after `key` in `line` ("rms per axis 0.3012 px" → 0.3012 for key
+/// "rms per axis"; words between the key and the number are skipped, and a trailing
+/// `,`, `;`, `)` or `"` of the number's word).
+pub fn number_after(line: &str, key: &str) -> f64 {
+    let at = line
+        .find(key)
+        .unwrap_or_else(|| panic!("{key:?} in {line:?}"));
+    line[at + key.len()..]
+        .split_whitespace()
+        .find_map(|w| {
+            w.trim_end_matches(|c: char| !c.is_ascii_digit())
+                .parse()
+                .ok()
+        })
+        .unwrap_or_else(|| panic!("number after {key:?} in {line:?}"))
+}
