@@ -12,8 +12,11 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# Cargo's target directory, wherever CARGO_TARGET_DIR (or a cargo config) puts it.
+target_dir="$(cargo metadata --format-version 1 --no-deps |
+    sed -n 's/.*"target_directory":"\([^"]*\)".*/\1/p')"
 cargo rustc -p navcal-onboard --profile onboard --features panic-handler --crate-type staticlib
-lib=target/onboard/libnavcal_onboard.a
+lib=$target_dir/onboard/libnavcal_onboard.a
 export LC_ALL=C
 undefined="$(comm -23 \
     <(nm -u "$lib" 2>/dev/null | awk 'NF == 2 { print $2 }' | sort -u) \
@@ -35,8 +38,8 @@ for sym in navcal_onboard_state_size navcal_onboard_init navcal_onboard_begin_pa
 done
 
 cc -std=c99 -Wall -Wextra -Werror -O2 onboard/c/replay.c -Ionboard/include "$lib" -lm \
-    -o target/onboard/replay
-NAVCAL_ONBOARD_C_REPLAY="$PWD/target/onboard/replay" \
+    -o "$target_dir/onboard/replay"
+NAVCAL_ONBOARD_C_REPLAY="$target_dir/onboard/replay" \
     cargo test --workspace --test onboard -- --ignored --nocapture
 
 cargo run --release -p navcal-onboard --example throughput
