@@ -644,7 +644,11 @@ fn dependence_coefficients_are_printed_and_every_sigma_says_its_unit() {
 #[test]
 fn scripts_and_tests_ask_cargo_for_its_target_directory() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
-    for file in ["scripts/test.sh", "python/tests/conftest.py"] {
+    for file in [
+        "scripts/test.sh",
+        "scripts/onboard-check.sh",
+        "python/tests/conftest.py",
+    ] {
         let text = std::fs::read_to_string(root.join(file)).unwrap();
         assert!(text.contains("cargo metadata"), "{file} asks cargo");
         for (n, line) in text.lines().enumerate() {
