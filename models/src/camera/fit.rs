@@ -30,8 +30,8 @@ pub fn fit_polynomial(
 
 /// Least-squares polynomial of total degree `degree` on `detector` reproducing the tangents
 /// `tangents(s, l)` on the grid `detector.grid(grid_step_px)`; `source` names what gave them
-/// in errors. This is how a foreign description of a camera (a FITS WCS, a SPICE kernel's
-/// model) becomes a navcal polynomial.
+/// in errors. This is how a foreign description of a camera (a FITS WCS) becomes a navcal
+/// polynomial.
 pub fn fit_polynomial_to(
     detector: Detector,
     degree: u32,
