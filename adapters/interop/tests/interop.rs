@@ -412,6 +412,14 @@ fn tetra3_solutions_give_the_attitude_and_pixels_back() {
         assert!(angle(&w, &v) < 1e-12, "{}", angle(&w, &v));
         assert!(row.star_id.is_some());
     }
+    // cedar-solve's rotation_matrix (rows i, j, k) gives the same attitude.
+    let mut ced = sol.clone();
+    ced["rotation_matrix"] = serde_json::json!([[i.x, i.y, i.z], [j.x, j.y, j.z], [k.x, k.y, k.z]]);
+    ced["Roll"] = serde_json::json!(0.0);
+    std::fs::write(&p, serde_json::to_string(&ced).unwrap()).unwrap();
+    let again = navcal_interop::tetra3::read_solutions(&p, 0, &det).unwrap();
+    let d = Attitude::new(again[0].q).angle_to(&Attitude::new(rows[0].q));
+    assert!(d < 1e-12, "rotation_matrix against RA/Dec/Roll: {d:e} rad");
     // A failed solve, and a solution without matches, are refused by name.
     std::fs::write(&p, r#"{"RA": null, "Dec": null, "Roll": null}"#).unwrap();
     let e = navcal_interop::tetra3::read_solutions(&p, 0, &det)
