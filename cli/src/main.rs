@@ -77,7 +77,20 @@ enum Command {
     Track(track::TrackArgs),
 }
 
+/// Writing to a closed pipe (`navcal los … | head`) ends the process quietly, as it ends every
+/// Unix tool: Rust's runtime ignores SIGPIPE, which turns the write into an EPIPE error and
+/// `println!` into a panic ("internal error"), so the default action is restored first.
+fn default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: called once at the start of main, before any thread exists; SIG_DFL is a
+    // valid disposition for SIGPIPE.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() -> ExitCode {
+    default_sigpipe();
     // A panic is a bug; still, report it as one paragraph and a non-zero exit, no backtrace.
     // A panic the Arrow reader catches inside its decoder is a corrupt file, reported as an
     // error by the reader itself.

@@ -229,3 +229,50 @@ fn bench_peer_without_numpy_fails_before_measuring() {
     );
     assert!(t0.elapsed().as_secs_f64() < 5.0, "{:?}", t0.elapsed());
 }
+
+/// `navcal los … | head`: a reader that stops early ends navcal as it ends every Unix tool
+/// (SIGPIPE), never as a panic reported as an internal error.
+#[test]
+fn a_closed_pipe_on_stdout_ends_quietly() {
+    use std::io::Read;
+    use std::process::Stdio;
+    let tmp = tempfile::tempdir().unwrap();
+    let (sim, _) = simulate(tmp.path(), 20);
+    let calib = tmp.path().join("calib.json");
+    ok(&[
+        "calibrate",
+        "--camera",
+        s(&sim.join("camera.toml")),
+        "--obs",
+        s(&sim.join("obs.csv")),
+        "--out",
+        s(&calib),
+        "--scheme",
+        "external-only",
+    ]);
+    let pixels = tmp.path().join("pixels.csv");
+    let mut text = String::from("s,l\n");
+    for i in 0..20_000 {
+        text.push_str(&format!("{},{}\n", i % 512, (i / 512) % 512));
+    }
+    std::fs::write(&pixels, text).unwrap();
+    let mut child = navcal()
+        .args(["los", "--calib", s(&calib), "--pixels", s(&pixels)])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let mut stderr = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut stderr)
+        .unwrap();
+    let status = child.wait().unwrap();
+    assert!(!stderr.contains("internal error"), "{stderr}");
+    use std::os::unix::process::ExitStatusExt;
+    // SIGPIPE is signal 13 on Linux.
+    assert_eq!(status.signal(), Some(13), "{status:?}: {stderr}");
+}
