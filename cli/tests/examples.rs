@@ -399,6 +399,8 @@ const FOREIGN_FLAGS: &[(&str, &str)] = &[
     ("--ignored", "cargo test"),
     ("--archives", "spark-submit"),
     ("--py-files", "spark-submit"),
+    ("--sanitizer", "cargo fuzz"),
+    ("--codegen-units", "cargo fuzz"),
 ];
 
 /// A snippet, from the prose or a fenced block.
