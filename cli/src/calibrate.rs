@@ -37,7 +37,7 @@ From star images (docs/spec.md §14.6; after `navcal render adapters/images/conf
   (writes calib.stars.csv, calib.obs.csv and calib.identify.csv beside calib.json)")]
 #[command(group(clap::ArgGroup::new("input").args(["obs", "images"]).required(true)))]
 pub struct CalibrateArgs {
-    /// Camera description (TOML, docs/spec.md §9): detector, initial external and internal parameters.
+    /// Camera description (TOML, docs/spec.md §8.3): detector, initial external and internal parameters.
     #[arg(long)]
     pub camera: PathBuf,
     /// Observations (CSV, docs/spec.md §8; or an Arrow IPC file with the same columns, recognised

@@ -55,6 +55,7 @@ pub struct ExportArgs {
 }
 
 pub fn export_cmd(a: ExportArgs) -> Result<()> {
+    crate::run_files::export(&a)?;
     let target: Target = a.to.parse()?;
     let defaults = SpiceNames::default();
     let req = ExportRequest {
@@ -242,6 +243,7 @@ pub fn import_cmd(a: ImportArgs) -> Result<()> {
             Source::Spice
         }
     };
+    crate::run_files::import(&req)?;
     let report = import::import(source, &req)?;
     for n in &report.notes {
         eprintln!("navcal: note: {n}");

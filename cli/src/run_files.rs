@@ -11,6 +11,7 @@ use navcal_io::run_files::RunFiles;
 use crate::calibrate::{CalibrateArgs, ConvertArgs};
 use crate::extract::ExtractArgs;
 use crate::identify::IdentifyArgs;
+use crate::interop::ExportArgs;
 use crate::lis_db::BuildArgs;
 use crate::sim::EvaluateArgs;
 use crate::track::TrackArgs;
@@ -104,6 +105,26 @@ pub fn evaluate(a: &EvaluateArgs) -> Result<()> {
         .input("--truth", &a.truth)
         .input("--check", &a.check)
         .output_opt("--map-csv", a.map_csv.as_ref())
+        .check()?;
+    Ok(())
+}
+
+pub fn export(a: &ExportArgs) -> Result<()> {
+    RunFiles::new()
+        .input("--calib", &a.calib)
+        .output("--out", &a.out)
+        .check()?;
+    Ok(())
+}
+
+/// `navcal import`: the files it reads (the solutions or kernels, each `.corr`'s `.wcs`, the
+/// camera file) against the one it writes.
+pub fn import(req: &navcal_interop::import::ImportRequest) -> Result<()> {
+    RunFiles::new()
+        .inputs("FILES", &req.inputs)
+        .inputs("--wcs", &req.wcs)
+        .input_opt("--camera", req.camera.as_ref())
+        .output("--out", &req.out)
         .check()?;
     Ok(())
 }

@@ -612,3 +612,49 @@ fn calibrate_images_skips_hostile_images_and_goes_on() {
     no_temporaries(d);
     no_temporaries(&r);
 }
+
+/// `export` and `import` refuse an `--out` that is their own input, as every command does:
+/// before, `export --calib calib.json --out calib.json` turned the calibration into a FITS
+/// header with exit 0.
+#[test]
+fn export_and_import_never_write_over_their_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let calib = dir.path().join("calib.json");
+    std::fs::write(&calib, "{}").unwrap();
+    let before = std::fs::read(&calib).unwrap();
+    for to in ["fits-wcs", "opencv"] {
+        fails_with(
+            &[
+                "export",
+                "--calib",
+                s(&calib),
+                "--to",
+                to,
+                "--attitude",
+                "1,0,0,0",
+                "--out",
+                s(&calib),
+            ],
+            &["--out", "--calib", "is the same file as"],
+        );
+    }
+    let wcs = dir.path().join("p.wcs");
+    std::fs::write(&wcs, "SIMPLE  =                    T").unwrap();
+    fails_with(
+        &[
+            "import",
+            "wcs",
+            s(&wcs),
+            "--pixel-pitch-mm",
+            "0.021",
+            "--out",
+            s(&wcs),
+        ],
+        &["--out", "FILES", "is the same file as"],
+    );
+    fails_with(
+        &["import", "spice", s(&calib), s(&wcs), "--out", s(&wcs)],
+        &["--out", "FILES", "is the same file as"],
+    );
+    assert_eq!(std::fs::read(&calib).unwrap(), before);
+}

@@ -1,4 +1,4 @@
-//! The camera description TOML of docs/spec.md §9: `[detector]` (width, height, pixel_pitch_mm),
+//! The camera description TOML of docs/spec.md §8.3: `[detector]` (width, height, pixel_pitch_mm),
 //! `[external]` (initial mounting angles pitch_deg, roll_deg, yaw_deg) and `[internal]`
 //! (`model = NAME` and the model's own fields: `pinhole` has focal_mm, x0_px, y0_px;
 //! `strict` adds phi_deg, omega_deg, kappa_deg, scale, k1, p1, p2). `[internal]` is read
@@ -377,7 +377,7 @@ impl CameraFile {
     }
 
     /// The TOML text of this camera. Only models registered with a camera-file form
-    /// (pinhole, strict) can be written (docs/spec.md §9).
+    /// (pinhole, strict) can be written (docs/spec.md §8.3).
     pub fn to_toml_string(&self) -> Result<String, FileError> {
         self.render()
             .map_err(|m| FileError::new(PathBuf::from("<camera>"), FileErrorKind::Invalid(m)))
@@ -415,7 +415,8 @@ impl CameraFile {
         let d = &self.detector;
         let [p, r, y] =
             [self.mounting.pitch, self.mounting.roll, self.mounting.yaw].map(exact_degrees);
-        let mut out = String::from("# navcal camera description (docs/spec.md §9)\n\n[detector]\n");
+        let mut out =
+            String::from("# navcal camera description (docs/spec.md §8.3)\n\n[detector]\n");
         out += &format!("width = {}\nheight = {}\n", d.width, d.height);
         out += &num("pixel_pitch_mm", d.pixel_pitch_mm)?;
         // Written only when set, so a plain camera's file is what it always was.

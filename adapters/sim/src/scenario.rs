@@ -76,7 +76,7 @@ impl MountingDeg {
     }
 }
 
-/// Strict-model parameters in file units (docs/spec.md §3.2, §9): the camera without its detector.
+/// Strict-model parameters in file units (docs/spec.md §3.2, §8.3): the camera without its detector.
 /// Missing keys take table 2's true values.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -138,7 +138,7 @@ impl Default for StrictParams {
 }
 
 /// The ground (initial) internal model, tagged by kind as in the camera file's
-/// `[internal]` table (docs/spec.md §9).
+/// `[internal]` table (docs/spec.md §8.3).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "model", rename_all = "lowercase", deny_unknown_fields)]
 pub enum GroundInternal {
@@ -218,7 +218,7 @@ impl Default for GroundInternal {
     }
 }
 
-/// The ground camera: what the calibration starts from, laid out like docs/spec.md §9's camera
+/// The ground camera: what the calibration starts from, laid out like docs/spec.md §8.3 camera
 /// file (`[detector]`, `[external]`, `[internal]`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -250,7 +250,7 @@ impl GroundCamera {
         self.detector.pixel_pitch_mm / self.internal.focal_mm()
     }
 
-    /// The camera file of docs/spec.md §9 this ground camera is (write it with
+    /// The camera file of docs/spec.md §8.3 this ground camera is (write it with
     /// [`CameraFile::write`]).
     pub fn camera_file(&self) -> CameraFile {
         CameraFile {

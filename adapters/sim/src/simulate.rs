@@ -190,7 +190,7 @@ impl SetStats {
 pub struct Truth {
     pub true_camera: StrictCamera,
     pub true_mounting: MountingDeg,
-    /// Where the calibration starts from (table 2 "initial"); a docs/spec.md §9 camera file.
+    /// Where the calibration starts from (table 2 "initial"); a docs/spec.md §8.3 camera file.
     pub ground: GroundCamera,
     pub scenario: Scenario,
     /// Half-angle of the catalog cone queried around each boresight, degrees.

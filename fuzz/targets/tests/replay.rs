@@ -4,63 +4,13 @@
 //! No input may panic; a regression input named `bad-*` must be refused by its reader with
 //! an error (a clean `Err`), and a seed must be read (`Ok`) unless it is named `bad-*` too.
 //!
-//! An input whose fix is still pending on another branch is listed in [`PENDING`]: the main
-//! test leaves it out, and the ignored test `pending_inputs_are_refused` replays only those
-//! (an allocation failure aborts the whole test process, so they cannot run beside the rest).
+//! The crashes the campaigns found (docs/fuzzing.md, "Findings") are all fixed at their cause,
+//! so every regression input replays here beside the seeds.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 
 use navcal_fuzz_targets::{target, TARGETS};
-
-/// `(target, file name, why)` of regression inputs that crash until a fix elsewhere lands.
-const PENDING: &[(&str, &str, &str)] = &[
-    (
-        "png",
-        "bad-ihdr-200000x200000.png",
-        "PNG allocation bomb: 40 GB allocated from the header",
-    ),
-    (
-        "png",
-        "bad-campaign-ihdr-11599872x64.png",
-        "PNG allocation bomb (found by the campaign)",
-    ),
-    (
-        "png_crc",
-        "bad-ihdr-200000x200000.png",
-        "PNG allocation bomb",
-    ),
-    (
-        "png_crc",
-        "bad-campaign-ihdr-large.png",
-        "PNG allocation bomb (found by the campaign)",
-    ),
-    (
-        "fits",
-        "bad-comment-utf8-across-byte-8.fits",
-        "FITS: byte index 8 is not a char boundary",
-    ),
-    (
-        "camera_toml",
-        "detector-65536x65536.toml",
-        "camera grid allocation grows with width x height",
-    ),
-    (
-        "obs_arrow",
-        "bad-footer-byte-5515-ff-4gb.arrow",
-        "Arrow IPC footer: 4.3 GB allocation",
-    ),
-    (
-        "obs_arrow",
-        "bad-footer-byte-5517-ff-280tb.arrow",
-        "Arrow IPC footer: 280 TB allocation",
-    ),
-    (
-        "obs_arrow",
-        "bad-campaign-footer-216pb.arrow",
-        "Arrow IPC footer: 216 PB (found by the campaign)",
-    ),
-];
 
 fn fuzz_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -80,11 +30,6 @@ fn files(dir: &Path) -> Vec<PathBuf> {
     };
     v.sort();
     v
-}
-
-fn is_pending(name: &str, file: &Path) -> bool {
-    let f = file.file_name().and_then(|f| f.to_str()).unwrap_or("");
-    PENDING.iter().any(|(t, p, _)| *t == name && *p == f)
 }
 
 /// Replays `file` through target `name`; a failure is described, else `None`.
@@ -129,28 +74,12 @@ fn every_regression_and_seed_input_replays_cleanly() {
             .map(|f| (f, false))
             .chain(seeds.iter().map(|f| (f, true)))
         {
-            if is_pending(name, file) {
-                continue;
-            }
             replayed += 1;
             failures.extend(replay(name, file, must_read));
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
     assert!(replayed >= TARGETS.len(), "only {replayed} inputs replayed");
-}
-
-#[test]
-#[ignore = "inputs whose fix is pending on another branch (PENDING); may abort the process"]
-fn pending_inputs_are_refused() {
-    let root = fuzz_dir();
-    let failures: Vec<String> = PENDING
-        .iter()
-        .filter_map(|(name, file, _)| {
-            replay(name, &root.join("regressions").join(name).join(file), false)
-        })
-        .collect();
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
 #[test]
