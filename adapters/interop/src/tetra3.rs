@@ -5,7 +5,7 @@
 //! tetra3's conventions: `matched_centroids` are `(y, x)` with the top-left pixel's centre at
 //! `(0.5, 0.5)`, so `s = x − 0.5`, `l = y − 0.5`; `matched_stars` are `(ra, dec, mag)` in
 //! degrees. Its camera frame has `i` the boresight (the image centre), `j` towards decreasing
-//! x and `k` towards decreasing y, and its `rotation_matrix` (cedar-solve; else rebuilt from
+//! x and `k` towards decreasing y, and its `rotation_matrix` (where the solver returns one — cedar-solve 0.5.1 does not; else rebuilt from
 //! `RA`, `Dec`, `Roll`) maps inertial to `(i, j, k)` — so navcal's camera axes `(x, y, z)` are
 //! `(j, k, i)` and, with the camera frame as the body frame, the attitude matrix is the rows
 //! `j, k, i`.
