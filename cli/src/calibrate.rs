@@ -118,6 +118,11 @@ pub struct CalibrateArgs {
     /// and counted in the JSON (`input.skipped_rows`, docs/spec.md §8.4).
     #[arg(long)]
     pub skip_bad_rows: bool,
+    /// host (navcal's estimator) | onboard (the no_std flight core of docs/onboard.md: the
+    /// stepwise, internal-only or external-only scheme, the polynomial model, Gauss-Newton,
+    /// optionally --attitude-sigma-arcsec; any other option is an error naming it).
+    #[arg(long, default_value = "host", value_parser = ["host", "onboard"])]
+    pub engine: String,
     /// Star images instead of --obs (files, or directories of image files in name order;
     /// docs/spec.md §14.6): extracted and identified with the defaults of `navcal extract`
     /// and `navcal identify`, writing OUT's stem `.stars.csv`, `.obs.csv` and `.identify.csv`
@@ -139,11 +144,6 @@ pub struct CalibrateArgs {
     /// With --images: how they are identified (as `navcal identify`).
     #[command(flatten)]
     pub identify: crate::identify::IdentifyFlags,
-    /// host (navcal's estimator) | onboard (the no_std flight core of docs/onboard.md: the
-    /// stepwise, internal-only or external-only scheme, the polynomial model, Gauss-Newton,
-    /// optionally --attitude-sigma-arcsec; any other option is an error naming it).
-    #[arg(long, default_value = "host", value_parser = ["host", "onboard"])]
-    pub engine: String,
 }
 
 /// The help heading of `--images` and the flags that only go with it.
