@@ -296,6 +296,10 @@ fn normalise_drops_comments_and_the_cargo_prefix() {
 /// joined) that are not run, and why. Everything else command-like in the prose runs.
 const PROSE_NOT_RUN: &[(&str, &str)] = &[
     (
+        "--out nodir/sub/x.json",
+        "meant to fail: docs/reliability.md quotes the error it gives (cli/tests/hostile.rs runs it)",
+    ),
+    (
         "navcal study mc --seeds 50",
         "the full-size study behind docs/results.md (minutes); `study mc`'s --help example runs",
     ),
