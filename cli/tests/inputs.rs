@@ -378,6 +378,44 @@ fn a_file_of_another_kind_is_named_for_what_it_is() {
 
 /// The calibrated numbers of a calibration JSON: the three angles, then every internal
 /// parameter that is a number or a list of numbers, in the file's key order.
+/// `--from` a calibration of another detector names both detectors as a person reads them
+/// (before, the message showed Rust's `Detector { width: 512, … }`).
+#[test]
+fn a_start_from_another_detector_names_both_detectors() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = simulate(dir.path());
+    let camera = sim.join("camera.toml");
+    let obs = sim.join("obs.csv");
+    let calib = dir.path().join("calib.json");
+    ok(&calibrate(&sim, &obs, &calib));
+    let text = std::fs::read_to_string(&camera).unwrap();
+    let wider = dir.path().join("wider.toml");
+    std::fs::write(&wider, text.replacen("width = 512", "width = 1024", 1)).unwrap();
+    assert_ne!(
+        std::fs::read_to_string(&wider).unwrap(),
+        text,
+        "the width was changed"
+    );
+    let err = fails_with(
+        &[
+            "calibrate",
+            "--camera",
+            s(&wider),
+            "--obs",
+            s(&obs),
+            "--out",
+            s(&dir.path().join("c.json")),
+            "--from",
+            s(&calib),
+        ],
+        &[
+            "calib.json: its detector (512 x 512 px of 0.021 mm)",
+            "camera file's (1024 x 512 px of 0.021 mm)",
+        ],
+    );
+    assert!(!err.contains("Detector {"), "{err}");
+}
+
 fn calibrated_numbers(p: &Path) -> Vec<f64> {
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
     let mut out: Vec<f64> = ["pitch_deg", "roll_deg", "yaw_deg"]

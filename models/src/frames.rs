@@ -184,8 +184,19 @@ pub struct Detector {
     pub pixel_pitch_mm: f64,
 }
 
+/// As a person reads it in a message: `512 x 512 px of 0.021 mm`.
+impl std::fmt::Display for Detector {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} x {} px of {} mm",
+            self.width, self.height, self.pixel_pitch_mm
+        )
+    }
+}
+
 impl Detector {
-    /// The largest detector side a camera file may give (docs/spec.md §9): 65536 px, four
+    /// The largest detector side a camera file may give (docs/spec.md §8.3): 65536 px, four
     /// times today's largest astronomical sensors; beyond it a file is refused, so no
     /// per-pixel structure is ever sized from a header's absurd width.
     pub const MAX_SIDE_PX: u32 = 65_536;

@@ -396,7 +396,7 @@ impl CameraFile {
     fn render(&self) -> Result<String, String> {
         if self.internal.detector() != &self.detector {
             return Err(format!(
-                "the internal model's detector {:?} differs from the camera's {:?}",
+                "the internal model's detector ({}) differs from the camera's ({})",
                 self.internal.detector(),
                 self.detector
             ));

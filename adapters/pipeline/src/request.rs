@@ -130,7 +130,7 @@ impl CalibrationRequest {
             Some((p, c)) => {
                 if c.internal.detector() != &camera.detector {
                     return Err(config(format!(
-                        "{}: its detector {:?} differs from the camera file's {:?}",
+                        "{}: its detector ({}) differs from the camera file's ({})",
                         p.display(),
                         c.internal.detector(),
                         camera.detector
