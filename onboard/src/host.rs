@@ -19,7 +19,7 @@ use navcal_models::dependence::Dependence;
 use navcal_models::frames::Mounting;
 use navcal_models::problems::CalibrationProblem;
 use navcal_models::Observation;
-use navcal_pipeline::{CalibrateConfig, CalibrationRun, PipelineError, SCREEN_K, SCREEN_WORST};
+use navcal_pipeline::{CalibrateConfig, CalibrationRun, PipelineError};
 
 use crate::engine::{
     Calibrator, Config, StageHealth, Star, Step, MAX_HARMONICS, MAX_ITERATIONS, STAGES_EXTERNAL,
@@ -211,17 +211,7 @@ pub fn calibrate<S: ObservationSource<Observation>>(
     };
     let outcome = dispatch(&plan, &start, source)?;
     let summary = summarise(&problem, cfg, &outcome)?;
-    let screening = if cfg.screen {
-        Some(navcal_estimator::screen(
-            &problem,
-            source,
-            &summary.x,
-            SCREEN_K,
-            SCREEN_WORST,
-        )?)
-    } else {
-        None
-    };
+    let screening = navcal_pipeline::screening_after(&problem, cfg, source, &summary.x)?;
     navcal_pipeline::finish_run(camera0, &problem, cfg, summary, screening)
 }
 

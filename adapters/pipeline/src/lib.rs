@@ -280,18 +280,29 @@ pub fn calibrate_resumable_threads<S: ObservationSource<Observation>>(
         })
         .map_err(unevaluable)?;
     }
-    let screening = if cfg.screen {
-        Some(navcal_estimator::screen(
-            &problem,
-            lin.source_mut(),
-            &summary.x,
-            SCREEN_K,
-            SCREEN_WORST,
-        )?)
-    } else {
-        None
-    };
+    let screening = screening_after(&problem, cfg, lin.source_mut(), &summary.x)?;
     finish_run(camera0, &problem, cfg, summary, screening)
+}
+
+/// The screening a run ends with when `cfg.screen` (two more passes at the solution `x`: the
+/// robust scale, then the rows beyond [`SCREEN_K`] of it, docs/spec.md §11.2), else none;
+/// every engine (the host's here, the flight core's in navcal-onboard) screens through it.
+pub fn screening_after<S: ObservationSource<Observation>>(
+    problem: &CalibrationProblem,
+    cfg: &CalibrateConfig,
+    source: &mut S,
+    x: &[f64],
+) -> Result<Option<Screening>, PipelineError> {
+    if !cfg.screen {
+        return Ok(None);
+    }
+    Ok(Some(navcal_estimator::screen(
+        problem,
+        source,
+        x,
+        SCREEN_K,
+        SCREEN_WORST,
+    )?))
 }
 
 /// The problem a run of `cfg` solves from `camera0` (its whitening by `--centroid-sigma-px`
