@@ -6,7 +6,7 @@ use anyhow::{anyhow, Result};
 use clap::Args;
 
 use navcal_images::formats::Format;
-use navcal_images::render::render_scenario;
+use navcal_sim::render::render_scenario;
 use navcal_sim::scenario::Scenario;
 
 use crate::progress::Progress;

@@ -7,6 +7,7 @@ pub mod dependence;
 pub mod frames;
 pub mod observation;
 pub mod problems;
+pub mod projection;
 pub mod schemes;
 
 pub use camera::{

@@ -18,6 +18,7 @@ mod fixed;
 mod gaia;
 mod hipparcos;
 mod index;
+mod section;
 mod synthetic;
 mod tycho2;
 
@@ -31,6 +32,7 @@ pub use gaia::{
 };
 pub use hipparcos::{read_hip2, read_hip2_from, HIP2_RECORD_BYTES};
 pub use index::{CubeGrid, IndexedCatalog};
+pub use section::CatalogSection;
 pub use synthetic::{
     SyntheticCatalog, BRIGHTEST_MAG, LOG_COUNT_SLOPE, MAX_SYNTHETIC_STARS, TYCHO2_LIKE_COUNT,
     TYCHO2_LIKE_MAG_LIMIT,

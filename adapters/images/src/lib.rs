@@ -1,16 +1,17 @@
 //! navcal-images: the front half of a calibration — star images in, identified stars out
-//! (docs/spec.md §14). Image files, rendering of a scenario's sky into images, star
-//! extraction (background, detection, centroiding) and identification against a catalog.
+//! (docs/spec.md §14). Image files, star extraction (background, detection, centroiding)
+//! and identification against a catalog. Rendering simulated images is the simulator's
+//! (`navcal_sim::render`), which writes through this crate's encoders.
 //!
 //! May depend on `navcal-estimator` (the PSF fit is a least-squares problem like any other),
-//! `navcal-models`, `navcal-io`, `navcal-catalogs` and `navcal-sim` (a rendering is a
-//! simulation); the pipeline, the lab and the CLI may use it, never the other way round.
+//! `navcal-models`, `navcal-io`, `navcal-catalogs` and `navcal-lis`; never on `navcal-sim`
+//! (tests/tests/architecture.rs). The pipeline, the lab and the CLI may use it, never the
+//! other way round.
 
 pub mod batch;
 pub mod extract;
 pub mod formats;
 pub mod identify;
 pub mod raster;
-pub mod render;
 
 pub use raster::{Image, RasterError};

@@ -22,6 +22,7 @@ use navcal_estimator::{SchemeSummary, SolveSummary};
 use navcal_models::dependence::{Conditions, Dependence};
 use navcal_models::frames::{Attitude, Mounting};
 use navcal_models::problems::CalibrationProblem;
+use navcal_models::projection;
 use navcal_models::CameraModel;
 use serde::{Deserialize, Serialize};
 
@@ -297,13 +298,13 @@ impl Calibration {
 
     /// Unit line of sight of pixel `(s, l)` in the ADCS frame: `Mᵀ u_cam`.
     pub fn line_of_sight_adcs(&self, s: f64, l: f64) -> Vector3<f64> {
-        self.mounting().matrix().transpose() * self.internal.line_of_sight(s, l)
+        projection::adcs_line_of_sight(self.internal.as_ref(), &self.mounting(), s, l)
     }
 
     /// Unit line of sight of pixel `(s, l)` in the inertial frame for the reported attitude
     /// `attitude`: `A(q)ᵀ Mᵀ u_cam` (eq. 13).
     pub fn line_of_sight_inertial(&self, s: f64, l: f64, attitude: &Attitude) -> Vector3<f64> {
-        attitude.matrix().transpose() * self.line_of_sight_adcs(s, l)
+        projection::adcs_to_inertial(attitude, &self.line_of_sight_adcs(s, l))
     }
 
     /// Reads a calibration file.

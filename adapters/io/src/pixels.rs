@@ -17,6 +17,7 @@ use std::str::FromStr;
 use nalgebra::Vector3;
 use navcal_models::dependence::Conditions;
 use navcal_models::frames::Attitude;
+use navcal_models::projection;
 
 use crate::calib_file::Calibration;
 use crate::error::{extent_text, FileError, FileErrorKind};
@@ -277,9 +278,9 @@ pub fn line_of_sight_at(
     let (mounting, camera) = calib.at(at).map_err(|e| {
         format!("{e}: give the pixels file a `t`/`temp_c` column, or `los --t`/`--temp-c`")
     })?;
-    let adcs = mounting.matrix().transpose() * camera.line_of_sight(row.s, row.l);
+    let adcs = projection::adcs_line_of_sight(camera.as_ref(), &mounting, row.s, row.l);
     Ok(match (frame, row.q) {
-        (Frame::Inertial, Some(q)) => Attitude::new(q).matrix().transpose() * adcs,
+        (Frame::Inertial, Some(q)) => projection::adcs_to_inertial(&Attitude::new(q), &adcs),
         _ => adcs,
     })
 }

@@ -14,45 +14,17 @@ use navcal_models::frames::Mounting;
 use navcal_models::Observation;
 use serde::{Deserialize, Serialize};
 
-use crate::judge::{first_images, EvaluationError, Judge};
+pub use crate::error::ExperimentError;
+use crate::judge::{first_images, Judge};
 use crate::prediction::PredictionPoint;
 use navcal_catalogs::Catalog;
-use navcal_pipeline::{
-    calibrate, starting_camera, CalibrateConfig, CalibrationRun, ModelChoice, PipelineError,
-};
+use navcal_pipeline::{calibrate, starting_camera, CalibrateConfig, CalibrationRun, ModelChoice};
 use navcal_sim::crb::{NoiseModel, DEFAULT_DRAWS};
 use navcal_sim::evaluate::{
     accuracy_image_counts, AccuracyPoint, CheckStats, FocalPlaneMap, MapStats,
 };
 use navcal_sim::scenario::{MountingDeg, Scenario};
 use navcal_sim::simulate::{simulate, Simulation};
-
-/// Errors of an experiment.
-#[derive(Debug, thiserror::Error)]
-pub enum ExperimentError {
-    #[error("simulation failed")]
-    Simulation(#[from] navcal_sim::simulate::SimError),
-    #[error("calibration `{id}` failed")]
-    Calibration {
-        id: String,
-        #[source]
-        source: PipelineError,
-    },
-    #[error("evaluation failed: {0}")]
-    Evaluation(String),
-    #[error("config {path}: {message}")]
-    Config { path: String, message: String },
-    #[error("accuracy bound failed")]
-    Bound(#[from] navcal_sim::crb::CrbError),
-    #[error("images: {0}")]
-    Images(String),
-}
-
-impl From<EvaluationError> for ExperimentError {
-    fn from(e: EvaluationError) -> Self {
-        Self::Evaluation(e.0)
-    }
-}
 
 /// Where a calibration starts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

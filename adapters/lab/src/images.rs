@@ -13,13 +13,13 @@ use navcal_images::extract::{Centroider, ExtractOptions};
 use navcal_images::formats::Format;
 use navcal_images::identify::catalog_choice::open_catalog;
 use navcal_images::identify::{IdentifyOptions, PriorMode};
-use navcal_images::render::render_scenario;
 use navcal_io::camera_file::CameraFile;
 use navcal_models::Observation;
+use navcal_sim::render::render_scenario;
 use navcal_sim::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 
-use crate::experiment::ExperimentError;
+use crate::error::ExperimentError;
 
 /// `[images]`: where the images come from, and the extraction and identification settings.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

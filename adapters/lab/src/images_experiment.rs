@@ -20,9 +20,9 @@ use navcal_estimator::{RobustLoss, Solver};
 use navcal_images::extract::accuracy::{measure, Accuracy, AccuracySettings};
 use navcal_images::extract::Centroider;
 use navcal_images::formats::read_raw;
-use navcal_images::render::rendered_scenario;
 use navcal_models::Observation;
 use navcal_pipeline::{starting_camera, CalibrateConfig, ModelChoice};
+use navcal_sim::render::rendered_scenario;
 use navcal_sim::render_section::RenderSection;
 use navcal_sim::scenario::Scenario;
 use navcal_sim::simulate::simulate;
@@ -268,11 +268,11 @@ pub fn run_images_experiment(
             let r = &scenario.render;
             let cam = scenario.true_camera();
             let ifov = (cam.detector.pixel_pitch_mm / cam.focal_mm).to_degrees() * 3600.0;
-            let n = navcal_images::render::photometry::star_electrons(r, mag);
-            let b = navcal_images::render::photometry::sky_electrons(r, ifov)
+            let n = navcal_sim::render::photometry::star_electrons(r, mag);
+            let b = navcal_sim::render::photometry::sky_electrons(r, ifov)
                 + r.dark_e_per_s * r.exposure_s;
-            let var = navcal_images::render::psf::Psf::from_section(r).variance();
-            navcal_images::render::photometry::expected_snr(r, n, var, b)
+            let var = navcal_sim::render::psf::Psf::from_section(r).variance();
+            navcal_sim::render::photometry::expected_snr(r, n, var, b)
         };
         let (mut se, mut ss, mut sw, mut n, mut wrong) = (0.0, 0.0, 0.0, 0usize, 0usize);
         let mut snrs = Vec::new();

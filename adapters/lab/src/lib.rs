@@ -7,6 +7,7 @@
 //! the test crate depend on it.
 
 pub mod compare;
+pub mod error;
 pub mod experiment;
 pub mod images;
 pub mod images_experiment;

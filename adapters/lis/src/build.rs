@@ -21,8 +21,8 @@ use nalgebra::Vector3;
 use navcal_catalogs::{Catalog, CatalogStar};
 
 use crate::db::{
-    ra_dec_deg, CellLayout, Contents, Database, DbHeader, Slot, FORMAT_VERSION, MAX_CELL_DEG,
-    MIN_CELL_DEG,
+    ra_dec_deg, CellLayout, Contents, Database, DbHeader, Region, Slot, FORMAT_VERSION,
+    MAX_CELL_DEG, MIN_CELL_DEG,
 };
 use crate::grid::SphereGrid;
 use crate::pattern::{self, fine};
@@ -42,21 +42,6 @@ pub const STARS_PER_FIELD: usize = 8;
 pub const SCALE_STEP: f64 = 1.5;
 /// Thinning separation of verification stars, in units of the smallest field of view.
 pub const VERIFY_SEPARATION: f64 = 0.04;
-
-/// A cap of the sky.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Region {
-    pub ra_deg: f64,
-    pub dec_deg: f64,
-    pub radius_deg: f64,
-}
-
-impl Region {
-    pub fn center(&self) -> Vector3<f64> {
-        let (ra, dec) = (self.ra_deg.to_radians(), self.dec_deg.to_radians());
-        Vector3::new(dec.cos() * ra.cos(), dec.cos() * ra.sin(), dec.sin())
-    }
-}
 
 /// The epochs a database may be built for, Julian years: a century around the catalogs'
 /// epochs (Hipparcos 1991.25, Gaia 2016), beyond which linear proper motion is no model.

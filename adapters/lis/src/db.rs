@@ -22,7 +22,6 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
 
-use crate::build::Region;
 use crate::LisError;
 
 pub const MAGIC: [u8; 8] = *b"NAVCLIS\0";
@@ -36,6 +35,22 @@ pub(crate) const EMPTY: u32 = u32::MAX;
 /// The cell sizes `build_database` chooses from (half the smallest field of view, clamped).
 pub(crate) const MIN_CELL_DEG: f64 = 0.1;
 pub(crate) const MAX_CELL_DEG: f64 = 2.0;
+
+/// A cap of the sky (a database built for part of it records which, so it lives with the
+/// file format).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Region {
+    pub ra_deg: f64,
+    pub dec_deg: f64,
+    pub radius_deg: f64,
+}
+
+impl Region {
+    pub fn center(&self) -> Vector3<f64> {
+        let (ra, dec) = (self.ra_deg.to_radians(), self.dec_deg.to_radians());
+        Vector3::new(dec.cos() * ra.cos(), dec.cos() * ra.sin(), dec.sin())
+    }
+}
 
 /// What a database was built from and how.
 #[derive(Clone, Debug, PartialEq)]

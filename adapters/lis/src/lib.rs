@@ -21,8 +21,8 @@ mod pattern;
 mod solve;
 mod verify;
 
-pub use build::{build_database, BuildParams, Region};
-pub use db::{seal, Database, DbHeader, FORMAT_VERSION, MAGIC};
+pub use build::{build_database, BuildParams};
+pub use db::{seal, Database, DbHeader, Region, FORMAT_VERSION, MAGIC};
 pub use solve::{solve, Field, Solution, SolveOutcome, SolveParams, Unsolved};
 pub use verify::binomial_tail;
 

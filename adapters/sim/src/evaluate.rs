@@ -10,7 +10,8 @@ use std::io::Write;
 use std::path::Path;
 
 use nalgebra::Vector3;
-use navcal_models::{Attitude, CameraModel, Mounting, Observation};
+use navcal_models::projection::inertial_line_of_sight;
+use navcal_models::{CameraModel, Mounting, Observation};
 use serde::{Deserialize, Serialize};
 
 /// Arcseconds per radian.
@@ -37,27 +38,6 @@ pub fn angle_between(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     a.cross(b).norm().atan2(a.dot(b))
 }
 
-/// Line of sight of pixel `(s, l)` in the ADCS frame: `Mᵀ u(s, l)`.
-pub fn adcs_line_of_sight(
-    model: &dyn CameraModel,
-    mounting: &Mounting,
-    s: f64,
-    l: f64,
-) -> Vector3<f64> {
-    mounting.matrix().transpose() * model.line_of_sight(s, l)
-}
-
-/// Line of sight of pixel `(s, l)` in the inertial frame (eq. 13): `A(q)ᵀ Mᵀ u(s, l)`.
-pub fn inertial_line_of_sight(
-    model: &dyn CameraModel,
-    mounting: &Mounting,
-    attitude: &Attitude,
-    s: f64,
-    l: f64,
-) -> Vector3<f64> {
-    attitude.matrix().transpose() * adcs_line_of_sight(model, mounting, s, l)
-}
-
 /// Check-star statistics (arcsec). `mean_arcsec` is eq. 26's Δr.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CheckStats {
@@ -74,11 +54,10 @@ pub fn check_star_errors(
     mounting: &Mounting,
     check: &[Observation],
 ) -> Vec<f64> {
-    let mt = mounting.matrix().transpose();
     check
         .iter()
         .map(|o| {
-            let w = o.attitude.matrix().transpose() * (mt * model.line_of_sight(o.s, o.l));
+            let w = inertial_line_of_sight(model, mounting, &o.attitude, o.s, o.l);
             angle_between(&w, &o.star) * ARCSEC_PER_RAD
         })
         .collect()

@@ -12,7 +12,7 @@ use std::path::Path;
 use navcal_models::{Detector, Mounting, Pinhole, StrictCamera};
 use serde::{Deserialize, Serialize};
 
-use navcal_catalogs::{CatalogError, SyntheticCatalog};
+pub use navcal_catalogs::CatalogSection;
 use navcal_io::camera_file::CameraFile;
 use navcal_models::aberration::SPEED_OF_LIGHT_KMS;
 
@@ -297,37 +297,6 @@ impl Default for GroundSection {
         Self {
             external: MountingDeg::paper_initial(),
             internal: GroundInternal::default(),
-        }
-    }
-}
-
-/// `[catalog]`: the synthetic catalog the simulation draws its stars from.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct CatalogSection {
-    pub seed: u64,
-    /// Number of stars over the whole sky brighter than `mag_limit`.
-    pub count: usize,
-    /// Faintest magnitude the camera detects (the paper: Tycho-2 brighter than 12).
-    pub mag_limit: f64,
-    /// Observation epoch, Julian years (catalogs with proper motion are propagated to it).
-    pub epoch_jyear: f64,
-}
-
-impl CatalogSection {
-    /// The synthetic catalog this section describes.
-    pub fn build(&self) -> Result<SyntheticCatalog, CatalogError> {
-        SyntheticCatalog::new(self.seed, self.count, self.mag_limit)
-    }
-}
-
-impl Default for CatalogSection {
-    fn default() -> Self {
-        Self {
-            seed: 2016,
-            count: 2_500_000,
-            mag_limit: 12.0,
-            epoch_jyear: 2016.0,
         }
     }
 }

@@ -18,7 +18,7 @@ use std::path::Path;
 
 use nalgebra::{Matrix3, Vector3};
 use navcal_models::frames::{exp_so3, ra_dec, star_vector};
-use navcal_models::{Attitude, CameraModel, ModelError, Mounting, Observation, StrictCamera};
+use navcal_models::{Attitude, ModelError, Mounting, Observation, StrictCamera};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -29,6 +29,7 @@ use crate::scenario::{GroundCamera, MountingDeg, Scenario, ScenarioError};
 use navcal_catalogs::{Catalog, CatalogStar};
 use navcal_io::observations::row::ObsRow;
 use navcal_models::aberration::aberrate;
+use navcal_models::projection::{field_radius, project_star};
 
 const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 
@@ -350,41 +351,6 @@ pub fn sequence_step(scenario: &Scenario) -> Vector3<f64> {
     let (sz, cz) = a.axis_azimuth_deg.to_radians().sin_cos();
     let axis_body = m.transpose() * Vector3::new(so * cz, so * sz, co);
     a.rotation_per_image_rad() * axis_body
-}
-
-/// Largest angle between the boresight (+z) and the line of sight of any detector border
-/// pixel, rad.
-pub fn field_radius(model: &dyn CameraModel) -> f64 {
-    let d = *model.detector();
-    let (w, h) = (d.width as f64 - 1.0, d.height as f64 - 1.0);
-    let z = Vector3::z();
-    let mut max: f64 = 0.0;
-    let n = 16;
-    for i in 0..=n {
-        let f = i as f64 / n as f64;
-        for (s, l) in [(f * w, 0.0), (f * w, h), (0.0, f * h), (w, f * h)] {
-            let u = model.line_of_sight(s, l);
-            max = max.max(u.cross(&z).norm().atan2(u.dot(&z)));
-        }
-    }
-    max
-}
-
-/// Where a star of inertial direction `v` lands on the detector of `model` for the
-/// inertial → camera matrix `c` (`M A`, eq. 10 and 9): `None` when it is behind the camera
-/// or off the pixel centres' area `[0, W−1] × [0, H−1]`; an error when the model cannot
-/// invert it. The one projection path of the simulation and of star identification.
-pub fn project_star(
-    model: &dyn CameraModel,
-    c: &Matrix3<f64>,
-    v: &Vector3<f64>,
-) -> Result<Option<nalgebra::Vector2<f64>>, ModelError> {
-    let u = c * v;
-    if u.z <= 0.0 {
-        return Ok(None);
-    }
-    let p = model.project(&u)?;
-    Ok(model.detector().contains(p.x, p.y).then_some(p))
 }
 
 struct ImageOut {

@@ -19,8 +19,8 @@ use crate::bench::harness::{load_average, process_cpu_s, thread_cpu_s};
 use navcal_images::extract::detect::{self, DetectSettings};
 use navcal_images::extract::{extract, Background, Centroider, ExtractOptions};
 use navcal_images::formats::{write_image, Format, SampleType, WriteOptions};
-use navcal_images::render::{photometry, render_image, Psf, Sensor, Spot};
 use navcal_images::Image;
+use navcal_sim::render::{photometry, render_image, Psf, Sensor, Spot};
 use navcal_sim::render_section::RenderSection;
 use navcal_sim::simulate::rng_for;
 

@@ -1,6 +1,6 @@
 //! The final assignment (docs/spec.md §14.4): with an image's corrected inertial → camera
 //! matrix, each catalog star of its cone is projected onto the detector by the simulation's
-//! projection path (`navcal_sim::simulate::project_star`, the camera model's inverse), and
+//! projection path (`navcal_models::projection::project_star`, the camera model's inverse), and
 //! detections and predictions are paired as mutual nearest neighbours within a tolerance in
 //! pixels, so no detection and no star is used twice. Then magnitude consistency: a robust
 //! per-batch zero point of `mag − (−2.5 log₁₀ flux)` (the median), and matches beyond a
@@ -8,8 +8,8 @@
 
 use nalgebra::{Matrix3, Vector3};
 use navcal_catalogs::{angular_separation, CatalogStar};
+use navcal_models::projection::project_star;
 use navcal_models::{CameraModel, ModelError};
-use navcal_sim::simulate::project_star;
 
 use super::Detection;
 

@@ -1,14 +1,14 @@
 //! Which catalog `identify` matches against (docs/spec.md §14.4): the kinds the scenarios use.
 //! `synthetic[:SEED[:COUNT[:MAG_LIMIT]]]` builds the simulation's seeded synthetic catalog
-//! (`navcal_sim::scenario::CatalogSection`, defaults seed 2016, 2.5 million stars, magnitude
+//! (`navcal_catalogs::CatalogSection`, defaults seed 2016, 2.5 million stars, magnitude
 //! 12: the scenario default, so `synthetic` is the catalog `navcal simulate` draws from);
 //! anything else is a catalog file read by `navcal_catalogs::load_catalog` (Tycho-2, Hipparcos,
 //! Gaia, CSV), its format named or detected.
 
 use std::path::Path;
 
+use navcal_catalogs::CatalogSection;
 use navcal_catalogs::{load_catalog, Catalog, CatalogError, CatalogFormat};
-use navcal_sim::scenario::CatalogSection;
 
 /// Opens the catalog `spec` names; `format` (`tycho2`, `hip2`, `gaia`, `csv`) overrides the
 /// detection of a file's format.

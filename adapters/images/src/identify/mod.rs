@@ -44,7 +44,7 @@ use navcal_io::camera_file::CameraFile;
 use navcal_io::{FileError, FileErrorKind};
 use navcal_models::frames::Attitude;
 use navcal_models::{ModelError, Mounting};
-use navcal_sim::simulate::field_radius;
+use navcal_models::projection::field_radius;
 use rayon::prelude::*;
 
 pub use assign::Pairing;

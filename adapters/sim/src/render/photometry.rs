@@ -5,7 +5,7 @@
 //! star is N / √(N + 4π σ_psf² · (B + D·T + σ_r²)), 4π σ² being the noise-equivalent area
 //! of a Gaussian PSF of per-axis variance σ².
 
-use navcal_sim::render_section::RenderSection;
+use crate::render_section::RenderSection;
 
 /// Collecting area, m².
 fn area_m2(r: &RenderSection) -> f64 {

@@ -5,7 +5,7 @@
 //! Gaussian, done as a sum of Gaussians over a symmetric square grid of points in the disc
 //! (spacing ≤ σ/2, so the grid does not show); the symmetry keeps the centroid exact.
 
-use navcal_sim::render_section::{PsfKind, RenderSection};
+use crate::render_section::{PsfKind, RenderSection};
 
 /// A PSF as a set of equally weighted Gaussian components (offsets from the star, px).
 #[derive(Clone, Debug, PartialEq)]

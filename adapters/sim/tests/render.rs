@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use navcal_images::formats::{fits, read_raw, Format};
-use navcal_images::render::{render_image, render_scenario, Psf, Sensor, Spot};
+use navcal_sim::render::{render_image, render_scenario, Psf, Sensor, Spot};
 use navcal_sim::render_section::{PsfKind, RenderSection};
 use navcal_sim::scenario::Scenario;
 use rand::SeedableRng;

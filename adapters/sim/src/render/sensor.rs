@@ -12,7 +12,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, Poisson};
 
-use navcal_sim::render_section::RenderSection;
+use crate::render_section::RenderSection;
 
 /// One defect pixel: index (l · width + s) and the charge it adds, e⁻.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -17,17 +17,17 @@ pub mod sensor;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use crate::scenario::Scenario;
+use crate::simulate::{rng_for, sequence_step, simulate, SimError, SimRow};
 use navcal_catalogs::Catalog;
 use navcal_io::atomic::AtomicFile;
 use navcal_models::frames::exp_so3;
 use navcal_models::{CameraModel, ModelError};
-use navcal_sim::scenario::Scenario;
-use navcal_sim::simulate::{rng_for, sequence_step, simulate, SimError, SimRow};
 
-use crate::formats::{
+use navcal_images::formats::{
     write_image, Format, HeaderCard, HeaderValue, ImageFileError, SampleType, WriteOptions,
 };
-use crate::raster::Image;
+use navcal_images::Image;
 pub use psf::Psf;
 pub use sensor::{Defect, Sensor};
 
@@ -355,7 +355,7 @@ pub fn render_scenario(
 fn fits_cards(
     k: usize,
     t: f64,
-    r: &navcal_sim::render_section::RenderSection,
+    r: &crate::render_section::RenderSection,
     q: [f64; 4],
 ) -> Vec<HeaderCard> {
     let f = HeaderValue::Float;
