@@ -157,3 +157,115 @@ fn identify_writes_observations_calibrate_accepts() {
     );
     assert!(rms_id <= 1.05 * rms_sim + 0.01, "{rms_id} vs {rms_sim}");
 }
+
+/// `identify --attitude` pairs attitude rows with images by the `file` column (issue 21): a
+/// stars file numbering its images in another order than the attitude file still gets each
+/// image its own attitude (no wrong identification), and a row naming no image is an error
+/// naming both files.
+#[test]
+fn attitude_rows_pair_with_images_by_file_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let scenario = dir.join("scenario.toml");
+    std::fs::write(
+        &scenario,
+        "seed = 8\nimages = 40\n[camera.detector]\nwidth = 512\nheight = 512\npixel_pitch_mm = 0.063\n\
+         [catalog]\ncount = 400000\n[check]\nimages = 5\n",
+    )
+    .unwrap();
+    let sim = dir.join("sim");
+    ok(&["simulate", s(&scenario), "--out", s(&sim)]);
+    let rows = csv_rows(&sim.join("obs.csv"));
+    let ids: Vec<u64> = {
+        let mut v: Vec<u64> = rows.iter().map(|r| r["image"].parse().unwrap()).collect();
+        v.dedup();
+        v
+    };
+    // The stars file numbers the images backwards; the names stay each image's own.
+    let renumber: HashMap<u64, usize> = ids
+        .iter()
+        .enumerate()
+        .map(|(k, &i)| (i, ids.len() - 1 - k))
+        .collect();
+    let mut stars =
+        String::from("image,file,s,l,sigma_s,sigma_l,flux,snr,fwhm_px,peak,npix,flags\n");
+    let mut att = String::from("image,file,q0,q1,q2,q3\n");
+    let mut truth_id = HashMap::new();
+    let mut last = None;
+    for r in &rows {
+        let image: u64 = r["image"].parse().unwrap();
+        let mag: f64 = r["mag"].parse().unwrap();
+        stars.push_str(&format!(
+            "{},img{image}.fits,{},{},0.3,0.3,{},50,2,100,9,\n",
+            renumber[&image],
+            r["s"],
+            r["l"],
+            10f64.powf(-0.4 * (mag - 20.0))
+        ));
+        if last != Some(image) {
+            att.push_str(&format!(
+                "{image},img{image}.fits,{},{},{},{}\n",
+                r["q0"], r["q1"], r["q2"], r["q3"]
+            ));
+            last = Some(image);
+        }
+        truth_id.insert(
+            (image.to_string(), r["s"].clone(), r["l"].clone()),
+            r["star_id"].clone(),
+        );
+    }
+    let (stars_path, att_path) = (dir.join("STARS.csv"), dir.join("attitude.csv"));
+    std::fs::write(&stars_path, &stars).unwrap();
+    std::fs::write(&att_path, &att).unwrap();
+    let obs = dir.join("identified.csv");
+    let args = |att: &Path| -> Vec<String> {
+        [
+            "identify",
+            "--camera",
+            s(&sim.join("camera.toml")),
+            "--stars",
+            s(&stars_path),
+            "--attitude",
+            s(att),
+            "--catalog",
+            "synthetic:2016:400000:12",
+            "--out",
+            s(&obs),
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let a = args(&att_path);
+    ok(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let got = csv_rows(&obs);
+    let wrong = got
+        .iter()
+        .filter(|r| {
+            truth_id.get(&(r["image"].clone(), r["s"].clone(), r["l"].clone()))
+                != Some(&r["star_id"])
+        })
+        .count();
+    assert_eq!(wrong, 0, "{wrong} of {} identifications wrong", got.len());
+    assert!(
+        got.len() as f64 >= 0.99 * rows.len() as f64,
+        "{} of {}",
+        got.len(),
+        rows.len()
+    );
+
+    // A row naming an image the stars file does not have.
+    let renamed = att.replacen(&format!("img{}.fits", ids[3]), "elsewhere.fits", 1);
+    let bad = dir.join("attitude_renamed.csv");
+    std::fs::write(&bad, renamed).unwrap();
+    std::fs::remove_file(&obs).unwrap();
+    let a = args(&bad);
+    let err = common::fails_with(
+        &a.iter().map(String::as_str).collect::<Vec<_>>(),
+        &[
+            &format!("img{}.fits", ids[3]),
+            "attitude_renamed.csv",
+            "STARS.csv",
+        ],
+    );
+    assert!(!obs.exists(), "an error left {}: {err}", obs.display());
+}

@@ -17,7 +17,7 @@ use crate::identify::attitude_input::read_attitudes;
 use crate::identify::output::{write_observation_file, write_report};
 use crate::identify::stars_input::read_stars;
 use crate::identify::{
-    identify_with_progress, join_inputs, Identification, IdentifyError, IdentifyOptions,
+    identify_with_progress, join_inputs_named, Identification, IdentifyError, IdentifyOptions,
 };
 
 /// File extensions taken from a directory.
@@ -190,7 +190,7 @@ pub fn identify_files(
 ) -> Result<IdentifySummary, BatchError> {
     let file = read_stars(stars)?;
     let attitudes = read_attitudes(attitude)?;
-    let images = join_inputs(&file, stars, &attitudes)?;
+    let images = join_inputs_named(&file, stars, &attitudes, attitude)?;
     let id = identify_with_progress(camera, catalog, &images, opts, progress)?;
     let rows = write_observation_file(out, &images, &id)?;
     write_report(report, &id)?;

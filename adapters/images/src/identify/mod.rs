@@ -43,8 +43,8 @@ use navcal_catalogs::Catalog;
 use navcal_io::camera_file::CameraFile;
 use navcal_io::{FileError, FileErrorKind};
 use navcal_models::frames::Attitude;
-use navcal_models::{ModelError, Mounting};
 use navcal_models::projection::field_radius;
+use navcal_models::{ModelError, Mounting};
 use rayon::prelude::*;
 
 pub use assign::Pairing;
@@ -281,18 +281,41 @@ fn log_rotation(r: &Matrix3<f64>) -> Vector3<f64> {
 }
 
 /// The images of a batch from its stars file and its attitude file: in attitude-file order,
-/// each with its detections; a detection of an image without an attitude is an error at its
-/// line of the stars file.
+/// each with its detections. When the attitude file names its images (a non-empty `file`
+/// column), rows and images are paired by the file's base name, so images extracted in
+/// another order still get their own attitude: an image of the stars file that no row names,
+/// or a row naming no image of the stars file, is an error naming both. Without names they
+/// are paired by the `image` number, and a detection of an image without an attitude is an
+/// error at its line of the stars file.
 pub fn join_inputs(
     stars: &StarsFile,
     stars_path: &Path,
     attitudes: &[AttitudeRow],
 ) -> Result<Vec<ImageInput>, FileError> {
-    let index: std::collections::HashMap<u64, usize> = attitudes
-        .iter()
-        .enumerate()
-        .map(|(k, a)| (a.image, k))
-        .collect();
+    join_inputs_named(stars, stars_path, attitudes, Path::new("the attitude file"))
+}
+
+/// [`join_inputs`], with the attitude file's path for its errors.
+pub fn join_inputs_named(
+    stars: &StarsFile,
+    stars_path: &Path,
+    attitudes: &[AttitudeRow],
+    attitude_path: &Path,
+) -> Result<Vec<ImageInput>, FileError> {
+    // Names pair only when both files give them (a stars file written by hand may not).
+    let by_name = !attitudes.is_empty()
+        && attitudes.iter().all(|a| !a.file.is_empty())
+        && stars.files.iter().all(|(_, f)| !f.is_empty());
+    // The stars file's image number → the attitude row it is paired with.
+    let index: std::collections::HashMap<u64, usize> = if by_name {
+        pair_by_file(stars, stars_path, attitudes, attitude_path)?
+    } else {
+        attitudes
+            .iter()
+            .enumerate()
+            .map(|(k, a)| (a.image, k))
+            .collect()
+    };
     let mut images: Vec<ImageInput> = attitudes
         .iter()
         .map(|a| ImageInput {
@@ -313,7 +336,9 @@ pub fn join_inputs(
             )
             .at_line(*line));
         };
-        images[k].detections.push(*d);
+        // The written image number is the attitude file's (the telemetry's numbering).
+        let image = images[k].image;
+        images[k].detections.push(Detection { image, ..*d });
     }
     for img in &mut images {
         if img.file.is_empty() {
@@ -323,6 +348,105 @@ pub fn join_inputs(
         }
     }
     Ok(images)
+}
+
+/// A file's base name (the last path component), as the pairing compares them.
+fn base_name(file: &str) -> &str {
+    file.rsplit(['/', '\\']).next().unwrap_or(file)
+}
+
+/// Pairs each image of the stars file with the attitude row that names its file.
+fn pair_by_file(
+    stars: &StarsFile,
+    stars_path: &Path,
+    attitudes: &[AttitudeRow],
+    attitude_path: &Path,
+) -> Result<std::collections::HashMap<u64, usize>, FileError> {
+    let invalid = |path: &Path, line: u64, message: String| {
+        FileError::new(path, FileErrorKind::Invalid(message)).at_line(line)
+    };
+    let mut rows: std::collections::HashMap<&str, usize> = std::collections::HashMap::new();
+    for (k, a) in attitudes.iter().enumerate() {
+        if let Some(first) = rows.insert(base_name(&a.file), k) {
+            return Err(invalid(
+                attitude_path,
+                a.line,
+                format!(
+                    "`{}` has a second attitude row (the first is on line {})",
+                    base_name(&a.file),
+                    attitudes[first].line
+                ),
+            ));
+        }
+    }
+    let first_line = |image: u64| {
+        stars
+            .detections
+            .iter()
+            .zip(&stars.lines)
+            .find(|(d, _)| d.image == image)
+            .map_or(1, |(_, l)| *l)
+    };
+    let mut index = std::collections::HashMap::new();
+    let mut used = vec![false; attitudes.len()];
+    for (image, file) in &stars.files {
+        let name = base_name(file);
+        let Some(&k) = rows.get(name) else {
+            return Err(invalid(
+                stars_path,
+                first_line(*image),
+                format!(
+                    "image {image} `{file}` has no row in {} (its rows name their images in \
+                     the `file` column and none is `{name}`)",
+                    attitude_path.display()
+                ),
+            ));
+        };
+        if used[k] {
+            return Err(invalid(
+                stars_path,
+                first_line(*image),
+                format!(
+                    "image {image} `{file}`: another image of this file has the same name \
+                     `{name}`, so the attitude row on line {} of {} cannot tell them apart",
+                    attitudes[k].line,
+                    attitude_path.display()
+                ),
+            ));
+        }
+        used[k] = true;
+        index.insert(*image, k);
+    }
+    if let Some(k) = used.iter().position(|u| !u) {
+        let names: Vec<&str> = stars.files.iter().map(|(_, f)| base_name(f)).collect();
+        return Err(invalid(
+            attitude_path,
+            attitudes[k].line,
+            format!(
+                "image {} `{}` is not an image of {} (its images: {}); an image with no \
+                 detection has no rows there: remove its attitude row",
+                attitudes[k].image,
+                attitudes[k].file,
+                stars_path.display(),
+                shortened(&names, 8)
+            ),
+        ));
+    }
+    Ok(index)
+}
+
+/// `a, b, c` and `… and N more` past `max` names.
+fn shortened(names: &[&str], max: usize) -> String {
+    let mut out = names
+        .iter()
+        .take(max)
+        .map(|n| format!("`{n}`"))
+        .collect::<Vec<_>>()
+        .join(", ");
+    if names.len() > max {
+        out.push_str(&format!(" and {} more", names.len() - max));
+    }
+    out
 }
 
 /// The images of a batch from its stars file alone (lost in space, docs/spec.md §14.5): in
