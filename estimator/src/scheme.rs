@@ -47,6 +47,51 @@ pub struct SchemeState {
     pub solver: Option<SolverState>,
 }
 
+impl SchemeState {
+    /// Whether a saved state can be resumed by a scheme of `total` stages over `n`
+    /// parameters: a checkpoint file is input like any other, and a state that passed its
+    /// fingerprint may still be damaged or hand-edited. Counts must agree (one summary per
+    /// completed stage, the stage under way within the scheme) and every number of the
+    /// iterate must be finite, or the run would go on from a vector it cannot evaluate.
+    pub fn check(&self, total: usize, n: usize) -> Result<(), EstimationError> {
+        let bad = |why: String| Err(EstimationError::InvalidInput(format!("saved state: {why}")));
+        if self.stage > total {
+            return bad(format!(
+                "stage {} of a scheme of {total} stages",
+                self.stage
+            ));
+        }
+        if self.completed.len() != self.stage {
+            return bad(format!(
+                "{} completed stages recorded before stage {}",
+                self.completed.len(),
+                self.stage
+            ));
+        }
+        let finite = |x: &[f64]| x.iter().all(|v| v.is_finite());
+        if self.stage_x0.len() != n || !finite(&self.stage_x0) {
+            return bad(format!(
+                "the stage's start has {} numbers (finite: {}), the problem {n} parameters",
+                self.stage_x0.len(),
+                finite(&self.stage_x0)
+            ));
+        }
+        if let Some(s) = &self.solver {
+            if self.stage == total {
+                return bad("a solver state after the last stage".into());
+            }
+            if s.x.len() != n || !finite(&s.x) || !s.initial_cost.is_finite() {
+                return bad(format!(
+                    "the solver's iterate has {} numbers (finite: {}), the problem {n} parameters",
+                    s.x.len(),
+                    finite(&s.x) && s.initial_cost.is_finite()
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Summaries of every stage in order.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SchemeSummary {
@@ -96,11 +141,14 @@ impl Scheme {
         resume: Option<SchemeState>,
         save: &mut dyn FnMut(&SchemeState) -> Result<(), EstimationError>,
     ) -> Result<SchemeSummary, EstimationError> {
+        let total = self.rounds * self.stages.len();
+        if let Some(st) = &resume {
+            st.check(total, x0.len())?;
+        }
         let (mut stages, first, mut x, mut solver_state) = match resume {
             Some(st) => (st.completed, st.stage, st.stage_x0, st.solver),
             None => (Vec::new(), 0, x0.to_vec(), None),
         };
-        let total = self.rounds * self.stages.len();
         for index in first..total {
             let round = index / self.stages.len();
             let stage = &self.stages[index % self.stages.len()];
@@ -139,5 +187,40 @@ impl Scheme {
             x,
             stages,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state(stage: usize, x0: Vec<f64>, solver_x: Option<Vec<f64>>) -> SchemeState {
+        SchemeState {
+            completed: Vec::new(),
+            stage,
+            stage_x0: x0,
+            solver: solver_x.map(|x| SolverState {
+                iteration: 1,
+                passes: 2,
+                x,
+                initial_cost: 1.0,
+                history: Vec::new(),
+                damping: None,
+            }),
+        }
+    }
+
+    #[test]
+    fn a_resumable_state_passes_and_damaged_ones_are_named() {
+        assert!(state(0, vec![0.0; 3], Some(vec![0.1; 3]))
+            .check(2, 3)
+            .is_ok());
+        let why = |st: SchemeState| st.check(2, 3).unwrap_err().to_string();
+        assert!(why(state(3, vec![0.0; 3], None)).contains("stage 3 of a scheme of 2"));
+        assert!(why(state(1, vec![0.0; 3], None)).contains("0 completed stages"));
+        assert!(why(state(0, vec![0.0; 2], None)).contains("2 numbers"));
+        assert!(why(state(0, vec![f64::NAN; 3], None)).contains("finite: false"));
+        assert!(why(state(0, vec![0.0; 3], Some(vec![0.0; 4]))).contains("solver's iterate"));
+        assert!(why(state(0, vec![0.0; 3], Some(vec![f64::INFINITY; 3]))).contains("finite: false"));
     }
 }

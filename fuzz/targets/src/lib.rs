@@ -11,12 +11,14 @@
 //!
 //! May depend on every library crate; nothing depends on it.
 
+mod checkpoint;
 mod images;
 mod observations;
 mod scratch;
 mod small;
 mod stars;
 
+pub use checkpoint::checkpoint;
 pub use images::{fits, png, png_crc, tiff};
 pub use observations::{obs_arrow, obs_csv, obs_parquet};
 pub use small::{
@@ -58,6 +60,7 @@ pub const TARGETS: &[(&str, Target)] = &[
     ("scenario_toml", scenario_toml),
     ("experiment_configs", experiment_configs),
     ("truth_json", truth_json),
+    ("checkpoint", checkpoint),
 ];
 
 /// The target called `name`.
