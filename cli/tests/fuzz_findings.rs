@@ -70,3 +70,20 @@ fn a_resealed_database_with_impossible_tables_is_an_error() {
         &["edited.lis", "do not fit"],
     );
 }
+
+/// A scenario of no calibration images is an error, not an empty simulation with exit 0
+/// (issue 27); no check images is fine.
+#[test]
+fn a_scenario_of_no_calibration_images_is_an_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let sc = dir.path().join("scenario.toml");
+    std::fs::write(&sc, "images = 0\n").unwrap();
+    let out = dir.path().join("sim");
+    fails_with(
+        &["simulate", s(&sc), "--out", s(&out)],
+        &["scenario.toml", "images", "at least 1"],
+    );
+    assert!(!out.exists());
+    std::fs::write(&sc, "images = 3\n[check]\nimages = 0\n").unwrap();
+    ok(&["simulate", s(&sc), "--out", s(&out)]);
+}

@@ -658,3 +658,69 @@ fn export_and_import_never_write_over_their_input() {
     );
     assert_eq!(std::fs::read(&calib).unwrap(), before);
 }
+
+/// `export --to spice --out FILE` onto an existing file says a SPICE export is a folder, not
+/// "File exists (os error 17)", and a write error names its path once (issue 27).
+#[test]
+fn export_errors_say_what_to_do_and_name_the_path_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = dir.path().join("sim");
+    ok(&["simulate", "--out", s(&sim)]);
+    let calib = dir.path().join("calib.json");
+    ok(&[
+        "calibrate",
+        "--camera",
+        s(&sim.join("camera.toml")),
+        "--obs",
+        s(&sim.join("obs.csv")),
+        "--out",
+        s(&calib),
+    ]);
+    let file = dir.path().join("k.tf");
+    std::fs::write(&file, "mine").unwrap();
+    let err = fails_with(
+        &[
+            "export",
+            "--calib",
+            s(&calib),
+            "--to",
+            "spice",
+            "--out",
+            s(&file),
+        ],
+        &["k.tf is a file", "folder"],
+    );
+    assert!(!err.contains("os error 17"), "{err}");
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "mine");
+    // A folder where the file should go: refused by the atomic writer, said once.
+    let folder = dir.path().join("cam.xml");
+    std::fs::create_dir(&folder).unwrap();
+    let err = fails_with(
+        &[
+            "export",
+            "--calib",
+            s(&calib),
+            "--to",
+            "opencv",
+            "--allow-residual",
+            "--out",
+            s(&folder),
+        ],
+        &["cam.xml", "directory"],
+    );
+    assert!(err.matches("cam.xml").count() <= 2, "{err}");
+    assert!(err.matches("cannot write").count() <= 1, "{err}");
+    // A calibration given to `import tetra3` is named for what it is.
+    fails_with(
+        &[
+            "import",
+            "tetra3",
+            s(&calib),
+            "--camera",
+            s(&sim.join("camera.toml")),
+            "--out",
+            s(&dir.path().join("t3.csv")),
+        ],
+        &["calib.json", "this is a calibration result", "not a tetra3"],
+    );
+}

@@ -36,7 +36,7 @@ pub enum InteropError {
         hint: String,
     },
     /// An output could not be written (nothing partial is left behind).
-    #[error("cannot write {}: {source}", path.display())]
+    #[error("{}", write_message(path, source))]
     Write { path: PathBuf, source: io::Error },
     /// A request that does not make sense (an option out of range).
     #[error("{0}")]
@@ -61,5 +61,15 @@ impl InteropError {
             keyword: keyword.into(),
             needed_for: needed_for.into(),
         }
+    }
+}
+
+/// `cannot write PATH: why`, said once: navcal-io's atomic writer already names the path.
+fn write_message(path: &std::path::Path, source: &io::Error) -> String {
+    let text = source.to_string();
+    if text.starts_with("cannot write ") {
+        text
+    } else {
+        format!("cannot write {}: {text}", path.display())
     }
 }

@@ -33,6 +33,18 @@ pub fn read_solutions(
             format!("line {} column {}: not JSON: {e}", e.line(), e.column()),
         )
     })?;
+    // One of navcal's own files (a calibration, a truth file) is named as such rather than
+    // reported by the first tetra3 key it lacks.
+    if let Some(kind) = navcal_io::kind::FileKind::sniff(&text) {
+        return Err(InteropError::input(
+            path,
+            format!(
+                "this is {}, not a tetra3 / cedar-solve solution (the JSON of \
+                 `solve_from_image(..., return_matches=True)`)",
+                kind.describe()
+            ),
+        ));
+    }
     let solutions: Vec<&Value> = match &value {
         Value::Array(a) => a.iter().collect(),
         v => vec![v],

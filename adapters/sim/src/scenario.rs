@@ -464,6 +464,14 @@ impl Scenario {
 
     /// Checks every value for sense; the simulation refuses a scenario that fails this.
     pub fn validate(&self) -> Result<(), ScenarioError> {
+        // A simulation without calibration images writes an empty observation file that no
+        // command can use (`[check] images = 0` is fine: no check stars).
+        if self.images == 0 {
+            return Err(invalid(
+                "images",
+                "must be at least 1 (the number of calibration images)",
+            ));
+        }
         if let Some(d) = &self.drift {
             d.check().map_err(|(k, m)| invalid(k, m))?;
         }
@@ -599,7 +607,14 @@ impl Scenario {
             path: origin.to_string(),
             message: e.to_string(),
         })?;
-        s.validate()?;
+        // A value out of range is reported at the file it came from.
+        s.validate().map_err(|e| match e {
+            ScenarioError::Invalid { key, message } => ScenarioError::Parse {
+                path: origin.to_string(),
+                message: format!("invalid `{key}`: {message}"),
+            },
+            other => other,
+        })?;
         Ok(s)
     }
 

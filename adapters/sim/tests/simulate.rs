@@ -171,7 +171,14 @@ fn scenario_toml_round_trips_and_rejects_bad_input() {
         ("[catalog]\nmag_limit = nan", "catalog.mag_limit"),
     ] {
         match Scenario::from_toml_str(bad, "bad.toml") {
-            Err(ScenarioError::Invalid { key: k, .. }) => assert_eq!(k, key, "{bad}"),
+            // Reported at the file: `scenario `bad.toml`: invalid `KEY`: …`.
+            Err(ScenarioError::Parse { path, message }) => {
+                assert_eq!(path, "bad.toml");
+                assert!(
+                    message.starts_with(&format!("invalid `{key}`")),
+                    "{bad}: {message}"
+                );
+            }
             other => panic!("{bad}: expected invalid {key}, got {other:?}"),
         }
     }

@@ -256,6 +256,13 @@ pub fn write(
     kernels: &Kernels,
     names: &SpiceNames,
 ) -> Result<[PathBuf; 2], InteropError> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(InteropError::Usage(format!(
+            "{} is a file: a SPICE export is a folder of two kernels (the FK `.tf` and the IK \
+             `.ti`); give --out a folder name (it is created if missing)",
+            dir.display()
+        )));
+    }
     std::fs::create_dir_all(dir).map_err(|source| InteropError::Write {
         path: dir.to_path_buf(),
         source,
