@@ -16,7 +16,6 @@ use navcal_io::observations::arrow::ObservationInput;
 use navcal_io::observations::csv::near_miss;
 use navcal_io::observations::skipped::{BadRows, SkippedRows};
 use navcal_io::pixels::{run_los_at, Frame};
-use navcal_models::camera::registry;
 use navcal_models::problems::AttitudeCorrection;
 use navcal_pipeline::request::CalibrationRequest;
 use navcal_pipeline::{self as pipeline};
@@ -47,51 +46,21 @@ pub struct CalibrateArgs {
     /// Calibration result to write (JSON).
     #[arg(long)]
     pub out: PathBuf,
-    /// stepwise | joint | internal-only | external-only | stepwise-xN (the stepwise stages
-    /// alternated N times)
-    #[arg(long, default_value = "stepwise")]
-    pub scheme: String,
-    #[arg(long, default_value = "polynomial", help = model_help(), value_parser = model_name)]
-    pub model: String,
-    #[arg(long, help = degree_help(), allow_negative_numbers = true)]
-    pub degree: Option<u32>,
-    /// gauss-newton | lm (also argmin-gauss-newton | argmin-lm)
-    #[arg(long, default_value = "gauss-newton")]
-    pub solver: String,
+    /// How to calibrate: the options every front end shares (scheme, model, solver, weights,
+    /// robust loss, --fix/--free, threads, iteration cap).
+    #[command(flatten)]
+    pub request: CalibrationRequest,
     /// Earlier calibration whose internal model and external angles are the starting point.
     #[arg(long)]
     pub from: Option<PathBuf>,
-    /// Centroid noise σ per axis, px (sets the weights).
-    #[arg(long, allow_negative_numbers = true)]
-    pub centroid_sigma_px: Option<f64>,
-    /// Weight each row by its own centroid σ, the observation file's `sigma_s, sigma_l`
-    /// columns (px, as `navcal identify` writes them); rows without them by
-    /// --centroid-sigma-px, which without it is an error naming the first such line.
-    #[arg(long)]
-    pub centroid_sigma_from_file: bool,
-    /// Attitude error σ per axis, arcsec: one nuisance rotation per image, eliminated image by
-    /// image (rows of an image that are not together are grouped through the scratch file
-    /// first; with --no-spill that is an error, docs/spec.md §8.1).
-    #[arg(long, allow_negative_numbers = true)]
-    pub attitude_sigma_arcsec: Option<f64>,
     /// Write each image's estimated attitude correction (corrected quaternion, correction
     /// per ADCS axis and its 1-σ, arcsec; CSV, docs/spec.md §8.7). Needs
     /// --attitude-sigma-arcsec.
     #[arg(long, value_name = "FILE")]
     pub attitude_out: Option<PathBuf>,
-    /// none | huber | cauchy | clip
-    #[arg(long, default_value = "none")]
-    pub robust: String,
-    /// Robust threshold in robust standard deviations (default 5; needs --robust).
-    #[arg(long, allow_negative_numbers = true)]
-    pub robust_k: Option<f64>,
     /// Directory to save the run's state in, and resume from.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
-    /// Threads that fold each pass (0: one per core). 1 gives the sequential fold; more
-    /// agree with it to rounding (~1e-12 relative) and are reproducible for a given count.
-    #[arg(long, default_value_t = 0)]
-    pub threads: i64,
     /// Re-read the observation file on every solver pass instead of spilling the validated
     /// observations once to a binary scratch file (120 bytes a row, in $TMPDIR or
     /// --scratch-dir). Either way memory stays constant in the number of rows.
@@ -100,14 +69,6 @@ pub struct CalibrateArgs {
     /// Directory for the scratch file (default: the system temporary directory).
     #[arg(long, value_name = "DIR")]
     pub scratch_dir: Option<PathBuf>,
-    /// Parameters to hold at their start values in every stage, comma-separated, by the
-    /// names the JSON and the diagnostics use (e.g. `scale,k1` or `y0`).
-    #[arg(long, value_name = "NAMES", value_delimiter = ',')]
-    pub fix: Vec<String>,
-    /// Parameters to free in the internal (or joint) stage besides the model's default set,
-    /// comma-separated (e.g. `p1,p2` for the strict model's tangential terms).
-    #[arg(long, value_name = "NAMES", value_delimiter = ',')]
-    pub free: Vec<String>,
     /// Write the calibration and exit 0 even when a stage stopped at its iteration cap (the
     /// JSON's `verdict` says so); for experiments. Without it that is exit status 3.
     #[arg(long)]
@@ -161,77 +122,16 @@ impl std::fmt::Display for Unconverged {
 
 impl std::error::Error for Unconverged {}
 
-/// `--model`'s help: the registered camera model kinds.
-fn model_help() -> String {
-    let kinds: Vec<String> = registry::kinds()
-        .iter()
-        .map(|k| format!("{} ({})", k.name, k.about))
-        .collect();
-    format!("Camera model to estimate: {}", kinds.join("; "))
-}
-
-/// `--degree`'s help: the kinds that take a degree and their ranges.
-fn degree_help() -> String {
-    let ranges: Vec<String> = registry::kinds()
-        .iter()
-        .filter_map(|k| {
-            let r = k.degrees.as_ref()?;
-            Some(format!("{} {}-{}", k.name, r.start(), r.end()))
-        })
-        .collect();
-    format!(
-        "Total degree, for models that take one ({}; default {DEFAULT_DEGREE}); an error with the others",
-        ranges.join(", ")
-    )
-}
-
-/// `--model`'s parser: a registered kind name.
-fn model_name(s: &str) -> Result<String, String> {
-    registry::kind(s)
-        .map(|k| k.name.to_string())
-        .map_err(|e| e.to_string())
-}
-
-/// `--degree` when a model that takes one is given none.
-const DEFAULT_DEGREE: u32 = navcal_pipeline::request::DEFAULT_DEGREE;
-
-impl CalibrateArgs {
-    /// The flags that choose how to calibrate, for the pipeline's request.
-    fn request(&self) -> CalibrationRequest {
-        CalibrationRequest {
-            scheme: self.scheme.clone(),
-            model: self.model.clone(),
-            degree: self.degree,
-            solver: self.solver.clone(),
-            centroid_sigma_px: self.centroid_sigma_px,
-            centroid_sigma_from_file: self.centroid_sigma_from_file,
-            attitude_sigma_arcsec: self.attitude_sigma_arcsec,
-            robust: self.robust.clone(),
-            robust_k: self.robust_k,
-            fix: self.fix.clone(),
-            free: self.free.clone(),
-            threads: usize::try_from(self.threads).unwrap_or(0),
-            max_iterations: None,
-        }
-    }
-}
-
 pub fn calibrate(a: CalibrateArgs) -> Result<()> {
-    if a.threads < 0 {
-        bail!(
-            "--threads must be 0 (one per core) or a positive number of threads, not {}",
-            a.threads
-        );
-    }
     crate::run_files::calibrate(&a)?;
-    let request = a.request();
+    let request = &a.request;
     // The request checks the flags again in `prepare`; checking first keeps a bad flag
     // reported before any file is read.
     request.checked()?;
-    if a.attitude_out.is_some() && a.attitude_sigma_arcsec.is_none() {
+    if a.attitude_out.is_some() && request.attitude_sigma_arcsec.is_none() {
         bail!("--attitude-out needs --attitude-sigma-arcsec: the per-image attitude corrections are estimated only when the attitude error is modelled (give its σ per axis in arcseconds)");
     }
-    let camera = CameraFile::read(&a.camera)?;
+    let camera = read_camera(&a.camera)?;
     let obs = match &a.obs {
         Some(p) => p.clone(),
         None => front_half(&a, &camera)?,
@@ -309,23 +209,23 @@ grouped by image through the scratch file for the per-image attitude term",
             }
             fp.text(&format!(
                 "{}|{}|{}|{}|{:?}{}|{:?}|{}|{}{}",
-                a.scheme,
-                a.model,
+                request.scheme,
+                request.model,
                 degree,
-                a.solver,
-                a.centroid_sigma_px,
-                if a.centroid_sigma_from_file {
+                request.solver,
+                request.centroid_sigma_px,
+                if request.centroid_sigma_from_file {
                     "|per-row"
                 } else {
                     ""
                 },
-                a.attitude_sigma_arcsec,
-                a.robust,
+                request.attitude_sigma_arcsec,
+                request.robust,
                 robust_k,
-                if a.fix.is_empty() && a.free.is_empty() {
+                if request.fix.is_empty() && request.free.is_empty() {
                     String::new()
                 } else {
-                    format!("|fix={:?}|free={:?}", a.fix, a.free)
+                    format!("|fix={:?}|free={:?}", request.fix, request.free)
                 }
             ));
             // The thread count changes the rounding of the merged sums; a resumed run must
@@ -418,7 +318,7 @@ fn onboard_flags(a: &CalibrateArgs) -> Result<()> {
     for (given, flag) in [
         (a.checkpoint.is_some(), "--checkpoint"),
         (a.attitude_out.is_some(), "--attitude-out"),
-        (a.threads > 1, "--threads above 1"),
+        (a.request.threads > 1, "--threads above 1"),
     ] {
         if given {
             bail!("--engine onboard does not support {flag} (docs/onboard.md); use --engine host");
@@ -538,6 +438,31 @@ pub struct LosArgs {
     pub temp_c: Option<f64>,
 }
 
+/// Reads a camera file and prints what in it is implausible (a unit slip) as warnings.
+pub(crate) fn read_camera(path: &std::path::Path) -> Result<CameraFile> {
+    let camera = CameraFile::read(path)?;
+    for w in camera.plausibility() {
+        eprintln!("navcal: warning: {}: {w}", path.display());
+    }
+    Ok(camera)
+}
+
+/// Whether a pixels file's header has the attitude columns (its first line, as the reader
+/// reads it; an unreadable file is left to the reader's error).
+fn pixels_have_attitudes(path: &std::path::Path) -> bool {
+    use std::io::BufRead;
+    let Ok(f) = std::fs::File::open(path) else {
+        return false;
+    };
+    let mut line = String::new();
+    if std::io::BufReader::new(f).read_line(&mut line).is_err() {
+        return false;
+    }
+    line.trim()
+        .split(',')
+        .any(|c| c.trim().trim_matches('"') == "q0")
+}
+
 pub fn los(a: LosArgs) -> Result<()> {
     let calib = Calibration::read(&a.calib)?;
     let frame: Frame = a.frame.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -546,10 +471,44 @@ pub fn los(a: LosArgs) -> Result<()> {
             anyhow::bail!("{flag} must be a finite number");
         }
     }
+    // A flag with no effect is refused (as --robust-k without --robust): a user who gives a
+    // time expects the answer to depend on it.
+    let uses = calib
+        .dependence
+        .as_ref()
+        .map(|d| d.terms.uses())
+        .unwrap_or_default();
+    for (flag, given, used, what) in [
+        (
+            "--t",
+            a.t.is_some(),
+            uses.t.is_some(),
+            "time (a time polynomial or an orbit series)",
+        ),
+        (
+            "--temp-c",
+            a.temp_c.is_some(),
+            uses.temp_c.is_some(),
+            "temperature",
+        ),
+    ] {
+        if given && !used {
+            anyhow::bail!(
+                "{flag}: {} has no {what} dependence, so its lines of sight do not depend on it; drop {flag} (docs/spec.md §15)",
+                a.calib.display()
+            );
+        }
+    }
     let at = navcal_models::dependence::Conditions {
         t: a.t,
         temp_c: a.temp_c,
     };
+    if frame == Frame::Adcs && pixels_have_attitudes(&a.pixels) {
+        eprintln!(
+            "navcal: warning: {} has q0..q3 columns, which only --frame inertial uses: these lines of sight are in the ADCS frame",
+            a.pixels.display()
+        );
+    }
     let stdout = std::io::stdout();
     let mut lock = stdout.lock();
     run_los_at(&calib, &a.pixels, frame, at, &mut lock)?;

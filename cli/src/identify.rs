@@ -154,7 +154,7 @@ pub fn identify_cmd(a: IdentifyArgs) -> Result<()> {
             .clone()
             .unwrap_or_else(|| default_report_path(&a.out)),
     )?;
-    let camera = CameraFile::read(&a.camera)?;
+    let camera = crate::calibrate::read_camera(&a.camera)?;
     let catalog = open_catalog(&a.catalog, a.catalog_format.as_deref())
         .with_context(|| format!("catalog {}", a.catalog))?;
     let Some(attitude) = a.attitude.clone() else {

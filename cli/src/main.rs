@@ -146,9 +146,11 @@ fn negatives_are_values(cmd: clap::Command) -> clap::Command {
     .mut_subcommands(negatives_are_values)
 }
 
-/// A parse error. A negative whole number given to a flag that counts (`--min-area -1`,
-/// `--degree -2`) is a value out of range, said in words with status 1 (docs/spec.md §9,
-/// §10); every other one is the parser's own, status 2.
+/// A parse error. A flag value that is not allowed is invalid input, status 1 (docs/spec.md
+/// §10), whichever check found it (`--model fisheye` is refused by the parser, `--scheme
+/// fisheye` by the request: both exit 1); a negative whole number given to a flag that counts
+/// (`--min-area -1`, `--degree -2`) is said in words. Usage errors (an unknown or missing
+/// flag) are the parser's own, status 2.
 fn parse_error(e: clap::Error) -> ! {
     use clap::error::{ContextKind, ContextValue, ErrorKind};
     if e.kind() == ErrorKind::ValueValidation {
@@ -164,6 +166,13 @@ fn parse_error(e: clap::Error) -> ! {
                 std::process::exit(1);
             }
         }
+    }
+    if matches!(
+        e.kind(),
+        ErrorKind::ValueValidation | ErrorKind::InvalidValue
+    ) {
+        eprint!("{}", e.render());
+        std::process::exit(1);
     }
     e.exit()
 }

@@ -8,7 +8,6 @@ use anyhow::{Context, Result};
 use clap::Args;
 use navcal_io::atomic::AtomicFile;
 use navcal_io::calib_file::Calibration;
-use navcal_io::camera_file::CameraFile;
 use navcal_io::observations::arrow::ObservationInput;
 use navcal_lab::plots::{plot_track, TrackedSeries};
 use navcal_models::dependence::Conditions;
@@ -61,7 +60,7 @@ pub struct TrackArgs {
 
 pub fn track_cmd(a: TrackArgs) -> Result<()> {
     crate::run_files::track(&a)?;
-    let camera = CameraFile::read(&a.camera)?;
+    let camera = crate::calibrate::read_camera(&a.camera)?;
     let (mounting0, internal0) = match &a.start {
         Some(p) => {
             let c = Calibration::read(p)?;

@@ -224,8 +224,33 @@ fn negative_numbers_reach_the_range_check_on_every_flag() {
             "--threads",
             "-1",
         ],
-        &["--threads must be 0 (one per core) or a positive number of threads, not -1"],
+        &["--threads -1: must be a whole number, 0 or more"],
     );
+    // A flag value that is not allowed is status 1 whichever check refuses it (the parser's
+    // value check or the request's), a command line that cannot be parsed status 2
+    // (docs/spec.md §10).
+    let base = [
+        "calibrate",
+        "--camera",
+        s(&cam),
+        "--obs",
+        s(&obs),
+        "--out",
+        s(&out),
+    ];
+    for (flag, value, needle) in [
+        ("--model", "fisheye", "fisheye"),
+        ("--scheme", "sideways", "sideways"),
+        ("--threads", "abc", "abc"),
+        ("--solver", "newton", "newton"),
+    ] {
+        let mut args = base.to_vec();
+        args.extend([flag, value]);
+        common::exits_with(&args, 1, &[needle]);
+    }
+    let mut args = base.to_vec();
+    args.push("--no-such-flag");
+    common::exits_with(&args, 2, &["--no-such-flag"]);
     fails_with(
         &[
             "extract",

@@ -276,3 +276,89 @@ fn a_closed_pipe_on_stdout_ends_quietly() {
     // SIGPIPE is signal 13 on Linux.
     assert_eq!(status.signal(), Some(13), "{status:?}: {stderr}");
 }
+
+/// `los` says what it ignores and refuses what has no effect (issue 27): attitude columns
+/// with `--frame adcs` are a warning (the answer is in the ADCS frame), `--t`/`--temp-c` for
+/// a calibration without a time or temperature dependence an error.
+#[test]
+fn los_warns_about_ignored_attitudes_and_refuses_conditions_it_does_not_use() {
+    let dir = tempfile::tempdir().unwrap();
+    let (sim, _) = simulate(dir.path(), 30);
+    let calib = dir.path().join("calib.json");
+    ok(&[
+        "calibrate",
+        "--camera",
+        s(&sim.join("camera.toml")),
+        "--obs",
+        s(&sim.join("obs.csv")),
+        "--out",
+        s(&calib),
+    ]);
+    let px = dir.path().join("px.csv");
+    std::fs::write(&px, "s,l,q0,q1,q2,q3\n100,200,0.5,0.5,0.5,0.5\n").unwrap();
+    let o = ok(&["los", "--calib", s(&calib), "--pixels", s(&px)]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("q0..q3") && err.contains("ADCS frame"),
+        "{err}"
+    );
+    let o = ok(&[
+        "los",
+        "--calib",
+        s(&calib),
+        "--pixels",
+        s(&px),
+        "--frame",
+        "inertial",
+    ]);
+    assert!(String::from_utf8_lossy(&o.stderr).is_empty());
+    for flag in ["--t", "--temp-c"] {
+        common::fails_with(
+            &["los", "--calib", s(&calib), "--pixels", s(&px), flag, "5"],
+            &[flag, "calib.json", "dependence", "drop"],
+        );
+    }
+}
+
+/// A unit slip in the camera file (21 µm pixels written as `pixel_pitch_mm = 21`) is a
+/// warning at the file that says what to check, not a mystery far downstream (issue 27).
+#[test]
+fn an_implausible_camera_file_is_a_warning_naming_the_unit() {
+    let dir = tempfile::tempdir().unwrap();
+    let (sim, _) = simulate(dir.path(), 40);
+    let text = std::fs::read_to_string(sim.join("camera.toml")).unwrap();
+    let line = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("pixel_pitch_mm"))
+        .expect("the camera file gives its pixel pitch");
+    let slipped = dir.path().join("camera.toml");
+    std::fs::write(&slipped, text.replace(line, "pixel_pitch_mm = 21.0")).unwrap();
+    let o = common::run(&[
+        "calibrate",
+        "--camera",
+        s(&slipped),
+        "--obs",
+        s(&sim.join("obs.csv")),
+        "--out",
+        s(&dir.path().join("c.json")),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("warning")
+            && err.contains("pixel_pitch_mm = 21")
+            && err.contains("millimetres"),
+        "{err}"
+    );
+    assert!(err.contains("field of"), "{err}");
+    // The shipped camera gives no such warning.
+    let o = ok(&[
+        "calibrate",
+        "--camera",
+        s(&sim.join("camera.toml")),
+        "--obs",
+        s(&sim.join("obs.csv")),
+        "--out",
+        s(&dir.path().join("c.json")),
+    ]);
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("warning: "));
+}

@@ -144,6 +144,21 @@ impl Dependence {
     pub fn is_empty(&self) -> bool {
         self.terms.is_empty()
     }
+
+    /// Whether any term depends on time (a time polynomial or an orbit series) and on
+    /// temperature: which of `t`, `temp_c` an evaluation needs (`los --t` is refused for a
+    /// calibration that has no use for it).
+    pub fn uses(&self) -> Conditions {
+        let time = self
+            .terms
+            .values()
+            .any(|b| b.time.is_some() || b.orbit.is_some());
+        let temp = self.terms.values().any(|b| b.temperature.is_some());
+        Conditions {
+            t: time.then_some(0.0),
+            temp_c: temp.then_some(0.0),
+        }
+    }
 }
 
 /// One basis function.

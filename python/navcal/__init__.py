@@ -16,6 +16,7 @@ rows are then built into the solver's row type (one copy, 88 bytes a row).
 and merged, for engines that map-reduce the passes themselves (docs/python.md).
 """
 
+import inspect
 import json
 import os
 
@@ -28,6 +29,7 @@ from navcal._errors import NotRepresentable
 __all__ = [
     "Accumulator",
     "Calibration",
+    "OPTIONS",
     "ConfigError",
     "InputError",
     "NavcalError",
@@ -264,50 +266,93 @@ class Calibration:
         )
 
 
-def _options(*, robust, fix, free, **rest):
-    """The calibration options as every entry point (calibrate, Accumulator, spark) hands them
-    to the native core: ``robust=None`` is ``"none"``, and ``fix``/``free`` are lists (a
-    string is one selector)."""
-    return dict(
-        rest,
-        robust="none" if robust is None else robust,
-        fix=[fix] if isinstance(fix, str) else list(fix),
-        free=[free] if isinstance(free, str) else list(free),
-    )
+OPTIONS = tuple(json.loads(_navcal.calibration_options()))
+"""The calibration options, the request's one schema (``navcal_pipeline::request``,
+docs/spec.md §9): one dict per option with its ``name`` (the keyword here, the key of the
+JSON the native core reads), its ``flag`` (``navcal calibrate``'s), its ``default`` and its
+``help``, in the order of ``navcal calibrate --help``. :func:`calibrate`,
+:class:`Accumulator` and :func:`navcal.spark.calibrate` take them as keyword arguments."""
+
+_OPTION_NAMES = tuple(o["name"] for o in OPTIONS)
 
 
+def _json_value(v):
+    # numpy scalars and other numbers that json does not know.
+    if hasattr(v, "item"):
+        return v.item()
+    raise TypeError(f"{v!r} ({type(v).__name__}) is not an option value")
+
+
+def _request(where, options, exclude=()):
+    """The calibration options as the JSON object the native core reads: ``robust=None`` is
+    ``"none"``, ``fix``/``free`` are lists (a string is one selector); a name that is not an
+    option is a TypeError listing the ones ``where`` takes (the values are checked by the
+    core, as the CLI checks its flags)."""
+    valid = [n for n in _OPTION_NAMES if n not in exclude]
+    for key in options:
+        if key not in valid:
+            raise TypeError(
+                f"{where}() got an unexpected keyword argument {key!r}; its calibration "
+                f"options are {', '.join(valid)} (navcal.OPTIONS)"
+            )
+    o = dict(options)
+    if "robust" in o and o["robust"] is None:
+        o["robust"] = "none"
+    for key in ("fix", "free"):
+        if key in o:
+            o[key] = [o[key]] if isinstance(o[key], str) else list(o[key])
+    return json.dumps(o, default=_json_value)
+
+
+def _takes_options(exclude=()):
+    """Gives a function taking ``**options`` the signature and docstring of the calibration
+    options it takes (from :data:`OPTIONS`, so ``help()``, ``inspect.signature`` and the docs
+    list what the core accepts; python/tests/test_navcal.py checks the ``.pyi`` stubs)."""
+
+    def wrap(fn):
+        target = fn.__init__ if isinstance(fn, type) else fn
+        sig = inspect.signature(target)
+        base = [p for p in sig.parameters.values() if p.kind != p.VAR_KEYWORD]
+        opts = [
+            inspect.Parameter(o["name"], inspect.Parameter.KEYWORD_ONLY, default=o["default"])
+            for o in OPTIONS
+            if o["name"] not in exclude
+        ]
+        # Private keywords (``_core``) are not shown.
+        base = [p for p in base if not p.name.startswith("_")]
+        target.__signature__ = sig.replace(parameters=base + opts)
+        lines = [
+            f"    ``{o['name']}`` (``{o['flag']}``, default ``{o['default']!r}``): "
+            + " ".join(o["help"].split())
+            for o in OPTIONS
+            if o["name"] not in exclude
+        ]
+        fn.__doc__ = (fn.__doc__ or "") + "\n\n    Calibration options:\n\n" + "\n".join(lines) + "\n"
+        return fn
+
+    return wrap
+
+
+@_takes_options()
 def calibrate(
     obs,
     camera,
-    scheme="stepwise",
-    model="polynomial",
-    degree=None,
-    solver="gauss-newton",
-    centroid_sigma_px=None,
-    attitude_sigma_arcsec=None,
-    robust="none",
-    robust_k=None,
-    fix=(),
-    free=(),
+    *,
     from_=None,
-    threads=0,
     skip_bad_rows=False,
     spill=True,
     allow_unconverged=False,
-    max_iterations=None,
-    centroid_sigma_from_file=False,
+    **options,
 ):
     """Calibrate a camera from identified stars, as ``navcal calibrate`` does (docs/spec.md
-    §9: the arguments are its flags, same names, same defaults, same checks).
+    §9: the options are its flags, same names, same defaults, same checks; :data:`OPTIONS`).
 
     ``obs``: a path (CSV or Arrow IPC), a pandas DataFrame, a pyarrow Table/RecordBatch or a
     dict of numpy arrays. ``camera``: a camera TOML path, or a dict of its structure.
-    ``degree`` defaults to 3 for the models that take one. ``robust`` is none | huber |
-    cauchy | clip. ``from_``: an earlier calibration file to start from. ``max_iterations``:
-    the solver's iteration cap per stage (default: the solver's own, 50 for Gauss-Newton).
-    ``centroid_sigma_from_file``: weight each row by its own centroid σ, the columns
-    ``sigma_s, sigma_l`` (px, as :func:`identify` gives them; ``--centroid-sigma-from-file``);
-    rows without them by ``centroid_sigma_px``, which without it is an error naming the row.
+    ``from_``: an earlier calibration file to start from. ``skip_bad_rows``, ``spill`` and
+    ``allow_unconverged``: the CLI's ``--skip-bad-rows``, ``--no-spill`` (False) and
+    ``--allow-unconverged``. With ``centroid_sigma_from_file`` each row is weighted by its
+    own centroid σ, the columns ``sigma_s, sigma_l`` (px, as :func:`identify` gives them).
 
     A camera with a ``[dependence]`` (docs/spec.md §15: parameters as polynomials in
     temperature and time, or Fourier series in orbit phase) has its coefficients estimated
@@ -316,25 +361,13 @@ def calibrate(
 
     Raises :class:`InputError` (bad data, naming file/line/column), :class:`ConfigError`,
     :class:`SolveError`, or :class:`NotConverged` (carrying the verdict and the result)
-    unless ``allow_unconverged``.
+    unless ``allow_unconverged``; a keyword that is not an option is a TypeError.
     """
-    kw = _options(
-        scheme=scheme,
-        model=model,
-        degree=degree,
-        solver=solver,
-        centroid_sigma_px=centroid_sigma_px,
-        attitude_sigma_arcsec=attitude_sigma_arcsec,
-        robust=robust,
-        robust_k=robust_k,
-        fix=fix,
-        free=free,
-        threads=threads,
+    kw = dict(
+        options=_request("calibrate", options),
         skip_bad_rows=skip_bad_rows,
         spill=spill,
         allow_unconverged=allow_unconverged,
-        max_iterations=max_iterations,
-        centroid_sigma_from_file=centroid_sigma_from_file,
         **_camera_args(camera),
     )
     if from_ is not None:
@@ -348,6 +381,11 @@ def calibrate(
     return Calibration(core)
 
 
+# What an accumulator has no use for: it steps Gauss-Newton, and the caller folds the batches.
+_ACCUMULATOR_EXCLUDES = ("solver", "threads")
+
+
+@_takes_options(exclude=_ACCUMULATOR_EXCLUDES)
 class Accumulator:
     """One pass of one stage of a calibration, streamed, so a Dask, Ray or Spark user can
     map-reduce the calibration's passes: :meth:`fold` batches (a pyarrow RecordBatch/Table,
@@ -377,25 +415,7 @@ class Accumulator:
     ``calibrate(from_=...)`` starts; ``x=calibration.x`` starts at its coefficients too).
     """
 
-    def __init__(
-        self,
-        camera,
-        calibration=None,
-        x=None,
-        stage="external",
-        scheme="stepwise",
-        model="polynomial",
-        degree=None,
-        centroid_sigma_px=None,
-        attitude_sigma_arcsec=None,
-        robust="none",
-        robust_k=None,
-        fix=(),
-        free=(),
-        max_iterations=None,
-        centroid_sigma_from_file=False,
-        _core=None,
-    ):
+    def __init__(self, camera, calibration=None, x=None, stage="external", _core=None, **options):
         if _core is not None:
             self._core = _core
             return
@@ -411,19 +431,7 @@ class Accumulator:
             from_json=from_json,
             x=None if x is None else [float(v) for v in x],
             stage=stage,
-            scheme=scheme,
-            model=model,
-            degree=degree,
-            centroid_sigma_px=centroid_sigma_px,
-            attitude_sigma_arcsec=attitude_sigma_arcsec,
-            **_options(
-                robust=robust,
-                robust_k=robust_k,
-                fix=fix,
-                free=free,
-                max_iterations=max_iterations,
-                centroid_sigma_from_file=centroid_sigma_from_file,
-            ),
+            options=_request("Accumulator", options, exclude=_ACCUMULATOR_EXCLUDES),
         )
 
     def fold(self, batch, first_row=0):

@@ -70,9 +70,14 @@ class Calibration:
     @property
     def covariance_parameters(self) -> Optional[list[str]]: ...
 
+# The calibration options (navcal.OPTIONS, the request's one schema); python/tests checks
+# that these stubs list exactly its names.
+OPTIONS: tuple[dict[str, Any], ...]
+
 def calibrate(
     obs: Observations,
     camera: Camera,
+    *,
     scheme: str = "stepwise",
     model: str = "polynomial",
     degree: Optional[int] = None,
@@ -99,6 +104,7 @@ class Accumulator:
         calibration: Union[Calibration, str, None] = None,
         x: Optional[npt.ArrayLike] = None,
         stage: str = "external",
+        *,
         scheme: str = "stepwise",
         model: str = "polynomial",
         degree: Optional[int] = None,

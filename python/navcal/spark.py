@@ -35,7 +35,7 @@ import warnings
 import numpy as np
 import pyarrow as pa
 
-from navcal import _navcal, _camera_text, _options, observation_columns
+from navcal import _navcal, _camera_text, _request, _takes_options, observation_columns
 from navcal import (
     Calibration, InputError, REQUIRED_COLUMNS, SIGMA_COLUMNS, TIME_COLUMNS, VELOCITY_COLUMNS,
 )
@@ -70,28 +70,19 @@ def _partition_batches(batches):
     return pa.Table.from_batches(batches)
 
 
+@_takes_options(exclude=("threads",))
 def calibrate(
     df,
     camera,
-    scheme="stepwise",
-    model="polynomial",
-    degree=None,
-    solver="gauss-newton",
-    centroid_sigma_px=None,
-    attitude_sigma_arcsec=None,
-    robust="none",
-    robust_k=None,
-    fix=(),
-    free=(),
+    *,
     from_=None,
     allow_unconverged=False,
-    max_iterations=None,
-    centroid_sigma_from_file=False,
     skip_bad_rows=False,
     attitude_out=None,
     depth=2,
     origin="<Spark DataFrame>",
     _task_hook=None,
+    **options,
 ):
     """Calibrate from a Spark DataFrame ``df`` as :func:`navcal.calibrate` does from the same
     rows (same arguments, same JSON to rounding: each pass's sums are merged in another order).
@@ -112,24 +103,14 @@ def calibrate(
     from_json = None
     if from_ is not None:
         from_json = Calibration.read(from_).to_json()
-    job = _navcal.DistributedJob(**_options(
+    job = _navcal.DistributedJob(
         camera_toml=camera_toml,
         camera_origin=camera_origin,
         from_json=from_json,
-        scheme=scheme,
-        model=model,
-        degree=degree,
-        solver=solver,
-        centroid_sigma_px=centroid_sigma_px,
-        attitude_sigma_arcsec=attitude_sigma_arcsec,
-        robust=robust,
-        robust_k=robust_k,
-        fix=fix,
-        free=free,
-        max_iterations=max_iterations,
-        centroid_sigma_from_file=centroid_sigma_from_file,
+        # Each partition is one task's: the threads are Spark's.
+        options=_request("spark.calibrate", options, exclude=("threads",)),
         skip_bad_rows=skip_bad_rows,
-    ))
+    )
     used = [
         c for c in df.columns
         if c in REQUIRED_COLUMNS + VELOCITY_COLUMNS + SIGMA_COLUMNS + TIME_COLUMNS
@@ -181,7 +162,7 @@ def calibrate(
         first_row[r.part] = total
         total += r.rows
         for image in np.frombuffer(r.images, np.uint64).tolist():
-            if image in owner and attitude_sigma_arcsec is not None:
+            if image in owner and options.get("attitude_sigma_arcsec") is not None:
                 raise InputError(
                     f"{origin}: image {image} has rows in partitions {owner[image]} and "
                     f"{r.part}; the per-image attitude term (attitude_sigma_arcsec) needs "

@@ -31,6 +31,7 @@ use navcal_estimator::{
     Problem, Progress, RobustState, Step, StepMachine, Termination,
 };
 use navcal_models::problems::CalibrationProblem;
+use navcal_pipeline::request::CalibrationRequest;
 use navcal_pipeline::PipelineError;
 
 use crate::distributed::{
@@ -359,42 +360,27 @@ impl Accumulator {
     /// arguments of `navcal.calibrate`), at the start point (camera file, or `from_json`
     /// calibration) or at `x`.
     #[new]
-    #[pyo3(signature = (*, camera_toml, camera_origin, from_json=None, x=None, stage, scheme,
-        model, degree=None, centroid_sigma_px=None, attitude_sigma_arcsec=None,
-        robust="none".to_string(), robust_k=None, fix=Vec::new(), free=Vec::new(),
-        max_iterations=None, centroid_sigma_from_file=false))]
-    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (*, camera_toml, camera_origin, from_json=None, x=None, stage, options))]
     fn new(
         camera_toml: String,
         camera_origin: String,
         from_json: Option<String>,
         x: Option<Vec<f64>>,
         stage: String,
-        scheme: String,
-        model: String,
-        degree: Option<u32>,
-        centroid_sigma_px: Option<f64>,
-        attitude_sigma_arcsec: Option<f64>,
-        robust: String,
-        robust_k: Option<f64>,
-        fix: Vec<String>,
-        free: Vec<String>,
-        max_iterations: Option<usize>,
-        centroid_sigma_from_file: bool,
+        options: &str,
     ) -> PyResult<Self> {
+        let request =
+            CalibrationRequest::from_json(options).map_err(|e| pipeline_error(&e, None))?;
+        // The accumulator's steps are the Gauss-Newton machine's, folded by the caller.
+        if request.solver != "gauss-newton" {
+            return Err(config_error(format!(
+                "solver={:?}: an Accumulator steps Gauss-Newton (navcal.calibrate and \
+                 navcal.spark.calibrate take the other solvers)",
+                request.solver
+            )));
+        }
         let job = Arc::new(Job::from_spec(JobSpec {
-            scheme,
-            model,
-            degree,
-            solver: "gauss-newton".into(),
-            centroid_sigma_px,
-            attitude_sigma_arcsec,
-            robust,
-            robust_k,
-            fix,
-            free,
-            max_iterations,
-            centroid_sigma_from_file,
+            request,
             // A user's batch is folded whole: a bad row is an error naming it.
             skip_bad_rows: false,
             camera_toml,

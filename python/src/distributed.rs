@@ -43,21 +43,9 @@ use crate::BorrowedColumns;
 /// earlier calibration to start from. Sent to the executors once (a broadcast).
 #[derive(Clone, PartialEq, Serialize, Deserialize)]
 pub(crate) struct JobSpec {
-    pub(crate) scheme: String,
-    pub(crate) model: String,
-    pub(crate) degree: Option<u32>,
-    pub(crate) solver: String,
-    pub(crate) centroid_sigma_px: Option<f64>,
-    pub(crate) attitude_sigma_arcsec: Option<f64>,
-    pub(crate) robust: String,
-    pub(crate) robust_k: Option<f64>,
-    pub(crate) fix: Vec<String>,
-    pub(crate) free: Vec<String>,
-    #[serde(default)]
-    pub(crate) max_iterations: Option<usize>,
-    /// `--centroid-sigma-from-file`: each row weighted by its `sigma_s, sigma_l`.
-    #[serde(default)]
-    pub(crate) centroid_sigma_from_file: bool,
+    /// The calibration options (the request's one schema); its `threads` is not used: each
+    /// part is folded by one task.
+    pub(crate) request: CalibrationRequest,
     /// `--skip-bad-rows`: a bad row is skipped (and counted by the driver's scan).
     #[serde(default)]
     pub(crate) skip_bad_rows: bool,
@@ -69,19 +57,8 @@ pub(crate) struct JobSpec {
 impl JobSpec {
     fn request(&self) -> CalibrationRequest {
         CalibrationRequest {
-            scheme: self.scheme.clone(),
-            model: self.model.clone(),
-            degree: self.degree,
-            solver: self.solver.clone(),
-            centroid_sigma_px: self.centroid_sigma_px,
-            centroid_sigma_from_file: self.centroid_sigma_from_file,
-            attitude_sigma_arcsec: self.attitude_sigma_arcsec,
-            robust: self.robust.clone(),
-            robust_k: self.robust_k,
-            fix: self.fix.clone(),
-            free: self.free.clone(),
             threads: 1,
-            max_iterations: self.max_iterations,
+            ..self.request.clone()
         }
     }
 
@@ -296,14 +273,14 @@ impl Job {
         first_row: u64,
     ) -> PyResult<Vec<Observation>> {
         let (mut obs, _) = self.read(columns, origin, first_row)?;
-        if self.spec.centroid_sigma_from_file {
+        if self.spec.request.centroid_sigma_from_file {
             navcal_pipeline::check_row_sigmas(
                 &mut SliceSource::new(&obs),
-                self.spec.centroid_sigma_px.is_some(),
+                self.spec.request.centroid_sigma_px.is_some(),
             )
             .map_err(|e| pipeline_error(&e, Some(origin)))?;
         }
-        if self.spec.attitude_sigma_arcsec.is_some() {
+        if self.spec.request.attitude_sigma_arcsec.is_some() {
             // The attitude term eliminates each image's rows together; a stable sort keeps
             // them in their given order, as the CLI's grouping does.
             obs.sort_by_key(|o| o.image);
@@ -426,43 +403,22 @@ impl Job {
 
 #[pymethods]
 impl Job {
+    /// A job of the calibration options `options` (JSON, as `calibration_options()` lists
+    /// them) on the camera file's text and an earlier calibration's JSON.
     #[new]
-    #[pyo3(signature = (*, camera_toml, camera_origin, from_json=None, scheme, model,
-        degree=None, solver, centroid_sigma_px=None, attitude_sigma_arcsec=None, robust,
-        robust_k=None, fix=Vec::new(), free=Vec::new(), max_iterations=None,
-        centroid_sigma_from_file=false, skip_bad_rows=false))]
-    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (*, camera_toml, camera_origin, from_json=None, options,
+        skip_bad_rows=false))]
     fn new(
         camera_toml: String,
         camera_origin: String,
         from_json: Option<String>,
-        scheme: String,
-        model: String,
-        degree: Option<u32>,
-        solver: String,
-        centroid_sigma_px: Option<f64>,
-        attitude_sigma_arcsec: Option<f64>,
-        robust: String,
-        robust_k: Option<f64>,
-        fix: Vec<String>,
-        free: Vec<String>,
-        max_iterations: Option<usize>,
-        centroid_sigma_from_file: bool,
+        options: &str,
         skip_bad_rows: bool,
     ) -> PyResult<Self> {
+        let request =
+            CalibrationRequest::from_json(options).map_err(|e| pipeline_error(&e, None))?;
         Self::from_spec(JobSpec {
-            scheme,
-            model,
-            degree,
-            solver,
-            centroid_sigma_px,
-            attitude_sigma_arcsec,
-            robust,
-            robust_k,
-            fix,
-            free,
-            max_iterations,
-            centroid_sigma_from_file,
+            request,
             skip_bad_rows,
             camera_toml,
             camera_origin,
@@ -645,7 +601,7 @@ pub(crate) fn calibrate_distributed<'py>(
     attitudes: bool,
 ) -> PyResult<(crate::CalibrationCore, usize, Bound<'py, PyDict>)> {
     let attitudes = attitudes || attitude_out.is_some();
-    if attitudes && job.spec.attitude_sigma_arcsec.is_none() {
+    if attitudes && job.spec.request.attitude_sigma_arcsec.is_none() {
         return Err(raise(
             "ConfigError",
             "attitude corrections are estimated only with the per-image attitude term: give \
@@ -674,7 +630,7 @@ pub(crate) fn calibrate_distributed<'py>(
         params: problem.parameters_owned(),
         robust: RobustState::new(prepared.cfg.robust),
         images: HashMap::new(),
-        grouped: job.spec.attitude_sigma_arcsec.is_some(),
+        grouped: job.spec.request.attitude_sigma_arcsec.is_some(),
         failed: None,
         passes: 0,
     };

@@ -539,14 +539,21 @@ impl CalibrationCore {
     }
 }
 
+/// The calibration options as JSON, `[{name, flag, default, help}, …]` in the order of
+/// `navcal calibrate --help`: what the Python signatures are built from and checked against.
+#[pyfunction]
+fn calibration_options() -> String {
+    serde_json::to_string(&CalibrationRequest::options()).expect("options serialise")
+}
+
 /// Runs one calibration (the flags of `navcal calibrate`, docs/spec.md §9) and returns it,
-/// or raises `NotConverged` carrying it when a stage stopped at its iteration cap.
+/// or raises `NotConverged` carrying it when a stage stopped at its iteration cap. `options`
+/// is the JSON object of the calibration options, keyed as `calibration_options()` lists
+/// them (the request's one schema; an omitted key takes the flag's default).
 #[pyfunction]
 #[pyo3(signature = (*, obs_path=None, obs_columns=None, origin, camera_path=None,
-    camera_json=None, from_path=None, scheme, model, degree=None, solver, centroid_sigma_px=None,
-    attitude_sigma_arcsec=None, robust, robust_k=None, fix=Vec::new(), free=Vec::new(),
-    threads=0, skip_bad_rows=false, spill=true, allow_unconverged=false, max_iterations=None,
-    centroid_sigma_from_file=false))]
+    camera_json=None, from_path=None, options, skip_bad_rows=false, spill=true,
+    allow_unconverged=false))]
 #[allow(clippy::too_many_arguments)]
 fn calibrate(
     py: Python<'_>,
@@ -556,39 +563,13 @@ fn calibrate(
     camera_path: Option<PathBuf>,
     camera_json: Option<String>,
     from_path: Option<PathBuf>,
-    scheme: String,
-    model: String,
-    degree: Option<u32>,
-    solver: String,
-    centroid_sigma_px: Option<f64>,
-    attitude_sigma_arcsec: Option<f64>,
-    robust: String,
-    robust_k: Option<f64>,
-    fix: Vec<String>,
-    free: Vec<String>,
-    threads: usize,
+    options: &str,
     skip_bad_rows: bool,
     spill: bool,
     allow_unconverged: bool,
-    max_iterations: Option<usize>,
-    centroid_sigma_from_file: bool,
 ) -> PyResult<CalibrationCore> {
-    let request = CalibrationRequest {
-        scheme,
-        model,
-        degree,
-        solver,
-        centroid_sigma_px,
-        // `--centroid-sigma-from-file`: each row's `sigma_s, sigma_l` (file or columns).
-        centroid_sigma_from_file,
-        attitude_sigma_arcsec,
-        robust,
-        robust_k,
-        fix,
-        free,
-        threads,
-        max_iterations,
-    };
+    let request = CalibrationRequest::from_json(options).map_err(|e| pipeline_error(&e, None))?;
+    let attitude_sigma_arcsec = request.attitude_sigma_arcsec;
     request.checked().map_err(|e| pipeline_error(&e, None))?;
     let camera = read_camera(camera_path, camera_json.as_deref())?;
     let from = match &from_path {
@@ -655,6 +636,7 @@ fn _navcal(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(distributed::calibrate_distributed, m)?)?;
 
     m.add_function(wrap_pyfunction!(calibrate, m)?)?;
+    m.add_function(wrap_pyfunction!(calibration_options, m)?)?;
     // The images front end (docs/spec.md §14).
     m.add_function(wrap_pyfunction!(images::list_images, m)?)?;
     m.add_function(wrap_pyfunction!(images::extract_images, m)?)?;

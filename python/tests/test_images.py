@@ -317,7 +317,10 @@ def test_identify_errors_are_the_clis(rendered, tmp_path):
                 check=False)
     with pytest.raises(navcal.InputError) as e:
         navcal.identify(tmp_path / "stars.csv", cam, "synthetic", attitude=tmp_path / "att.csv")
-    assert "image 2 has detections but no row in the attitude file" in str(e.value)
+    # The files name their images, so they are paired by name (issue 21): the message says
+    # which image has no row and in which file.
+    assert "image 2 `" in str(e.value) and "has no row in" in str(e.value)
+    assert "att.csv" in str(e.value)
     assert str(e.value) in r.stderr
 
 

@@ -253,3 +253,45 @@ def test_iteration_cap_raises_not_converged_with_the_result(sim):
     assert cal.to_json() == err.calibration.to_json()
     with pytest.raises(navcal.ConfigError, match="at least 1"):
         navcal.calibrate(sim / "obs.csv", sim / "camera.toml", max_iterations=0)
+
+
+def _stub_keywords(tree, name, cls=None):
+    """The keyword-only parameters of function ``name`` (or ``cls.__init__``) in a stub."""
+    import ast
+
+    for node in tree.body:
+        if cls is not None and isinstance(node, ast.ClassDef) and node.name == cls:
+            return _stub_keywords(node, "__init__")
+        if cls is None and isinstance(node, ast.FunctionDef) and node.name == name:
+            return [a.arg for a in node.args.kwonlyargs]
+    raise AssertionError(f"no {cls or name} in the stub")
+
+
+def test_one_option_schema_for_every_front_end():
+    """Issue 23, move 1: the calibration options are declared once (the request's clap +
+    serde struct); the CLI's flags, the Python signatures, the Spark signature and the ``.pyi``
+    stubs all list exactly them, and an unknown keyword names the valid ones."""
+    import ast
+    import inspect
+    import pathlib
+    import navcal.spark
+
+    names = [o["name"] for o in navcal.OPTIONS]
+    assert "max_iterations" in names and "centroid_sigma_from_file" in names
+    help_text = run_cli("calibrate", "--help").stdout
+    for o in navcal.OPTIONS:
+        assert o["flag"] in help_text, o["flag"]
+    kw = lambda f: [p.name for p in inspect.signature(f).parameters.values()
+                    if p.kind == p.KEYWORD_ONLY]
+    assert set(names) <= set(kw(navcal.calibrate))
+    assert set(names) - {"solver", "threads"} <= set(kw(navcal.Accumulator))
+    assert "solver" not in kw(navcal.Accumulator)
+    assert set(names) - {"threads"} <= set(kw(navcal.spark.calibrate))
+    stub = ast.parse(pathlib.Path(navcal.__file__).with_suffix(".pyi").read_text())
+    own = {"from_", "skip_bad_rows", "spill", "allow_unconverged"}
+    assert set(_stub_keywords(stub, "calibrate")) == set(names) | own
+    assert set(_stub_keywords(stub, None, cls="Accumulator")) == set(names) - {"solver", "threads"}
+    for o in navcal.OPTIONS:
+        assert o["name"] in navcal.calibrate.__doc__
+    with pytest.raises(TypeError, match="max_iterations"):
+        navcal.calibrate("obs.csv", "camera.toml", max_iteration=3)

@@ -318,7 +318,40 @@ impl Ctx<'_> {
     }
 }
 
+/// Pixel pitches no star camera has (mm): below 0.5 µm or above 100 µm.
+const PLAUSIBLE_PITCH_MM: (f64, f64) = (0.0005, 0.1);
+
+/// The widest field (half the diagonal, degrees) a camera file plausibly describes; beyond it
+/// a unit slip (pitch in µm written as mm, focal length in m) is the likely cause.
+const PLAUSIBLE_FIELD_RADIUS_DEG: f64 = 65.0;
+
 impl CameraFile {
+    /// What in the file is physically implausible, as warnings a front end prints: a pixel
+    /// pitch outside 0.5–100 µm, a field wider than 130° across the diagonal. A unit slip in
+    /// the camera file otherwise shows up far away, as stars that cannot be identified or
+    /// rows "behind the camera".
+    pub fn plausibility(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        let pitch = self.detector.pixel_pitch_mm;
+        let (lo, hi) = PLAUSIBLE_PITCH_MM;
+        if !(lo..=hi).contains(&pitch) {
+            out.push(format!(
+                "[detector] pixel_pitch_mm = {pitch} is {:.4} µm, outside the 0.5–100 µm of \
+                 real sensors: the value is in millimetres (0.021 for 21 µm pixels)",
+                pitch * 1000.0
+            ));
+        }
+        let radius = navcal_models::projection::field_radius(self.internal.as_ref()).to_degrees();
+        if radius.is_nan() || radius >= PLAUSIBLE_FIELD_RADIUS_DEG {
+            out.push(format!(
+                "the detector and the focal length give a field of {:.1}° across the \
+                 diagonal: check focal_mm and pixel_pitch_mm (both in millimetres)",
+                2.0 * radius
+            ));
+        }
+        out
+    }
+
     /// Reads and validates a camera file.
     pub fn read(path: impl AsRef<Path>) -> Result<Self, FileError> {
         let path = path.as_ref();

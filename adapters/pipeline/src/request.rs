@@ -7,6 +7,8 @@
 
 use std::path::Path;
 
+use serde::{Deserialize, Serialize};
+
 use navcal_estimator::{EstimationError, Mask, ObservationSource, Parameter, SchemeState};
 use navcal_io::calib_file::{Calibration, InputInfo};
 use navcal_io::camera_file::CameraFile;
@@ -26,46 +28,147 @@ pub const DEFAULT_DEGREE: u32 = 3;
 /// `--robust-k` when `--robust` is given without it.
 pub const DEFAULT_ROBUST_K: f64 = 5.0;
 
-/// The `calibrate` flags that choose how to calibrate, as given (docs/spec.md §9).
-#[derive(Clone, Debug, PartialEq)]
+/// The calibration options, the one definition every front end reads (issue 23 move 1):
+/// `navcal calibrate` flattens it into its flags (clap, the names, defaults and help texts of
+/// docs/spec.md §9), the Python package and Spark's broadcast job deserialise it from their
+/// keyword arguments (serde: the field names are the keywords, an unknown one is an error
+/// listing the valid ones, an omitted one takes the flag's default). Adding an option is one
+/// field here plus its documentation; `tests/request_schema.rs` checks every front end sees it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
+#[serde(deny_unknown_fields, default)]
 pub struct CalibrationRequest {
+    /// stepwise | joint | internal-only | external-only | stepwise-xN (the stepwise stages
+    /// alternated N times)
+    #[arg(long, default_value = "stepwise")]
     pub scheme: String,
+    #[arg(long, default_value = "polynomial", help = model_help(), value_parser = model_name)]
     pub model: String,
+    #[arg(long, help = degree_help(), allow_negative_numbers = true)]
     pub degree: Option<u32>,
+    /// gauss-newton | lm (also argmin-gauss-newton | argmin-lm)
+    #[arg(long, default_value = "gauss-newton")]
     pub solver: String,
+    /// Centroid noise σ per axis, px (sets the weights).
+    #[arg(long, allow_negative_numbers = true)]
     pub centroid_sigma_px: Option<f64>,
-    /// Weight each row by its own `sigma_s, sigma_l` (`--centroid-sigma-from-file`).
+    /// Weight each row by its own centroid σ, the observation file's `sigma_s, sigma_l`
+    /// columns (px, as `navcal identify` writes them); rows without them by
+    /// --centroid-sigma-px, which without it is an error naming the first such line.
+    #[arg(long)]
     pub centroid_sigma_from_file: bool,
+    /// Attitude error σ per axis, arcsec: one nuisance rotation per image, eliminated image by
+    /// image (rows of an image that are not together are grouped through the scratch file
+    /// first; with --no-spill that is an error, docs/spec.md §8.1).
+    #[arg(long, allow_negative_numbers = true)]
     pub attitude_sigma_arcsec: Option<f64>,
+    /// none | huber | cauchy | clip
+    #[arg(long, default_value = "none")]
     pub robust: String,
+    /// Robust threshold in robust standard deviations (default 5; needs --robust).
+    #[arg(long, allow_negative_numbers = true)]
     pub robust_k: Option<f64>,
+    /// Parameters to hold at their start values in every stage, comma-separated, by the
+    /// names the JSON and the diagnostics use (e.g. `scale,k1` or `y0`).
+    #[arg(long, value_name = "NAMES", value_delimiter = ',')]
     pub fix: Vec<String>,
+    /// Parameters to free in the internal (or joint) stage besides the model's default set,
+    /// comma-separated (e.g. `p1,p2` for the strict model's tangential terms).
+    #[arg(long, value_name = "NAMES", value_delimiter = ',')]
     pub free: Vec<String>,
-    /// Threads that fold each pass (0: one per core).
+    /// Threads that fold each pass (0: one per core). 1 gives the sequential fold; more
+    /// agree with it to rounding (~1e-12 relative) and are reproducible for a given count.
+    #[arg(long, default_value_t = 0)]
     pub threads: usize,
-    /// The solver's iteration cap per stage (its `max_iterations`); None keeps its default.
-    /// The Python package's `max_iterations=`; the CLI sets it from a solver config.
+    /// The solver's iteration cap per stage (at least 1; default: the solver's own, 50 for
+    /// gauss-newton, 100 for lm).
+    #[arg(long, value_name = "N")]
     pub max_iterations: Option<usize>,
 }
 
 impl Default for CalibrationRequest {
-    /// The flags' defaults: stepwise, cubic polynomial, Gauss-Newton, unit weights.
+    /// The flags' defaults (stepwise, cubic polynomial, Gauss-Newton, unit weights), read from
+    /// the clap declaration above, so a default is written once for the CLI, for serde's
+    /// omitted keys (Python, Spark) and for Rust callers alike.
     fn default() -> Self {
-        Self {
-            scheme: "stepwise".into(),
-            model: "polynomial".into(),
-            degree: None,
-            solver: "gauss-newton".into(),
-            centroid_sigma_px: None,
-            centroid_sigma_from_file: false,
-            attitude_sigma_arcsec: None,
-            robust: "none".into(),
-            robust_k: None,
-            fix: Vec::new(),
-            free: Vec::new(),
-            threads: 0,
-            max_iterations: None,
-        }
+        use clap::FromArgMatches;
+        let matches = Self::command().get_matches_from(["defaults"]);
+        Self::from_arg_matches(&matches).expect("the declared defaults parse")
+    }
+}
+
+/// One option of the request as every front end presents it: the key (Python's keyword, the
+/// JSON's key), the flag, its default as JSON (null: none) and its help text.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct OptionDoc {
+    pub name: String,
+    pub flag: String,
+    pub default: serde_json::Value,
+    pub help: String,
+}
+
+impl CalibrationRequest {
+    /// The request's options as a clap command of their own (the schema's one source).
+    fn command() -> clap::Command {
+        <Self as clap::Args>::augment_args(clap::Command::new("defaults"))
+    }
+
+    /// The options, in declaration order: what Python's signatures, docstrings and `.pyi`
+    /// stubs are checked against (python/tests), and what `--help` shows.
+    pub fn options() -> Vec<OptionDoc> {
+        let defaults = serde_json::to_value(Self::default()).expect("a request serialises");
+        Self::command()
+            .get_arguments()
+            .filter_map(|arg| {
+                let flag = arg.get_long()?.to_string();
+                let name = arg.get_id().as_str().to_string();
+                let help = arg.get_help().map(|h| h.to_string()).unwrap_or_default();
+                Some(OptionDoc {
+                    default: defaults[&name].clone(),
+                    flag: format!("--{flag}"),
+                    name,
+                    help,
+                })
+            })
+            .collect()
+    }
+}
+
+/// `--model`'s help: the registered camera model kinds.
+fn model_help() -> String {
+    let kinds: Vec<String> = registry::kinds()
+        .iter()
+        .map(|k| format!("{} ({})", k.name, k.about))
+        .collect();
+    format!("Camera model to estimate: {}", kinds.join("; "))
+}
+
+/// `--degree`'s help: the kinds that take a degree and their ranges.
+fn degree_help() -> String {
+    let ranges: Vec<String> = registry::kinds()
+        .iter()
+        .filter_map(|k| {
+            let r = k.degrees.as_ref()?;
+            Some(format!("{} {}-{}", k.name, r.start(), r.end()))
+        })
+        .collect();
+    format!(
+        "Total degree, for models that take one ({}; default {DEFAULT_DEGREE}); an error with the others",
+        ranges.join(", ")
+    )
+}
+
+/// `--model`'s parser: a registered kind name.
+fn model_name(s: &str) -> Result<String, String> {
+    registry::kind(s)
+        .map(|k| k.name.to_string())
+        .map_err(|e| e.to_string())
+}
+
+impl CalibrationRequest {
+    /// The request of a JSON object of options (the Python keyword arguments, a broadcast
+    /// job): an unknown key is an error that lists the valid ones.
+    pub fn from_json(text: &str) -> Result<Self, PipelineError> {
+        serde_json::from_str(text).map_err(|e| config(format!("calibration options: {e}")))
     }
 }
 
@@ -91,6 +194,12 @@ impl CalibrationRequest {
             "arcseconds",
         )?;
         positive("--robust-k", self.robust_k, "robust standard deviations")?;
+        if self.max_iterations == Some(0) {
+            return Err(config(
+                "--max-iterations 0 (max_iterations=0): the iteration cap must be at least 1"
+                    .into(),
+            ));
+        }
         if self.robust_k.is_some() && self.robust == "none" {
             return Err(config("--robust-k has no effect without a robust loss: add --robust huber|cauchy|clip, or drop --robust-k".into()));
         }
@@ -374,4 +483,54 @@ pub fn run<S: ObservationSource<Observation>>(
     let run = prepared.run(source, None, &mut |_| Ok(()), None)?;
     let calib = prepared.finish(&run, input);
     Ok((calib, run))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_field_is_one_flag_and_one_key() {
+        let keys: Vec<String> = match serde_json::to_value(CalibrationRequest::default()) {
+            Ok(serde_json::Value::Object(m)) => m.keys().cloned().collect(),
+            other => panic!("{other:?}"),
+        };
+        let mut names: Vec<String> = CalibrationRequest::options()
+            .into_iter()
+            .map(|o| {
+                assert_eq!(o.flag, format!("--{}", o.name.replace('_', "-")));
+                assert!(!o.help.is_empty(), "{} has no help", o.name);
+                o.name
+            })
+            .collect();
+        names.sort();
+        let mut keys = keys;
+        keys.sort();
+        assert_eq!(names, keys);
+    }
+
+    #[test]
+    fn omitted_keys_take_the_flags_defaults_and_unknown_ones_are_named() {
+        let d = CalibrationRequest::default();
+        assert_eq!(d.scheme, "stepwise");
+        assert_eq!(d.model, "polynomial");
+        assert_eq!(d.solver, "gauss-newton");
+        assert_eq!(d.robust, "none");
+        assert_eq!((d.threads, d.degree, d.max_iterations), (0, None, None));
+        assert_eq!(CalibrationRequest::from_json("{}").unwrap(), d);
+        let r = CalibrationRequest::from_json(r#"{"model": "strict", "fix": ["k1"]}"#).unwrap();
+        assert_eq!(
+            (r.model.as_str(), r.fix.clone()),
+            ("strict", vec!["k1".to_string()])
+        );
+        let e = CalibrationRequest::from_json(r#"{"modle": "strict"}"#)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("modle") && e.contains("scheme") && e.contains("max_iterations"),
+            "{e}"
+        );
+        let round = serde_json::to_string(&r).unwrap();
+        assert_eq!(CalibrationRequest::from_json(&round).unwrap(), r);
+    }
 }

@@ -15,7 +15,7 @@ use navcal_images::identify::lost_in_space::{identify_lost_in_space, LisOptions}
 use navcal_images::identify::output::observation_rows;
 use navcal_images::identify::stars_input::{read_stars, StarsFile};
 use navcal_images::identify::{
-    identify, inputs_from_stars, join_inputs, Detection, Identification, IdentifyOptions,
+    identify, inputs_from_stars, join_inputs_named, Detection, Identification, IdentifyOptions,
     ImageStatus, PriorMode,
 };
 use navcal_io::observations::row::ObsRow;
@@ -473,7 +473,14 @@ pub(crate) fn identify_stars<'py>(
     // Joined before the catalog is opened: a bad pairing of the inputs is found at once.
     let joined = match &attitudes {
         Some(att) => {
-            Some(join_inputs(&stars, Path::new(&stars_origin), att).map_err(|e| file_error(&e))?)
+            // Errors name the attitude file as the CLI's do (its path, or the columns' origin).
+            let att_origin = attitude_path
+                .clone()
+                .unwrap_or_else(|| PathBuf::from(attitude_origin));
+            Some(
+                join_inputs_named(&stars, Path::new(&stars_origin), att, &att_origin)
+                    .map_err(|e| file_error(&e))?,
+            )
         }
         None => None,
     };
