@@ -252,3 +252,32 @@ fn plain_least_squares_warns_when_many_rows_sit_beyond_5_sigma() {
     let err = stderr(&exits_with(&clean, 0, &[]));
     assert!(!err.contains("warning"), "{err}");
 }
+
+/// `--max-iterations` (new with the one option schema; Python's `max_iterations`) caps each
+/// stage: a cap of 1 is exit 3 naming the cap, 0 is a flag value error (exit 1).
+#[test]
+fn max_iterations_caps_each_stage() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = simulate(dir.path(), 60);
+    let out = dir.path().join("calib.json");
+    let (camera, obs) = (sim.join("camera.toml"), sim.join("obs.csv"));
+    let base = [
+        "calibrate",
+        "--camera",
+        s(&camera),
+        "--obs",
+        s(&obs),
+        "--out",
+        s(&out),
+    ];
+    let with = |n: &'static str| {
+        let mut v = base.to_vec();
+        v.extend(["--max-iterations", n]);
+        v
+    };
+    exits_with(&with("1"), 3, &["iteration cap"]);
+    assert!(!out.exists());
+    exits_with(&with("0"), 1, &["--max-iterations 0", "at least 1"]);
+    exits_with(&with("50"), 0, &[]);
+    assert!(out.exists());
+}
