@@ -58,6 +58,10 @@ pub struct ExtractFlags {
     /// Detector gain, e⁻/ADU: adds each star's photon noise to its pixels' σ.
     #[arg(long)]
     pub gain: Option<f64>,
+    /// Read noise, ADU RMS: with the quantisation floor (1/√12 of integer data's step), the
+    /// least per-pixel noise σ of the noise map.
+    #[arg(long)]
+    pub read_noise: Option<f64>,
     /// Background tile size, px.
     #[arg(long, default_value_t = 64)]
     pub background_tile: usize,
@@ -77,6 +81,7 @@ impl ExtractFlags {
             centroider: self.centroider,
             saturation: self.saturation,
             gain: self.gain,
+            read_noise: self.read_noise,
             tile: self.background_tile,
             ..ExtractOptions::default()
         }

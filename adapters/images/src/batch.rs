@@ -20,8 +20,10 @@ use crate::identify::{
     identify_with_progress, join_inputs, Identification, IdentifyError, IdentifyOptions,
 };
 
-/// File extensions taken from a directory.
-pub const IMAGE_EXTENSIONS: [&str; 6] = ["fits", "fit", "fts", "tif", "tiff", "png"];
+/// File extensions taken from a directory (what is read is still decided by the magic bytes).
+pub const IMAGE_EXTENSIONS: [&str; 9] = [
+    "fits", "fit", "fts", "tif", "tiff", "png", "jpg", "jpeg", "bmp",
+];
 
 /// Errors of a batch that stop it (a bad image does not: it is skipped).
 #[derive(Debug, thiserror::Error)]

@@ -202,6 +202,17 @@ fn format_is_recognised_by_magic_bytes_not_extension() {
         Some(Format::Tiff)
     );
     assert_eq!(Format::from_extension(Path::new("a.csv")), None);
+    assert_eq!(
+        Format::from_extension(Path::new("a.JPEG")),
+        Some(Format::Jpeg)
+    );
+    assert_eq!(Format::from_magic(&[0xFF, 0xD8, 0xFF, 0xE0]), Some(Format::Jpeg));
+    let mut bmp = b"BM".to_vec();
+    bmp.extend_from_slice(&[0; 12]);
+    bmp.extend_from_slice(&124u32.to_le_bytes());
+    assert_eq!(Format::from_magic(&bmp), Some(Format::Bmp));
+    // Two letters are not a BMP: a text starting with "BM" is not an image.
+    assert_eq!(Format::from_magic(b"BMW,Audi,Volvo\n1,2,3\n"), None);
 }
 
 #[test]
@@ -389,15 +400,16 @@ fn bad_files_get_clear_errors() {
     let m = err_of(&write_bytes(d, "bitpix64.fits", &b));
     assert!(m.contains("unsupported: BITPIX = 64"), "{m}");
 
-    // Colour TIFF and PNG.
+    // Colour TIFF and PNG are read as the sum of their channels (docs/spec.md §14.1).
     let rgb: Vec<u8> = (0..7 * 5 * 3).map(|i| i as u8).collect();
+    let sums: Vec<f32> = rgb.chunks(3).map(|c| c.iter().map(|&v| v as f32).sum()).collect();
     let mut t = std::io::Cursor::new(Vec::new());
     tiff::encoder::TiffEncoder::new(&mut t)
         .unwrap()
         .write_image::<tiff::encoder::colortype::RGB8>(7, 5, &rgb)
         .unwrap();
-    let m = err_of(&write_bytes(d, "rgb.tiff", &t.into_inner()));
-    assert!(m.contains("unsupported: colour TIFF (RGB(8))"), "{m}");
+    let back = read_raw(write_bytes(d, "rgb.tiff", &t.into_inner())).unwrap();
+    assert_eq!(back.pixels(), &sums[..]);
     let mut p = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut p, 7, 5);
@@ -406,8 +418,20 @@ fn bad_files_get_clear_errors() {
         let mut w = enc.write_header().unwrap();
         w.write_image_data(&rgb).unwrap();
     }
-    let m = err_of(&write_bytes(d, "rgb.png", &p));
-    assert!(m.contains("unsupported: colour PNG (Rgb)"), "{m}");
+    let back = read_raw(write_bytes(d, "rgb.png", &p)).unwrap();
+    assert_eq!(back.pixels(), &sums[..]);
+    // A BMP or JPEG header alone: recognised, and an error naming the file.
+    let m = err_of(&write_bytes(d, "cut.jpg", &[0xFF, 0xD8, 0xFF, 0xE0, 0, 16]));
+    assert!(m.contains("JPEG") && (m.contains("truncated") || m.contains("malformed")), "{m}");
+    let mut bmp = b"BM".to_vec();
+    bmp.extend_from_slice(&[0; 12]);
+    bmp.extend_from_slice(&40u32.to_le_bytes());
+    let m = err_of(&write_bytes(d, "cut.bmp", &bmp));
+    assert!(m.contains("BMP") && (m.contains("truncated") || m.contains("malformed")), "{m}");
+    // JPEG and BMP are read, not written.
+    let e = write_image(d.join("x.jpg"), &img, Format::Jpeg, &WriteOptions::new(SampleType::U8))
+        .unwrap_err();
+    assert!(e.to_string().contains("writes FITS, TIFF and PNG"), "{e}");
 
     // Writing a sample type a format cannot hold is an error, not a silent conversion.
     let e = write_image(

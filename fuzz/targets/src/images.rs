@@ -2,7 +2,7 @@
 //! orientation, and the star extraction `navcal extract` runs on what was read.
 
 use navcal_images::extract::{extract, ExtractOptions};
-use navcal_images::formats::{self, readout, Readout};
+use navcal_images::formats::{self, readout, Readout, SizeBound};
 use navcal_images::Image;
 
 use crate::Outcome;
@@ -32,7 +32,7 @@ pub fn fits(data: &[u8]) -> Outcome {
     after_decode(formats::fits::decode(data))
 }
 
-/// A PNG image (the image-rs `png` decoder).
+/// A PNG image (image-rs's `image` crate, grey or colour).
 pub fn png(data: &[u8]) -> Outcome {
     after_decode(formats::png::decode(data))
 }
@@ -59,7 +59,17 @@ fn with_chunk_crcs(data: &[u8]) -> Vec<u8> {
     v
 }
 
-/// A TIFF image (the image-rs `tiff` decoder).
+/// A TIFF image (image-rs's `image` crate).
 pub fn tiff(data: &[u8]) -> Outcome {
     after_decode(formats::tiff::decode(data))
+}
+
+/// A JPEG image (image-rs's `image` crate, through zune-jpeg).
+pub fn jpeg(data: &[u8]) -> Outcome {
+    after_decode(formats::decode::jpeg(data, SizeBound::Limit))
+}
+
+/// A BMP image (image-rs's `image` crate).
+pub fn bmp(data: &[u8]) -> Outcome {
+    after_decode(formats::decode::bmp(data, SizeBound::Limit))
 }

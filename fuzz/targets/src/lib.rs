@@ -17,7 +17,7 @@ mod scratch;
 mod small;
 mod stars;
 
-pub use images::{fits, png, png_crc, tiff};
+pub use images::{bmp, fits, jpeg, png, png_crc, tiff};
 pub use observations::{obs_arrow, obs_csv, obs_parquet};
 pub use small::{
     attitude_corrections, calibration_json, camera_toml, experiment_configs, pixels_csv,
@@ -40,6 +40,8 @@ pub const TARGETS: &[(&str, Target)] = &[
     ("png", png),
     ("png_crc", png_crc),
     ("tiff", tiff),
+    ("jpeg", jpeg),
+    ("bmp", bmp),
     ("obs_csv", obs_csv),
     ("obs_arrow", obs_arrow),
     ("obs_parquet", obs_parquet),

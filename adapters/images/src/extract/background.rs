@@ -10,6 +10,14 @@
 //! [`Background::level_row`] and [`Background::noise_row`] evaluate one row of the
 //! interpolation from the tile grid when a pass needs it (linear ramps between tile
 //! centres, which vectorise), [`Background::level_at`] one pixel.
+//!
+//! The noise floor (docs/spec.md §14.3): a tile's clipped σ is never below what the data
+//! must hold, `√(q²/12 + r²)`: `q²/12` the variance of rounding to the data's quantum `q`
+//! (integer-valued data: the greatest common divisor of the pixel values' differences, 1
+//! for raw counts, 257 for 8-bit data stretched to 16 bits; none for float data), `r` the
+//! read noise when it is given. On a dark 8-bit frame whose sky is 1–2 DN the clipping
+//! leaves one value and a σ of 0, and a threshold of k·0 detects every pixel. The sky's
+//! photon noise is no floor: its level holds an unknown bias.
 
 use crate::raster::Image;
 
@@ -54,8 +62,14 @@ struct Bracket {
 
 impl Background {
     /// Maps of `image` from tiles of `tile` × `tile` pixels (the last tile of a row or
-    /// column takes the remainder; an image smaller than a tile is one tile).
+    /// column takes the remainder; an image smaller than a tile is one tile), the noise no
+    /// lower than the quantisation floor (the module's doc).
     pub fn estimate(image: &Image, tile: usize) -> Self {
+        Self::estimate_with_floor(image, tile, noise_floor(image, None))
+    }
+
+    /// [`Background::estimate`] with every tile's σ at least `floor` ADU.
+    pub fn estimate_with_floor(image: &Image, tile: usize, floor: f64) -> Self {
         let (w, h) = (image.width(), image.height());
         let tile = tile.max(8);
         let nx = w.div_ceil(tile).max(1);
@@ -73,7 +87,7 @@ impl Background {
                 let rows: Vec<&[f32]> = (l0..l1).map(|l| &image.row(l)[s0..s1]).collect();
                 let (level, noise) = clipped_mode(&rows, &mut hist);
                 levels[ty * nx + tx] = level;
-                noises[ty * nx + tx] = noise;
+                noises[ty * nx + tx] = noise.max(floor as f32);
             }
         }
         let levels = median_filter_3x3(&levels, nx, ny);
@@ -207,6 +221,43 @@ impl Background {
     pub fn height(&self) -> usize {
         self.height
     }
+}
+
+/// The quantum of `image`'s values: the greatest common divisor of the differences of its
+/// finite values when they are all integers below 2²² in magnitude (1 when they are all
+/// equal), `None` for float data.
+pub fn quantum(image: &Image) -> Option<f64> {
+    let mut px = image.pixels().iter().copied().filter(|v| v.is_finite());
+    let first = px.next()?;
+    let integer = |v: f32| v.abs() < 4_194_304.0 && (v + MAGIC) - MAGIC == v;
+    if !integer(first) {
+        return None;
+    }
+    let mut g = 0u32;
+    for v in px {
+        if !integer(v) {
+            return None;
+        }
+        if g != 1 {
+            g = gcd(g, (v - first).abs() as u32);
+        }
+    }
+    Some(if g == 0 { 1.0 } else { f64::from(g) })
+}
+
+fn gcd(mut a: u32, mut b: u32) -> u32 {
+    while b != 0 {
+        (a, b) = (b, a % b);
+    }
+    a
+}
+
+/// The least per-pixel σ of `image`, ADU: `√(q²/12 + r²)` of its [`quantum`] `q` (0 for
+/// float data) and the read noise `r` (module doc).
+pub fn noise_floor(image: &Image, read_noise: Option<f64>) -> f64 {
+    let q = quantum(image).unwrap_or(0.0);
+    let r = read_noise.unwrap_or(0.0);
+    (q * q / 12.0 + r * r).sqrt()
 }
 
 /// Median of `v` (reorders it); 0 for an empty slice.
@@ -467,6 +518,27 @@ fn median_filter_3x3(grid: &[f32], nx: usize, ny: usize) -> Vec<f32> {
 mod tests {
     use super::*;
     use rand::SeedableRng;
+
+    #[test]
+    fn the_quantum_and_the_floor_of_integer_data() {
+        let img = |v: Vec<f32>| Image::new(v.len(), 1, v).unwrap();
+        assert_eq!(quantum(&img(vec![1.0, 2.0, 1.0, 1.0])), Some(1.0));
+        assert_eq!(quantum(&img(vec![257.0, 514.0, 257.0, 1028.0])), Some(257.0));
+        assert_eq!(quantum(&img(vec![3.0, 3.0])), Some(1.0));
+        assert_eq!(quantum(&img(vec![1.0, 1.5])), None);
+        let f = noise_floor(&img(vec![1.0, 2.0]), None);
+        assert!((f - 12f64.powf(-0.5)).abs() < 1e-12, "{f}");
+        let f = noise_floor(&img(vec![1.0, 2.5]), Some(3.0));
+        assert_eq!(f, 3.0);
+        // A tile of 1s with a few 2s: clipping leaves the 1s and σ = 0; the floor holds.
+        let mut v = vec![1f32; 64 * 64];
+        for i in (0..v.len()).step_by(40) {
+            v[i] = 2.0;
+        }
+        let bg = Background::estimate(&Image::new(64, 64, v).unwrap(), 64);
+        let n = bg.global_noise() as f64;
+        assert!((n - 0.288_675).abs() < 1e-5, "{n}");
+    }
     use rand_chacha::ChaCha8Rng;
     use rand_distr::{Distribution, Normal};
 

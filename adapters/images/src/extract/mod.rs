@@ -154,6 +154,9 @@ pub struct ExtractOptions {
     pub saturation: Option<f64>,
     /// Detector gain, e⁻/ADU: adds the stars' photon noise to the pixel σ.
     pub gain: Option<f64>,
+    /// Read noise, ADU RMS: with the quantisation floor, the least per-pixel σ the noise
+    /// map may hold (docs/spec.md §14.3).
+    pub read_noise: Option<f64>,
     /// Background tile size, px.
     pub tile: usize,
     pub deblend_sigma: f64,
@@ -168,6 +171,7 @@ impl Default for ExtractOptions {
             centroider: Centroider::Psf,
             saturation: None,
             gain: None,
+            read_noise: None,
             tile: 64,
             deblend_sigma: 3.0,
         }
@@ -199,6 +203,31 @@ pub enum ExtractError {
         field: &'static str,
         value: f64,
     },
+    /// More candidates than a star field can hold: the noise is not what the noise map says
+    /// (compression artefacts, a pattern, a frame of hot pixels), and the image is not
+    /// measured (docs/spec.md §14.3).
+    #[error("{count} detections on {width} x {height} pixels, more than the {limit} a star field can hold (at most {MAX_DETECTIONS_PER_MEGAPIXEL} per megapixel, at least {MIN_DETECTION_LIMIT} allowed); the noise is not white at the level the background map measured (sky noise {noise:.3} ADU): not measured")]
+    TooManyDetections {
+        count: usize,
+        limit: usize,
+        width: usize,
+        height: usize,
+        noise: f64,
+    },
+}
+
+/// The most detections per megapixel before an image is refused as implausible. A PSF of
+/// σ ≈ 1 px is confused (a star per few hundred pixels) well below this, and the densest
+/// real frames measured here (docs/images.md "Real images": Milky Way fields of a 27.6°
+/// camera) stay far below it; the dark JPEG frames of issue 21 gave ~14 000.
+pub const MAX_DETECTIONS_PER_MEGAPIXEL: usize = 2000;
+
+/// The limit of a small image is never below this.
+pub const MIN_DETECTION_LIMIT: usize = 100;
+
+/// The most detections an image of `pixels` pixels may have.
+pub fn detection_limit(pixels: usize) -> usize {
+    (pixels.saturating_mul(MAX_DETECTIONS_PER_MEGAPIXEL) / 1_000_000).max(MIN_DETECTION_LIMIT)
 }
 
 /// Refuses an image with a NaN or infinite pixel, naming the first.
@@ -257,6 +286,9 @@ impl ExtractOptions {
         if let Some(g) = self.gain.filter(|g| !(*g > 0.0 && g.is_finite())) {
             return bad("gain", "positive", g);
         }
+        if let Some(r) = self.read_noise.filter(|r| !(*r >= 0.0 && r.is_finite())) {
+            return bad("read-noise", "non-negative", r);
+        }
         if let Some(s) = self.saturation.filter(|s| !(*s > 0.0 && s.is_finite())) {
             return bad("saturation", "positive", s);
         }
@@ -280,7 +312,8 @@ pub struct Extraction {
 /// Extract the stars of `image`.
 pub fn extract(image: &Image, opts: &ExtractOptions) -> Result<Extraction, ExtractError> {
     opts.validate()?;
-    let bg = Background::estimate(image, opts.tile);
+    let floor = background::noise_floor(image, opts.read_noise);
+    let bg = Background::estimate_with_floor(image, opts.tile, floor);
     extract_with_background(image, &bg, opts)
 }
 
@@ -304,6 +337,16 @@ pub fn extract_with_background(
         candidates: cands,
         stats,
     } = detect::run(image, bg, &settings);
+    let limit = detection_limit(image.width() * image.height());
+    if cands.len() > limit {
+        return Err(ExtractError::TooManyDetections {
+            count: cands.len(),
+            limit,
+            width: image.width(),
+            height: image.height(),
+            noise: bg.global_noise() as f64,
+        });
+    }
     let ctx = Measure {
         image,
         sub: &sub,

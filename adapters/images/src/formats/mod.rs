@@ -8,6 +8,7 @@
 //! = s, row index = l, pixel centres at integers, the first stored row is l = 0 (FITS: NAXIS1
 //! runs along s).
 
+pub mod decode;
 pub mod fits;
 pub mod png;
 pub mod readout;
@@ -23,7 +24,7 @@ pub use navcal_io::camera_file::Readout;
 #[derive(Debug)]
 pub enum ImageErrorKind {
     Io(std::io::Error),
-    /// Neither FITS, TIFF nor PNG by its first bytes.
+    /// Neither FITS, TIFF, PNG, JPEG nor BMP by its first bytes.
     NotAnImage,
     /// The file ends before the data its header announces.
     Truncated(String),
@@ -40,7 +41,9 @@ impl fmt::Display for ImageErrorKind {
         match self {
             Self::Io(e) => write!(f, "{e}"),
             Self::NotAnImage => {
-                f.write_str("not an image file (neither FITS, TIFF nor PNG by its first bytes)")
+                f.write_str(
+                "not an image file (neither FITS, TIFF, PNG, JPEG nor BMP by its first bytes)",
+            )
             }
             Self::Truncated(m) => write!(f, "truncated: {m}"),
             Self::Unsupported(m) => write!(f, "unsupported: {m}"),
@@ -67,16 +70,29 @@ impl ImageFileError {
     }
 }
 
-/// The image file formats navcal reads and writes.
+/// The image file formats navcal reads (all) and writes (FITS, TIFF, PNG: [`Format::ALL`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Format {
     Fits,
     Tiff,
     Png,
+    /// Read only (lossy: a star camera's own files are never written as JPEG by navcal).
+    Jpeg,
+    /// Read only.
+    Bmp,
 }
 
 impl Format {
+    /// The formats navcal writes (and reads): `navcal render --format`, the round trips.
     pub const ALL: [Format; 3] = [Format::Fits, Format::Tiff, Format::Png];
+    /// Every format navcal reads.
+    pub const READ: [Format; 5] = [
+        Format::Fits,
+        Format::Tiff,
+        Format::Png,
+        Format::Jpeg,
+        Format::Bmp,
+    ];
 
     /// The format whose magic bytes `head` starts with.
     pub fn from_magic(head: &[u8]) -> Option<Format> {
@@ -90,6 +106,11 @@ impl Format {
             Some(Format::Tiff)
         } else if head.starts_with(b"\x89PNG\r\n\x1a\n") {
             Some(Format::Png)
+        } else if head.starts_with(&[0xFF, 0xD8, 0xFF]) {
+            // SOI then the first marker.
+            Some(Format::Jpeg)
+        } else if is_bmp(head) {
+            Some(Format::Bmp)
         } else {
             None
         }
@@ -102,16 +123,20 @@ impl Format {
             "fits" | "fit" | "fts" => Some(Format::Fits),
             "tif" | "tiff" => Some(Format::Tiff),
             "png" => Some(Format::Png),
+            "jpg" | "jpeg" => Some(Format::Jpeg),
+            "bmp" => Some(Format::Bmp),
             _ => None,
         }
     }
 
-    /// The extension navcal writes.
+    /// The extension navcal writes (reads, for JPEG and BMP).
     pub fn extension(self) -> &'static str {
         match self {
             Format::Fits => "fits",
             Format::Tiff => "tiff",
             Format::Png => "png",
+            Format::Jpeg => "jpg",
+            Format::Bmp => "bmp",
         }
     }
 
@@ -120,6 +145,7 @@ impl Format {
         self.extension()
     }
 
+    /// The written format `name` names (`navcal render --format`): FITS, TIFF or PNG.
     pub fn from_name(name: &str) -> Option<Format> {
         match name.to_ascii_lowercase().as_str() {
             "fits" => Some(Format::Fits),
@@ -128,6 +154,16 @@ impl Format {
             _ => None,
         }
     }
+}
+
+/// A BMP by its first bytes: `BM`, then (at byte 14) the size of one of the DIB headers
+/// (12, 40, 52, 56, 64, 108 or 124 bytes): `BM` alone is two ASCII letters a text file may
+/// start with.
+fn is_bmp(head: &[u8]) -> bool {
+    head.len() >= 18
+        && head.starts_with(b"BM")
+        && [12, 40, 52, 56, 64, 108, 124]
+            .contains(&u32::from_le_bytes([head[14], head[15], head[16], head[17]]))
 }
 
 /// Sample type of a written file. TIFF and PNG take `U8` and `U16`; FITS takes all
@@ -265,6 +301,8 @@ pub fn read_raw_bounded(path: impl AsRef<Path>, bound: SizeBound) -> Result<Imag
         Some(Format::Fits) => fits::decode_bounded(&bytes, bound).map_err(err),
         Some(Format::Tiff) => tiff::decode_bounded(&bytes, bound).map_err(err),
         Some(Format::Png) => png::decode_bounded(&bytes, bound).map_err(err),
+        Some(Format::Jpeg) => decode::jpeg(&bytes, bound).map_err(err),
+        Some(Format::Bmp) => decode::bmp(&bytes, bound).map_err(err),
         None => Err(err(ImageErrorKind::NotAnImage)),
     }
 }
@@ -335,6 +373,12 @@ pub fn write_image(
         Format::Fits => fits::encode(image, options.sample, &options.fits_header),
         Format::Tiff => tiff::encode(image, options.sample, options.tiff_compression),
         Format::Png => png::encode(image, options.sample),
+        Format::Jpeg => Err(ImageErrorKind::Unsupported(
+            "navcal reads JPEG files but writes FITS, TIFF and PNG".into(),
+        )),
+        Format::Bmp => Err(ImageErrorKind::Unsupported(
+            "navcal reads BMP files but writes FITS, TIFF and PNG".into(),
+        )),
     }
     .map_err(err)?;
     navcal_io::atomic::write_atomic(path, bytes).map_err(|e| err(ImageErrorKind::Io(e)))

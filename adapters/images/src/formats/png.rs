@@ -1,10 +1,9 @@
-//! PNG images (docs/spec.md §14.1) through the image-rs `png` crate: 8- and 16-bit greyscale
-//! (16-bit PNG samples are big-endian). The first row is l = 0. Colour, palette, alpha and
-//! sub-byte greyscale images are refused.
+//! PNG images (docs/spec.md §14.1): read through image-rs's `image` crate ([`super::decode`]:
+//! grey or colour, 1- to 16-bit, palette, alpha), written as 8- or 16-bit greyscale by its
+//! `png` crate (16-bit PNG samples are big-endian). The first row is l = 0.
 
-use std::io::Cursor;
-
-use png::{BitDepth, ColorType, Decoder, Encoder, Limits, Transformations};
+use image::ImageFormat;
+use png::{BitDepth, ColorType, Encoder};
 
 use super::{to_u16, to_u8, ImageErrorKind, SampleType, SizeBound};
 use crate::raster::Image;
@@ -13,75 +12,47 @@ use crate::raster::Image;
 /// most 1032 bytes out per byte in).
 const MAX_DEFLATE_RATIO: u64 = 1032;
 
-fn decode_err(e: png::DecodingError) -> ImageErrorKind {
-    match e {
-        png::DecodingError::IoError(io) if io.kind() == std::io::ErrorKind::UnexpectedEof => {
-            ImageErrorKind::Truncated(format!("the PNG data ends early ({io})"))
-        }
-        other => ImageErrorKind::Malformed(format!("PNG: {other}")),
-    }
-}
-
-/// Decodes a greyscale PNG of at most [`super::MAX_PIXELS`] pixels.
+/// Decodes a PNG (grey or colour, 8- or 16-bit, palette, alpha) of at most
+/// [`super::MAX_PIXELS`] pixels.
 pub fn decode(bytes: &[u8]) -> Result<Image, ImageErrorKind> {
     decode_bounded(bytes, SizeBound::Limit)
 }
 
-/// Decodes a greyscale PNG whose IHDR size `bound` allows; the size is checked before any
-/// pixel buffer is allocated, and the png crate's own allocations are limited to it.
-pub fn decode_bounded(bytes: &[u8], bound: SizeBound) -> Result<Image, ImageErrorKind> {
-    // 16-bit samples, plus the decoder's line buffers.
-    let limit = bound.max_bytes(2).saturating_add(1 << 20);
-    let limits = Limits {
-        bytes: usize::try_from(limit).unwrap_or(usize::MAX),
+/// Bits per pixel of the samples as stored, from the IHDR (bit depth at byte 24, colour
+/// type at byte 25); `None` when the header is not there (the decoder reports it).
+fn stored_bits(bytes: &[u8]) -> Option<u64> {
+    let (depth, colour) = (*bytes.get(24)?, *bytes.get(25)?);
+    let channels = match colour {
+        0 | 3 => 1, // grey, palette index
+        2 => 3,     // RGB
+        4 => 2,     // grey + alpha
+        6 => 4,     // RGBA
+        _ => return None,
     };
-    let mut dec = Decoder::new_with_limits(Cursor::new(bytes), limits);
-    // Keep the stored samples: no expansion to 8 bits, no palette lookup.
-    dec.set_transformations(Transformations::IDENTITY);
-    let mut reader = dec.read_info().map_err(decode_err)?;
-    let info = reader.info();
-    let (w, h, colour, depth) = (info.width, info.height, info.color_type, info.bit_depth);
-    if colour != ColorType::Grayscale {
-        return Err(ImageErrorKind::Unsupported(format!(
-            "colour PNG ({colour:?}); navcal reads 8- and 16-bit greyscale"
-        )));
-    }
-    if depth != BitDepth::Eight && depth != BitDepth::Sixteen {
-        return Err(ImageErrorKind::Unsupported(format!(
-            "{}-bit greyscale PNG; navcal reads 8- and 16-bit greyscale",
-            depth as u8
-        )));
-    }
-    bound.check(u64::from(w), u64::from(h))?;
-    let size = reader
-        .output_buffer_size()
-        .ok_or_else(|| ImageErrorKind::Malformed(format!("PNG of {w} x {h} is too large")))?;
-    // Deflate expands at most 1032-fold, so the file's length bounds what it can decode to.
+    Some(u64::from(depth) * channels)
+}
+
+/// Decodes a PNG whose IHDR size `bound` allows (through [`super::decode`]); the size is
+/// checked before any pixel buffer is allocated, and so is the size the file's deflate
+/// stream can hold at most: the stored samples (before expansion of palette or sub-byte
+/// depths), at most [`MAX_DEFLATE_RATIO`] times the file's length.
+pub fn decode_bounded(bytes: &[u8], bound: SizeBound) -> Result<Image, ImageErrorKind> {
     let most = (bytes.len() as u64).saturating_mul(MAX_DEFLATE_RATIO);
-    if size as u64 > most {
-        return Err(ImageErrorKind::Truncated(format!(
-            "the header declares {w} x {h} pixels ({size} bytes), more than the file's {} bytes can hold (deflate expands at most {MAX_DEFLATE_RATIO}-fold)",
-            bytes.len()
-        )));
-    }
-    let mut buf = vec![0u8; size];
-    let out = reader.next_frame(&mut buf).map_err(decode_err)?;
-    let data = &buf[..out.buffer_size()];
-    let line = out.line_size;
-    let mut pixels = Vec::with_capacity(w as usize * h as usize);
-    for row in data.chunks_exact(line).take(h as usize) {
-        match depth {
-            BitDepth::Eight => pixels.extend(row[..w as usize].iter().map(|&b| f32::from(b))),
-            _ => pixels.extend(
-                row[..2 * w as usize]
-                    .chunks_exact(2)
-                    .map(|c| f32::from(u16::from_be_bytes([c[0], c[1]]))),
-            ),
+    let deflate = |w: u64, h: u64, _: u64| {
+        let Some(bits) = stored_bits(bytes) else {
+            return Ok(());
+        };
+        // Filter bytes left out: a lower bound for interlaced files too.
+        let size = w.saturating_mul(bits).div_ceil(8).saturating_mul(h);
+        if size > most {
+            return Err(ImageErrorKind::Truncated(format!(
+                "the header declares {w} x {h} pixels ({size} bytes), more than the file's {} bytes can hold (deflate expands at most {MAX_DEFLATE_RATIO}-fold)",
+                bytes.len()
+            )));
         }
-    }
-    Image::new(w as usize, h as usize, pixels).map_err(|e| {
-        ImageErrorKind::Truncated(format!("PNG of {w} x {h} pixels has too little data: {e}"))
-    })
+        Ok(())
+    };
+    super::decode::decode(bytes, ImageFormat::Png, bound, deflate)
 }
 
 /// Encodes a greyscale PNG (`U8` or `U16`).

@@ -1,13 +1,12 @@
-//! TIFF images (docs/spec.md §14.1) through the image-rs `tiff` crate: 8- and 16-bit
-//! greyscale, uncompressed or LZW, Deflate or PackBits compressed, strips or tiles; the first
-//! image of the file. The first stored row is l = 0. Colour, palette and alpha images are
-//! refused (a star camera is monochrome; averaging channels would hide a wrong file).
+//! TIFF images (docs/spec.md §14.1): the first image of the file read through image-rs's
+//! `image` crate ([`super::decode`]: grey or colour, 8- or 16-bit, uncompressed, LZW,
+//! Deflate or PackBits, strips or tiles), written as 8- or 16-bit greyscale by its `tiff`
+//! crate. The first stored row is l = 0.
 
 use std::io::Cursor;
 
-use tiff::decoder::{Decoder, DecodingResult};
+use image::ImageFormat;
 use tiff::encoder::{colortype, Compression, DeflateLevel, TiffEncoder};
-use tiff::ColorType;
 
 use super::{to_u16, to_u8, ImageErrorKind, SampleType, SizeBound};
 use crate::raster::Image;
@@ -21,66 +20,16 @@ pub enum TiffCompression {
     PackBits,
 }
 
-fn decode_err(e: tiff::TiffError) -> ImageErrorKind {
-    match e {
-        tiff::TiffError::IoError(io) if io.kind() == std::io::ErrorKind::UnexpectedEof => {
-            ImageErrorKind::Truncated(format!("the TIFF data ends early ({io})"))
-        }
-        tiff::TiffError::UnsupportedError(u) => {
-            ImageErrorKind::Unsupported(format!("TIFF feature: {u}"))
-        }
-        other => ImageErrorKind::Malformed(format!("TIFF: {other}")),
-    }
-}
-
-fn colour_name(c: ColorType) -> String {
-    format!("{c:?}")
-}
-
 /// Decodes the first image of a TIFF file of at most [`super::MAX_PIXELS`] pixels.
 pub fn decode(bytes: &[u8]) -> Result<Image, ImageErrorKind> {
     decode_bounded(bytes, SizeBound::Limit)
 }
 
-/// Decodes the first image of a TIFF file whose declared size `bound` allows (checked
-/// before the samples are decoded; the tiff crate's buffers are limited to it).
+/// Decodes the first image of a TIFF file whose declared size `bound` allows (through
+/// [`super::decode`]: checked before the samples are decoded, the decoder's buffers
+/// limited to it).
 pub fn decode_bounded(bytes: &[u8], bound: SizeBound) -> Result<Image, ImageErrorKind> {
-    let mut limits = tiff::decoder::Limits::default();
-    let most = usize::try_from(bound.max_bytes(2)).unwrap_or(usize::MAX);
-    limits.decoding_buffer_size = most;
-    limits.intermediate_buffer_size = most;
-    let mut dec = Decoder::new(Cursor::new(bytes))
-        .map_err(decode_err)?
-        .with_limits(limits);
-    let colour = dec.colortype().map_err(decode_err)?;
-    match colour {
-        ColorType::Gray(8) | ColorType::Gray(16) => {}
-        ColorType::Gray(b) => {
-            return Err(ImageErrorKind::Unsupported(format!(
-                "{b}-bit greyscale TIFF; navcal reads 8- and 16-bit greyscale"
-            )))
-        }
-        c => {
-            return Err(ImageErrorKind::Unsupported(format!(
-                "colour TIFF ({}); navcal reads 8- and 16-bit greyscale",
-                colour_name(c)
-            )))
-        }
-    }
-    let (w, h) = dec.dimensions().map_err(decode_err)?;
-    bound.check(u64::from(w), u64::from(h))?;
-    let pixels: Vec<f32> = match dec.read_image().map_err(decode_err)? {
-        DecodingResult::U8(v) => v.into_iter().map(f32::from).collect(),
-        DecodingResult::U16(v) => v.into_iter().map(f32::from).collect(),
-        _ => {
-            return Err(ImageErrorKind::Unsupported(
-                "TIFF sample format other than unsigned integer".into(),
-            ))
-        }
-    };
-    Image::new(w as usize, h as usize, pixels).map_err(|e| {
-        ImageErrorKind::Malformed(format!("TIFF of {w} x {h} pixels decoded wrongly: {e}"))
-    })
+    super::decode::decode(bytes, ImageFormat::Tiff, bound, |_, _, _| Ok(()))
 }
 
 /// Encodes a single-image greyscale TIFF (`U8` or `U16`).

@@ -1,0 +1,9 @@
+#![no_main]
+//! `jpeg`: see navcal_fuzz_targets::jpeg and docs/fuzzing.md.
+
+#[path = "../hook.rs"]
+mod hook;
+
+libfuzzer_sys::fuzz_target!(init: hook::install(), |data: &[u8]| {
+    let _ = navcal_fuzz_targets::jpeg(data);
+});
