@@ -2,7 +2,8 @@
 # Writes the seed corpora of fuzz/seeds/ from the files navcal itself writes (docs/fuzzing.md):
 # a small simulation (observations, camera, truth, scenario), a drifting one (a camera with a
 # [dependence]), calibrations of both, attitude corrections, observation slices converted to
-# Arrow IPC and Parquet, rendered images in FITS, TIFF and PNG with their attitude file, the
+# Arrow IPC and Parquet, rendered images in FITS, TIFF and PNG with their attitude file (and a
+# JPEG and a BMP sky written by a test of the decoders), the
 # stars file `extract` writes of them, and a lost-in-space database; and the built-in
 # calibrations of the pixels target (fuzz/targets/data/). Every file is cut small (a few rows,
 # 64 x 48 images): a seed is a start for mutations, not a test of scale.
@@ -91,6 +92,9 @@ for f in fits tiff png; do
     [ "$f" = png ] && put png_crc "$S/png/render-64x48.png" render-64x48.png
 done
 put attitude_csv "$W/render-fits/attitude.csv" render-attitude.csv
+# navcal writes no JPEG or BMP: their seeds (a 64 x 48 sky, grey and colour) come from an
+# ignored test of the decoders that writes them with the image crate's encoders.
+(cd .. && cargo test -p navcal-images --lib write_fuzz_seeds -- --ignored --quiet >/dev/null)
 nav extract --camera "$W/render-fits/camera.toml" --out "$W/stars.csv" "$W/render-fits"/*.fits
 put stars_csv "$W/stars.csv" render-stars.csv
 

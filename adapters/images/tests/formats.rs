@@ -206,7 +206,10 @@ fn format_is_recognised_by_magic_bytes_not_extension() {
         Format::from_extension(Path::new("a.JPEG")),
         Some(Format::Jpeg)
     );
-    assert_eq!(Format::from_magic(&[0xFF, 0xD8, 0xFF, 0xE0]), Some(Format::Jpeg));
+    assert_eq!(
+        Format::from_magic(&[0xFF, 0xD8, 0xFF, 0xE0]),
+        Some(Format::Jpeg)
+    );
     let mut bmp = b"BM".to_vec();
     bmp.extend_from_slice(&[0; 12]);
     bmp.extend_from_slice(&124u32.to_le_bytes());
@@ -402,7 +405,10 @@ fn bad_files_get_clear_errors() {
 
     // Colour TIFF and PNG are read as the sum of their channels (docs/spec.md §14.1).
     let rgb: Vec<u8> = (0..7 * 5 * 3).map(|i| i as u8).collect();
-    let sums: Vec<f32> = rgb.chunks(3).map(|c| c.iter().map(|&v| v as f32).sum()).collect();
+    let sums: Vec<f32> = rgb
+        .chunks(3)
+        .map(|c| c.iter().map(|&v| v as f32).sum())
+        .collect();
     let mut t = std::io::Cursor::new(Vec::new());
     tiff::encoder::TiffEncoder::new(&mut t)
         .unwrap()
@@ -422,15 +428,26 @@ fn bad_files_get_clear_errors() {
     assert_eq!(back.pixels(), &sums[..]);
     // A BMP or JPEG header alone: recognised, and an error naming the file.
     let m = err_of(&write_bytes(d, "cut.jpg", &[0xFF, 0xD8, 0xFF, 0xE0, 0, 16]));
-    assert!(m.contains("JPEG") && (m.contains("truncated") || m.contains("malformed")), "{m}");
+    assert!(
+        m.contains("JPEG") && (m.contains("truncated") || m.contains("malformed")),
+        "{m}"
+    );
     let mut bmp = b"BM".to_vec();
     bmp.extend_from_slice(&[0; 12]);
     bmp.extend_from_slice(&40u32.to_le_bytes());
     let m = err_of(&write_bytes(d, "cut.bmp", &bmp));
-    assert!(m.contains("BMP") && (m.contains("truncated") || m.contains("malformed")), "{m}");
+    assert!(
+        m.contains("BMP") && (m.contains("truncated") || m.contains("malformed")),
+        "{m}"
+    );
     // JPEG and BMP are read, not written.
-    let e = write_image(d.join("x.jpg"), &img, Format::Jpeg, &WriteOptions::new(SampleType::U8))
-        .unwrap_err();
+    let e = write_image(
+        d.join("x.jpg"),
+        &img,
+        Format::Jpeg,
+        &WriteOptions::new(SampleType::U8),
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("writes FITS, TIFF and PNG"), "{e}");
 
     // Writing a sample type a format cannot hold is an error, not a silent conversion.

@@ -65,11 +65,18 @@ impl Background {
     /// column takes the remainder; an image smaller than a tile is one tile), the noise no
     /// lower than the quantisation floor (the module's doc).
     pub fn estimate(image: &Image, tile: usize) -> Self {
-        Self::estimate_with_floor(image, tile, noise_floor(image, None))
+        Self::estimate_with_read_noise(image, tile, None)
     }
 
-    /// [`Background::estimate`] with every tile's σ at least `floor` ADU.
-    pub fn estimate_with_floor(image: &Image, tile: usize, floor: f64) -> Self {
+    /// [`Background::estimate`] with the read noise `read_noise` (ADU) in the noise floor.
+    pub fn estimate_with_read_noise(image: &Image, tile: usize, read_noise: Option<f64>) -> Self {
+        let q = quantum(image);
+        Self::estimate_with_floor(image, tile, floor_of(q, read_noise), q.unwrap_or(0.0))
+    }
+
+    /// [`Background::estimate`] with every tile's σ at least `floor` ADU; `quantum` is the
+    /// data's step (0 for float data; see [`clipped_mode`]).
+    fn estimate_with_floor(image: &Image, tile: usize, floor: f64, quantum: f64) -> Self {
         let (w, h) = (image.width(), image.height());
         let tile = tile.max(8);
         let nx = w.div_ceil(tile).max(1);
@@ -85,7 +92,7 @@ impl Background {
                 let s0 = tx * tile;
                 let s1 = ((tx + 1) * tile).min(w);
                 let rows: Vec<&[f32]> = (l0..l1).map(|l| &image.row(l)[s0..s1]).collect();
-                let (level, noise) = clipped_mode(&rows, &mut hist);
+                let (level, noise) = clipped_mode(&rows, &mut hist, quantum);
                 levels[ty * nx + tx] = level;
                 noises[ty * nx + tx] = noise.max(floor as f32);
             }
@@ -255,8 +262,11 @@ fn gcd(mut a: u32, mut b: u32) -> u32 {
 /// The least per-pixel σ of `image`, ADU: `√(q²/12 + r²)` of its [`quantum`] `q` (0 for
 /// float data) and the read noise `r` (module doc).
 pub fn noise_floor(image: &Image, read_noise: Option<f64>) -> f64 {
-    let q = quantum(image).unwrap_or(0.0);
-    let r = read_noise.unwrap_or(0.0);
+    floor_of(quantum(image), read_noise)
+}
+
+fn floor_of(quantum: Option<f64>, read_noise: Option<f64>) -> f64 {
+    let (q, r) = (quantum.unwrap_or(0.0), read_noise.unwrap_or(0.0));
     (q * q / 12.0 + r * r).sqrt()
 }
 
@@ -403,9 +413,16 @@ impl Histogram {
     }
 }
 
-/// Sigma-clipped sky estimate of one tile (its rows): `(level, σ)`.
+/// Below this many quanta of σ the median and the mode of integer data are the step's
+/// multiples, off by up to half a step (on a sky of 1.4 DN, σ 0.5 DN: the median is 1 DN,
+/// 0.8σ low, and a 5σ threshold on the matched-filtered image becomes ~2σ): the clipped
+/// mean is the sky level there.
+const COARSE_QUANTA: f64 = 1.5;
+
+/// Sigma-clipped sky estimate of one tile (its rows): `(level, σ)`; `quantum` the data's
+/// step (0 for float data).
 #[allow(clippy::needless_range_loop)] // bins b0..=b1 index counts and centres alike
-fn clipped_mode(rows: &[&[f32]], counts: &mut Vec<u32>) -> (f32, f32) {
+fn clipped_mode(rows: &[&[f32]], counts: &mut Vec<u32>, quantum: f64) -> (f32, f32) {
     let (n, mean0, sd0, integral) = moments(rows);
     if n == 0 {
         return (0.0, 0.0);
@@ -467,7 +484,9 @@ fn clipped_mode(rows: &[&[f32]], counts: &mut Vec<u32>) -> (f32, f32) {
     }
     // SExtractor's rule: the mode estimate where the clipped distribution is close to
     // symmetric, the median where a crowded tile skews it.
-    let level = if sd > 0.0 && ((mean - med) / sd).abs() < 0.3 {
+    let level = if quantum > 0.0 && sd < COARSE_QUANTA * quantum {
+        mean
+    } else if sd > 0.0 && ((mean - med) / sd).abs() < 0.3 {
         2.5 * med - 1.5 * mean
     } else {
         med
@@ -523,7 +542,10 @@ mod tests {
     fn the_quantum_and_the_floor_of_integer_data() {
         let img = |v: Vec<f32>| Image::new(v.len(), 1, v).unwrap();
         assert_eq!(quantum(&img(vec![1.0, 2.0, 1.0, 1.0])), Some(1.0));
-        assert_eq!(quantum(&img(vec![257.0, 514.0, 257.0, 1028.0])), Some(257.0));
+        assert_eq!(
+            quantum(&img(vec![257.0, 514.0, 257.0, 1028.0])),
+            Some(257.0)
+        );
         assert_eq!(quantum(&img(vec![3.0, 3.0])), Some(1.0));
         assert_eq!(quantum(&img(vec![1.0, 1.5])), None);
         let f = noise_floor(&img(vec![1.0, 2.0]), None);

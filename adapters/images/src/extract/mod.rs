@@ -216,11 +216,11 @@ pub enum ExtractError {
     },
 }
 
-/// The most detections per megapixel before an image is refused as implausible. A PSF of
-/// σ ≈ 1 px is confused (a star per few hundred pixels) well below this, and the densest
-/// real frames measured here (docs/images.md "Real images": Milky Way fields of a 27.6°
-/// camera) stay far below it; the dark JPEG frames of issue 21 gave ~14 000.
-pub const MAX_DETECTIONS_PER_MEGAPIXEL: usize = 2000;
+/// The most detections per megapixel before an image is refused as implausible: one per
+/// 200 pixels, where the footprints of a PSF of σ ≈ 1 px touch. The densest real frames
+/// measured (`cli/tests/real_skies.rs`: Milky Way fields of a 27.6° camera, 1160 and 1590
+/// per megapixel) stay well below it; the dark 8-bit frames of issue 21 gave ~14 000.
+pub const MAX_DETECTIONS_PER_MEGAPIXEL: usize = 5000;
 
 /// The limit of a small image is never below this.
 pub const MIN_DETECTION_LIMIT: usize = 100;
@@ -312,8 +312,7 @@ pub struct Extraction {
 /// Extract the stars of `image`.
 pub fn extract(image: &Image, opts: &ExtractOptions) -> Result<Extraction, ExtractError> {
     opts.validate()?;
-    let floor = background::noise_floor(image, opts.read_noise);
-    let bg = Background::estimate_with_floor(image, opts.tile, floor);
+    let bg = Background::estimate_with_read_noise(image, opts.tile, opts.read_noise);
     extract_with_background(image, &bg, opts)
 }
 
@@ -480,7 +479,10 @@ impl Measure<'_> {
             }
         }
         let peak = self.sub.pixels()[c.l * w + c.s] as f64;
-        let Some(wc) = weighted_centroid(&window, opts.gain) else {
+        let Some(wc) = weighted_centroid(&window, opts.gain)
+            .filter(|wc| wc.sigma_flux.is_finite() && wc.sigma_flux > 0.0)
+        else {
+            // No noise to weigh it by (float data of zero noise): no star to report.
             return (None, None);
         };
         let mut star = Star {
@@ -505,7 +507,18 @@ impl Measure<'_> {
             self.bg.level_at(c.s, c.l) as f64,
             opts.psf_sigma_px,
         ];
-        match fit_psf(&mut stamp, x0, opts.gain) {
+        // A fit whose σ is not a positive number (no degrees of freedom left, at a corner)
+        // measured nothing: the weighted centroid stands, flagged.
+        let measured = |f: &PsfFit| {
+            [f.sigma_s, f.sigma_l, f.sigma_flux]
+                .iter()
+                .all(|v| v.is_finite() && *v > 0.0)
+        };
+        match fit_psf(&mut stamp, x0, opts.gain)
+            .ok()
+            .filter(measured)
+            .ok_or(())
+        {
             Ok(f) => {
                 star.s = f.s;
                 star.l = f.l;

@@ -52,7 +52,13 @@ fn kind_of(format: ImageFormat, e: ImageError) -> ImageErrorKind {
         other => {
             let m = other.to_string();
             // The decoders word a short file in their own ways.
-            let short = ["end of", "eof", "not have enough data", "too short", "truncat"];
+            let short = [
+                "end of",
+                "eof",
+                "not have enough data",
+                "too short",
+                "truncat",
+            ];
             if short.iter().any(|k| m.to_ascii_lowercase().contains(k)) {
                 ImageErrorKind::Truncated(format!("{what}: {m}"))
             } else {
@@ -120,7 +126,9 @@ pub fn jpeg(bytes: &[u8], bound: SizeBound) -> Result<Image, ImageErrorKind> {
 /// `bound` allows. An uncompressed one must hold the rows its header declares: the check is
 /// made from the header before the decoder allocates the pixels.
 pub fn bmp(bytes: &[u8], bound: SizeBound) -> Result<Image, ImageErrorKind> {
-    decode(bytes, ImageFormat::Bmp, bound, |w, h, _| bmp_holds(bytes, w, h))
+    decode(bytes, ImageFormat::Bmp, bound, |w, h, _| {
+        bmp_holds(bytes, w, h)
+    })
 }
 
 /// BMP header fields (little-endian) at byte `at`.
@@ -196,9 +204,8 @@ fn grey(img: DynamicImage, format: ImageFormat) -> Result<Image, ImageErrorKind>
             )))
         }
     };
-    Image::new(w, h, pixels).map_err(|e| {
-        ImageErrorKind::Malformed(format!("{} decoded wrongly: {e}", name(format)))
-    })
+    Image::new(w, h, pixels)
+        .map_err(|e| ImageErrorKind::Malformed(format!("{} decoded wrongly: {e}", name(format))))
 }
 
 /// Grey values of interleaved samples of `stride` values per pixel whose first `colours`
@@ -275,13 +282,20 @@ mod tests {
     fn colour_png_reads_as_the_channel_sum_and_grey_rgb_as_one_channel() {
         let (w, h, grey) = pattern();
         let rgb: Vec<u8> = grey.iter().flat_map(|&v| [v / 2, v / 3, v / 4]).collect();
-        let img = decode(&png_of(&rgb, w, h, ExtendedColorType::Rgb8), ImageFormat::Png, SizeBound::Limit, |_, _, _| Ok(())).unwrap();
+        let img = decode(
+            &png_of(&rgb, w, h, ExtendedColorType::Rgb8),
+            ImageFormat::Png,
+            SizeBound::Limit,
+            |_, _, _| Ok(()),
+        )
+        .unwrap();
         assert_eq!((img.width(), img.height()), (24, 16));
         for (p, &v) in img.pixels().iter().zip(&grey) {
             assert_eq!(*p, f32::from(v / 2) + f32::from(v / 3) + f32::from(v / 4));
         }
         let rgba: Vec<u8> = grey.iter().flat_map(|&v| [v, v, v, 255]).collect();
-        let img = super::super::png::decode(&png_of(&rgba, w, h, ExtendedColorType::Rgba8)).unwrap();
+        let img =
+            super::super::png::decode(&png_of(&rgba, w, h, ExtendedColorType::Rgba8)).unwrap();
         let want: Vec<f32> = grey.iter().map(|&v| f32::from(v)).collect();
         assert_eq!(img.pixels(), &want[..]);
     }
@@ -289,7 +303,11 @@ mod tests {
     #[test]
     fn grey_jpeg_reads_within_its_quantisation_and_bmp_exactly() {
         let (w, h, grey) = pattern();
-        let img = jpeg(&jpeg_of(&grey, w, h, ExtendedColorType::L8, 95), SizeBound::Limit).unwrap();
+        let img = jpeg(
+            &jpeg_of(&grey, w, h, ExtendedColorType::L8, 95),
+            SizeBound::Limit,
+        )
+        .unwrap();
         let worst = img
             .pixels()
             .iter()
@@ -301,9 +319,17 @@ mod tests {
         let b = bmp_of(&grey, w, h, ExtendedColorType::L8);
         let img = bmp(&b, SizeBound::Limit).unwrap();
         let want: Vec<f32> = grey.iter().map(|&v| f32::from(v)).collect();
-        assert_eq!(img.pixels(), &want[..], "a grey-palette BMP is its palette index's grey");
+        assert_eq!(
+            img.pixels(),
+            &want[..],
+            "a grey-palette BMP is its palette index's grey"
+        );
         let rgb: Vec<u8> = grey.iter().flat_map(|&v| [v, v / 2, 0]).collect();
-        let img = bmp(&bmp_of(&rgb, w, h, ExtendedColorType::Rgb8), SizeBound::Limit).unwrap();
+        let img = bmp(
+            &bmp_of(&rgb, w, h, ExtendedColorType::Rgb8),
+            SizeBound::Limit,
+        )
+        .unwrap();
         assert_eq!(img.pixels()[0], f32::from(grey[0]) + f32::from(grey[0] / 2));
     }
 
@@ -315,15 +341,26 @@ mod tests {
         let sof = j.windows(2).position(|m| m == [0xFF, 0xC0]).unwrap();
         j[sof + 5..sof + 9].copy_from_slice(&[0x40, 0x00, 0x40, 0x00]);
         let e = jpeg(&j, SizeBound::Limit).unwrap_err().to_string();
-        assert!(e.contains("truncated") && e.contains("16384 x 16384"), "{e}");
+        assert!(
+            e.contains("truncated") && e.contains("16384 x 16384"),
+            "{e}"
+        );
         // Against a camera's detector the same file is the wrong size.
-        let bound = SizeBound::Detector { width: 24, height: 16 };
+        let bound = SizeBound::Detector {
+            width: 24,
+            height: 16,
+        };
         let e = jpeg(&j, bound).unwrap_err().to_string();
         assert!(e.contains("wrong size"), "{e}");
         // An uncompressed BMP cut short, and one declaring more rows than it holds.
         let b = bmp_of(&grey, w, h, ExtendedColorType::L8);
-        let e = bmp(&b[..b.len() - 30], SizeBound::Limit).unwrap_err().to_string();
-        assert!(e.contains("truncated") && e.contains("24 x 16 pixels of 8 bits"), "{e}");
+        let e = bmp(&b[..b.len() - 30], SizeBound::Limit)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("truncated") && e.contains("24 x 16 pixels of 8 bits"),
+            "{e}"
+        );
         let mut tall = b.clone();
         tall[22..26].copy_from_slice(&10_000i32.to_le_bytes());
         let e = bmp(&tall, SizeBound::Limit).unwrap_err().to_string();
@@ -340,5 +377,55 @@ mod tests {
             let m = e.to_string();
             assert!(m.contains("truncated") || m.contains("malformed"), "{m}");
         }
+    }
+
+    /// Writes the JPEG and BMP seeds of the fuzz targets `jpeg` and `bmp`
+    /// (`fuzz/seeds/{jpeg,bmp}/`, docs/fuzzing.md): a 64 × 48 sky of three stars as grey and
+    /// colour JPEG and as grey-palette and 24-bit BMP. Run by `fuzz/make-seeds.sh`.
+    #[test]
+    #[ignore]
+    fn write_fuzz_seeds() {
+        let (w, h) = (64u32, 48u32);
+        let stars = [(12.3, 9.7, 900.0), (40.6, 30.2, 400.0), (55.0, 12.5, 200.0)];
+        let grey: Vec<u8> = (0..w * h)
+            .map(|i| {
+                let (s, l) = (f64::from(i % w), f64::from(i / w));
+                let v: f64 = stars
+                    .iter()
+                    .map(|&(s0, l0, f)| {
+                        let r2 = (s - s0).powi(2) + (l - l0).powi(2);
+                        f / (2.0 * std::f64::consts::PI) * (-r2 / 2.0).exp()
+                    })
+                    .sum();
+                (10.0 + f64::from(i % 3) + v).min(255.0) as u8
+            })
+            .collect();
+        let rgb: Vec<u8> = grey.iter().flat_map(|&v| [v, v / 2, v / 4]).collect();
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/seeds");
+        let put = |dir: &str, name: &str, bytes: Vec<u8>| {
+            let d = root.join(dir);
+            std::fs::create_dir_all(&d).unwrap();
+            std::fs::write(d.join(name), bytes).unwrap();
+        };
+        put(
+            "jpeg",
+            "sky-64x48-grey.jpg",
+            jpeg_of(&grey, w, h, ExtendedColorType::L8, 90),
+        );
+        put(
+            "jpeg",
+            "sky-64x48-rgb.jpg",
+            jpeg_of(&rgb, w, h, ExtendedColorType::Rgb8, 85),
+        );
+        put(
+            "bmp",
+            "sky-64x48-grey.bmp",
+            bmp_of(&grey, w, h, ExtendedColorType::L8),
+        );
+        put(
+            "bmp",
+            "sky-64x48-rgb.bmp",
+            bmp_of(&rgb, w, h, ExtendedColorType::Rgb8),
+        );
     }
 }

@@ -40,11 +40,9 @@ impl fmt::Display for ImageErrorKind {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Io(e) => write!(f, "{e}"),
-            Self::NotAnImage => {
-                f.write_str(
+            Self::NotAnImage => f.write_str(
                 "not an image file (neither FITS, TIFF, PNG, JPEG nor BMP by its first bytes)",
-            )
-            }
+            ),
             Self::Truncated(m) => write!(f, "truncated: {m}"),
             Self::Unsupported(m) => write!(f, "unsupported: {m}"),
             Self::Malformed(m) => write!(f, "malformed: {m}"),
@@ -162,8 +160,9 @@ impl Format {
 fn is_bmp(head: &[u8]) -> bool {
     head.len() >= 18
         && head.starts_with(b"BM")
-        && [12, 40, 52, 56, 64, 108, 124]
-            .contains(&u32::from_le_bytes([head[14], head[15], head[16], head[17]]))
+        && [12, 40, 52, 56, 64, 108, 124].contains(&u32::from_le_bytes([
+            head[14], head[15], head[16], head[17],
+        ]))
 }
 
 /// Sample type of a written file. TIFF and PNG take `U8` and `U16`; FITS takes all
