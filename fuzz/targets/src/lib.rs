@@ -19,7 +19,7 @@ mod small;
 mod stars;
 
 pub use checkpoint::checkpoint;
-pub use images::{fits, png, png_crc, tiff};
+pub use images::{bmp, fits, jpeg, png, png_crc, tiff};
 pub use observations::{obs_arrow, obs_csv, obs_parquet};
 pub use small::{
     attitude_corrections, calibration_json, camera_toml, experiment_configs, pixels_csv,
@@ -42,6 +42,8 @@ pub const TARGETS: &[(&str, Target)] = &[
     ("png", png),
     ("png_crc", png_crc),
     ("tiff", tiff),
+    ("jpeg", jpeg),
+    ("bmp", bmp),
     ("obs_csv", obs_csv),
     ("obs_arrow", obs_arrow),
     ("obs_parquet", obs_parquet),

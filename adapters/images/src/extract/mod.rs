@@ -154,6 +154,9 @@ pub struct ExtractOptions {
     pub saturation: Option<f64>,
     /// Detector gain, e⁻/ADU: adds the stars' photon noise to the pixel σ.
     pub gain: Option<f64>,
+    /// Read noise, ADU RMS: with the quantisation floor, the least per-pixel σ the noise
+    /// map may hold (docs/spec.md §14.3).
+    pub read_noise: Option<f64>,
     /// Background tile size, px.
     pub tile: usize,
     pub deblend_sigma: f64,
@@ -168,6 +171,7 @@ impl Default for ExtractOptions {
             centroider: Centroider::Psf,
             saturation: None,
             gain: None,
+            read_noise: None,
             tile: 64,
             deblend_sigma: 3.0,
         }
@@ -199,6 +203,31 @@ pub enum ExtractError {
         field: &'static str,
         value: f64,
     },
+    /// More candidates than a star field can hold: the noise is not what the noise map says
+    /// (compression artefacts, a pattern, a frame of hot pixels), and the image is not
+    /// measured (docs/spec.md §14.3).
+    #[error("{count} detections on {width} x {height} pixels, more than the {limit} a star field can hold (at most {MAX_DETECTIONS_PER_MEGAPIXEL} per megapixel, at least {MIN_DETECTION_LIMIT} allowed); the noise is not white at the level the background map measured (sky noise {noise:.3} ADU): not measured")]
+    TooManyDetections {
+        count: usize,
+        limit: usize,
+        width: usize,
+        height: usize,
+        noise: f64,
+    },
+}
+
+/// The most detections per megapixel before an image is refused as implausible: one per
+/// 200 pixels, where the footprints of a PSF of σ ≈ 1 px touch. The densest real frames
+/// measured (`cli/tests/real_skies.rs`: Milky Way fields of a 27.6° camera, 1160 and 1590
+/// per megapixel) stay well below it; the dark 8-bit frames of issue 21 gave ~14 000.
+pub const MAX_DETECTIONS_PER_MEGAPIXEL: usize = 5000;
+
+/// The limit of a small image is never below this.
+pub const MIN_DETECTION_LIMIT: usize = 100;
+
+/// The most detections an image of `pixels` pixels may have.
+pub fn detection_limit(pixels: usize) -> usize {
+    (pixels.saturating_mul(MAX_DETECTIONS_PER_MEGAPIXEL) / 1_000_000).max(MIN_DETECTION_LIMIT)
 }
 
 /// Refuses an image with a NaN or infinite pixel, naming the first.
@@ -257,6 +286,9 @@ impl ExtractOptions {
         if let Some(g) = self.gain.filter(|g| !(*g > 0.0 && g.is_finite())) {
             return bad("gain", "positive", g);
         }
+        if let Some(r) = self.read_noise.filter(|r| !(*r >= 0.0 && r.is_finite())) {
+            return bad("read-noise", "non-negative", r);
+        }
         if let Some(s) = self.saturation.filter(|s| !(*s > 0.0 && s.is_finite())) {
             return bad("saturation", "positive", s);
         }
@@ -280,7 +312,7 @@ pub struct Extraction {
 /// Extract the stars of `image`.
 pub fn extract(image: &Image, opts: &ExtractOptions) -> Result<Extraction, ExtractError> {
     opts.validate()?;
-    let bg = Background::estimate(image, opts.tile);
+    let bg = Background::estimate_with_read_noise(image, opts.tile, opts.read_noise);
     extract_with_background(image, &bg, opts)
 }
 
@@ -304,6 +336,16 @@ pub fn extract_with_background(
         candidates: cands,
         stats,
     } = detect::run(image, bg, &settings);
+    let limit = detection_limit(image.width() * image.height());
+    if cands.len() > limit {
+        return Err(ExtractError::TooManyDetections {
+            count: cands.len(),
+            limit,
+            width: image.width(),
+            height: image.height(),
+            noise: bg.global_noise() as f64,
+        });
+    }
     let ctx = Measure {
         image,
         sub: &sub,
@@ -437,7 +479,10 @@ impl Measure<'_> {
             }
         }
         let peak = self.sub.pixels()[c.l * w + c.s] as f64;
-        let Some(wc) = weighted_centroid(&window, opts.gain) else {
+        let Some(wc) = weighted_centroid(&window, opts.gain)
+            .filter(|wc| wc.sigma_flux.is_finite() && wc.sigma_flux > 0.0)
+        else {
+            // No noise to weigh it by (float data of zero noise): no star to report.
             return (None, None);
         };
         let mut star = Star {
@@ -462,7 +507,18 @@ impl Measure<'_> {
             self.bg.level_at(c.s, c.l) as f64,
             opts.psf_sigma_px,
         ];
-        match fit_psf(&mut stamp, x0, opts.gain) {
+        // A fit whose σ is not a positive number (no degrees of freedom left, at a corner)
+        // measured nothing: the weighted centroid stands, flagged.
+        let measured = |f: &PsfFit| {
+            [f.sigma_s, f.sigma_l, f.sigma_flux]
+                .iter()
+                .all(|v| v.is_finite() && *v > 0.0)
+        };
+        match fit_psf(&mut stamp, x0, opts.gain)
+            .ok()
+            .filter(measured)
+            .ok_or(())
+        {
             Ok(f) => {
                 star.s = f.s;
                 star.l = f.l;

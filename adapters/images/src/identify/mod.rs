@@ -284,7 +284,8 @@ fn log_rotation(r: &Matrix3<f64>) -> Vector3<f64> {
 /// each with its detections. When the attitude file names its images (a non-empty `file`
 /// column), rows and images are paired by the file's base name, so images extracted in
 /// another order still get their own attitude: an image of the stars file that no row names,
-/// or a row naming no image of the stars file, is an error naming both. Without names they
+/// is an error naming both (a row naming no image of the stars file is an image without
+/// detections, kept as such). Without names they
 /// are paired by the `image` number, and a detection of an image without an attitude is an
 /// error at its line of the stars file.
 pub fn join_inputs(
@@ -355,7 +356,10 @@ fn base_name(file: &str) -> &str {
     file.rsplit(['/', '\\']).next().unwrap_or(file)
 }
 
-/// Pairs each image of the stars file with the attitude row that names its file.
+/// Pairs each image of the stars file with the attitude row that names its file. An
+/// attitude row naming no image of the stars file is an image in which the extraction found
+/// no star (the stars file lists only images with detections), so it is kept without
+/// detections, as when pairing by number.
 fn pair_by_file(
     stars: &StarsFile,
     stars_path: &Path,
@@ -397,8 +401,15 @@ fn pair_by_file(
                 first_line(*image),
                 format!(
                     "image {image} `{file}` has no row in {} (its rows name their images in \
-                     the `file` column and none is `{name}`)",
-                    attitude_path.display()
+                     the `file` column, {}, and none is `{name}`)",
+                    attitude_path.display(),
+                    shortened(
+                        &attitudes
+                            .iter()
+                            .map(|a| base_name(&a.file))
+                            .collect::<Vec<_>>(),
+                        4
+                    )
                 ),
             ));
         };
@@ -416,21 +427,6 @@ fn pair_by_file(
         }
         used[k] = true;
         index.insert(*image, k);
-    }
-    if let Some(k) = used.iter().position(|u| !u) {
-        let names: Vec<&str> = stars.files.iter().map(|(_, f)| base_name(f)).collect();
-        return Err(invalid(
-            attitude_path,
-            attitudes[k].line,
-            format!(
-                "image {} `{}` is not an image of {} (its images: {}); an image with no \
-                 detection has no rows there: remove its attitude row",
-                attitudes[k].image,
-                attitudes[k].file,
-                stars_path.display(),
-                shortened(&names, 8)
-            ),
-        ));
     }
     Ok(index)
 }
