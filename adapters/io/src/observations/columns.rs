@@ -11,7 +11,9 @@ use navcal_models::Observation;
 use crate::error::{FileError, FileErrorKind};
 use crate::observations::row::ObsRow;
 use crate::observations::skipped::{BadRows, SkippedRows};
-use crate::observations::validate::{Reappearance, RowField, RowValidator};
+use crate::observations::validate::{
+    validating_scan, PassTotals, Reappearance, Rejection, RowField, RowValidator, Tracking,
+};
 
 /// One column: its 1-based position among the caller's columns, its name, its values.
 #[derive(Clone, Copy, Debug)]
@@ -108,79 +110,10 @@ impl ObservationColumns<'_> {
         if n == 0 {
             return Err(FileError::new(origin, FileErrorKind::NoRows));
         }
-        let mut validator = RowValidator::new(detector);
-        let mut skipped = SkippedRows::default();
-        let mut out = Vec::with_capacity(n);
-        let at = |kind, line, position: usize, name: &str| {
-            FileError::new(origin, kind)
-                .at_line(line)
-                .at_column(position, name)
-        };
-        'rows: for i in 0..n {
-            let line = first_row + i as u64 + 2;
-            let image = match self.image {
-                ImageIds::U64(c) => c.values[i],
-                ImageIds::I64(c) => match u64::try_from(c.values[i]) {
-                    Ok(v) => v,
-                    Err(_) => {
-                        let e = at(
-                            FileErrorKind::NotAnInteger(c.values[i].to_string()),
-                            line,
-                            c.position,
-                            c.name,
-                        );
-                        skipped.take(policy, e)?;
-                        continue;
-                    }
-                },
-            };
-            for c in self.required.iter().chain(self.velocity.iter().flatten()) {
-                let x = c.values[i];
-                if !x.is_finite() {
-                    let e = at(
-                        FileErrorKind::NotFinite(x.to_string()),
-                        line,
-                        c.position,
-                        c.name,
-                    );
-                    skipped.take(policy, e)?;
-                    continue 'rows;
-                }
-            }
-            let r = |k: usize| self.required[k].values[i];
-            let row = ObsRow {
-                image,
-                q: [r(0), r(1), r(2), r(3)],
-                s: r(4),
-                l: r(5),
-                ra_deg: r(6),
-                dec_deg: r(7),
-                velocity_kms: self
-                    .velocity
-                    .map(|v| [v[0].values[i], v[1].values[i], v[2].values[i]]),
-                star_id: None,
-                mag: None,
-                centroid_sigma_px: self
-                    .sigma
-                    .map(|c| [c[0].values[i], c[1].values[i]])
-                    .filter(|v| v.iter().all(|x| x.is_finite())),
-                t: carried(self.t, i),
-                temp_c: carried(self.temp_c, i),
-            };
-            match validator.check(&row, line) {
-                Ok(obs) => out.push(obs),
-                Err((kind, field)) => {
-                    let c = match field {
-                        RowField::Q(k) => self.required[k],
-                        RowField::S => self.required[4],
-                        RowField::L => self.required[5],
-                        RowField::Dec => self.required[7],
-                    };
-                    skipped.take(policy, at(kind, line, c.position, c.name))?;
-                }
-            }
-        }
-        let totals = validator.finish();
+        // Fixed-memory image tracking first, exact tracking only when the ids do not increase.
+        let (totals, out, _) = validating_scan(|tracking| {
+            self.read_pass(origin, detector, policy, first_row, tracking)
+        })?;
         if totals.rows == 0 {
             return Err(FileError::new(origin, FileErrorKind::NoRows));
         }
@@ -190,9 +123,114 @@ impl ObservationColumns<'_> {
                 rows: totals.rows,
                 images: totals.images,
                 first_reappearance: totals.first_reappearance,
-                skipped,
+                skipped: totals.skipped,
             },
         ))
+    }
+
+    /// One validating pass over every row under `tracking` (stopped, `unordered`, at the
+    /// first row of an earlier image under [`Tracking::Increasing`]).
+    fn read_pass(
+        &self,
+        origin: &Path,
+        detector: Detector,
+        policy: BadRows,
+        first_row: u64,
+        tracking: Tracking,
+    ) -> Result<(PassTotals, Vec<Observation>), FileError> {
+        let n = self.len(origin)?;
+        let mut validator = RowValidator::new(detector, tracking);
+        let mut skipped = SkippedRows::default();
+        let mut out = Vec::with_capacity(n);
+        for i in 0..n {
+            let line = first_row + i as u64 + 2;
+            let row = match self.row(origin, i, line) {
+                Ok(row) => row,
+                Err(e) => {
+                    skipped.take(policy, e)?;
+                    continue;
+                }
+            };
+            match validator.check(&row, line) {
+                Ok(obs) => out.push(obs),
+                Err(Rejection::Unordered) => {
+                    let totals = PassTotals {
+                        unordered: true,
+                        ..validator.finish()
+                    };
+                    return Ok((totals, out));
+                }
+                Err(Rejection::Row(kind, field)) => {
+                    let c = match field {
+                        RowField::Q(k) => self.required[k],
+                        RowField::S => self.required[4],
+                        RowField::L => self.required[5],
+                        RowField::Dec => self.required[7],
+                    };
+                    let e = FileError::new(origin, kind)
+                        .at_line(line)
+                        .at_column(c.position, c.name);
+                    skipped.take(policy, e)?;
+                }
+            }
+        }
+        Ok((
+            PassTotals {
+                skipped,
+                ..validator.finish()
+            },
+            out,
+        ))
+    }
+
+    /// Row `i` (at `line`): a negative image id or a required or velocity value that is not
+    /// finite is the error naming its column.
+    fn row(&self, origin: &Path, i: usize, line: u64) -> Result<ObsRow, FileError> {
+        let at = |kind, position: usize, name: &str| {
+            FileError::new(origin, kind)
+                .at_line(line)
+                .at_column(position, name)
+        };
+        let image = match self.image {
+            ImageIds::U64(c) => c.values[i],
+            ImageIds::I64(c) => u64::try_from(c.values[i]).map_err(|_| {
+                at(
+                    FileErrorKind::NotAnInteger(c.values[i].to_string()),
+                    c.position,
+                    c.name,
+                )
+            })?,
+        };
+        for c in self.required.iter().chain(self.velocity.iter().flatten()) {
+            let x = c.values[i];
+            if !x.is_finite() {
+                return Err(at(
+                    FileErrorKind::NotFinite(x.to_string()),
+                    c.position,
+                    c.name,
+                ));
+            }
+        }
+        let r = |k: usize| self.required[k].values[i];
+        Ok(ObsRow {
+            image,
+            q: [r(0), r(1), r(2), r(3)],
+            s: r(4),
+            l: r(5),
+            ra_deg: r(6),
+            dec_deg: r(7),
+            velocity_kms: self
+                .velocity
+                .map(|v| [v[0].values[i], v[1].values[i], v[2].values[i]]),
+            star_id: None,
+            mag: None,
+            centroid_sigma_px: self
+                .sigma
+                .map(|c| [c[0].values[i], c[1].values[i]])
+                .filter(|v| v.iter().all(|x| x.is_finite())),
+            t: carried(self.t, i),
+            temp_c: carried(self.temp_c, i),
+        })
     }
 }
 

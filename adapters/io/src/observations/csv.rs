@@ -30,7 +30,9 @@ use crate::kind::FileKind;
 use crate::observations::row::ObsRow;
 use crate::observations::skipped::{BadRows, SkippedRows};
 use crate::observations::spill::ObservationSpill;
-use crate::observations::validate::{PassTotals, Reappearance, RowField, RowValidator};
+use crate::observations::validate::{
+    validating_scan, PassTotals, Reappearance, Rejection, RowField, RowValidator, Tracking,
+};
 
 /// Rows per chunk handed to the solver.
 pub const DEFAULT_CHUNK_ROWS: usize = 8192;
@@ -260,6 +262,9 @@ pub struct ObservationFile {
     /// The validated observations of the last [`ObservationFile::scan_and_spill`].
     spill: Option<Arc<ObservationSpill>>,
     bad_rows: BadRows,
+    /// How the last scan tracked images, which every later pass reuses (meaningful only
+    /// while `scanned` is set; see [`ObservationFile::pass_tracking`]).
+    tracking: Tracking,
 }
 
 impl ObservationFile {
@@ -276,6 +281,7 @@ impl ObservationFile {
             scanned: None,
             spill: None,
             bad_rows: BadRows::Fail,
+            tracking: Tracking::Exact,
         })
     }
 
@@ -324,7 +330,9 @@ impl ObservationFile {
     pub fn scan(&mut self) -> Result<ScanStats, FileError> {
         self.scanned = None;
         self.spill = None;
-        let totals = self.drive(&|e| e, &mut |_, _| Ok(()), false)?;
+        let (totals, (), tracking) =
+            validating_scan(|t| Ok((self.drive(t, &|e| e, &mut |_, _| Ok(()), false)?, ())))?;
+        self.tracking = tracking;
         self.finish_scan(totals)
     }
 
@@ -335,9 +343,13 @@ impl ObservationFile {
     pub fn scan_and_spill(&mut self, dir: Option<&Path>) -> Result<ScanStats, FileError> {
         self.scanned = None;
         self.spill = None;
-        let mut spill = ObservationSpill::create(dir)?;
-        let totals = self.drive(&|e| e, &mut |_, obs| spill.push(&obs), false)?;
+        let (totals, mut spill, tracking) = validating_scan(|t| {
+            let mut spill = ObservationSpill::create(dir)?;
+            let totals = self.drive(t, &|e| e, &mut |_, obs| spill.push(&obs), false)?;
+            Ok((totals, spill))
+        })?;
         spill.finish()?;
+        self.tracking = tracking;
         let stats = self.finish_scan(totals)?;
         self.spill = Some(Arc::new(spill));
         Ok(stats)
@@ -398,6 +410,7 @@ impl ObservationFile {
         let mut chunk: Vec<Observation> = Vec::with_capacity(self.chunk_rows);
         let n = self.chunk_rows;
         self.drive(
+            self.pass_tracking(),
             &wrap,
             &mut |_, obs| {
                 chunk.push(obs);
@@ -419,6 +432,7 @@ impl ObservationFile {
     pub fn read_all(&self) -> Result<Vec<Observation>, FileError> {
         let mut out = Vec::new();
         self.drive(
+            self.pass_tracking(),
             &|e| e,
             &mut |_, obs| {
                 out.push(obs);
@@ -433,6 +447,7 @@ impl ObservationFile {
     pub fn read_rows(&self) -> Result<Vec<ObsRow>, FileError> {
         let mut out = Vec::new();
         self.drive(
+            self.pass_tracking(),
             &|e| e,
             &mut |row, _| {
                 out.push(*row);
@@ -451,13 +466,31 @@ impl ObservationFile {
         f: &mut dyn FnMut(&ObsRow, &Observation) -> Result<(), FileError>,
     ) -> Result<SkippedRows, FileError> {
         Ok(self
-            .drive(&|e| e, &mut |row, obs| f(row, &obs), true)?
+            .drive(
+                self.pass_tracking(),
+                &|e| e,
+                &mut |row, obs| f(row, &obs),
+                true,
+            )?
             .skipped)
     }
 
-    /// The pass shared by everything above: read, parse, validate, convert.
+    /// How a pass after the scan tracks images: as the scan did (it found whether the ids
+    /// increase); without a scan, exactly (any order, memory growing with the images).
+    fn pass_tracking(&self) -> Tracking {
+        match self.scanned {
+            Some(_) => self.tracking,
+            None => Tracking::Exact,
+        }
+    }
+
+    /// The pass shared by everything above: read, parse, validate, convert. Under
+    /// [`Tracking::Increasing`] the pass stops at the first row of an earlier image: the
+    /// scan's totals then say `unordered`, and after a scan that found the ids increasing
+    /// the file has changed.
     fn drive<E>(
         &self,
+        tracking: Tracking,
         wrap: &dyn Fn(FileError) -> E,
         on_row: &mut dyn FnMut(&ObsRow, Observation) -> Result<(), E>,
         carry_extras: bool,
@@ -481,7 +514,7 @@ impl ObservationFile {
             )
         }
         .map_err(wrap)?;
-        let mut validator = RowValidator::new(self.detector);
+        let mut validator = RowValidator::new(self.detector, tracking);
         let mut skipped = SkippedRows::default();
         loop {
             let range = match reader.next_line() {
@@ -515,7 +548,10 @@ impl ObservationFile {
             }
             match validator.check(&row, line_no) {
                 Ok(obs) => on_row(&row, obs)?,
-                Err((k, field)) => {
+                Err(Rejection::Unordered) => {
+                    return unordered(path, self.scanned.as_ref(), validator, line_no).map_err(wrap)
+                }
+                Err(Rejection::Row(k, field)) => {
                     let c = match field {
                         RowField::Q(c) => layout.q_col[c],
                         RowField::S => layout.s_col,
@@ -543,6 +579,32 @@ impl ObservationFile {
             skipped,
             ..totals
         })
+    }
+}
+
+/// The totals of a pass that stopped at a row of an earlier image under
+/// [`Tracking::Increasing`]: a scan's (`scanned` is `None`) tell it to start again exactly;
+/// after a scan that found the image ids increasing, the file has changed (shared with the
+/// Arrow reader).
+pub(crate) fn unordered(
+    path: &Path,
+    scanned: Option<&ScanStats>,
+    validator: RowValidator,
+    line: u64,
+) -> Result<PassTotals, FileError> {
+    match scanned {
+        None => Ok(PassTotals {
+            unordered: true,
+            ..validator.finish()
+        }),
+        Some(_) => Err(FileError::new(
+            path,
+            FileErrorKind::Changed(
+                "an image's rows now follow rows of a later image; when scanned the image ids only increased"
+                    .into(),
+            ),
+        )
+        .at_line(line)),
     }
 }
 

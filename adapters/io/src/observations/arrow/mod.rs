@@ -38,12 +38,14 @@ use parquet::arrow::arrow_reader::{ParquetRecordBatchReader, ParquetRecordBatchR
 
 use crate::error::{FileError, FileErrorKind};
 use crate::observations::csv::{
-    group_spill, ScanStats, DEFAULT_CHUNK_ROWS, REQUIRED_COLUMNS, VELOCITY_COLUMNS,
+    group_spill, unordered, ScanStats, DEFAULT_CHUNK_ROWS, REQUIRED_COLUMNS, VELOCITY_COLUMNS,
 };
 use crate::observations::row::ObsRow;
 use crate::observations::skipped::{BadRows, SkippedRows};
 use crate::observations::spill::ObservationSpill;
-use crate::observations::validate::{PassTotals, RowField, RowValidator};
+use crate::observations::validate::{
+    validating_scan, PassTotals, Rejection, RowField, RowValidator, Tracking,
+};
 
 mod bounds;
 mod input;
@@ -141,6 +143,8 @@ pub struct ArrowObservationFile {
     scanned: Option<ScanStats>,
     spill: Option<Arc<ObservationSpill>>,
     bad_rows: BadRows,
+    /// How the last scan tracked images (as [`ObservationFile`]'s).
+    tracking: Tracking,
 }
 
 impl ArrowObservationFile {
@@ -157,6 +161,7 @@ impl ArrowObservationFile {
             scanned: None,
             spill: None,
             bad_rows: BadRows::Fail,
+            tracking: Tracking::Exact,
         })
     }
 
@@ -195,7 +200,9 @@ impl ArrowObservationFile {
     pub fn scan(&mut self) -> Result<ScanStats, FileError> {
         self.scanned = None;
         self.spill = None;
-        let totals = self.drive(&|e| e, &mut |_, _| Ok(()))?;
+        let (totals, (), tracking) =
+            validating_scan(|t| Ok((self.drive(t, &|e| e, &mut |_, _| Ok(()))?, ())))?;
+        self.tracking = tracking;
         self.finish_scan(totals)
     }
 
@@ -206,9 +213,13 @@ impl ArrowObservationFile {
     pub fn scan_and_spill(&mut self, dir: Option<&Path>) -> Result<ScanStats, FileError> {
         self.scanned = None;
         self.spill = None;
-        let mut spill = ObservationSpill::create(dir)?;
-        let totals = self.drive(&|e| e, &mut |_, o| spill.push(&o))?;
+        let (totals, mut spill, tracking) = validating_scan(|t| {
+            let mut spill = ObservationSpill::create(dir)?;
+            let totals = self.drive(t, &|e| e, &mut |_, o| spill.push(&o))?;
+            Ok((totals, spill))
+        })?;
         spill.finish()?;
+        self.tracking = tracking;
         let stats = self.finish_scan(totals)?;
         self.spill = Some(Arc::new(spill));
         Ok(stats)
@@ -256,7 +267,7 @@ impl ArrowObservationFile {
     /// Every observation in memory (tests, small files).
     pub fn read_all(&self) -> Result<Vec<Observation>, FileError> {
         let mut out = Vec::new();
-        self.drive(&|e| e, &mut |_, o| {
+        self.drive(self.pass_tracking(), &|e| e, &mut |_, o| {
             out.push(o);
             Ok(())
         })?;
@@ -266,7 +277,7 @@ impl ArrowObservationFile {
     /// Every row as stored (tests, tools).
     pub fn read_rows(&self) -> Result<Vec<ObsRow>, FileError> {
         let mut out = Vec::new();
-        self.drive(&|e| e, &mut |r, _| {
+        self.drive(self.pass_tracking(), &|e| e, &mut |r, _| {
             out.push(*r);
             Ok(())
         })?;
@@ -284,7 +295,7 @@ impl ArrowObservationFile {
         }
         let n = self.chunk_rows;
         let mut chunk: Vec<Observation> = Vec::with_capacity(n);
-        self.drive(&wrap, &mut |_, o| {
+        self.drive(self.pass_tracking(), &wrap, &mut |_, o| {
             chunk.push(o);
             if chunk.len() == n {
                 visit(&chunk)?;
@@ -298,9 +309,19 @@ impl ArrowObservationFile {
         Ok(())
     }
 
-    /// Read, validate, convert; returns the pass's counts.
+    /// As [`ObservationFile`]'s: the scan's tracking after a scan, else exact.
+    fn pass_tracking(&self) -> Tracking {
+        match self.scanned {
+            Some(_) => self.tracking,
+            None => Tracking::Exact,
+        }
+    }
+
+    /// Read, validate, convert; returns the pass's counts (a pass under
+    /// [`Tracking::Increasing`] stops as [`ObservationFile`]'s does).
     fn drive<E>(
         &self,
+        tracking: Tracking,
         wrap: &dyn Fn(FileError) -> E,
         on_row: &mut dyn FnMut(&ObsRow, Observation) -> Result<(), E>,
     ) -> Result<PassTotals, E> {
@@ -313,7 +334,7 @@ impl ArrowObservationFile {
                 FileErrorKind::Changed("the schema differs".into()),
             )));
         }
-        let mut validator = RowValidator::new(self.detector);
+        let mut validator = RowValidator::new(self.detector, tracking);
         let mut skipped = SkippedRows::default();
         let mut row_index = 0u64;
         let star_id_col = layout.names.iter().position(|n| n == "star_id");
@@ -346,7 +367,11 @@ impl ArrowObservationFile {
                 };
                 match validator.check(&row, line) {
                     Ok(obs) => on_row(&row, obs)?,
-                    Err((k, field)) => {
+                    Err(Rejection::Unordered) => {
+                        return unordered(path, self.scanned.as_ref(), validator, line)
+                            .map_err(wrap)
+                    }
+                    Err(Rejection::Row(k, field)) => {
                         let c = match field {
                             RowField::Q(k) => layout.required[k],
                             RowField::S => layout.required[4],
