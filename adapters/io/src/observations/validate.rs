@@ -367,8 +367,8 @@ mod tests {
     /// reappearance, and `validating_scan` returns the exact pass's totals and tracking.
     #[test]
     fn an_earlier_id_stops_increasing_tracking_and_the_scan_retries_exactly() {
-        assert_eq!(pass(&[1, 1, 2, 1], Tracking::Increasing).unwrap_err(), 5);
-        assert_eq!(pass(&[5, 6, 0, 7], Tracking::Increasing).unwrap_err(), 4);
+        assert_eq!(pass(&[1, 1, 2, 1], Tracking::Increasing).err(), Some(5));
+        assert_eq!(pass(&[5, 6, 0, 7], Tracking::Increasing).err(), Some(4));
         let ids = [1, 1, 2, 1, 3];
         let mut tried = Vec::new();
         let (totals, (), tracking) = validating_scan::<(), ()>(|t| {
