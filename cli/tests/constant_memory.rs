@@ -140,10 +140,10 @@ fn peak_memory_of_calibrate_is_flat_in_the_rows_csv_and_arrow() {
     check_flat(&["obs.csv", "obs.arrow"]);
 }
 
-/// Measured 18.3 MB at 10⁴ rows, 23.3 MB at 3·10⁵ (1.28x) on every flag set, after the
-/// validation's per-image map went (before: 1.78x); CSV and Arrow of the same rows are flat.
+/// Parquet as `navcal convert` writes it (row groups of 64 Ki rows, no dictionaries): before
+/// that change 18.3 MB at 10⁴ rows and 23.3 MB at 3·10⁵ (1.28x) — the reader held the one
+/// row group's chunks and each column's dictionary page.
 #[test]
-#[ignore = "Parquet input still grows by ~5 MB from 1e4 to 3e5 rows (issue 24; not yet found: the reader's per-column dictionary pages, up to 1 MB each in one row group, are the suspect)"]
 fn peak_memory_of_calibrate_is_flat_in_the_rows_parquet() {
     check_flat(&["obs.parquet"]);
 }

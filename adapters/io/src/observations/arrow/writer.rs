@@ -107,8 +107,15 @@ impl ArrowObservationWriter {
                     .map_err(|e| invalid(&path, format!("cannot start an Arrow file: {e}")))?,
             ),
             BatchFormat::Parquet => {
+                // Row groups of 64 Ki rows and no dictionaries: a reader holds one row
+                // group's column chunks and each column's dictionary page at a time, so the
+                // default (one group of up to 1 Mi rows, a dictionary of up to 1 MB per column)
+                // made a calibration's memory grow with the file up to a million rows; random
+                // doubles gain nothing from a dictionary anyway (issue 24).
                 let props = parquet::file::properties::WriterProperties::builder()
                     .set_compression(parquet::basic::Compression::SNAPPY)
+                    .set_dictionary_enabled(false)
+                    .set_max_row_group_size(1 << 16)
                     .build();
                 Sink::Parquet(
                     parquet::arrow::ArrowWriter::try_new(out, schema.clone(), Some(props))
