@@ -458,9 +458,9 @@ fn pixels_have_attitudes(path: &std::path::Path) -> bool {
     if std::io::BufReader::new(f).read_line(&mut line).is_err() {
         return false;
     }
-    line.trim()
-        .split(',')
-        .any(|c| c.trim().trim_matches('"') == "q0")
+    navcal_io::fields::header_names(line.trim_end().as_bytes())
+        .iter()
+        .any(|c| c == "q0")
 }
 
 pub fn los(a: LosArgs) -> Result<()> {
