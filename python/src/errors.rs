@@ -36,6 +36,7 @@ pub(crate) fn pipeline_error(e: &PipelineError, origin: Option<&str>) -> PyErr {
     };
     match e {
         PipelineError::Config(_) | PipelineError::Model(_) => raise("ConfigError", e.to_string()),
+        PipelineError::File(_) | PipelineError::Input(_) => raise("InputError", e.to_string()),
         // A row without the `t`/`temp_c` its dependence needs, or without a usable σ, is
         // bad data, not a failed solve.
         PipelineError::RowConditions { .. } | PipelineError::RowSigma { .. } => {

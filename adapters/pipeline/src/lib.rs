@@ -7,6 +7,7 @@
 //! calibration JSON it produces); never on the simulation or the lab, so a flight ground
 //! segment can link the service without them.
 
+pub mod job;
 pub mod request;
 pub mod residuals;
 pub mod track;
@@ -56,6 +57,14 @@ pub enum PipelineError {
     Unevaluable { line: u64, reason: String },
     #[error(transparent)]
     Model(#[from] navcal_models::ModelError),
+    /// Data given as values is not what it must be (an image's rows folded into two parts
+    /// under the attitude term, a saved accumulator whose normals do not fit its free set).
+    #[error("{0}")]
+    Input(String),
+    /// A file the job was given as text (its camera file, an earlier calibration) is bad.
+    /// (Boxed: a file error is large, and every pipeline result carries the variant.)
+    #[error(transparent)]
+    File(Box<navcal_io::error::FileError>),
     #[error("line {line}: {reason}")]
     RowSigma { line: u64, reason: String },
     /// A row lacks the `t` or `temp_c` a parameter's dependence needs (docs/spec.md §15).
@@ -65,6 +74,12 @@ pub enum PipelineError {
 
 /// The internal model to estimate (`--model`, `--degree`): data over the models' registry.
 pub use navcal_models::camera::ModelChoice;
+
+impl From<navcal_io::error::FileError> for PipelineError {
+    fn from(e: navcal_io::error::FileError) -> Self {
+        Self::File(Box::new(e))
+    }
+}
 
 /// Options of one calibration (docs/spec.md §9 flags).
 #[derive(Debug)]
@@ -340,7 +355,7 @@ pub fn problem_for(
     Ok((problem, local))
 }
 
-fn unevaluable(e: EstimationError) -> PipelineError {
+pub(crate) fn unevaluable(e: EstimationError) -> PipelineError {
     match e {
         EstimationError::Evaluation { index, reason } => PipelineError::Unevaluable {
             line: index,
