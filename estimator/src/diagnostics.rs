@@ -7,12 +7,11 @@
 //! `S N S`, `S = diag(1/sqrt(N_ii))`, so it is defined (and explains the trouble) even when
 //! `N` is singular: the covariance then uses a pseudo-inverse regularised at `1e-12` of the
 //! largest eigenvalue, and the correlations of the unseen combination come out near ±1.
+//!
+//! This module holds what a diagnosis is (errors and summaries carry it); computing one from
+//! normal equations is `normal::diagnose`.
 
-use faer::{Mat, Side};
 use serde::{Deserialize, Serialize};
-
-use crate::normal::NormalEquations;
-use crate::params::Parameter;
 
 /// One entry of the correlation ranking.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -48,140 +47,8 @@ pub struct Diagnostics {
 }
 
 impl Diagnostics {
-    /// Diagnostics of `normals` over `params` (same length). `variance_factor` overrides the
-    /// a posteriori σ0² (pass `Some(1.0)` for a problem whose residuals are whitened and
-    /// whose covariance should be purely formal).
-    pub fn from_normals(
-        normals: &NormalEquations,
-        params: &[Parameter],
-        variance_factor: Option<f64>,
-    ) -> Self {
-        let n = normals.dim();
-        let names: Vec<String> = (0..n)
-            .map(|i| {
-                params
-                    .get(i)
-                    .map(|p| p.name.clone())
-                    .unwrap_or_else(|| format!("p{i}"))
-            })
-            .collect();
-        if n == 0 {
-            return Self::empty(names);
-        }
-        let s = normals.jacobi_scales();
-        let scaled = Mat::from_fn(n, n, |a, b| normals.get(a, b) * s[a] * s[b]);
-        let raw = Mat::from_fn(n, n, |a, b| normals.get(a, b));
-        let finite = (0..n).all(|a| (0..n).all(|b| normals.get(a, b).is_finite()));
-        let (evals, evecs) = if finite {
-            match scaled.self_adjoint_eigen(Side::Lower) {
-                Ok(e) => {
-                    let vals: Vec<f64> = (0..n).map(|i| e.S()[i]).collect();
-                    let vecs = Mat::from_fn(n, n, |a, b| e.U()[(a, b)]);
-                    (vals, Some(vecs))
-                }
-                Err(_) => (vec![f64::NAN; n], None),
-            }
-        } else {
-            (vec![f64::NAN; n], None)
-        };
-        let cond_of = |v: &Vec<f64>| {
-            let max = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-            let min = v.iter().cloned().fold(f64::INFINITY, f64::min);
-            if !(max.is_finite() && min.is_finite()) || min <= 0.0 {
-                f64::INFINITY
-            } else {
-                max / min
-            }
-        };
-        let scaled_cond = cond_of(&evals);
-        let raw_cond = if finite {
-            raw.self_adjoint_eigenvalues(Side::Lower)
-                .map(|v| cond_of(&v))
-                .unwrap_or(f64::INFINITY)
-        } else {
-            f64::INFINITY
-        };
-
-        let dof = normals.rows() as f64 - n as f64;
-        let s02 = variance_factor.unwrap_or_else(|| {
-            if dof > 0.0 && normals.rtr().is_finite() {
-                normals.rtr() / dof
-            } else {
-                1.0
-            }
-        });
-
-        let mut cov = vec![f64::NAN; n * n];
-        let mut null_space = None;
-        if let Some(u) = &evecs {
-            let lmax = evals.iter().cloned().fold(0.0, f64::max);
-            let floor = lmax * 1e-12;
-            // Scaled inverse C_s = U diag(1/λ) Uᵀ with λ floored, then unscale.
-            for a in 0..n {
-                for b in 0..n {
-                    let mut acc = 0.0;
-                    for k in 0..n {
-                        let l = evals[k].max(floor).max(f64::MIN_POSITIVE);
-                        acc += u[(a, k)] * u[(b, k)] / l;
-                    }
-                    cov[a * n + b] = s02 * acc * s[a] * s[b];
-                }
-            }
-            if scaled_cond > 1e10 {
-                let mut comps: Vec<(usize, f64)> = (0..n).map(|a| (a, u[(a, 0)])).collect();
-                comps.sort_by(|x, y| y.1.abs().total_cmp(&x.1.abs()));
-                let desc: Vec<String> = comps
-                    .iter()
-                    .take(4)
-                    .filter(|c| c.1.abs() > 0.05)
-                    .map(|c| format!("{:+.3}·{}", c.1, names[c.0]))
-                    .collect();
-                null_space = Some(desc.join(" "));
-            }
-        }
-        let std_dev: Vec<f64> = (0..n).map(|i| cov[i * n + i].max(0.0).sqrt()).collect();
-        let mut corr = vec![f64::NAN; n * n];
-        for a in 0..n {
-            for b in 0..n {
-                let d = std_dev[a] * std_dev[b];
-                corr[a * n + b] = if d > 0.0 {
-                    cov[a * n + b] / d
-                } else {
-                    f64::NAN
-                };
-            }
-        }
-        let mut pairs = Vec::new();
-        for a in 0..n {
-            for b in a + 1..n {
-                let c = corr[a * n + b];
-                if c.is_finite() {
-                    pairs.push(Correlation {
-                        a: names[a].clone(),
-                        b: names[b].clone(),
-                        correlation: c,
-                    });
-                }
-            }
-        }
-        pairs.sort_by(|x, y| y.correlation.abs().total_cmp(&x.correlation.abs()));
-        pairs.truncate(10);
-
-        Self {
-            parameters: names,
-            condition_number: raw_cond,
-            scaled_condition_number: scaled_cond,
-            scaled_eigenvalues: evals,
-            variance_factor: s02,
-            covariance: cov,
-            std_dev,
-            correlation: corr,
-            top_correlations: pairs,
-            null_space,
-        }
-    }
-
-    fn empty(names: Vec<String>) -> Self {
+    /// The diagnostics of no free parameters.
+    pub(crate) fn empty(names: Vec<String>) -> Self {
         Self {
             parameters: names,
             condition_number: 1.0,

@@ -13,11 +13,13 @@
 
 mod argmin_glue;
 mod block;
+mod damping;
 mod diagnostics;
 mod error;
 mod linearization;
 mod lm;
 mod locals;
+mod named;
 mod normal;
 mod parallel;
 mod params;
@@ -37,16 +39,18 @@ pub use argmin_glue::{
     LinearizationOperator, StreamState,
 };
 pub use block::SharedBlockNormals;
+pub use damping::Damping;
 pub use diagnostics::{Correlation, Diagnostics};
 pub use error::{EstimationError, SingularNormals, SourceError};
 pub use linearization::{Linearization, StreamingLinearization};
-pub use lm::{Damping, LevenbergMarquardt, LevenbergMarquardtSteps};
+pub use lm::{LevenbergMarquardt, LevenbergMarquardtSteps};
 pub use locals::LocalEstimate;
+pub use named::{Entry, Registry, UnknownName};
 pub use normal::NormalEquations;
 pub use parallel::{fold_slice, thread_pool, ParallelSliceLinearization, SameGroup};
 pub use params::{Mask, Parameter};
 pub use problem::{EvalError, Evaluator, LocalParameters, Problem};
-pub use registry::{solver_by_name, Entry, MakeSolver, Registry, UnknownName, SOLVERS};
+pub use registry::{solver_by_name, MakeSolver, SOLVERS};
 pub use robust::{MakeLoss, RobustLoss, RobustState, LOSSES};
 pub use scheme::{Scheme, SchemeState, SchemeSummary, Stage};
 pub use screening::{

@@ -17,6 +17,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::damping::Damping;
 use crate::error::EstimationError;
 use crate::linearization::Linearization;
 use crate::normal::NormalEquations;
@@ -74,30 +75,6 @@ fn gain_ratio(actual: f64, predicted: f64) -> f64 {
         1.0
     } else {
         -1.0
-    }
-}
-
-/// Nielsen's damping state: `(λ, ν)`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Damping {
-    pub lambda: f64,
-    nu: f64,
-}
-
-impl Damping {
-    fn new(lambda: f64) -> Self {
-        Self { lambda, nu: 2.0 }
-    }
-
-    fn accepted(&mut self, rho: f64) {
-        let f = 1.0 - (2.0 * rho - 1.0).powi(3);
-        self.lambda *= f.max(1.0 / 3.0);
-        self.nu = 2.0;
-    }
-
-    fn rejected(&mut self) {
-        self.lambda *= self.nu;
-        self.nu *= 2.0;
     }
 }
 

@@ -8,7 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::registry::{Entry, Registry, UnknownName};
+use crate::named::{Entry, Registry, UnknownName};
 
 /// The robust loss of a run.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]

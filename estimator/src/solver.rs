@@ -11,10 +11,10 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::damping::Damping;
 use crate::diagnostics::Diagnostics;
 use crate::error::EstimationError;
 use crate::linearization::Linearization;
-use crate::lm::Damping;
 use crate::normal::NormalEquations;
 use crate::params::{Mask, Parameter};
 use crate::summary::{IterationRecord, SolveSummary, Termination};

@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 
 use navcal_models::frames::Detector;
 
-use crate::fields::MAX_LINE;
-use crate::observations::csv::REQUIRED_COLUMNS;
-use crate::observations::validate::{QUATERNION_NORM_TOLERANCE, SAME_ATTITUDE_TOLERANCE_ARCSEC};
+use crate::limits::{
+    MAX_LINE, QUATERNION_NORM_TOLERANCE, REQUIRED_COLUMNS, SAME_ATTITUDE_TOLERANCE_ARCSEC,
+};
 
 /// What went wrong in a file.
 #[derive(Debug, thiserror::Error)]

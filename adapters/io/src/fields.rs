@@ -7,10 +7,9 @@ use std::io::{self, Read};
 use memchr::memchr;
 
 use crate::error::FileErrorKind;
+pub use crate::limits::MAX_LINE;
 
 const READ_BUFFER: usize = 1 << 20;
-/// Longest accepted line: a longer one is an error, not an unbounded buffer.
-pub const MAX_LINE: usize = 1 << 26;
 
 /// Reads a file line by line through one reusable buffer.
 pub struct LineReader<R> {

@@ -27,6 +27,7 @@ use navcal_models::Observation;
 use crate::error::{FileError, FileErrorKind};
 use crate::fields::{field_count, header_names, is_blank, parse_f64, parse_u64, LineReader};
 use crate::kind::FileKind;
+pub use crate::limits::{REQUIRED_COLUMNS, VELOCITY_COLUMNS};
 use crate::observations::row::ObsRow;
 use crate::observations::skipped::{BadRows, SkippedRows};
 use crate::observations::spill::ObservationSpill;
@@ -36,14 +37,6 @@ use crate::observations::validate::{
 
 /// Rows per chunk handed to the solver.
 pub const DEFAULT_CHUNK_ROWS: usize = 8192;
-
-/// The required columns, in the order the writer emits them.
-pub const REQUIRED_COLUMNS: [&str; 9] = [
-    "image", "q0", "q1", "q2", "q3", "s", "l", "ra_deg", "dec_deg",
-];
-
-/// The optional velocity columns (all three or none).
-pub const VELOCITY_COLUMNS: [&str; 3] = ["vx_kms", "vy_kms", "vz_kms"];
 
 // ---------------------------------------------------------------------------------------
 // Column layout.

@@ -9,16 +9,9 @@ use navcal_models::frames::{Attitude, Detector};
 use navcal_models::Observation;
 
 use crate::error::FileErrorKind;
+pub use crate::limits::{QUATERNION_NORM_TOLERANCE, SAME_ATTITUDE_TOLERANCE_ARCSEC};
 use crate::observations::row::ObsRow;
 use crate::observations::skipped::SkippedRows;
-
-/// Largest accepted deviation of a quaternion norm from 1; smaller ones are normalised.
-pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
-
-/// Largest rotation (arcsec) between the attitudes of two rows of one image, compared
-/// normalised and up to sign (docs/spec.md §8): far below any ADCS accuracy, far above the
-/// rounding of a quaternion written with 9 or more significant digits.
-pub const SAME_ATTITUDE_TOLERANCE_ARCSEC: f64 = 0.01;
 
 const ARCSEC_PER_RAD: f64 = 180.0 / std::f64::consts::PI * 3600.0;
 

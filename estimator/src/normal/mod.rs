@@ -9,6 +9,8 @@
 //! Sign convention: the residual is `r = model − measurement` and the Gauss-Newton step
 //! solves `N Δ = −b`.
 
+mod diagnose;
+
 use faer::{Mat, Side};
 use serde::{Deserialize, Serialize};
 
