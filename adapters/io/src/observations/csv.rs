@@ -16,11 +16,10 @@
 //! passes cannot fail half-way (and a file changed between passes is detected).
 
 use std::fs::File;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
 use memchr::memchr;
-use navcal_estimator::{EstimationError, ObservationSource};
 use navcal_models::frames::Detector;
 use navcal_models::Observation;
 
@@ -28,12 +27,11 @@ use crate::error::{FileError, FileErrorKind};
 use crate::fields::{field_count, header_names, is_blank, parse_f64, parse_u64, LineReader};
 use crate::kind::FileKind;
 pub use crate::limits::{REQUIRED_COLUMNS, VELOCITY_COLUMNS};
+use crate::observations::reader::{ObservationReader, PassSetup, RowFormat};
 use crate::observations::row::ObsRow;
-use crate::observations::skipped::{BadRows, SkippedRows};
+use crate::observations::skipped::SkippedRows;
 use crate::observations::spill::ObservationSpill;
-use crate::observations::validate::{
-    validating_scan, PassTotals, Reappearance, Rejection, RowField, RowValidator, Tracking,
-};
+use crate::observations::validate::{PassTotals, Reappearance, Rejection, RowField, RowValidator};
 
 /// Rows per chunk handed to the solver.
 pub const DEFAULT_CHUNK_ROWS: usize = 8192;
@@ -243,238 +241,46 @@ pub struct ScanStats {
     pub first_reappearance: Option<Reappearance>,
 }
 
-/// A streaming, validating reader of one observation file.
+/// A streaming, validating reader of one observation CSV (the reader of
+/// [`crate::observations::reader`] over [`CsvRows`]).
+pub type ObservationFile = ObservationReader<CsvRows>;
+
+/// The CSV as a row format: its header's layout.
 #[derive(Clone, Debug)]
-pub struct ObservationFile {
-    path: PathBuf,
-    detector: Detector,
-    chunk_rows: usize,
-    image_limit: Option<u64>,
+pub struct CsvRows {
     layout: Layout,
-    scanned: Option<ScanStats>,
-    /// The validated observations of the last [`ObservationFile::scan_and_spill`].
-    spill: Option<Arc<ObservationSpill>>,
-    bad_rows: BadRows,
-    /// How the last scan tracked images, which every later pass reuses (meaningful only
-    /// while `scanned` is set; see [`ObservationFile::pass_tracking`]).
-    tracking: Tracking,
 }
 
-impl ObservationFile {
-    /// Opens `path` and checks its header; centroids are checked against `detector`.
-    pub fn open(path: impl AsRef<Path>, detector: Detector) -> Result<Self, FileError> {
-        let path = path.as_ref().to_path_buf();
-        let layout = read_layout(&path, false)?;
+impl RowFormat for CsvRows {
+    fn open(path: &Path) -> Result<Self, FileError> {
         Ok(Self {
-            path,
-            detector,
-            chunk_rows: DEFAULT_CHUNK_ROWS,
-            image_limit: None,
-            layout,
-            scanned: None,
-            spill: None,
-            bad_rows: BadRows::Fail,
-            tracking: Tracking::Exact,
+            layout: read_layout(path, false)?,
         })
     }
 
-    /// What to do with a bad row (docs/spec.md §8.4): fail (the default) or skip it.
-    pub fn with_bad_rows(mut self, policy: BadRows) -> Self {
-        self.bad_rows = policy;
-        self.scanned = None;
-        self.spill = None;
-        self
-    }
-
-    /// Rows per chunk handed to the solver (at least 1).
-    pub fn with_chunk_rows(mut self, rows: usize) -> Self {
-        self.chunk_rows = rows.max(1);
-        self
-    }
-
-    /// Use only the first `images` images of the file (accuracy versus number of images).
-    pub fn with_image_limit(mut self, images: Option<u64>) -> Self {
-        self.image_limit = images;
-        self.scanned = None;
-        self.spill = None;
-        self
-    }
-
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
-    pub fn detector(&self) -> &Detector {
-        &self.detector
-    }
-
-    pub fn has_velocity(&self) -> bool {
+    fn has_velocity(&self) -> bool {
         self.layout.has_velocity
     }
 
-    /// The statistics of the last successful [`ObservationFile::scan`].
-    pub fn stats(&self) -> Option<&ScanStats> {
-        self.scanned.as_ref()
+    fn names(&self) -> &[String] {
+        &self.layout.names
     }
 
-    /// Validates the whole file once and returns its statistics. Later passes check that
-    /// they see the same number of rows, so a file changed in between is an error rather
-    /// than a silently different solve.
-    pub fn scan(&mut self) -> Result<ScanStats, FileError> {
-        self.scanned = None;
-        self.spill = None;
-        let (totals, (), tracking) =
-            validating_scan(|t| Ok((self.drive(t, &|e| e, &mut |_, _| Ok(()), false)?, ())))?;
-        self.tracking = tracking;
-        self.finish_scan(totals)
+    fn ignored(&self) -> Vec<String> {
+        self.layout.ignored()
     }
 
-    /// [`ObservationFile::scan`], writing the validated observations once to a compact
-    /// binary scratch file in `dir` (the system temporary directory when `None`); every
-    /// later pass reads that file instead of parsing the CSV again. The scratch file is
-    /// unnamed and vanishes with the reader; memory stays constant in the number of rows.
-    pub fn scan_and_spill(&mut self, dir: Option<&Path>) -> Result<ScanStats, FileError> {
-        self.scanned = None;
-        self.spill = None;
-        let (totals, mut spill, tracking) = validating_scan(|t| {
-            let mut spill = ObservationSpill::create(dir)?;
-            let totals = self.drive(t, &|e| e, &mut |_, obs| spill.push(&obs), false)?;
-            Ok((totals, spill))
-        })?;
-        spill.finish()?;
-        self.tracking = tracking;
-        let stats = self.finish_scan(totals)?;
-        self.spill = Some(Arc::new(spill));
-        Ok(stats)
+    fn image_column(&self) -> usize {
+        self.layout.image_col
     }
 
-    /// Whether later passes read a scratch file rather than the CSV.
-    pub fn is_spilled(&self) -> bool {
-        self.spill.is_some()
+    /// The header is line 1, so a file of a header alone has no row at line 1's end.
+    fn no_rows(path: &Path) -> FileError {
+        FileError::new(path, FileErrorKind::NoRows).at_line(1)
     }
 
-    /// Makes later passes deliver the rows of each image together, as the per-image
-    /// attitude term needs (docs/spec.md §11.1): nothing to do when the scan found every
-    /// image contiguous; the spilled observations sorted by image (stable: file order
-    /// within an image) when they are not; an error naming the first reappearing row and
-    /// saying how to sort when there is no spill to sort.
-    pub fn group_by_image(&mut self) -> Result<(), FileError> {
-        let again = self.scanned.as_ref().and_then(|s| s.first_reappearance);
-        self.spill = group_spill(
-            &self.path,
-            self.spill.as_deref(),
-            again,
-            self.layout.image_col,
-        )?
-        .or(self.spill.take());
-        Ok(())
-    }
-
-    fn finish_scan(&mut self, totals: PassTotals) -> Result<ScanStats, FileError> {
-        if totals.rows == 0 {
-            return Err(FileError::new(&self.path, FileErrorKind::NoRows).at_line(1));
-        }
-        let stats = ScanStats {
-            rows: totals.rows,
-            images: totals.images,
-            min_rows_per_image: totals.min_rows,
-            max_rows_per_image: totals.max_rows,
-            mean_rows_per_image: totals.rows as f64 / totals.images.max(1) as f64,
-            has_velocity: self.layout.has_velocity,
-            columns: self.layout.names.clone(),
-            ignored_columns: self.layout.ignored(),
-            bytes: totals.bytes,
-            skipped: totals.skipped,
-            first_reappearance: totals.first_reappearance,
-        };
-        self.scanned = Some(stats.clone());
-        Ok(stats)
-    }
-
-    /// One pass in chunks; `visit` errors pass through unchanged, file errors become `E`.
-    pub fn try_for_each_chunk<E>(
-        &self,
-        wrap: impl Fn(FileError) -> E,
-        visit: &mut dyn FnMut(&[Observation]) -> Result<(), E>,
-    ) -> Result<(), E> {
-        if let Some(spill) = &self.spill {
-            return spill.try_for_each_chunk(self.chunk_rows, &wrap, visit);
-        }
-        let mut chunk: Vec<Observation> = Vec::with_capacity(self.chunk_rows);
-        let n = self.chunk_rows;
-        self.drive(
-            self.pass_tracking(),
-            &wrap,
-            &mut |_, obs| {
-                chunk.push(obs);
-                if chunk.len() == n {
-                    visit(&chunk)?;
-                    chunk.clear();
-                }
-                Ok(())
-            },
-            false,
-        )?;
-        if !chunk.is_empty() {
-            visit(&chunk)?;
-        }
-        Ok(())
-    }
-
-    /// Every observation of the file in memory (tests, small files).
-    pub fn read_all(&self) -> Result<Vec<Observation>, FileError> {
-        let mut out = Vec::new();
-        self.drive(
-            self.pass_tracking(),
-            &|e| e,
-            &mut |_, obs| {
-                out.push(obs);
-                Ok(())
-            },
-            false,
-        )?;
-        Ok(out)
-    }
-
-    /// Every row as written, with the carried `star_id` and `mag` columns (tests, tools).
-    pub fn read_rows(&self) -> Result<Vec<ObsRow>, FileError> {
-        let mut out = Vec::new();
-        self.drive(
-            self.pass_tracking(),
-            &|e| e,
-            &mut |row, _| {
-                out.push(*row);
-                Ok(())
-            },
-            true,
-        )?;
-        Ok(out)
-    }
-
-    /// Every row as written, streamed (with the carried `star_id` and `mag` columns):
-    /// how a converter reads a file too large to hold. Returns the rows the bad-row policy
-    /// skipped.
-    pub fn try_for_each_row(
-        &self,
-        f: &mut dyn FnMut(&ObsRow, &Observation) -> Result<(), FileError>,
-    ) -> Result<SkippedRows, FileError> {
-        Ok(self
-            .drive(
-                self.pass_tracking(),
-                &|e| e,
-                &mut |row, obs| f(row, &obs),
-                true,
-            )?
-            .skipped)
-    }
-
-    /// How a pass after the scan tracks images: as the scan did (it found whether the ids
-    /// increase); without a scan, exactly (any order, memory growing with the images).
-    fn pass_tracking(&self) -> Tracking {
-        match self.scanned {
-            Some(_) => self.tracking,
-            None => Tracking::Exact,
-        }
+    fn bytes(_: &Path, totals: &PassTotals) -> u64 {
+        totals.bytes
     }
 
     /// The pass shared by everything above: read, parse, validate, convert. Under
@@ -483,12 +289,11 @@ impl ObservationFile {
     /// the file has changed.
     fn drive<E>(
         &self,
-        tracking: Tracking,
+        setup: &PassSetup<'_>,
         wrap: &dyn Fn(FileError) -> E,
         on_row: &mut dyn FnMut(&ObsRow, Observation) -> Result<(), E>,
-        carry_extras: bool,
     ) -> Result<PassTotals, E> {
-        let path = &self.path;
+        let path = setup.path;
         let file = File::open(path).map_err(|e| wrap(FileError::io(path, e)))?;
         let mut reader = LineReader::new(file);
         let at = |line: u64| move |k: FileErrorKind| wrap(FileError::new(path, k).at_line(line));
@@ -496,7 +301,7 @@ impl ObservationFile {
             Some(r) => header_names(reader.bytes_of(r)),
             None => return Err(wrap(FileError::new(path, FileErrorKind::Empty))),
         };
-        let layout = if carry_extras {
+        let layout = if setup.carry_extras {
             Layout::from_header(header, true).map_err(|(k, c)| header_error(path, k, c))
         } else if header == self.layout.names {
             Ok(self.layout.clone())
@@ -507,7 +312,7 @@ impl ObservationFile {
             )
         }
         .map_err(wrap)?;
-        let mut validator = RowValidator::new(self.detector, tracking);
+        let mut validator = RowValidator::new(setup.detector, setup.tracking);
         let mut skipped = SkippedRows::default();
         loop {
             let range = match reader.next_line() {
@@ -532,17 +337,17 @@ impl ObservationFile {
                         Some(c) => col_err(k, c),
                         None => FileError::new(path, k).at_line(line_no),
                     };
-                    skipped.take(self.bad_rows, e).map_err(wrap)?;
+                    skipped.take(setup.bad_rows, e).map_err(wrap)?;
                     continue;
                 }
             };
-            if validator.beyond(self.image_limit, row.image) {
+            if validator.beyond(setup.image_limit, row.image) {
                 continue;
             }
             match validator.check(&row, line_no) {
                 Ok(obs) => on_row(&row, obs)?,
                 Err(Rejection::Unordered) => {
-                    return unordered(path, self.scanned.as_ref(), validator, line_no).map_err(wrap)
+                    return unordered(path, setup.scanned, validator, line_no).map_err(wrap)
                 }
                 Err(Rejection::Row(k, field)) => {
                     let c = match field {
@@ -551,22 +356,11 @@ impl ObservationFile {
                         RowField::L => layout.l_col,
                         RowField::Dec => layout.dec_col,
                     };
-                    skipped.take(self.bad_rows, col_err(k, c)).map_err(wrap)?;
+                    skipped.take(setup.bad_rows, col_err(k, c)).map_err(wrap)?;
                 }
             }
         }
         let totals = validator.finish();
-        if let Some(stats) = &self.scanned {
-            if stats.rows != totals.rows {
-                return Err(wrap(FileError::new(
-                    path,
-                    FileErrorKind::Changed(format!(
-                        "{} rows now, {} when scanned",
-                        totals.rows, stats.rows
-                    )),
-                )));
-            }
-        }
         Ok(PassTotals {
             bytes: reader.bytes,
             skipped,
@@ -722,15 +516,6 @@ fn parse_row(layout: &Layout, line: &[u8]) -> Result<ObsRow, (FileErrorKind, Opt
         row.velocity_kms = Some(v);
     }
     Ok(row)
-}
-
-impl ObservationSource<Observation> for ObservationFile {
-    fn pass(
-        &mut self,
-        visit: &mut dyn FnMut(&[Observation]) -> Result<(), EstimationError>,
-    ) -> Result<(), EstimationError> {
-        self.try_for_each_chunk(|e| EstimationError::Source(Box::new(e)), visit)
-    }
 }
 
 /// Reads and validates every observation of `path` (tests, small files).

@@ -44,7 +44,7 @@ pub struct Reappearance {
 /// breaks that order, since it no longer knows whether the image was seen. `Exact` keeps
 /// the state of every image (memory grows with the images) and accepts any order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub(crate) enum Tracking {
+pub enum Tracking {
     Increasing,
     #[default]
     Exact,
@@ -284,7 +284,7 @@ pub(crate) fn validating_scan<T, E>(
 }
 
 /// Counts of one validating pass over a file.
-pub(crate) struct PassTotals {
+pub struct PassTotals {
     pub(crate) rows: u64,
     pub(crate) images: u64,
     pub(crate) min_rows: u64,

@@ -24,28 +24,22 @@
 
 use std::fs::File;
 use std::io::BufReader;
-use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::path::Path;
 
 use arrow_array::{Array, Float64Array, Int64Array, RecordBatch, UInt64Array};
 use arrow_ipc::reader::FileReader;
 use arrow_schema::{ArrowError, SchemaRef};
 use arrow_schema::{DataType, Schema};
-use navcal_estimator::{EstimationError, ObservationSource};
 use navcal_models::frames::Detector;
 use navcal_models::Observation;
 use parquet::arrow::arrow_reader::{ParquetRecordBatchReader, ParquetRecordBatchReaderBuilder};
 
 use crate::error::{FileError, FileErrorKind};
-use crate::observations::csv::{
-    group_spill, unordered, ScanStats, DEFAULT_CHUNK_ROWS, REQUIRED_COLUMNS, VELOCITY_COLUMNS,
-};
+use crate::observations::csv::{unordered, REQUIRED_COLUMNS, VELOCITY_COLUMNS};
+use crate::observations::reader::{ObservationReader, PassSetup, RowFormat};
 use crate::observations::row::ObsRow;
-use crate::observations::skipped::{BadRows, SkippedRows};
-use crate::observations::spill::ObservationSpill;
-use crate::observations::validate::{
-    validating_scan, PassTotals, Rejection, RowField, RowValidator, Tracking,
-};
+use crate::observations::skipped::SkippedRows;
+use crate::observations::validate::{PassTotals, Rejection, RowField, RowValidator};
 
 mod bounds;
 mod input;
@@ -133,199 +127,61 @@ impl ArrowLayout {
     }
 }
 
-/// A streaming, validating reader of one Arrow observation file.
+/// A streaming, validating reader of one Arrow IPC or Parquet observation file (the reader
+/// of [`crate::observations::reader`] over [`BatchRows`]).
+pub type ArrowObservationFile = ObservationReader<BatchRows>;
+
+/// Arrow IPC and Parquet as a row format: the schema's layout.
 #[derive(Clone, Debug)]
-pub struct ArrowObservationFile {
-    path: PathBuf,
-    detector: Detector,
-    chunk_rows: usize,
+pub struct BatchRows {
     layout: ArrowLayout,
-    scanned: Option<ScanStats>,
-    spill: Option<Arc<ObservationSpill>>,
-    bad_rows: BadRows,
-    /// How the last scan tracked images (as [`ObservationFile`]'s).
-    tracking: Tracking,
 }
 
-impl ArrowObservationFile {
-    /// Opens `path` and checks its schema; centroids are checked against `detector`.
-    pub fn open(path: impl AsRef<Path>, detector: Detector) -> Result<Self, FileError> {
-        let path = path.as_ref().to_path_buf();
-        let reader = open_reader(&path)?;
-        let layout = ArrowLayout::from_schema(&path, &reader.schema())?;
+impl RowFormat for BatchRows {
+    fn open(path: &Path) -> Result<Self, FileError> {
+        let reader = open_reader(path)?;
         Ok(Self {
-            path,
-            detector,
-            chunk_rows: DEFAULT_CHUNK_ROWS,
-            layout,
-            scanned: None,
-            spill: None,
-            bad_rows: BadRows::Fail,
-            tracking: Tracking::Exact,
+            layout: ArrowLayout::from_schema(path, &reader.schema())?,
         })
     }
 
-    /// What to do with a bad row (docs/spec.md §8.4): fail (the default) or skip it.
-    pub fn with_bad_rows(mut self, policy: BadRows) -> Self {
-        self.bad_rows = policy;
-        self.scanned = None;
-        self.spill = None;
-        self
-    }
-
-    /// As [`ObservationFile::group_by_image`].
-    pub fn group_by_image(&mut self) -> Result<(), FileError> {
-        let again = self.scanned.as_ref().and_then(|s| s.first_reappearance);
-        self.spill = group_spill(&self.path, self.spill.as_deref(), again, self.layout.image)?
-            .or(self.spill.take());
-        Ok(())
-    }
-
-    /// Most observations per chunk handed to the solver (batches are cut to it).
-    pub fn with_chunk_rows(mut self, rows: usize) -> Self {
-        self.chunk_rows = rows.max(1);
-        self
-    }
-
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
-    pub fn has_velocity(&self) -> bool {
+    fn has_velocity(&self) -> bool {
         self.layout.velocity.is_some()
     }
 
-    /// Validates the whole file once and returns its statistics; later passes check that
-    /// they see the same number of rows.
-    pub fn scan(&mut self) -> Result<ScanStats, FileError> {
-        self.scanned = None;
-        self.spill = None;
-        let (totals, (), tracking) =
-            validating_scan(|t| Ok((self.drive(t, &|e| e, &mut |_, _| Ok(()))?, ())))?;
-        self.tracking = tracking;
-        self.finish_scan(totals)
+    fn names(&self) -> &[String] {
+        &self.layout.names
     }
 
-    /// [`ArrowObservationFile::scan`], spilling the validated observations once to a
-    /// binary scratch file that later passes read (as
-    /// [`ObservationFile::scan_and_spill`]): the per-row star directions and checks are
-    /// then computed once rather than on every solver pass.
-    pub fn scan_and_spill(&mut self, dir: Option<&Path>) -> Result<ScanStats, FileError> {
-        self.scanned = None;
-        self.spill = None;
-        let (totals, mut spill, tracking) = validating_scan(|t| {
-            let mut spill = ObservationSpill::create(dir)?;
-            let totals = self.drive(t, &|e| e, &mut |_, o| spill.push(&o))?;
-            Ok((totals, spill))
-        })?;
-        spill.finish()?;
-        self.tracking = tracking;
-        let stats = self.finish_scan(totals)?;
-        self.spill = Some(Arc::new(spill));
-        Ok(stats)
-    }
-
-    fn finish_scan(&mut self, totals: PassTotals) -> Result<ScanStats, FileError> {
-        let PassTotals {
-            rows,
-            images,
-            min_rows,
-            max_rows,
-            skipped,
-            first_reappearance,
-            ..
-        } = totals;
-        if rows == 0 {
-            return Err(FileError::new(&self.path, FileErrorKind::NoRows));
-        }
+    fn ignored(&self) -> Vec<String> {
         let known = |n: &String| {
             REQUIRED_COLUMNS.contains(&n.as_str()) || VELOCITY_COLUMNS.contains(&n.as_str())
         };
-        let stats = ScanStats {
-            rows,
-            images,
-            min_rows_per_image: min_rows,
-            max_rows_per_image: max_rows,
-            mean_rows_per_image: rows as f64 / images.max(1) as f64,
-            has_velocity: self.has_velocity(),
-            columns: self.layout.names.clone(),
-            ignored_columns: self
-                .layout
-                .names
-                .iter()
-                .filter(|n| !known(n))
-                .cloned()
-                .collect(),
-            bytes: std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0),
-            skipped,
-            first_reappearance,
-        };
-        self.scanned = Some(stats.clone());
-        Ok(stats)
+        self.layout
+            .names
+            .iter()
+            .filter(|n| !known(n))
+            .cloned()
+            .collect()
     }
 
-    /// Every observation in memory (tests, small files).
-    pub fn read_all(&self) -> Result<Vec<Observation>, FileError> {
-        let mut out = Vec::new();
-        self.drive(self.pass_tracking(), &|e| e, &mut |_, o| {
-            out.push(o);
-            Ok(())
-        })?;
-        Ok(out)
+    fn image_column(&self) -> usize {
+        self.layout.image
     }
 
-    /// Every row as stored (tests, tools).
-    pub fn read_rows(&self) -> Result<Vec<ObsRow>, FileError> {
-        let mut out = Vec::new();
-        self.drive(self.pass_tracking(), &|e| e, &mut |r, _| {
-            out.push(*r);
-            Ok(())
-        })?;
-        Ok(out)
-    }
-
-    /// One pass in chunks of at most the chunk size.
-    pub fn try_for_each_chunk<E>(
-        &self,
-        wrap: impl Fn(FileError) -> E,
-        visit: &mut dyn FnMut(&[Observation]) -> Result<(), E>,
-    ) -> Result<(), E> {
-        if let Some(spill) = &self.spill {
-            return spill.try_for_each_chunk(self.chunk_rows, &wrap, visit);
-        }
-        let n = self.chunk_rows;
-        let mut chunk: Vec<Observation> = Vec::with_capacity(n);
-        self.drive(self.pass_tracking(), &wrap, &mut |_, o| {
-            chunk.push(o);
-            if chunk.len() == n {
-                visit(&chunk)?;
-                chunk.clear();
-            }
-            Ok(())
-        })?;
-        if !chunk.is_empty() {
-            visit(&chunk)?;
-        }
-        Ok(())
-    }
-
-    /// As [`ObservationFile`]'s: the scan's tracking after a scan, else exact.
-    fn pass_tracking(&self) -> Tracking {
-        match self.scanned {
-            Some(_) => self.tracking,
-            None => Tracking::Exact,
-        }
+    fn bytes(path: &Path, _: &PassTotals) -> u64 {
+        std::fs::metadata(path).map(|m| m.len()).unwrap_or(0)
     }
 
     /// Read, validate, convert; returns the pass's counts (a pass under
     /// [`Tracking::Increasing`] stops as [`ObservationFile`]'s does).
     fn drive<E>(
         &self,
-        tracking: Tracking,
+        setup: &PassSetup<'_>,
         wrap: &dyn Fn(FileError) -> E,
         on_row: &mut dyn FnMut(&ObsRow, Observation) -> Result<(), E>,
     ) -> Result<PassTotals, E> {
-        let path = &self.path;
+        let path = setup.path;
         let reader = open_reader(path).map_err(wrap)?;
         let layout = ArrowLayout::from_schema(path, &reader.schema()).map_err(wrap)?;
         if layout.names != self.layout.names {
@@ -334,7 +190,7 @@ impl ArrowObservationFile {
                 FileErrorKind::Changed("the schema differs".into()),
             )));
         }
-        let mut validator = RowValidator::new(self.detector, tracking);
+        let mut validator = RowValidator::new(setup.detector, setup.tracking);
         let mut skipped = SkippedRows::default();
         let mut row_index = 0u64;
         let star_id_col = layout.names.iter().position(|n| n == "star_id");
@@ -361,15 +217,17 @@ impl ArrowObservationFile {
                 let row = match cols.row(i, line) {
                     Ok(row) => row,
                     Err(e) => {
-                        skipped.take(self.bad_rows, e).map_err(wrap)?;
+                        skipped.take(setup.bad_rows, e).map_err(wrap)?;
                         continue;
                     }
                 };
+                if validator.beyond(setup.image_limit, row.image) {
+                    continue;
+                }
                 match validator.check(&row, line) {
                     Ok(obs) => on_row(&row, obs)?,
                     Err(Rejection::Unordered) => {
-                        return unordered(path, self.scanned.as_ref(), validator, line)
-                            .map_err(wrap)
+                        return unordered(path, setup.scanned, validator, line).map_err(wrap)
                     }
                     Err(Rejection::Row(k, field)) => {
                         let c = match field {
@@ -381,23 +239,12 @@ impl ArrowObservationFile {
                         let e = FileError::new(path, k)
                             .at_line(line)
                             .at_column(c + 1, layout.names[c].clone());
-                        skipped.take(self.bad_rows, e).map_err(wrap)?;
+                        skipped.take(setup.bad_rows, e).map_err(wrap)?;
                     }
                 }
             }
         }
         let totals = validator.finish();
-        if let Some(stats) = &self.scanned {
-            if stats.rows != totals.rows {
-                return Err(wrap(FileError::new(
-                    path,
-                    FileErrorKind::Changed(format!(
-                        "{} rows now, {} when scanned",
-                        totals.rows, stats.rows
-                    )),
-                )));
-            }
-        }
         Ok(PassTotals { skipped, ..totals })
     }
 }
@@ -617,15 +464,6 @@ fn carried(col: Option<&Float64Array>, i: usize) -> Option<f64> {
     col.filter(|a| !a.is_null(i))
         .map(|a| a.value(i))
         .filter(|v| v.is_finite())
-}
-
-impl ObservationSource<Observation> for ArrowObservationFile {
-    fn pass(
-        &mut self,
-        visit: &mut dyn FnMut(&[Observation]) -> Result<(), EstimationError>,
-    ) -> Result<(), EstimationError> {
-        self.try_for_each_chunk(|e| EstimationError::Source(Box::new(e)), visit)
-    }
 }
 
 /// Reads and validates every observation of an Arrow file (tests, small files).
