@@ -205,94 +205,19 @@ pub fn build_database(catalog: &dyn Catalog, p: &BuildParams) -> Result<Database
         .iter()
         .map(|f| thin(&stars, (PATTERN_SEPARATION * f).to_radians()))
         .collect();
-
-    // The star table: the union, sorted by cell.
     let cell_deg = (0.5 * p.fov_min_deg).clamp(MIN_CELL_DEG, MAX_CELL_DEG);
-    let layout = CellLayout::new(cell_deg);
-    let mut band_starts = vec![0u32];
-    for &n in &layout.bins {
-        band_starts.push(band_starts.last().unwrap() + n);
-    }
-    let cell_count = *band_starts.last().unwrap() as usize;
-    let cell_of = |v: &Vector3<f64>| {
-        let (ra, dec) = ra_dec_deg(v);
-        let band = layout.band_of(dec);
-        band_starts[band as usize] + layout.bin_of(band, ra)
-    };
-    let mut used: Vec<usize> = verify
-        .iter()
-        .chain(pattern_sets.iter().flatten())
-        .copied()
-        .collect::<HashSet<usize>>()
-        .into_iter()
-        .collect();
-    used.sort_by_key(|&i| (cell_of(&stars[i].direction), i));
-    let mut table_index = vec![u32::MAX; stars.len()];
-    for (t, &i) in used.iter().enumerate() {
-        table_index[i] = t as u32;
-    }
-    let mut cell_starts = vec![0u32; cell_count + 1];
-    for &i in &used {
-        cell_starts[cell_of(&stars[i].direction) as usize + 1] += 1;
-    }
-    for k in 0..cell_count {
-        cell_starts[k + 1] += cell_starts[k];
-    }
-    let table: Vec<(Vector3<f64>, f32, u64)> = used
-        .iter()
-        .map(|&i| (stars[i].direction, stars[i].mag as f32, stars[i].id))
-        .collect();
+    let table = StarTable::new(&stars, &verify, &pattern_sets, cell_deg);
 
-    // Patterns, every scale, each 4-set once.
-    let mut seen: HashSet<[u32; 4]> = HashSet::new();
-    let mut patterns: Vec<Slot> = Vec::new();
+    let mut maker = PatternMaker {
+        stars: &stars,
+        table_index: &table.table_index,
+        seen: HashSet::new(),
+        patterns: Vec::new(),
+    };
     for (set, f) in pattern_sets.iter().zip(&scales) {
-        let radius = (FIELD_RADIUS * f).to_radians();
-        let cos_r = radius.cos();
-        let mut grid = SphereGrid::new(radius);
-        for (k, &i) in set.iter().enumerate() {
-            grid.insert(&stars[i].direction, k as u32);
-        }
-        let mut field: Vec<usize> = Vec::new();
-        for c in lattice(
-            &center,
-            radius_of_region(p),
-            (FIELD_SPACING * f).to_radians(),
-        ) {
-            field.clear();
-            grid.around(&c, |k| {
-                if stars[set[k as usize]].direction.dot(&c) >= cos_r {
-                    field.push(k as usize);
-                }
-                true
-            });
-            // The set is brightest first, so its indices are too.
-            field.sort_unstable();
-            field.truncate(STARS_PER_FIELD);
-            let n = field.len();
-            for a in 0..n {
-                for b in a + 1..n {
-                    for c in b + 1..n {
-                        for d in c + 1..n {
-                            let ks = [field[a], field[b], field[c], field[d]];
-                            let members = ks.map(|k| table_index[set[k]]);
-                            let mut sorted = members;
-                            sorted.sort_unstable();
-                            if !seen.insert(sorted) {
-                                continue;
-                            }
-                            let v = ks.map(|k| &stars[set[k]].direction);
-                            let sh = pattern::shape(v);
-                            patterns.push(Slot {
-                                stars: sh.order.map(|o| members[o]),
-                                ratios: sh.ratios.map(fine),
-                            });
-                        }
-                    }
-                }
-            }
-        }
+        maker.add_scale(set, *f, &center, radius_of_region(p));
     }
+    let patterns = maker.patterns;
     if patterns.is_empty() {
         return Err(LisError::Parameter(format!(
             "no pattern: catalog {} has too few stars brighter than magnitude {} for fields of {}..{} deg",
@@ -302,20 +227,7 @@ pub fn build_database(catalog: &dyn Catalog, p: &BuildParams) -> Result<Database
             p.fov_max_deg
         )));
     }
-    let slot_count = (2 * patterns.len() as u64 + 1).max(16);
-    let mut slots = vec![Slot::EMPTY; slot_count as usize];
-    for s in &patterns {
-        let ratios = s.ratios.map(pattern::unfine);
-        let mut k = pattern::slot_of(
-            &pattern::key(&ratios, p.pattern_bins),
-            p.pattern_bins,
-            slot_count,
-        );
-        while slots[k as usize].stars[0] != crate::db::EMPTY {
-            k = (k + 1) % slot_count;
-        }
-        slots[k as usize] = *s;
-    }
+    let slots = hash_slots(&patterns, p.pattern_bins);
     let header = DbHeader {
         version: FORMAT_VERSION,
         fov_min_deg: p.fov_min_deg,
@@ -326,23 +238,165 @@ pub fn build_database(catalog: &dyn Catalog, p: &BuildParams) -> Result<Database
         cell_deg,
         pattern_bins: p.pattern_bins,
         scales: scales.len() as u32,
-        star_count: table.len() as u64,
-        band_count: layout.band_count,
-        cell_count: cell_count as u64,
-        slot_count,
+        star_count: table.stars.len() as u64,
+        band_count: table.layout.band_count,
+        cell_count: table.cell_count as u64,
+        slot_count: slots.len() as u64,
         pattern_count: patterns.len() as u64,
         catalog_name: catalog.name().to_string(),
         catalog_star_count: catalog.len() as u64,
     };
     let contents = Contents {
         header,
-        stars: table,
-        band_starts,
-        cell_starts,
+        stars: table.stars,
+        band_starts: table.band_starts,
+        cell_starts: table.cell_starts,
         slots,
     };
     Database::from_contents(
         &contents,
         &format!("<database built from {}>", catalog.name()),
     )
+}
+
+/// The star table: the union of the verification and pattern stars, sorted by cell so a
+/// cone query reads whole cells.
+struct StarTable {
+    layout: CellLayout,
+    band_starts: Vec<u32>,
+    cell_count: usize,
+    cell_starts: Vec<u32>,
+    stars: Vec<(Vector3<f64>, f32, u64)>,
+    /// Row of each catalog star in the table, `u32::MAX` when not in it.
+    table_index: Vec<u32>,
+}
+
+impl StarTable {
+    fn new(
+        stars: &[CatalogStar],
+        verify: &[usize],
+        pattern_sets: &[Vec<usize>],
+        cell_deg: f64,
+    ) -> Self {
+        let layout = CellLayout::new(cell_deg);
+        let mut band_starts = vec![0u32];
+        for &n in &layout.bins {
+            band_starts.push(band_starts.last().unwrap() + n);
+        }
+        let cell_count = *band_starts.last().unwrap() as usize;
+        let cell_of = |v: &Vector3<f64>| {
+            let (ra, dec) = ra_dec_deg(v);
+            let band = layout.band_of(dec);
+            band_starts[band as usize] + layout.bin_of(band, ra)
+        };
+        let mut used: Vec<usize> = verify
+            .iter()
+            .chain(pattern_sets.iter().flatten())
+            .copied()
+            .collect::<HashSet<usize>>()
+            .into_iter()
+            .collect();
+        used.sort_by_key(|&i| (cell_of(&stars[i].direction), i));
+        let mut table_index = vec![u32::MAX; stars.len()];
+        for (t, &i) in used.iter().enumerate() {
+            table_index[i] = t as u32;
+        }
+        let mut cell_starts = vec![0u32; cell_count + 1];
+        for &i in &used {
+            cell_starts[cell_of(&stars[i].direction) as usize + 1] += 1;
+        }
+        for k in 0..cell_count {
+            cell_starts[k + 1] += cell_starts[k];
+        }
+        let table: Vec<(Vector3<f64>, f32, u64)> = used
+            .iter()
+            .map(|&i| (stars[i].direction, stars[i].mag as f32, stars[i].id))
+            .collect();
+        Self {
+            layout,
+            band_starts,
+            cell_count,
+            cell_starts,
+            stars: table,
+            table_index,
+        }
+    }
+}
+
+/// The patterns of every scale, each 4-set of table stars once.
+struct PatternMaker<'a> {
+    stars: &'a [CatalogStar],
+    table_index: &'a [u32],
+    /// Sorted table rows of every pattern made so far.
+    seen: HashSet<[u32; 4]>,
+    patterns: Vec<Slot>,
+}
+
+impl PatternMaker<'_> {
+    /// The patterns of the scale of field `f` (degrees), whose pattern stars are `set`, over
+    /// the lattice fields covering the cap of `region_radius` around `center`.
+    fn add_scale(&mut self, set: &[usize], f: f64, center: &Vector3<f64>, region_radius: f64) {
+        let stars = self.stars;
+        let radius = (FIELD_RADIUS * f).to_radians();
+        let cos_r = radius.cos();
+        let mut grid = SphereGrid::new(radius);
+        for (k, &i) in set.iter().enumerate() {
+            grid.insert(&stars[i].direction, k as u32);
+        }
+        let mut field: Vec<usize> = Vec::new();
+        for c in lattice(center, region_radius, (FIELD_SPACING * f).to_radians()) {
+            field.clear();
+            grid.around(&c, |k| {
+                if stars[set[k as usize]].direction.dot(&c) >= cos_r {
+                    field.push(k as usize);
+                }
+                true
+            });
+            // The set is brightest first, so its indices are too.
+            field.sort_unstable();
+            field.truncate(STARS_PER_FIELD);
+            self.add_field(set, &field);
+        }
+    }
+
+    /// Every 4-set of the stars `field` (indices into `set`) not made before.
+    fn add_field(&mut self, set: &[usize], field: &[usize]) {
+        let n = field.len();
+        for a in 0..n {
+            for b in a + 1..n {
+                for c in b + 1..n {
+                    for d in c + 1..n {
+                        let ks = [field[a], field[b], field[c], field[d]];
+                        let members = ks.map(|k| self.table_index[set[k]]);
+                        let mut sorted = members;
+                        sorted.sort_unstable();
+                        if !self.seen.insert(sorted) {
+                            continue;
+                        }
+                        let v = ks.map(|k| &self.stars[set[k]].direction);
+                        let sh = pattern::shape(v);
+                        self.patterns.push(Slot {
+                            stars: sh.order.map(|o| members[o]),
+                            ratios: sh.ratios.map(fine),
+                        });
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The hash table of `patterns`: open addressing with linear probing, at most half full.
+fn hash_slots(patterns: &[Slot], bins: u32) -> Vec<Slot> {
+    let slot_count = (2 * patterns.len() as u64 + 1).max(16);
+    let mut slots = vec![Slot::EMPTY; slot_count as usize];
+    for s in patterns {
+        let ratios = s.ratios.map(pattern::unfine);
+        let mut k = pattern::slot_of(&pattern::key(&ratios, bins), bins, slot_count);
+        while slots[k as usize].stars[0] != crate::db::EMPTY {
+            k = (k + 1) % slot_count;
+        }
+        slots[k as usize] = *s;
+    }
+    slots
 }

@@ -307,139 +307,209 @@ pub fn detect(
     bg: &Background,
     settings: &DetectSettings,
 ) -> (Vec<Candidate>, DetectStats) {
-    let (w, h) = (sub.width(), sub.height());
     let k = kernel(settings.psf_sigma_px);
     // σ of white noise after the 2-D filter: sqrt(Σ k²) = Σ k1² for a separable kernel.
     let knorm: f32 = k.iter().map(|v| v * v).sum();
     let thr = settings.threshold_sigma as f32 * knorm;
+    let mut labels = filter_and_label(sub, bg, &k, thr);
+    let groups = labels.components();
+    let mut stats = DetectStats {
+        components: groups.len(),
+        ..DetectStats::default()
+    };
+    let detector = Detector {
+        sub,
+        bg,
+        deblend_scale: settings.deblend_sigma as f32 * knorm,
+        ratio: neighbour_ratio(settings.psf_sigma_px) as f32,
+    };
+    let mut out: Vec<Candidate> = Vec::new();
+    for g in &groups {
+        let area: usize = g
+            .iter()
+            .map(|&i| labels.runs[i].s1 - labels.runs[i].s0)
+            .sum();
+        if area < settings.min_area {
+            stats.too_small += 1;
+            continue;
+        }
+        detector.component_stars(&labels, g, &mut out, &mut stats);
+    }
+    (out, stats)
+}
 
-    // Runs of above-threshold pixels, row by row as the filter produces them, joined to the
-    // previous row's runs that touch them (8-connected: overlap widened by one pixel).
+/// The matched-filtered image and its runs of above-threshold pixels, joined into
+/// 8-connected components by union–find.
+struct Labels {
+    filt: Vec<f32>,
+    w: usize,
+    h: usize,
+    runs: Vec<Run>,
+    parent: Vec<u32>,
+}
+
+/// Filters `sub` with the kernel `k` and labels the pixels above `thr` filtered-noise σ,
+/// row by row as the filter produces them, so no second pass over the image is needed.
+fn filter_and_label(sub: &Image, bg: &Background, k: &[f32], thr: f32) -> Labels {
+    let (w, h) = (sub.width(), sub.height());
     let mut filt = Vec::with_capacity(w * h);
     let mut runs: Vec<Run> = Vec::new();
     let mut parent: Vec<u32> = Vec::new();
     let mut prev = 0..0;
     let mut nrow = vec![0f32; w];
     let mut hits = Vec::new();
-    convolve_rows(sub.pixels(), w, h, &k, |l, frow| {
+    convolve_rows(sub.pixels(), w, h, k, |l, frow| {
         filt.extend_from_slice(frow);
         bg.noise_row(l, &mut nrow);
         above(frow, &nrow, thr, &mut hits);
         let start = runs.len();
-        let mut k = 0;
-        while k < hits.len() {
-            let s0 = hits[k];
-            let mut s = s0 + 1;
-            k += 1;
-            while k < hits.len() && hits[k] == s {
-                s += 1;
-                k += 1;
-            }
-            let id = runs.len() as u32;
-            runs.push(Run { l, s0, s1: s });
-            parent.push(id);
-            for p in prev.clone() {
-                let q: Run = runs[p];
-                if q.s0 <= s && s0 <= q.s1 {
-                    let (a, b) = (find(&mut parent, id), find(&mut parent, p as u32));
-                    if a != b {
-                        parent[a.max(b) as usize] = a.min(b);
-                    }
-                }
-            }
-        }
+        push_runs(&hits, l, prev.clone(), &mut runs, &mut parent);
         prev = start..runs.len();
     });
-    // Group runs by root (runs stay in raster order within a group).
-    let mut groups: Vec<Vec<usize>> = Vec::new();
-    let mut slot = vec![u32::MAX; runs.len()];
-    for i in 0..runs.len() {
-        let root = find(&mut parent, i as u32) as usize;
-        if slot[root] == u32::MAX {
-            slot[root] = groups.len() as u32;
-            groups.push(Vec::new());
+    Labels {
+        filt,
+        w,
+        h,
+        runs,
+        parent,
+    }
+}
+
+/// Appends the runs of the sorted columns `hits` of row `l`, each joined to the previous
+/// row's runs `prev` that touch it (8-connected: overlap widened by one pixel).
+fn push_runs(
+    hits: &[usize],
+    l: usize,
+    prev: std::ops::Range<usize>,
+    runs: &mut Vec<Run>,
+    parent: &mut Vec<u32>,
+) {
+    let mut k = 0;
+    while k < hits.len() {
+        let s0 = hits[k];
+        let mut s = s0 + 1;
+        k += 1;
+        while k < hits.len() && hits[k] == s {
+            s += 1;
+            k += 1;
         }
-        groups[slot[root] as usize].push(i);
+        let id = runs.len() as u32;
+        runs.push(Run { l, s0, s1: s });
+        parent.push(id);
+        for p in prev.clone() {
+            let q: Run = runs[p];
+            if q.s0 <= s && s0 <= q.s1 {
+                let (a, b) = (find(parent, id), find(parent, p as u32));
+                if a != b {
+                    parent[a.max(b) as usize] = a.min(b);
+                }
+            }
+        }
+    }
+}
+
+impl Labels {
+    fn idx(&self, s: usize, l: usize) -> usize {
+        l * self.w + s
     }
 
-    let mut stats = DetectStats {
-        components: groups.len(),
-        ..DetectStats::default()
-    };
-    let ratio = neighbour_ratio(settings.psf_sigma_px) as f32;
-    let mut out: Vec<Candidate> = Vec::new();
-    let idx = |s: usize, l: usize| l * w + s;
-    for g in &groups {
-        let area: usize = g.iter().map(|&i| runs[i].s1 - runs[i].s0).sum();
-        if area < settings.min_area {
-            stats.too_small += 1;
-            continue;
+    /// The runs of each component (runs stay in raster order within a component).
+    fn components(&mut self) -> Vec<Vec<usize>> {
+        let mut groups: Vec<Vec<usize>> = Vec::new();
+        let mut slot = vec![u32::MAX; self.runs.len()];
+        for i in 0..self.runs.len() {
+            let root = find(&mut self.parent, i as u32) as usize;
+            if slot[root] == u32::MAX {
+                slot[root] = groups.len() as u32;
+                groups.push(Vec::new());
+            }
+            groups[slot[root] as usize].push(i);
         }
-        // Local maxima of the filtered image inside the component (ties broken by raster
-        // order, so a flat top gives one maximum).
+        groups
+    }
+
+    /// Local maxima of the filtered image inside the component `g`, brightest first.
+    fn local_maxima(&self, g: &[usize]) -> Vec<(usize, usize)> {
         let mut maxima: Vec<(usize, usize)> = Vec::new();
         for &ri in g {
-            let run = runs[ri];
+            let run = self.runs[ri];
             for s in run.s0..run.s1 {
-                let v = filt[idx(s, run.l)];
-                let mut is_max = true;
-                'n: for dl in -1i64..=1 {
-                    for ds in -1i64..=1 {
-                        if ds == 0 && dl == 0 {
-                            continue;
-                        }
-                        let (ss, ll) = (s as i64 + ds, run.l as i64 + dl);
-                        if ss < 0 || ll < 0 || ss >= w as i64 || ll >= h as i64 {
-                            continue;
-                        }
-                        let u = filt[idx(ss as usize, ll as usize)];
-                        let earlier = dl < 0 || (dl == 0 && ds < 0);
-                        if u > v || (earlier && u == v) {
-                            is_max = false;
-                            break 'n;
-                        }
-                    }
-                }
-                if is_max {
+                if self.is_local_max(s, run.l) {
                     maxima.push((s, run.l));
                 }
             }
         }
-        maxima.sort_by(|a, b| filt[idx(b.0, b.1)].total_cmp(&filt[idx(a.0, a.1)]));
-        let mut peaks: Vec<(usize, usize)> = Vec::new();
-        for &m in &maxima {
-            let vm = filt[idx(m.0, m.1)];
-            let need = settings.deblend_sigma as f32 * knorm * bg.noise_at(m.0, m.1);
-            let separate = peaks.iter().all(|&p| {
-                let saddle = line_min(&filt, w, m, p);
-                vm - saddle >= need
-            });
-            if peaks.is_empty() || separate {
-                peaks.push(m);
+        maxima.sort_by(|a, b| {
+            self.filt[self.idx(b.0, b.1)].total_cmp(&self.filt[self.idx(a.0, a.1)])
+        });
+        maxima
+    }
+
+    /// Ties are broken by raster order, so a flat top gives one maximum.
+    fn is_local_max(&self, s: usize, l: usize) -> bool {
+        let v = self.filt[self.idx(s, l)];
+        for dl in -1i64..=1 {
+            for ds in -1i64..=1 {
+                if ds == 0 && dl == 0 {
+                    continue;
+                }
+                let (ss, ll) = (s as i64 + ds, l as i64 + dl);
+                if ss < 0 || ll < 0 || ss >= self.w as i64 || ll >= self.h as i64 {
+                    continue;
+                }
+                let u = self.filt[self.idx(ss as usize, ll as usize)];
+                let earlier = dl < 0 || (dl == 0 && ds < 0);
+                if u > v || (earlier && u == v) {
+                    return false;
+                }
             }
         }
-        // Footprint pixels go to the nearest peak.
+        true
+    }
+
+    /// Footprint pixels of the component `g` per peak: each goes to the nearest peak.
+    fn footprints(&self, g: &[usize], peaks: &[(usize, usize)]) -> Vec<usize> {
         let mut npix = vec![0usize; peaks.len()];
         for &ri in g {
-            let run = runs[ri];
+            let run = self.runs[ri];
             for s in run.s0..run.s1 {
-                let j = nearest(&peaks, s, run.l);
+                let j = nearest(peaks, s, run.l);
                 npix[j] += 1;
             }
         }
+        npix
+    }
+}
+
+/// What turning a component into stars needs beyond its labels.
+struct Detector<'a> {
+    sub: &'a Image,
+    bg: &'a Background,
+    /// Deblending threshold per unit of the local noise σ (filtered).
+    deblend_scale: f32,
+    /// The PSF's neighbour ratio of the sharpness test.
+    ratio: f32,
+}
+
+impl Detector<'_> {
+    /// The stars of the component `g` onto `out`: deblended, each moved to its brightest raw
+    /// pixel and tested for sharpness.
+    fn component_stars(
+        &self,
+        labels: &Labels,
+        g: &[usize],
+        out: &mut Vec<Candidate>,
+        stats: &mut DetectStats,
+    ) {
+        let peaks = self.deblend(labels, &labels.local_maxima(g));
+        let npix = labels.footprints(g, &peaks);
+        let (w, h) = (self.sub.width(), self.sub.height());
         let first = out.len();
         let blended = peaks.len() > 1;
-        for (j, &(ps, pl)) in peaks.iter().enumerate() {
-            // The brightest raw pixel within one pixel of the filtered maximum.
-            let (mut bs, mut bl) = (ps, pl);
-            for ll in pl.saturating_sub(1)..(pl + 2).min(h) {
-                for ss in ps.saturating_sub(1)..(ps + 2).min(w) {
-                    if sub.pixels()[idx(ss, ll)] > sub.pixels()[idx(bs, bl)] {
-                        (bs, bl) = (ss, ll);
-                    }
-                }
-            }
-            let (z, below) = sharpness(sub.pixels(), w, h, bg.noise_at(bs, bl), ratio, bs, bl);
+        for (j, &peak) in peaks.iter().enumerate() {
+            let (bs, bl) = self.brightest_near(peak);
+            let noise = self.bg.noise_at(bs, bl);
+            let (z, below) = sharpness(self.sub.pixels(), w, h, noise, self.ratio, bs, bl);
             if below && z < REJECT_Z {
                 stats.too_sharp += 1;
                 continue;
@@ -454,17 +524,54 @@ pub fn detect(
                 neighbours: Vec::new(),
             });
         }
-        if out.len() - first > 1 {
-            let ids: Vec<usize> = (first..out.len()).collect();
-            for &i in &ids {
-                out[i].neighbours = ids.iter().copied().filter(|&j| j != i).collect();
-            }
-        } else if let Some(c) = out.get_mut(first) {
-            // Its twin was rejected as too sharp: what is left is one star.
-            c.blended = false;
-        }
+        link_neighbours(out, first);
     }
-    (out, stats)
+
+    /// The maxima (brightest first) that rise far enough above the saddle to every brighter
+    /// peak to be stars of their own; the brightest always is.
+    fn deblend(&self, labels: &Labels, maxima: &[(usize, usize)]) -> Vec<(usize, usize)> {
+        let mut peaks: Vec<(usize, usize)> = Vec::new();
+        for &m in maxima {
+            let vm = labels.filt[labels.idx(m.0, m.1)];
+            let need = self.deblend_scale * self.bg.noise_at(m.0, m.1);
+            let separate = peaks.iter().all(|&p| {
+                let saddle = line_min(&labels.filt, labels.w, m, p);
+                vm - saddle >= need
+            });
+            if peaks.is_empty() || separate {
+                peaks.push(m);
+            }
+        }
+        peaks
+    }
+
+    /// The brightest raw pixel within one pixel of the filtered maximum `(ps, pl)`.
+    fn brightest_near(&self, (ps, pl): (usize, usize)) -> (usize, usize) {
+        let (w, h) = (self.sub.width(), self.sub.height());
+        let px = self.sub.pixels();
+        let (mut bs, mut bl) = (ps, pl);
+        for ll in pl.saturating_sub(1)..(pl + 2).min(h) {
+            for ss in ps.saturating_sub(1)..(ps + 2).min(w) {
+                if px[ll * w + ss] > px[bl * w + bs] {
+                    (bs, bl) = (ss, ll);
+                }
+            }
+        }
+        (bs, bl)
+    }
+}
+
+/// Links the stars `out[first..]` split from one component to each other.
+fn link_neighbours(out: &mut [Candidate], first: usize) {
+    if out.len() - first > 1 {
+        let ids: Vec<usize> = (first..out.len()).collect();
+        for &i in &ids {
+            out[i].neighbours = ids.iter().copied().filter(|&j| j != i).collect();
+        }
+    } else if let Some(c) = out.get_mut(first) {
+        // Its twin was rejected as too sharp: what is left is one star.
+        c.blended = false;
+    }
 }
 
 /// What the detection path hands the centroiders: the background-subtracted image with

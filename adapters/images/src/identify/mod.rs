@@ -36,16 +36,19 @@ mod sky;
 mod solve;
 pub mod stars_input;
 
+use std::collections::HashSet;
 use std::str::FromStr;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use navcal_catalogs::Catalog;
 use navcal_io::camera_file::CameraFile;
 use navcal_models::frames::Attitude;
 use navcal_models::projection::field_radius;
-use navcal_models::{ModelError, Mounting};
+use navcal_models::{CameraModel, ModelError, Mounting};
 use rayon::prelude::*;
 
+use assign::Assignment;
 pub use assign::Pairing;
 pub use join::{join_inputs, join_inputs_named};
 use sky::Sky;
@@ -337,243 +340,371 @@ pub fn identify_with_progress(
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Identification, IdentifyError> {
     check_options(opts)?;
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    let model = camera.internal.as_ref();
-    let m = camera.mounting.matrix();
-    let ifov = 1.0 / model.focal_px();
-    let tol = opts.tolerance_px * ifov;
-    let field = field_radius(model);
-    let max_rot = opts.max_prior_error_deg.to_radians();
-    let params = SolveParams {
-        tol,
-        max_rotation: max_rot,
-        min_stars: opts.min_stars,
-        pattern_stars: opts.pattern_stars,
-    };
-    // The cone holds every star the true field can show when the prior is off by max_rot.
-    let radius = field + max_rot + 2.0 * tol;
-
+    let setup = Setup::new(camera, catalog, opts);
+    let done = AtomicUsize::new(0);
     let solved: Vec<Solved> = images
         .par_iter()
         .map(|img| {
-            let c = m * Attitude::new(img.q).matrix();
-            let used: Vec<usize> = (0..img.detections.len())
-                .filter(|&i| img.detections[i].snr >= opts.min_snr)
-                .collect();
-            let dirs: Vec<Vector3<f64>> = used
-                .iter()
-                .map(|&i| {
-                    let d = &img.detections[i];
-                    model.line_of_sight(d.s, d.l)
-                })
-                .collect();
-            let flux: Vec<f64> = used.iter().map(|&i| img.detections[i].flux).collect();
-            let own = if dirs.len() >= opts.min_stars {
-                let mut sky = Sky::new(catalog, &c, radius, opts.mag_limit, opts.epoch_jyear, tol);
-                let own = solve::solve_image(&mut sky, &dirs, &flux, &params);
-                let pairs = match &own {
-                    Ok(h) => h
-                        .matches
-                        .iter()
-                        .map(|&(d, k)| (dirs[d], sky.predicted[k]))
-                        .collect(),
-                    Err(_) => Vec::new(),
-                };
-                (own, pairs)
-            } else {
-                (
-                    Err(solve::Unsolved::TooFewDetections {
-                        detections: dirs.len(),
-                    }),
-                    Vec::new(),
-                )
-            };
-            let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            let solved = setup.solve_alone(img);
+            let n = done.fetch_add(1, Ordering::Relaxed) + 1;
             progress(n, images.len());
-            Solved {
+            solved
+        })
+        .collect();
+    let consensus = setup.consensus(&solved);
+    let mut results: Vec<ImageResult> = images
+        .par_iter()
+        .zip(solved.par_iter())
+        .enumerate()
+        .map(|(k, (img, sv))| setup.finish_image(&consensus, k, img, sv))
+        .collect::<Result<_, IdentifyError>>()?;
+    let (zero_point, rejected) = check_magnitudes(images, &mut results, opts.max_mag_diff);
+    Ok(Identification {
+        mode: opts.mode,
+        common: consensus.common,
+        zero_point,
+        rejected_by_magnitude: rejected,
+        images: results,
+    })
+}
+
+/// What every phase of an identification shares: the camera, the catalog, the options and
+/// the angles (rad) derived from them.
+struct Setup<'a> {
+    model: &'a dyn CameraModel,
+    catalog: &'a dyn Catalog,
+    opts: &'a IdentifyOptions,
+    /// Mounting matrix `M`.
+    m: Matrix3<f64>,
+    field: f64,
+    /// Match tolerance.
+    tol: f64,
+    params: SolveParams,
+    /// Radius of the cone an image is solved in on its own.
+    radius: f64,
+}
+
+/// What phase 2 found: the largest set of solved images that agree, and their rotation.
+struct Consensus {
+    inliers: HashSet<usize>,
+    images_agreeing: usize,
+    images_solved: usize,
+    common: Option<CommonCorrection>,
+}
+
+impl<'a> Setup<'a> {
+    fn new(camera: &'a CameraFile, catalog: &'a dyn Catalog, opts: &'a IdentifyOptions) -> Self {
+        let model = camera.internal.as_ref();
+        let ifov = 1.0 / model.focal_px();
+        let tol = opts.tolerance_px * ifov;
+        let field = field_radius(model);
+        let max_rotation = opts.max_prior_error_deg.to_radians();
+        Self {
+            model,
+            catalog,
+            opts,
+            m: camera.mounting.matrix(),
+            field,
+            tol,
+            params: SolveParams {
+                tol,
+                max_rotation,
+                min_stars: opts.min_stars,
+                pattern_stars: opts.pattern_stars,
+            },
+            // The cone holds every star the true field can show when the prior is off by
+            // the largest error searched.
+            radius: field + max_rotation + 2.0 * tol,
+        }
+    }
+
+    /// Phase 1: the image solved by pair-distance matching, trusting nothing of its prior
+    /// but the cone.
+    fn solve_alone(&self, img: &ImageInput) -> Solved {
+        let opts = self.opts;
+        let c = self.m * Attitude::new(img.q).matrix();
+        let used: Vec<usize> = (0..img.detections.len())
+            .filter(|&i| img.detections[i].snr >= opts.min_snr)
+            .collect();
+        let dirs: Vec<Vector3<f64>> = used
+            .iter()
+            .map(|&i| {
+                let d = &img.detections[i];
+                self.model.line_of_sight(d.s, d.l)
+            })
+            .collect();
+        if dirs.len() < opts.min_stars {
+            let detections = dirs.len();
+            return Solved {
                 used,
                 dirs,
                 c,
-                own: own.0,
-                pairs: own.1,
-            }
-        })
-        .collect();
+                own: Err(solve::Unsolved::TooFewDetections { detections }),
+                pairs: Vec::new(),
+            };
+        }
+        let flux: Vec<f64> = used.iter().map(|&i| img.detections[i].flux).collect();
+        let mut sky = Sky::new(
+            self.catalog,
+            &c,
+            self.radius,
+            opts.mag_limit,
+            opts.epoch_jyear,
+            self.tol,
+        );
+        let own = solve::solve_image(&mut sky, &dirs, &flux, &self.params);
+        let pairs = match &own {
+            Ok(h) => h
+                .matches
+                .iter()
+                .map(|&(d, k)| (dirs[d], sky.predicted[k]))
+                .collect(),
+            Err(_) => Vec::new(),
+        };
+        Solved {
+            used,
+            dirs,
+            c,
+            own,
+            pairs,
+        }
+    }
 
-    // Phase 2: the consensus of the per-image rotations.
-    let solved_idx: Vec<usize> = (0..solved.len())
-        .filter(|&k| solved[k].own.is_ok())
-        .collect();
-    let rotation_of = |k: usize| solved[k].own.as_ref().map(|h| h.rotation).ok();
-    // Two rotations agree when they move no star of the field by more than 2·tol: tilt
-    // (x, y) directly, roll about the boresight (z) times the field radius.
-    let agree = |a: &Matrix3<f64>, b: &Matrix3<f64>| {
+    /// Two rotations agree when they move no star of the field by more than twice the
+    /// tolerance: tilt (x, y) directly, roll about the boresight (z) times the field radius.
+    fn agree(&self, a: &Matrix3<f64>, b: &Matrix3<f64>) -> bool {
         let d = log_rotation(&(a * b.transpose()));
-        d.xy().norm() + d.z.abs() * field <= 2.0 * tol
-    };
-    let mut inliers: Vec<usize> = Vec::new();
-    if opts.mode != PriorMode::PerImage {
-        for &k in &solved_idx {
+        d.xy().norm() + d.z.abs() * self.field <= 2.0 * self.tol
+    }
+
+    /// Phase 2: the consensus of the per-image rotations, and one Wahba fit over all the
+    /// matches of the images that agree.
+    fn consensus(&self, solved: &[Solved]) -> Consensus {
+        let solved_idx: Vec<usize> = (0..solved.len())
+            .filter(|&k| solved[k].own.is_ok())
+            .collect();
+        let inliers = if self.opts.mode == PriorMode::PerImage {
+            Vec::new()
+        } else {
+            self.largest_agreeing_set(solved, &solved_idx)
+        };
+        let consensus = match self.opts.mode {
+            PriorMode::PerImage => false,
+            PriorMode::Common => !inliers.is_empty(),
+            PriorMode::Auto => inliers.len() >= 2 && 2 * inliers.len() >= solved_idx.len(),
+        };
+        let common = if consensus {
+            solve::wahba(
+                inliers
+                    .iter()
+                    .flat_map(|&k| solved[k].pairs.iter().copied()),
+            )
+            .map(|r| CommonCorrection {
+                rotation: r,
+                mounting: Mounting::from_matrix(&(r * self.m)),
+                images_agreeing: inliers.len(),
+                images_solved: solved_idx.len(),
+            })
+        } else {
+            None
+        };
+        Consensus {
+            images_agreeing: inliers.len(),
+            images_solved: solved_idx.len(),
+            inliers: inliers.into_iter().collect(),
+            common,
+        }
+    }
+
+    /// The largest set of the solved images `solved_idx` whose rotations all agree with one
+    /// of them (the first such set on a tie).
+    fn largest_agreeing_set(&self, solved: &[Solved], solved_idx: &[usize]) -> Vec<usize> {
+        let rotation_of = |k: usize| solved[k].own.as_ref().map(|h| h.rotation).ok();
+        let mut inliers: Vec<usize> = Vec::new();
+        for &k in solved_idx {
             let rk = rotation_of(k).unwrap();
             let set: Vec<usize> = solved_idx
                 .iter()
                 .copied()
-                .filter(|&j| agree(&rotation_of(j).unwrap(), &rk))
+                .filter(|&j| self.agree(&rotation_of(j).unwrap(), &rk))
                 .collect();
             if set.len() > inliers.len() {
                 inliers = set;
             }
         }
+        inliers
     }
-    let consensus = match opts.mode {
-        PriorMode::PerImage => false,
-        PriorMode::Common => !inliers.is_empty(),
-        PriorMode::Auto => inliers.len() >= 2 && 2 * inliers.len() >= solved_idx.len(),
-    };
-    let common = if consensus {
-        solve::wahba(
-            inliers
-                .iter()
-                .flat_map(|&k| solved[k].pairs.iter().copied()),
-        )
-        .map(|r| CommonCorrection {
-            rotation: r,
-            mounting: Mounting::from_matrix(&(r * m)),
-            images_agreeing: inliers.len(),
-            images_solved: solved_idx.len(),
-        })
-    } else {
-        None
-    };
-    let inlier_set: std::collections::HashSet<usize> = inliers.iter().copied().collect();
 
-    // Phase 3: every image's rotation, assignment in pixels.
-    let mut results: Vec<ImageResult> = images
-        .par_iter()
-        .zip(solved.par_iter())
-        .enumerate()
-        .map(|(k, (img, sv))| {
-            let no_common = || {
-                format!(
-                    "no common correction: {} of {} solved images agree",
-                    inliers.len(),
-                    solved_idx.len()
-                )
-            };
-            let own = sv.own.as_ref().ok().map(|h| h.rotation);
-            let choice: Result<(Matrix3<f64>, CorrectionSource), String> =
-                match (opts.mode, &common) {
-                    (PriorMode::PerImage, _) | (PriorMode::Auto, None) => match &sv.own {
-                        Ok(h) => Ok((h.rotation, CorrectionSource::PerImage)),
-                        Err(e) => Err(e.to_string()),
-                    },
-                    (PriorMode::Common, None) => Err(no_common()),
-                    (PriorMode::Common, Some(c)) => Ok((c.rotation, CorrectionSource::Common)),
-                    (PriorMode::Auto, Some(c)) => match own {
-                        Some(r) if !inlier_set.contains(&k) && !agree(&r, &c.rotation) => {
-                            Ok((r, CorrectionSource::PerImage))
-                        }
-                        _ => Ok((c.rotation, CorrectionSource::Common)),
-                    },
-                };
-            let mut result = ImageResult {
-                image: img.image,
-                file: img.file.clone(),
-                detections: img.detections.len(),
-                pairings: Vec::new(),
-                predicted_on_detector: 0,
-                correction: None,
-                status: ImageStatus::Unidentified(String::new()),
-            };
-            let (mut r, source) = match choice {
-                Ok(x) => x,
-                Err(reason) => {
-                    result.status = ImageStatus::Unidentified(reason);
-                    return Ok(result);
+    /// Which rotation image `k` is assigned under, or why it is not identified.
+    fn choose_rotation(
+        &self,
+        consensus: &Consensus,
+        k: usize,
+        sv: &Solved,
+    ) -> Result<(Matrix3<f64>, CorrectionSource), String> {
+        match (self.opts.mode, &consensus.common) {
+            (PriorMode::PerImage, _) | (PriorMode::Auto, None) => match &sv.own {
+                Ok(h) => Ok((h.rotation, CorrectionSource::PerImage)),
+                Err(e) => Err(e.to_string()),
+            },
+            (PriorMode::Common, None) => Err(format!(
+                "no common correction: {} of {} solved images agree",
+                consensus.images_agreeing, consensus.images_solved
+            )),
+            (PriorMode::Common, Some(c)) => Ok((c.rotation, CorrectionSource::Common)),
+            (PriorMode::Auto, Some(c)) => match sv.own.as_ref().ok().map(|h| h.rotation) {
+                Some(r) if !consensus.inliers.contains(&k) && !self.agree(&r, &c.rotation) => {
+                    Ok((r, CorrectionSource::PerImage))
                 }
-            };
-            if sv.used.is_empty() {
-                result.status = ImageStatus::Unidentified("no detections".into());
+                _ => Ok((c.rotation, CorrectionSource::Common)),
+            },
+        }
+    }
+
+    /// Phase 3 for image `k`: its rotation, its assignment in pixels and its correction.
+    fn finish_image(
+        &self,
+        consensus: &Consensus,
+        k: usize,
+        img: &ImageInput,
+        sv: &Solved,
+    ) -> Result<ImageResult, IdentifyError> {
+        let choice = self.choose_rotation(consensus, k, sv);
+        let mut result = ImageResult {
+            image: img.image,
+            file: img.file.clone(),
+            detections: img.detections.len(),
+            pairings: Vec::new(),
+            predicted_on_detector: 0,
+            correction: None,
+            status: ImageStatus::Unidentified(String::new()),
+        };
+        let (r, source) = match choice {
+            Ok(x) => x,
+            Err(reason) => {
+                result.status = ImageStatus::Unidentified(reason);
                 return Ok(result);
             }
-            let used: Vec<Detection> = sv.used.iter().map(|&i| img.detections[i]).collect();
-            // The common rotation leaves each image its own attitude error (arcseconds) on
-            // top of the camera model's, so it is assigned within twice the tolerance; a
-            // per-image rotation absorbs it. Either is then refitted to the image's matches,
-            // when there are two or more (the common one in tilt only), and assigned again.
-            let assign_tol = match source {
-                CorrectionSource::Common => 2.0 * opts.tolerance_px,
-                CorrectionSource::PerImage => opts.tolerance_px,
-            };
-            let mut assignment = None;
-            for round in 0..2 {
-                let c = r * sv.c;
-                let boresight = c.transpose() * Vector3::z();
-                let stars = catalog.cone(
-                    &boresight,
-                    field + 4.0 * tol,
-                    opts.mag_limit,
-                    opts.epoch_jyear,
-                );
-                let a = assign::assign(model, &c, &stars, &used, field + 2.0 * tol, assign_tol)
-                    .map_err(|(star_id, source)| IdentifyError::Projection {
-                        image: img.image,
-                        star_id,
-                        source,
-                    })?;
-                if round == 0 && a.pairings.len() >= 2 {
-                    if let Some(r2) = solve::wahba(
-                        a.pairings
-                            .iter()
-                            .map(|p| (sv.dirs[p.detection], sv.c * p.star.direction)),
-                    ) {
-                        r = match source {
-                            CorrectionSource::PerImage => r2,
-                            // What is left after the common rotation is the image's attitude
-                            // error, arcseconds; its roll about the boresight moves no star
-                            // measurably, and a few stars fix it poorly, so only the tilt is
-                            // taken.
-                            CorrectionSource::Common => {
-                                let mut d = log_rotation(&(r2 * r.transpose()));
-                                d.z = 0.0;
-                                Rotation3::new(d).into_inner() * r
-                            }
-                        };
-                        continue;
-                    }
-                }
-                assignment = Some(a);
-                break;
-            }
-            let a = assignment.expect("the last round always assigns");
-            result.pairings = a
-                .pairings
-                .into_iter()
-                .map(|p| Pairing {
-                    detection: sv.used[p.detection],
-                    ..p
-                })
-                .collect();
-            result.predicted_on_detector = a.predicted_on_detector;
-            result.correction = Some(m.transpose() * log_rotation(&r));
-            result.status = if result.pairings.is_empty() {
-                ImageStatus::Unidentified(
-                    "no detection within the tolerance of a predicted star".into(),
-                )
-            } else {
-                ImageStatus::Identified(source)
-            };
-            Ok(result)
-        })
-        .collect::<Result<_, IdentifyError>>()?;
+        };
+        if sv.used.is_empty() {
+            result.status = ImageStatus::Unidentified("no detections".into());
+            return Ok(result);
+        }
+        let (a, r) = self.assign_refined(img, sv, r, source)?;
+        result.pairings = a
+            .pairings
+            .into_iter()
+            .map(|p| Pairing {
+                detection: sv.used[p.detection],
+                ..p
+            })
+            .collect();
+        result.predicted_on_detector = a.predicted_on_detector;
+        result.correction = Some(self.m.transpose() * log_rotation(&r));
+        result.status = if result.pairings.is_empty() {
+            ImageStatus::Unidentified(
+                "no detection within the tolerance of a predicted star".into(),
+            )
+        } else {
+            ImageStatus::Identified(source)
+        };
+        Ok(result)
+    }
 
-    // Magnitude consistency over the batch.
+    /// The image's assignment under `r`, refitted and assigned again when it pairs two or
+    /// more stars; with the rotation of the final assignment.
+    ///
+    /// The common rotation leaves each image its own attitude error (arcseconds) on top of
+    /// the camera model's, so it is assigned within twice the tolerance; a per-image
+    /// rotation absorbs it.
+    fn assign_refined(
+        &self,
+        img: &ImageInput,
+        sv: &Solved,
+        mut r: Matrix3<f64>,
+        source: CorrectionSource,
+    ) -> Result<(Assignment, Matrix3<f64>), IdentifyError> {
+        let used: Vec<Detection> = sv.used.iter().map(|&i| img.detections[i]).collect();
+        let assign_tol = match source {
+            CorrectionSource::Common => 2.0 * self.opts.tolerance_px,
+            CorrectionSource::PerImage => self.opts.tolerance_px,
+        };
+        let a = self.assign_under(img.image, &(r * sv.c), &used, assign_tol)?;
+        if a.pairings.len() < 2 {
+            return Ok((a, r));
+        }
+        let Some(r2) = solve::wahba(
+            a.pairings
+                .iter()
+                .map(|p| (sv.dirs[p.detection], sv.c * p.star.direction)),
+        ) else {
+            return Ok((a, r));
+        };
+        r = refit(r, r2, source);
+        let a = self.assign_under(img.image, &(r * sv.c), &used, assign_tol)?;
+        Ok((a, r))
+    }
+
+    /// Mutual nearest neighbours in pixels between `used` and the catalog stars predicted
+    /// with the inertial → camera matrix `c`.
+    fn assign_under(
+        &self,
+        image: u64,
+        c: &Matrix3<f64>,
+        used: &[Detection],
+        assign_tol: f64,
+    ) -> Result<Assignment, IdentifyError> {
+        let boresight = c.transpose() * Vector3::z();
+        let stars = self.catalog.cone(
+            &boresight,
+            self.field + 4.0 * self.tol,
+            self.opts.mag_limit,
+            self.opts.epoch_jyear,
+        );
+        assign::assign(
+            self.model,
+            c,
+            &stars,
+            used,
+            self.field + 2.0 * self.tol,
+            assign_tol,
+        )
+        .map_err(|(star_id, source)| IdentifyError::Projection {
+            image,
+            star_id,
+            source,
+        })
+    }
+}
+
+/// The rotation `r` of an image refitted to its matches, `r2`.
+fn refit(r: Matrix3<f64>, r2: Matrix3<f64>, source: CorrectionSource) -> Matrix3<f64> {
+    match source {
+        CorrectionSource::PerImage => r2,
+        // What is left after the common rotation is the image's attitude error, arcseconds;
+        // its roll about the boresight moves no star measurably, and a few stars fix it
+        // poorly, so only the tilt is taken.
+        CorrectionSource::Common => {
+            let mut d = log_rotation(&(r2 * r.transpose()));
+            d.z = 0.0;
+            Rotation3::new(d).into_inner() * r
+        }
+    }
+}
+
+/// Magnitude consistency over the batch: drops every pairing more than `max_mag_diff` from
+/// the batch zero point; returns the zero point and how many pairings were dropped.
+fn check_magnitudes(
+    images: &[ImageInput],
+    results: &mut [ImageResult],
+    max_mag_diff: f64,
+) -> (Option<f64>, usize) {
     let offset = |img: &ImageInput, p: &Pairing| {
         assign::instrumental_mag(img.detections[p.detection].flux).map(|m| p.star.mag - m)
     };
     let mut offsets: Vec<f64> = images
         .iter()
-        .zip(&results)
+        .zip(results.iter())
         .flat_map(|(img, r)| r.pairings.iter().filter_map(move |p| offset(img, p)))
         .collect();
     let zero_point = assign::zero_point(&mut offsets);
@@ -582,23 +713,16 @@ pub fn identify_with_progress(
         for (img, r) in images.iter().zip(results.iter_mut()) {
             let before = r.pairings.len();
             r.pairings
-                .retain(|p| offset(img, p).is_none_or(|o| (o - zp).abs() <= opts.max_mag_diff));
+                .retain(|p| offset(img, p).is_none_or(|o| (o - zp).abs() <= max_mag_diff));
             rejected += before - r.pairings.len();
             if before > 0 && r.pairings.is_empty() {
                 r.status = ImageStatus::Unidentified(format!(
-                    "every match is more than {} mag from the batch zero point",
-                    opts.max_mag_diff
+                    "every match is more than {max_mag_diff} mag from the batch zero point"
                 ));
             }
         }
     }
-    Ok(Identification {
-        mode: opts.mode,
-        common,
-        zero_point,
-        rejected_by_magnitude: rejected,
-        images: results,
-    })
+    (zero_point, rejected)
 }
 
 fn check_options(o: &IdentifyOptions) -> Result<(), IdentifyError> {
