@@ -94,95 +94,10 @@ pub fn read_gaia_bytes(
         path: path.to_path_buf(),
         message,
     };
-    if bytes.len() < HEADER_BYTES {
-        return Err(format(format!(
-            "{} bytes is shorter than the 16-byte GDR3 header",
-            bytes.len()
-        )));
-    }
-    if &bytes[0..4] != GAIA_MAGIC {
-        return Err(format(format!(
-            "not a GDR3 file: magic is {:?}, expected \"GDR3\"",
-            String::from_utf8_lossy(&bytes[0..4])
-        )));
-    }
-    let version = u32::from_le_bytes(bytes[4..8].try_into().expect("4 bytes"));
-    if version != 1 {
-        return Err(format(format!(
-            "GDR3 version {version} is not supported (only version 1)"
-        )));
-    }
-    let count = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes"));
-    let body = (bytes.len() - HEADER_BYTES) as u64;
-    if count.checked_mul(RECORD_BYTES as u64) != Some(body) {
-        let whole = body / RECORD_BYTES as u64;
-        return Err(format(format!(
-            "header says {count} stars ({} bytes of records) but the file holds {body} bytes \
-             after the header ({whole} whole records{})",
-            count.saturating_mul(RECORD_BYTES as u64),
-            if !body.is_multiple_of(RECORD_BYTES as u64) {
-                format!(
-                    ", a partial record at byte offset {}",
-                    HEADER_BYTES as u64 + whole * RECORD_BYTES as u64
-                )
-            } else {
-                String::new()
-            }
-        )));
-    }
+    let count = check_header(bytes).map_err(format)?;
     let mut records = Vec::with_capacity(count as usize);
     for (k, rec) in bytes[HEADER_BYTES..].chunks_exact(RECORD_BYTES).enumerate() {
-        let base = (HEADER_BYTES + k * RECORD_BYTES) as u64;
-        let err = |field: &'static str, at: u64, message: String| CatalogError::Binary {
-            path: path.to_path_buf(),
-            record: k as u64,
-            offset: base + at,
-            field,
-            message,
-        };
-        let f64_at = |at: usize| f64::from_le_bytes(rec[at..at + 8].try_into().expect("8"));
-        let f32_at = |at: usize| f32::from_le_bytes(rec[at..at + 4].try_into().expect("4"));
-        let source_id = i64::from_le_bytes(rec[0..8].try_into().expect("8"));
-        let (ra, dec) = (f64_at(8), f64_at(16));
-        let (mag, pmra, pmdec) = (f32_at(24), f32_at(28), f32_at(32));
-        if source_id == 0 || source_id == i64::MIN {
-            return Err(err(
-                "source_id",
-                0,
-                format!("{source_id} is not a source id"),
-            ));
-        }
-        if !(ra.is_finite() && (0.0..=360.0).contains(&ra)) {
-            return Err(err(
-                "ra",
-                8,
-                format!("{ra} is not a right ascension in [0, 360] deg"),
-            ));
-        }
-        if !(dec.is_finite() && (-90.0..=90.0).contains(&dec)) {
-            return Err(err(
-                "dec",
-                16,
-                format!("{dec} is not a declination in [-90, 90] deg"),
-            ));
-        }
-        if !mag.is_finite() {
-            return Err(err("mag", 24, format!("{mag} is not a magnitude")));
-        }
-        if !pmra.is_finite() {
-            return Err(err("pmra", 28, format!("{pmra} is not a proper motion")));
-        }
-        if !pmdec.is_finite() {
-            return Err(err("pmdec", 32, format!("{pmdec} is not a proper motion")));
-        }
-        records.push(CatalogRecord {
-            id: source_id.unsigned_abs(),
-            ra: ra.to_radians(),
-            dec: dec.to_radians(),
-            mag: mag as f64,
-            pm_ra_cosdec_mas_yr: pmra as f64,
-            pm_dec_mas_yr: pmdec as f64,
-        });
+        records.push(decode_record(rec, k, path)?);
     }
     let ignore = match proper_motion {
         GaiaProperMotion::Use => false,
@@ -206,6 +121,102 @@ pub fn read_gaia_bytes(
         ));
     }
     Ok(cat)
+}
+
+/// The star count of a GDR3 file's header, after its magic, version and size are checked.
+fn check_header(bytes: &[u8]) -> Result<u64, String> {
+    if bytes.len() < HEADER_BYTES {
+        return Err(format!(
+            "{} bytes is shorter than the 16-byte GDR3 header",
+            bytes.len()
+        ));
+    }
+    if &bytes[0..4] != GAIA_MAGIC {
+        return Err(format!(
+            "not a GDR3 file: magic is {:?}, expected \"GDR3\"",
+            String::from_utf8_lossy(&bytes[0..4])
+        ));
+    }
+    let version = u32::from_le_bytes(bytes[4..8].try_into().expect("4 bytes"));
+    if version != 1 {
+        return Err(format!(
+            "GDR3 version {version} is not supported (only version 1)"
+        ));
+    }
+    let count = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes"));
+    let body = (bytes.len() - HEADER_BYTES) as u64;
+    if count.checked_mul(RECORD_BYTES as u64) != Some(body) {
+        let whole = body / RECORD_BYTES as u64;
+        return Err(format!(
+            "header says {count} stars ({} bytes of records) but the file holds {body} bytes \
+             after the header ({whole} whole records{})",
+            count.saturating_mul(RECORD_BYTES as u64),
+            if !body.is_multiple_of(RECORD_BYTES as u64) {
+                format!(
+                    ", a partial record at byte offset {}",
+                    HEADER_BYTES as u64 + whole * RECORD_BYTES as u64
+                )
+            } else {
+                String::new()
+            }
+        ));
+    }
+    Ok(count)
+}
+
+/// Record `k` of a GDR3 file, `rec` its bytes, checked field by field.
+fn decode_record(rec: &[u8], k: usize, path: &Path) -> Result<CatalogRecord, CatalogError> {
+    let base = (HEADER_BYTES + k * RECORD_BYTES) as u64;
+    let err = |field: &'static str, at: u64, message: String| CatalogError::Binary {
+        path: path.to_path_buf(),
+        record: k as u64,
+        offset: base + at,
+        field,
+        message,
+    };
+    let f64_at = |at: usize| f64::from_le_bytes(rec[at..at + 8].try_into().expect("8"));
+    let f32_at = |at: usize| f32::from_le_bytes(rec[at..at + 4].try_into().expect("4"));
+    let source_id = i64::from_le_bytes(rec[0..8].try_into().expect("8"));
+    let (ra, dec) = (f64_at(8), f64_at(16));
+    let (mag, pmra, pmdec) = (f32_at(24), f32_at(28), f32_at(32));
+    if source_id == 0 || source_id == i64::MIN {
+        return Err(err(
+            "source_id",
+            0,
+            format!("{source_id} is not a source id"),
+        ));
+    }
+    if !(ra.is_finite() && (0.0..=360.0).contains(&ra)) {
+        return Err(err(
+            "ra",
+            8,
+            format!("{ra} is not a right ascension in [0, 360] deg"),
+        ));
+    }
+    if !(dec.is_finite() && (-90.0..=90.0).contains(&dec)) {
+        return Err(err(
+            "dec",
+            16,
+            format!("{dec} is not a declination in [-90, 90] deg"),
+        ));
+    }
+    if !mag.is_finite() {
+        return Err(err("mag", 24, format!("{mag} is not a magnitude")));
+    }
+    if !pmra.is_finite() {
+        return Err(err("pmra", 28, format!("{pmra} is not a proper motion")));
+    }
+    if !pmdec.is_finite() {
+        return Err(err("pmdec", 32, format!("{pmdec} is not a proper motion")));
+    }
+    Ok(CatalogRecord {
+        id: source_id.unsigned_abs(),
+        ra: ra.to_radians(),
+        dec: dec.to_radians(),
+        mag: mag as f64,
+        pm_ra_cosdec_mas_yr: pmra as f64,
+        pm_dec_mas_yr: pmdec as f64,
+    })
 }
 
 /// Encodes stars in the `GDR3` layout (the inverse of `read_gaia_bytes`), for tests and for

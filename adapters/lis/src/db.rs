@@ -390,96 +390,12 @@ impl Database {
             message,
         };
         let b = backing.bytes();
-        if b.len() < 8 || b[..8] != MAGIC {
-            return Err(bad(
-                "it does not start with the magic \"NAVCLIS\" (not a database built by `navcal lis-db build`)"
-                    .into(),
-            ));
-        }
-        if b.len() < FIXED_HEADER + 8 {
-            return Err(bad(format!(
-                "truncated: {} bytes, shorter than the header",
-                b.len()
-            )));
-        }
-        let version = u32_at(b, 8);
-        if version != FORMAT_VERSION {
-            return Err(bad(format!(
-                "format version {version}, this navcal reads version {FORMAT_VERSION}: rebuild it with `navcal lis-db build`"
-            )));
-        }
-        let hsize = u32_at(b, 12) as usize;
-        let name_len = u32_at(b, 136) as usize;
-        if hsize != header_size_len(name_len) || hsize > b.len() {
-            return Err(bad(format!("header size {hsize} does not fit the file")));
-        }
-        let star_count = u64_at(b, 88);
-        let band_count = u32_at(b, 96);
-        let cell_count = u64_at(b, 104);
-        let slot_count = u64_at(b, 112);
-        let header = DbHeader {
-            version,
-            fov_min_deg: f64_at(b, 16),
-            fov_max_deg: f64_at(b, 24),
-            mag_limit: f64_at(b, 32),
-            epoch_jyear: f64_at(b, 40),
-            region: {
-                let r = f64_at(b, 64);
-                (r < 180.0).then(|| Region {
-                    ra_deg: f64_at(b, 48),
-                    dec_deg: f64_at(b, 56),
-                    radius_deg: r,
-                })
-            },
-            cell_deg: f64_at(b, 72),
-            pattern_bins: u32_at(b, 80),
-            scales: u32_at(b, 84),
-            star_count,
-            band_count,
-            cell_count,
-            slot_count,
-            pattern_count: u64_at(b, 120),
-            catalog_star_count: u64_at(b, 128),
-            catalog_name: String::from_utf8_lossy(&b[FIXED_HEADER..FIXED_HEADER + name_len])
-                .into_owned(),
-        };
-        let Some(Sections {
-            stars_at,
-            bands_at,
-            cells_at,
-            slots_at,
-            end,
-        }) = Sections::of(hsize, star_count, band_count, cell_count, slot_count)
-            .filter(|s| s.end.checked_add(8) == Some(b.len()))
-        else {
-            return Err(bad(format!(
-                "truncated or padded: the header's section sizes ({star_count} stars, \
-                 {band_count} bands, {cell_count} cells, {slot_count} slots) do not fit the \
-                 file's {} bytes",
-                b.len()
-            )));
-        };
-        let stored = u64_at(b, end);
-        if checksum(&b[..end]) != stored {
-            return Err(bad(
-                "checksum mismatch: the file is corrupt (rebuild it with `navcal lis-db build`)"
-                    .into(),
-            ));
-        }
-        // The ranges `build_database` makes: a cell size outside them would make the cell
-        // layout below as large as the header asks (billions of bands).
-        let ok_params = header.fov_min_deg > 0.0
-            && header.fov_min_deg <= header.fov_max_deg
-            && header.fov_max_deg <= 60.0
-            && (MIN_CELL_DEG..=MAX_CELL_DEG).contains(&header.cell_deg)
-            && (2..=255).contains(&header.pattern_bins)
-            && slot_count > 0;
-        if !ok_params {
-            return Err(bad("invalid build parameters in the header".into()));
-        }
+        let (header, hsize) = read_header(b).map_err(bad)?;
+        let sections = locate_sections(b, hsize, &header).map_err(bad)?;
+        check_build_params(&header).map_err(bad)?;
         let layout = CellLayout::new(header.cell_deg);
-        if layout.band_count != band_count
-            || layout.bins.iter().map(|&n| u64::from(n)).sum::<u64>() != cell_count
+        if layout.band_count != header.band_count
+            || layout.bins.iter().map(|&n| u64::from(n)).sum::<u64>() != header.cell_count
         {
             return Err(bad("the cell layout does not match the header".into()));
         }
@@ -488,40 +404,47 @@ impl Database {
             path,
             header,
             layout,
-            stars_at,
-            bands_at,
-            cells_at,
-            slots_at,
+            stars_at: sections.stars_at,
+            bands_at: sections.bands_at,
+            cells_at: sections.cells_at,
+            slots_at: sections.slots_at,
         };
-        // The band table indexes the cell table, the cell table the star table, the slots
-        // the star table: check them once so that no look-up can go out.
+        db.check_indexes().map_err(bad)?;
+        Ok(db)
+    }
+
+    /// The band table indexes the cell table, the cell table the star table, the slots the
+    /// star table: checked once so that no look-up can go out.
+    fn check_indexes(&self) -> Result<(), String> {
+        let h = &self.header;
+        let (star_count, cell_count) = (h.star_count, h.cell_count);
         let mut first = 0u64;
-        for (band, &bins) in db.layout.bins.iter().enumerate() {
-            if u64::from(db.band_start(band as u32)) != first {
-                return Err(bad("the band index does not match the cell layout".into()));
+        for (band, &bins) in self.layout.bins.iter().enumerate() {
+            if u64::from(self.band_start(band as u32)) != first {
+                return Err("the band index does not match the cell layout".into());
             }
             first += u64::from(bins);
         }
-        if u64::from(db.band_start(band_count)) != cell_count {
-            return Err(bad("the band index does not match the cell layout".into()));
+        if u64::from(self.band_start(h.band_count)) != cell_count {
+            return Err("the band index does not match the cell layout".into());
         }
         let mut prev = 0;
         for k in 0..=cell_count as usize {
-            let s = db.cell_start(k);
+            let s = self.cell_start(k);
             if s < prev || u64::from(s) > star_count {
-                return Err(bad("the cell index is out of order".into()));
+                return Err("the cell index is out of order".into());
             }
             prev = s;
         }
-        for k in 0..slot_count {
-            let slot = db.slot(k);
+        for k in 0..h.slot_count {
+            let slot = self.slot(k);
             if slot.stars[0] != EMPTY && slot.stars.iter().any(|&i| u64::from(i) >= star_count) {
-                return Err(bad(format!(
+                return Err(format!(
                     "pattern slot {k} names a star beyond the {star_count} of the star table"
-                )));
+                ));
             }
         }
-        Ok(db)
+        Ok(())
     }
 
     fn bytes_slice(&self) -> &[u8] {
@@ -577,6 +500,101 @@ impl Database {
 
     pub(crate) fn slot_count(&self) -> u64 {
         self.header.slot_count
+    }
+}
+
+/// The header of the file `b` and its size in bytes, after the magic, the version and the
+/// header's own size are checked.
+fn read_header(b: &[u8]) -> Result<(DbHeader, usize), String> {
+    if b.len() < 8 || b[..8] != MAGIC {
+        return Err(
+            "it does not start with the magic \"NAVCLIS\" (not a database built by `navcal lis-db build`)"
+                .into(),
+        );
+    }
+    if b.len() < FIXED_HEADER + 8 {
+        return Err(format!(
+            "truncated: {} bytes, shorter than the header",
+            b.len()
+        ));
+    }
+    let version = u32_at(b, 8);
+    if version != FORMAT_VERSION {
+        return Err(format!(
+            "format version {version}, this navcal reads version {FORMAT_VERSION}: rebuild it with `navcal lis-db build`"
+        ));
+    }
+    let hsize = u32_at(b, 12) as usize;
+    let name_len = u32_at(b, 136) as usize;
+    if hsize != header_size_len(name_len) || hsize > b.len() {
+        return Err(format!("header size {hsize} does not fit the file"));
+    }
+    let header = DbHeader {
+        version,
+        fov_min_deg: f64_at(b, 16),
+        fov_max_deg: f64_at(b, 24),
+        mag_limit: f64_at(b, 32),
+        epoch_jyear: f64_at(b, 40),
+        region: {
+            let r = f64_at(b, 64);
+            (r < 180.0).then(|| Region {
+                ra_deg: f64_at(b, 48),
+                dec_deg: f64_at(b, 56),
+                radius_deg: r,
+            })
+        },
+        cell_deg: f64_at(b, 72),
+        pattern_bins: u32_at(b, 80),
+        scales: u32_at(b, 84),
+        star_count: u64_at(b, 88),
+        band_count: u32_at(b, 96),
+        cell_count: u64_at(b, 104),
+        slot_count: u64_at(b, 112),
+        pattern_count: u64_at(b, 120),
+        catalog_star_count: u64_at(b, 128),
+        catalog_name: String::from_utf8_lossy(&b[FIXED_HEADER..FIXED_HEADER + name_len])
+            .into_owned(),
+    };
+    Ok((header, hsize))
+}
+
+/// Where the sections of the file `b` start, when the header's counts fit its size exactly
+/// and its checksum holds.
+fn locate_sections(b: &[u8], hsize: usize, h: &DbHeader) -> Result<Sections, String> {
+    let (star_count, band_count, cell_count, slot_count) =
+        (h.star_count, h.band_count, h.cell_count, h.slot_count);
+    let Some(sections) = Sections::of(hsize, star_count, band_count, cell_count, slot_count)
+        .filter(|s| s.end.checked_add(8) == Some(b.len()))
+    else {
+        return Err(format!(
+            "truncated or padded: the header's section sizes ({star_count} stars, \
+             {band_count} bands, {cell_count} cells, {slot_count} slots) do not fit the \
+             file's {} bytes",
+            b.len()
+        ));
+    };
+    let stored = u64_at(b, sections.end);
+    if checksum(&b[..sections.end]) != stored {
+        return Err(
+            "checksum mismatch: the file is corrupt (rebuild it with `navcal lis-db build`)".into(),
+        );
+    }
+    Ok(sections)
+}
+
+/// Refuses build parameters outside the ranges `build_database` makes: a cell size outside
+/// them would make the cell layout as large as the header asks (billions of bands).
+fn check_build_params(header: &DbHeader) -> Result<(), String> {
+    let ok_params = header.fov_min_deg > 0.0
+        && header.fov_min_deg <= header.fov_max_deg
+        && header.fov_max_deg <= 60.0
+        && (MIN_CELL_DEG..=MAX_CELL_DEG).contains(&header.cell_deg)
+        && (2..=255).contains(&header.pattern_bins)
+        && header.slot_count > 0;
+    if ok_params {
+        Ok(())
+    } else {
+        Err("invalid build parameters in the header".into())
     }
 }
 

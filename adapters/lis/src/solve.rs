@@ -278,122 +278,42 @@ pub fn solve(db: &Database, dirs: &[Vector3<f64>], field: &Field, p: &SolveParam
         .map(|&i| Vector2::new(dirs[i].x / dirs[i].z, dirs[i].y / dirs[i].z))
         .collect();
     let nv = plane_all.len().min(p.verify_stars.max(4));
-    let plane = &plane_all[..nv];
     let top = plane_all.len().min(p.pattern_stars.max(4));
-    let bins = db.header().pattern_bins;
-    let slots = db.slot_count();
-    let star_count = db.header().star_count;
-    let tol = p.ratio_tolerance;
-    let (fmin, fmax) = (p.fov_min_deg.to_radians(), p.fov_max_deg.to_radians());
+    let solver = Solver {
+        db,
+        field,
+        p,
+        plane_all: &plane_all,
+        plane: &plane_all[..nv],
+    };
     let mut best_probability: f64 = 1.0;
     let mut candidates: Vec<u64> = Vec::new();
-
-    'search: for last in 3..top {
-        for a in 0..last {
-            for b in a + 1..last {
-                for c in b + 1..last {
-                    let idx = [a, b, c, last];
-                    let nominal = idx.map(|i| scaled(&plane_all[i], 1.0));
-                    let sh = pattern::shape([&nominal[0], &nominal[1], &nominal[2], &nominal[3]]);
-                    if sh.largest < 8.0 * p.match_radius {
-                        continue;
-                    }
-                    out.patterns_tried += 1;
-                    // Every slot of every key the ratio intervals touch.
-                    let lo = sh.ratios.map(|r| pattern::bin(r - tol, bins));
-                    let hi = sh.ratios.map(|r| pattern::bin(r + tol, bins));
-                    candidates.clear();
-                    let mut key = lo;
-                    loop {
-                        let mut s = pattern::slot_of(&key, bins, slots);
-                        loop {
-                            let slot = db.slot(s);
-                            if slot.stars[0] == crate::db::EMPTY {
-                                break;
-                            }
-                            let near = (0..5)
-                                .all(|j| (unfine(slot.ratios[j]) - sh.ratios[j]).abs() <= tol);
-                            if near && !candidates.contains(&s) {
-                                candidates.push(s);
-                            }
-                            s = (s + 1) % slots;
-                        }
-                        // Next key of the box lo..=hi.
-                        let mut j = 0;
-                        while j < 5 {
-                            if key[j] < hi[j] {
-                                key[j] += 1;
-                                break;
-                            }
-                            key[j] = lo[j];
-                            j += 1;
-                        }
-                        if j == 5 {
-                            break;
-                        }
-                    }
-                    for &s in &candidates {
-                        let slot = db.slot(s);
-                        if slot.stars.iter().any(|&i| u64::from(i) >= star_count) {
-                            continue;
-                        }
-                        let cat = slot.stars.map(|i| db.star(i));
-                        let img = sh.order.map(|o| idx[o]);
-                        // Scale from the largest edge.
-                        let (mut ci, mut cj, mut ce) = (0, 1, 0.0);
-                        for (x, y) in pattern::EDGES {
-                            let e = angular_separation(&cat[x], &cat[y]);
-                            if e > ce {
-                                (ci, cj, ce) = (x, y, e);
-                            }
-                        }
-                        let (pi, pj) = (&plane_all[img[ci]], &plane_all[img[cj]]);
-                        let mut k = ce / angular_separation(&scaled(pi, 1.0), &scaled(pj, 1.0));
-                        for _ in 0..3 {
-                            k *= ce / angular_separation(&scaled(pi, k), &scaled(pj, k));
-                        }
-                        let fov = field.fov_x(k);
-                        if !(k.is_finite() && fov >= fmin && fov <= fmax) {
-                            continue;
-                        }
-                        let allowed = (2.0 * p.match_radius * k).max(tol * ce);
-                        let fit = |order: &[usize; 4]| {
-                            let b: [Vector3<f64>; 4] =
-                                std::array::from_fn(|j| scaled(&plane_all[img[order[j]]], k));
-                            let r = wahba((0..4).map(|j| (b[j], cat[j])))?;
-                            let worst = (0..4)
-                                .map(|j| angular_separation(&b[j], &(r * cat[j])))
-                                .fold(0.0, f64::max);
-                            Some((r, worst))
-                        };
-                        let mut r = fit(&[0, 1, 2, 3]).filter(|x| x.1 <= allowed).map(|x| x.0);
-                        if r.is_none() && sh.order_margin < 2.0 * tol * sh.largest {
-                            r = ORDERS
-                                .iter()
-                                .filter_map(fit)
-                                .filter(|x| x.1 <= allowed)
-                                .min_by(|x, y| x.1.total_cmp(&y.1))
-                                .map(|x| x.0);
-                        }
-                        let Some(r) = r else { continue };
-                        out.hypotheses += 1;
-                        let v = verify(db, plane, field, &r, k, p.match_radius);
-                        let prob = (chance(&v, field, nv, p.match_radius) * out.hypotheses as f64)
-                            .min(1.0);
-                        best_probability = best_probability.min(prob);
-                        if prob <= p.false_match_threshold {
-                            let mut sol = refine(db, plane, field, r, k, v, p, out.hypotheses);
-                            for m in &mut sol.matches {
-                                m.0 = usable[m.0];
-                            }
-                            out.result = Ok(sol);
-                            break 'search;
-                        }
-                        if out.hypotheses >= p.max_hypotheses {
-                            break 'search;
-                        }
-                    }
+    'search: for idx in brightest_sets_first(top) {
+        let nominal = idx.map(|i| scaled(&plane_all[i], 1.0));
+        let sh = pattern::shape([&nominal[0], &nominal[1], &nominal[2], &nominal[3]]);
+        if sh.largest < 8.0 * p.match_radius {
+            continue;
+        }
+        out.patterns_tried += 1;
+        solver.lookup(&sh, &mut candidates);
+        for &s in &candidates {
+            let Some((r, k)) = solver.hypothesis(s, idx, &sh) else {
+                continue;
+            };
+            out.hypotheses += 1;
+            let v = verify(db, solver.plane, field, &r, k, p.match_radius);
+            let prob = (chance(&v, field, nv, p.match_radius) * out.hypotheses as f64).min(1.0);
+            best_probability = best_probability.min(prob);
+            if prob <= p.false_match_threshold {
+                let mut sol = solver.refine(r, k, v, out.hypotheses);
+                for m in &mut sol.matches {
+                    m.0 = usable[m.0];
                 }
+                out.result = Ok(sol);
+                break 'search;
+            }
+            if out.hypotheses >= p.max_hypotheses {
+                break 'search;
             }
         }
     }
@@ -404,58 +324,184 @@ pub fn solve(db: &Database, dirs: &[Vector3<f64>], field: &Field, p: &SolveParam
     out
 }
 
-#[allow(clippy::too_many_arguments)]
-fn refine(
-    db: &Database,
-    plane: &[Vector2<f64>],
-    field: &Field,
-    mut r: Matrix3<f64>,
-    mut k: f64,
-    mut v: Verified,
-    p: &SolveParams,
-    hypotheses: usize,
-) -> Solution {
-    // The four pattern stars fix k and the roll only roughly: each round fits to the matches
-    // within a radius widened from the best solution so far (so stars near the border join
-    // the fit), and the fit is kept when it matches at least as many within the verification
-    // radius.
-    for widen in [3.0, 2.0, 1.5, 1.0, 1.0] {
-        let wide = verify(db, plane, field, &r, k, widen * p.match_radius);
-        let pairs: Vec<(Vector2<f64>, Vector3<f64>)> = wide
-            .matches
-            .iter()
-            .map(|&(d, i)| (plane[d], db.star(i)))
-            .collect();
-        let Some(r2) = wahba(pairs.iter().map(|(q, s)| (scaled(q, k), *s))) else {
-            continue;
-        };
-        // k by least squares in the plane: the predicted plane point against k · nominal.
-        let (mut num, mut den) = (0.0, 0.0);
-        for (q, s) in &pairs {
-            let u = r2 * s;
-            let t = Vector2::new(u.x / u.z, u.y / u.z);
-            num += t.dot(q);
-            den += q.norm_squared();
-        }
-        let k2 = if den > 0.0 { num / den } else { k };
-        let v2 = verify(db, plane, field, &r2, k2, p.match_radius);
-        if v2.matches.len() >= v.matches.len() {
-            (r, k, v) = (r2, k2, v2);
+/// The 4-sets of the `top` brightest detections, the brightest sets first: every set of the
+/// first four, then those with the fifth, …
+fn brightest_sets_first(top: usize) -> impl Iterator<Item = [usize; 4]> {
+    (3..top).flat_map(|last| {
+        (0..last).flat_map(move |a| {
+            (a + 1..last).flat_map(move |b| (b + 1..last).map(move |c| [a, b, c, last]))
+        })
+    })
+}
+
+/// What the search of one image shares.
+struct Solver<'a> {
+    db: &'a Database,
+    field: &'a Field,
+    p: &'a SolveParams,
+    /// Every usable detection in the nominal plane, brightest first.
+    plane_all: &'a [Vector2<f64>],
+    /// The brightest of them, verified against.
+    plane: &'a [Vector2<f64>],
+}
+
+impl Solver<'_> {
+    /// The slots of the catalog patterns within the ratio tolerance of `sh`, into
+    /// `candidates`: every slot of every key the ratio intervals touch.
+    fn lookup(&self, sh: &pattern::Shape, candidates: &mut Vec<u64>) {
+        let db = self.db;
+        let bins = db.header().pattern_bins;
+        let slots = db.slot_count();
+        let tol = self.p.ratio_tolerance;
+        let lo = sh.ratios.map(|r| pattern::bin(r - tol, bins));
+        let hi = sh.ratios.map(|r| pattern::bin(r + tol, bins));
+        candidates.clear();
+        let mut key = lo;
+        loop {
+            let mut s = pattern::slot_of(&key, bins, slots);
+            loop {
+                let slot = db.slot(s);
+                if slot.stars[0] == crate::db::EMPTY {
+                    break;
+                }
+                let near = (0..5).all(|j| (unfine(slot.ratios[j]) - sh.ratios[j]).abs() <= tol);
+                if near && !candidates.contains(&s) {
+                    candidates.push(s);
+                }
+                s = (s + 1) % slots;
+            }
+            // Next key of the box lo..=hi.
+            let mut j = 0;
+            while j < 5 {
+                if key[j] < hi[j] {
+                    key[j] += 1;
+                    break;
+                }
+                key[j] = lo[j];
+                j += 1;
+            }
+            if j == 5 {
+                break;
+            }
         }
     }
-    let ss: f64 = v
-        .matches
-        .iter()
-        .map(|&(d, i)| angular_separation(&scaled(&plane[d], k), &(r * db.star(i))).powi(2))
-        .sum();
-    let prob = (chance(&v, field, plane.len(), p.match_radius) * hypotheses as f64).min(1.0);
-    Solution {
-        rotation: r,
-        scale: k,
-        fov_deg: field.fov_x(k).to_degrees(),
-        rms_rad: (ss / v.matches.len().max(1) as f64).sqrt(),
-        predicted: v.predicted,
-        matches: v.matches,
-        false_match_probability: prob,
+
+    /// The attitude and scale `(R, k)` that map the image 4-set `idx` (shape `sh`) onto the
+    /// catalog pattern of slot `s`, when the field of view is in range and every pair agrees.
+    fn hypothesis(
+        &self,
+        s: u64,
+        idx: [usize; 4],
+        sh: &pattern::Shape,
+    ) -> Option<(Matrix3<f64>, f64)> {
+        let (p, plane_all) = (self.p, self.plane_all);
+        let slot = self.db.slot(s);
+        if slot
+            .stars
+            .iter()
+            .any(|&i| u64::from(i) >= self.db.header().star_count)
+        {
+            return None;
+        }
+        let cat = slot.stars.map(|i| self.db.star(i));
+        let img = sh.order.map(|o| idx[o]);
+        let (k, ce) = self.scale(&cat, &img);
+        let fov = self.field.fov_x(k);
+        let (fmin, fmax) = (p.fov_min_deg.to_radians(), p.fov_max_deg.to_radians());
+        if !(k.is_finite() && fov >= fmin && fov <= fmax) {
+            return None;
+        }
+        let tol = p.ratio_tolerance;
+        let allowed = (2.0 * p.match_radius * k).max(tol * ce);
+        let fit = |order: &[usize; 4]| {
+            let b: [Vector3<f64>; 4] =
+                std::array::from_fn(|j| scaled(&plane_all[img[order[j]]], k));
+            let r = wahba((0..4).map(|j| (b[j], cat[j])))?;
+            let worst = (0..4)
+                .map(|j| angular_separation(&b[j], &(r * cat[j])))
+                .fold(0.0, f64::max);
+            Some((r, worst))
+        };
+        let mut r = fit(&[0, 1, 2, 3]).filter(|x| x.1 <= allowed).map(|x| x.0);
+        if r.is_none() && sh.order_margin < 2.0 * tol * sh.largest {
+            r = ORDERS
+                .iter()
+                .filter_map(fit)
+                .filter(|x| x.1 <= allowed)
+                .min_by(|x, y| x.1.total_cmp(&y.1))
+                .map(|x| x.0);
+        }
+        r.map(|r| (r, k))
+    }
+
+    /// The scale `k` that makes the image's edge between the stars of the catalog pattern's
+    /// largest edge as long as it, with that edge's length `ce` (rad).
+    fn scale(&self, cat: &[Vector3<f64>; 4], img: &[usize; 4]) -> (f64, f64) {
+        let (mut ci, mut cj, mut ce) = (0, 1, 0.0);
+        for (x, y) in pattern::EDGES {
+            let e = angular_separation(&cat[x], &cat[y]);
+            if e > ce {
+                (ci, cj, ce) = (x, y, e);
+            }
+        }
+        let (pi, pj) = (&self.plane_all[img[ci]], &self.plane_all[img[cj]]);
+        let mut k = ce / angular_separation(&scaled(pi, 1.0), &scaled(pj, 1.0));
+        for _ in 0..3 {
+            k *= ce / angular_separation(&scaled(pi, k), &scaled(pj, k));
+        }
+        (k, ce)
+    }
+
+    fn refine(
+        &self,
+        mut r: Matrix3<f64>,
+        mut k: f64,
+        mut v: Verified,
+        hypotheses: usize,
+    ) -> Solution {
+        let (db, plane, field, p) = (self.db, self.plane, self.field, self.p);
+        // The four pattern stars fix k and the roll only roughly: each round fits to the
+        // matches within a radius widened from the best solution so far (so stars near the
+        // border join the fit), and the fit is kept when it matches at least as many within
+        // the verification radius.
+        for widen in [3.0, 2.0, 1.5, 1.0, 1.0] {
+            let wide = verify(db, plane, field, &r, k, widen * p.match_radius);
+            let pairs: Vec<(Vector2<f64>, Vector3<f64>)> = wide
+                .matches
+                .iter()
+                .map(|&(d, i)| (plane[d], db.star(i)))
+                .collect();
+            let Some(r2) = wahba(pairs.iter().map(|(q, s)| (scaled(q, k), *s))) else {
+                continue;
+            };
+            // k by least squares in the plane: the predicted plane point against k · nominal.
+            let (mut num, mut den) = (0.0, 0.0);
+            for (q, s) in &pairs {
+                let u = r2 * s;
+                let t = Vector2::new(u.x / u.z, u.y / u.z);
+                num += t.dot(q);
+                den += q.norm_squared();
+            }
+            let k2 = if den > 0.0 { num / den } else { k };
+            let v2 = verify(db, plane, field, &r2, k2, p.match_radius);
+            if v2.matches.len() >= v.matches.len() {
+                (r, k, v) = (r2, k2, v2);
+            }
+        }
+        let ss: f64 = v
+            .matches
+            .iter()
+            .map(|&(d, i)| angular_separation(&scaled(&plane[d], k), &(r * db.star(i))).powi(2))
+            .sum();
+        let prob = (chance(&v, field, plane.len(), p.match_radius) * hypotheses as f64).min(1.0);
+        Solution {
+            rotation: r,
+            scale: k,
+            fov_deg: field.fov_x(k).to_degrees(),
+            rms_rad: (ss / v.matches.len().max(1) as f64).sqrt(),
+            predicted: v.predicted,
+            matches: v.matches,
+            false_match_probability: prob,
+        }
     }
 }

@@ -475,6 +475,26 @@ impl Scenario {
         if let Some(d) = &self.drift {
             d.check().map_err(|(k, m)| invalid(k, m))?;
         }
+        self.check_detector()?;
+        self.check_finite()?;
+        self.check_ranges()?;
+        self.render
+            .validate()
+            .map_err(|(key, message)| invalid(key, message))?;
+        if self.catalog.count == 0 {
+            return Err(invalid("catalog.count", "must be > 0"));
+        }
+        if self.catalog.count > navcal_catalogs::MAX_SYNTHETIC_STARS {
+            return Err(invalid(
+                "catalog.count",
+                format!("must be at most {}", navcal_catalogs::MAX_SYNTHETIC_STARS),
+            ));
+        }
+        self.check_velocity()
+    }
+
+    /// The detector's size and pixel pitch.
+    fn check_detector(&self) -> Result<(), ScenarioError> {
         let d = &self.camera.detector;
         let most = Detector::MAX_SIDE_PX;
         if d.width < 2 || d.height < 2 || d.width > most || d.height > most {
@@ -490,6 +510,12 @@ impl Scenario {
         if d.pixel_pitch_mm <= 0.0 {
             return Err(invalid("camera.detector.pixel_pitch_mm", "must be > 0"));
         }
+        Ok(())
+    }
+
+    /// Every number of the scenario that must be finite (before the range checks, which
+    /// NaN would pass).
+    fn check_finite(&self) -> Result<(), ScenarioError> {
         let t = &self.camera.truth;
         for (key, v) in [
             ("camera.truth.focal_mm", t.focal_mm),
@@ -533,6 +559,12 @@ impl Scenario {
         ] {
             finite(key, v)?;
         }
+        Ok(())
+    }
+
+    /// The ranges of the camera, attitude and noise settings.
+    fn check_ranges(&self) -> Result<(), ScenarioError> {
+        let t = &self.camera.truth;
         if t.focal_mm <= 0.0 {
             return Err(invalid("camera.truth.focal_mm", "must be > 0"));
         }
@@ -573,18 +605,11 @@ impl Scenario {
         if self.wrong_star_radius_deg <= 0.0 || self.wrong_star_radius_deg > 90.0 {
             return Err(invalid("wrong_star_radius_deg", "must be in (0°, 90°]"));
         }
-        self.render
-            .validate()
-            .map_err(|(key, message)| invalid(key, message))?;
-        if self.catalog.count == 0 {
-            return Err(invalid("catalog.count", "must be > 0"));
-        }
-        if self.catalog.count > navcal_catalogs::MAX_SYNTHETIC_STARS {
-            return Err(invalid(
-                "catalog.count",
-                format!("must be at most {}", navcal_catalogs::MAX_SYNTHETIC_STARS),
-            ));
-        }
+        Ok(())
+    }
+
+    /// The velocity of the aberration, when given.
+    fn check_velocity(&self) -> Result<(), ScenarioError> {
         if let Some(v) = self.velocity_kms {
             for c in v {
                 finite("velocity_kms", c)?;

@@ -8,16 +8,18 @@ use numpy::{IntoPyArray, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
+use navcal_catalogs::Catalog;
 use navcal_images::extract::Flags;
 use navcal_images::identify::attitude_input::AttitudeRow;
 use navcal_images::identify::catalog_choice::open_catalog;
-use navcal_images::identify::lost_in_space::{identify_lost_in_space, LisOptions};
+use navcal_images::identify::lost_in_space::{identify_lost_in_space, LisOptions, LostInSpace};
 use navcal_images::identify::output::observation_rows;
 use navcal_images::identify::stars_input::{read_stars, StarsFile};
 use navcal_images::identify::{
-    identify, inputs_from_stars, join_inputs_named, Detection, Identification, IdentifyOptions,
-    ImageStatus, PriorMode,
+    identify, inputs_from_stars, join_inputs_named, Detection, Identification, IdentifyError,
+    IdentifyOptions, ImageInput, ImageStatus, PriorMode,
 };
+use navcal_io::camera_file::CameraFile;
 use navcal_io::observations::row::ObsRow;
 use navcal_io::{FileError, FileErrorKind};
 use navcal_lis::{build_database, BuildParams, Database};
@@ -29,16 +31,11 @@ use crate::read_camera;
 /// The stars columns `identify` reads (docs/spec.md §14.4): `image, s, l, sigma_s,
 /// sigma_l, flux, snr`, and `file`, `flags` when given; row `i` is line `i + 2` in errors.
 fn stars_from_columns(cols: &Bound<'_, PyDict>, origin: &str) -> PyResult<StarsFile> {
-    let names: Vec<String> = cols
-        .keys()
-        .iter()
-        .map(|k| k.extract::<String>())
-        .collect::<PyResult<_>>()?;
-    let position = |n: &str| names.iter().position(|c| c == n).map(|p| p + 1);
     const NUMBERS: [&str; 6] = ["s", "l", "sigma_s", "sigma_l", "flux", "snr"];
+    let table = StarColumns::new(cols, origin)?;
     let missing: Vec<String> = std::iter::once("image")
         .chain(NUMBERS)
-        .filter(|n| position(n).is_none())
+        .filter(|n| table.position(n).is_none())
         .map(|n| format!("`{n}`"))
         .collect();
     if !missing.is_empty() {
@@ -51,103 +48,19 @@ fn stars_from_columns(cols: &Bound<'_, PyDict>, origin: &str) -> PyResult<StarsF
             ),
         ));
     }
-    let image = cols.get_item("image")?.expect("checked above");
-    let image: Vec<u64> = match image.extract::<PyReadonlyArray1<'_, u64>>() {
-        Ok(a) => a.as_slice()?.to_vec(),
-        Err(_) => {
-            let a: PyReadonlyArray1<'_, i64> = image.extract().map_err(|_| {
-                raise(
-                    "InputError",
-                    format!("{origin}: column `image` is not a one-dimensional integer array"),
-                )
-            })?;
-            let mut v = Vec::with_capacity(a.len());
-            for (i, &x) in a.as_slice()?.iter().enumerate() {
-                v.push(u64::try_from(x).map_err(|_| {
-                    raise(
-                        "InputError",
-                        FileError::new(origin, FileErrorKind::NotAnInteger(x.to_string()))
-                            .at_line(i as u64 + 2)
-                            .at_column(position("image").unwrap_or(0), "image")
-                            .to_string(),
-                    )
-                })?);
-            }
-            v
-        }
-    };
+    let image = table.images()?;
     let n = image.len();
     let mut values: Vec<Vec<f64>> = Vec::with_capacity(NUMBERS.len());
     for name in NUMBERS {
-        let a: PyReadonlyArray1<'_, f64> = cols
-            .get_item(name)?
-            .expect("checked above")
-            .extract()
-            .map_err(|_| {
-            raise(
-                "InputError",
-                format!("{origin}: column `{name}` is not a one-dimensional float64 array"),
-            )
-        })?;
-        let v = a.as_slice()?.to_vec();
-        if v.len() != n {
-            return Err(raise(
-                "InputError",
-                format!(
-                    "{origin}: column `{name}` has {} values, column `image` {n}",
-                    v.len()
-                ),
-            ));
-        }
-        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-            return Err(raise(
-                "InputError",
-                FileError::new(origin, FileErrorKind::NotFinite(v[i].to_string()))
-                    .at_line(i as u64 + 2)
-                    .at_column(position(name).unwrap_or(0), name)
-                    .to_string(),
-            ));
-        }
-        values.push(v);
+        values.push(table.floats(name, n)?);
     }
-    let strings = |name: &str| -> PyResult<Option<Vec<String>>> {
-        match cols.get_item(name)? {
-            None => Ok(None),
-            Some(v) => {
-                let v: Vec<Option<String>> = v.extract().map_err(|_| {
-                    raise(
-                        "InputError",
-                        format!("{origin}: column `{name}` is not a sequence of strings"),
-                    )
-                })?;
-                if v.len() != n {
-                    return Err(raise(
-                        "InputError",
-                        format!(
-                            "{origin}: column `{name}` has {} values, column `image` {n}",
-                            v.len()
-                        ),
-                    ));
-                }
-                Ok(Some(v.into_iter().map(Option::unwrap_or_default).collect()))
-            }
-        }
-    };
-    let files = strings("file")?;
-    let flags = strings("flags")?;
+    let files = table.strings("file", n)?;
+    let flags = table.strings("flags", n)?;
     let mut out = StarsFile::default();
     let mut seen = HashSet::new();
     for i in 0..n {
         let flag = match &flags {
-            Some(f) => f[i].trim().parse::<Flags>().map_err(|e| {
-                raise(
-                    "InputError",
-                    FileError::new(origin, FileErrorKind::Invalid(e))
-                        .at_line(i as u64 + 2)
-                        .at_column(position("flags").unwrap_or(0), "flags")
-                        .to_string(),
-                )
-            })?,
+            Some(f) => table.flag(&f[i], i)?,
             None => Flags::NONE,
         };
         let v = |k: usize| values[k][i];
@@ -168,6 +81,128 @@ fn stars_from_columns(cols: &Bound<'_, PyDict>, origin: &str) -> PyResult<StarsF
         }
     }
     Ok(out)
+}
+
+/// The columns of a stars table given as a dict of arrays, read one by one with the
+/// stars file's checks.
+struct StarColumns<'a, 'py> {
+    cols: &'a Bound<'py, PyDict>,
+    origin: &'a str,
+    names: Vec<String>,
+}
+
+impl<'a, 'py> StarColumns<'a, 'py> {
+    fn new(cols: &'a Bound<'py, PyDict>, origin: &'a str) -> PyResult<Self> {
+        let names: Vec<String> = cols
+            .keys()
+            .iter()
+            .map(|k| k.extract::<String>())
+            .collect::<PyResult<_>>()?;
+        Ok(Self {
+            cols,
+            origin,
+            names,
+        })
+    }
+
+    /// The 1-based column number of `name`, as a file's errors give it.
+    fn position(&self, name: &str) -> Option<usize> {
+        self.names.iter().position(|c| c == name).map(|p| p + 1)
+    }
+
+    /// Row `i`'s error `kind` in the column `name`.
+    fn cell_error(&self, kind: FileErrorKind, i: usize, name: &str) -> PyErr {
+        raise(
+            "InputError",
+            FileError::new(self.origin, kind)
+                .at_line(i as u64 + 2)
+                .at_column(self.position(name).unwrap_or(0), name)
+                .to_string(),
+        )
+    }
+
+    /// The `image` column, unsigned or signed integers (none negative).
+    fn images(&self) -> PyResult<Vec<u64>> {
+        let origin = self.origin;
+        let image = self.cols.get_item("image")?.expect("checked above");
+        if let Ok(a) = image.extract::<PyReadonlyArray1<'_, u64>>() {
+            return Ok(a.as_slice()?.to_vec());
+        }
+        let a: PyReadonlyArray1<'_, i64> = image.extract().map_err(|_| {
+            raise(
+                "InputError",
+                format!("{origin}: column `image` is not a one-dimensional integer array"),
+            )
+        })?;
+        let mut v = Vec::with_capacity(a.len());
+        for (i, &x) in a.as_slice()?.iter().enumerate() {
+            v.push(u64::try_from(x).map_err(|_| {
+                self.cell_error(FileErrorKind::NotAnInteger(x.to_string()), i, "image")
+            })?);
+        }
+        Ok(v)
+    }
+
+    /// The float64 column `name` of `n` finite values.
+    fn floats(&self, name: &str, n: usize) -> PyResult<Vec<f64>> {
+        let origin = self.origin;
+        let a: PyReadonlyArray1<'_, f64> = self
+            .cols
+            .get_item(name)?
+            .expect("checked above")
+            .extract()
+            .map_err(|_| {
+                raise(
+                    "InputError",
+                    format!("{origin}: column `{name}` is not a one-dimensional float64 array"),
+                )
+            })?;
+        let v = a.as_slice()?.to_vec();
+        if v.len() != n {
+            return Err(raise(
+                "InputError",
+                format!(
+                    "{origin}: column `{name}` has {} values, column `image` {n}",
+                    v.len()
+                ),
+            ));
+        }
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return Err(self.cell_error(FileErrorKind::NotFinite(v[i].to_string()), i, name));
+        }
+        Ok(v)
+    }
+
+    /// The optional string column `name` of `n` values (`None` values read as empty).
+    fn strings(&self, name: &str, n: usize) -> PyResult<Option<Vec<String>>> {
+        let origin = self.origin;
+        let Some(v) = self.cols.get_item(name)? else {
+            return Ok(None);
+        };
+        let v: Vec<Option<String>> = v.extract().map_err(|_| {
+            raise(
+                "InputError",
+                format!("{origin}: column `{name}` is not a sequence of strings"),
+            )
+        })?;
+        if v.len() != n {
+            return Err(raise(
+                "InputError",
+                format!(
+                    "{origin}: column `{name}` has {} values, column `image` {n}",
+                    v.len()
+                ),
+            ));
+        }
+        Ok(Some(v.into_iter().map(Option::unwrap_or_default).collect()))
+    }
+
+    /// The flags `text` of row `i`.
+    fn flag(&self, text: &str, i: usize) -> PyResult<Flags> {
+        text.trim()
+            .parse::<Flags>()
+            .map_err(|e| self.cell_error(FileErrorKind::Invalid(e), i, "flags"))
+    }
 }
 
 /// The attitude columns `image, q0..q3` (and `file` when given) as the attitude file's
@@ -462,35 +497,16 @@ pub(crate) fn identify_stars<'py>(
         (None, Some(c)) => stars_from_columns(c, &stars_origin)?,
         (None, None) => return Err(raise("InputError", "no stars given".into())),
     };
-    let attitudes = match (&attitude_path, &attitude_columns) {
-        (Some(p), _) => Some(
-            navcal_images::identify::attitude_input::read_attitudes(p)
-                .map_err(|e| file_error(&e))?,
-        ),
-        (None, Some(c)) => Some(attitudes_from_columns(c, attitude_origin)?),
-        (None, None) => None,
+    let attitudes = AttitudeInput {
+        path: attitude_path,
+        columns: attitude_columns,
+        origin: attitude_origin,
     };
     // Joined before the catalog is opened: a bad pairing of the inputs is found at once.
-    let joined = match &attitudes {
-        Some(att) => {
-            // Errors name the attitude file as the CLI's do (its path, or the columns' origin).
-            let att_origin = attitude_path
-                .clone()
-                .unwrap_or_else(|| PathBuf::from(attitude_origin));
-            Some(
-                join_inputs_named(&stars, Path::new(&stars_origin), att, &att_origin)
-                    .map_err(|e| file_error(&e))?,
-            )
-        }
-        None => None,
-    };
+    let joined = attitudes.join(&stars, &stars_origin)?;
     let catalog_box = open_catalog(&catalog, catalog_format.as_deref())
         .map_err(|e| raise("InputError", format!("catalog {catalog}: {e}")))?;
     let cat = catalog_box.as_ref();
-    let identify_error = |e: navcal_images::identify::IdentifyError| match e {
-        navcal_images::identify::IdentifyError::Option(_) => raise("ConfigError", e.to_string()),
-        other => raise("SolveError", other.to_string()),
-    };
     let info = PyDict::new(py);
     let (images, id, lis) = match joined {
         Some(images) => {
@@ -500,38 +516,14 @@ pub(crate) fn identify_stars<'py>(
             (images, id, None)
         }
         None => {
-            let db = match &lis_db {
-                Some(p) => Database::open(p).map_err(|e| raise("InputError", e.to_string()))?,
-                None => {
-                    let Some((lo, hi)) = fov_deg else {
-                        return Err(raise(
-                            "ConfigError",
-                            "lost in space (no attitude) needs a pattern database: lis_db=PATH \
-                             (built by `navcal lis-db build`), or fov_deg=(MIN, MAX) to build \
-                             one in memory"
-                                .into(),
-                        ));
-                    };
-                    let params = BuildParams {
-                        fov_min_deg: lo,
-                        fov_max_deg: hi,
-                        mag_limit: lis_mag_limit,
-                        epoch_jyear: epoch,
-                        ..BuildParams::default()
-                    };
-                    py.detach(|| build_database(cat, &params))
-                        .map_err(|e| raise("ConfigError", e.to_string()))?
-                }
-            };
-            let inputs = inputs_from_stars(&stars);
-            let lis_opts = LisOptions {
-                fov_range_deg: fov_deg,
+            let request = LisRequest {
+                lis_db,
+                fov_deg,
+                mag_limit: lis_mag_limit,
+                epoch,
                 false_match_threshold,
-                ..LisOptions::default()
             };
-            let found = py
-                .detach(|| identify_lost_in_space(&camera, cat, &db, &inputs, &opts, &lis_opts))
-                .map_err(identify_error)?;
+            let found = request.run(py, &camera, cat, &stars, &opts)?;
             info.set_item("fov_deg", found.fov_deg)?;
             info.set_item("focal_px", found.focal_px)?;
             let images = found.images.clone();
@@ -546,10 +538,114 @@ pub(crate) fn identify_stars<'py>(
             format!("{stars_origin}: no star was identified: no observations"),
         ));
     }
+    batch_info(py, &info, &id, stars.detections.len())?;
+    let obs = observation_columns(py, &rows)?;
+    let report = report_columns(py, &id, lis.as_ref())?;
+    Ok((obs, report, info))
+}
+
+fn identify_error(e: IdentifyError) -> PyErr {
+    match e {
+        IdentifyError::Option(_) => raise("ConfigError", e.to_string()),
+        other => raise("SolveError", other.to_string()),
+    }
+}
+
+/// The attitudes given to `identify`: a file, columns, or neither (lost in space).
+struct AttitudeInput<'a, 'py> {
+    path: Option<PathBuf>,
+    columns: Option<Bound<'py, PyDict>>,
+    origin: &'a str,
+}
+
+impl AttitudeInput<'_, '_> {
+    /// The images of `stars` joined with the attitudes, when there are any.
+    fn join(&self, stars: &StarsFile, stars_origin: &str) -> PyResult<Option<Vec<ImageInput>>> {
+        let attitudes = match (&self.path, &self.columns) {
+            (Some(p), _) => navcal_images::identify::attitude_input::read_attitudes(p)
+                .map_err(|e| file_error(&e))?,
+            (None, Some(c)) => attitudes_from_columns(c, self.origin)?,
+            (None, None) => return Ok(None),
+        };
+        // Errors name the attitude file as the CLI's do (its path, or the columns' origin).
+        let att_origin = self
+            .path
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(self.origin));
+        join_inputs_named(stars, Path::new(stars_origin), &attitudes, &att_origin)
+            .map(Some)
+            .map_err(|e| file_error(&e))
+    }
+}
+
+/// What lost in space needs beyond the identification's options.
+struct LisRequest {
+    lis_db: Option<PathBuf>,
+    fov_deg: Option<(f64, f64)>,
+    /// Faintest magnitude of a database built in memory.
+    mag_limit: f64,
+    epoch: f64,
+    false_match_threshold: f64,
+}
+
+impl LisRequest {
+    /// Solves the images of `stars` with no prior, then identifies their stars.
+    fn run(
+        &self,
+        py: Python<'_>,
+        camera: &CameraFile,
+        cat: &dyn Catalog,
+        stars: &StarsFile,
+        opts: &IdentifyOptions,
+    ) -> PyResult<LostInSpace> {
+        let db = self.database(py, cat)?;
+        let inputs = inputs_from_stars(stars);
+        let lis_opts = LisOptions {
+            fov_range_deg: self.fov_deg,
+            false_match_threshold: self.false_match_threshold,
+            ..LisOptions::default()
+        };
+        py.detach(|| identify_lost_in_space(camera, cat, &db, &inputs, opts, &lis_opts))
+            .map_err(identify_error)
+    }
+
+    /// The database file given, or one built in memory for the field-of-view range given.
+    fn database(&self, py: Python<'_>, cat: &dyn Catalog) -> PyResult<Database> {
+        if let Some(p) = &self.lis_db {
+            return Database::open(p).map_err(|e| raise("InputError", e.to_string()));
+        }
+        let Some((lo, hi)) = self.fov_deg else {
+            return Err(raise(
+                "ConfigError",
+                "lost in space (no attitude) needs a pattern database: lis_db=PATH \
+                 (built by `navcal lis-db build`), or fov_deg=(MIN, MAX) to build \
+                 one in memory"
+                    .into(),
+            ));
+        };
+        let params = BuildParams {
+            fov_min_deg: lo,
+            fov_max_deg: hi,
+            mag_limit: self.mag_limit,
+            epoch_jyear: self.epoch,
+            ..BuildParams::default()
+        };
+        py.detach(|| build_database(cat, &params))
+            .map_err(|e| raise("ConfigError", e.to_string()))
+    }
+}
+
+/// The batch's results into `info`: counts, zero point and the common correction.
+fn batch_info(
+    py: Python<'_>,
+    info: &Bound<'_, PyDict>,
+    id: &Identification,
+    detections: usize,
+) -> PyResult<()> {
     info.set_item("mode", id.mode.name())?;
     info.set_item("identified_images", id.identified_images())?;
     info.set_item("images", id.images.len())?;
-    info.set_item("detections", stars.detections.len())?;
+    info.set_item("detections", detections)?;
     info.set_item("zero_point", id.zero_point)?;
     info.set_item("rejected_by_magnitude", id.rejected_by_magnitude)?;
     match &id.common {
@@ -564,7 +660,5 @@ pub(crate) fn identify_stars<'py>(
         }
         None => info.set_item("common", py.None())?,
     }
-    let obs = observation_columns(py, &rows)?;
-    let report = report_columns(py, &id, lis.as_ref())?;
-    Ok((obs, report, info))
+    Ok(())
 }

@@ -408,26 +408,57 @@ impl Measure<'_> {
         fits: &[Option<PsfFit>],
         voronoi: bool,
     ) -> (Option<Star>, Option<PsfFit>) {
-        let (w, h) = (self.image.width(), self.image.height());
-        let (opts, half) = (self.opts, self.half);
-        let (cs, cl) = (c.s as i64, c.l as i64);
-        let (s0, s1) = ((cs - half).max(0), (cs + half).min(w as i64 - 1));
-        let (l0, l1) = ((cl - half).max(0), (cl + half).min(h as i64 - 1));
-        let mut flags = Flags::NONE;
-        if s1 - s0 < 2 * half || l1 - l0 < 2 * half {
-            flags = flags | Flags::EDGE;
-        }
-        if c.blended {
-            flags = flags | Flags::BLENDED;
-        }
-        if c.suspect {
-            flags = flags | Flags::SUSPECT;
-        }
+        let opts = self.opts;
         let twins: Vec<(&detect::Candidate, Option<&PsfFit>)> = c
             .neighbours
             .iter()
             .map(|&j| (&cands[j], fits[j].as_ref()))
             .collect();
+        let Window {
+            pixels,
+            mut stamp,
+            flags,
+        } = self.window(c, &twins, voronoi);
+        let peak = self.sub.pixels()[c.l * self.image.width() + c.s] as f64;
+        let Some(wc) = weighted_centroid(&pixels, opts.gain)
+            .filter(|wc| wc.sigma_flux.is_finite() && wc.sigma_flux > 0.0)
+        else {
+            // No noise to weigh it by (float data of zero noise): no star to report.
+            return (None, None);
+        };
+        let star = Star {
+            s: wc.s,
+            l: wc.l,
+            sigma_s: wc.sigma_s,
+            sigma_l: wc.sigma_l,
+            flux: wc.flux,
+            snr: wc.flux / wc.sigma_flux,
+            fwhm_px: wc.fwhm_px,
+            peak,
+            npix: c.npix as u64,
+            flags,
+        };
+        if opts.centroider != Centroider::Psf {
+            return (Some(star), None);
+        }
+        self.fit(c, star, &mut stamp)
+    }
+
+    /// The pixels of the window around candidate `c`, for the weighted centroid and for the
+    /// fit (with the light of the `twins` already fitted subtracted), and the flags they
+    /// raise.
+    fn window(
+        &self,
+        c: &detect::Candidate,
+        twins: &[(&detect::Candidate, Option<&PsfFit>)],
+        voronoi: bool,
+    ) -> Window {
+        let (w, h) = (self.image.width(), self.image.height());
+        let (opts, half) = (self.opts, self.half);
+        let (cs, cl) = (c.s as i64, c.l as i64);
+        let (s0, s1) = ((cs - half).max(0), (cs + half).min(w as i64 - 1));
+        let (l0, l1) = ((cl - half).max(0), (cl + half).min(h as i64 - 1));
+        let mut flags = candidate_flags(c, s1 - s0 < 2 * half || l1 - l0 < 2 * half);
         let mut window = Vec::with_capacity(((2 * half + 1) * (2 * half + 1)) as usize);
         let mut stamp = Vec::with_capacity(window.capacity());
         for l in l0..=l1 {
@@ -461,49 +492,36 @@ impl Measure<'_> {
                     });
                 }
                 if !saturated && !self.defects[i] {
-                    let twin_light: f64 = twins
-                        .iter()
-                        .filter_map(|(_, f)| *f)
-                        .map(|f| {
-                            f.flux * psf::pixel_fraction(s as f64, l as f64, f.s, f.l, f.width)
-                        })
-                        .sum();
                     stamp.push(StampPixel {
                         s,
                         l,
-                        value: raw - twin_light,
+                        value: raw - twin_light(twins, s as f64, l as f64),
                         noise,
                         sigma: noise,
                     });
                 }
             }
         }
-        let peak = self.sub.pixels()[c.l * w + c.s] as f64;
-        let Some(wc) = weighted_centroid(&window, opts.gain)
-            .filter(|wc| wc.sigma_flux.is_finite() && wc.sigma_flux > 0.0)
-        else {
-            // No noise to weigh it by (float data of zero noise): no star to report.
-            return (None, None);
-        };
-        let mut star = Star {
-            s: wc.s,
-            l: wc.l,
-            sigma_s: wc.sigma_s,
-            sigma_l: wc.sigma_l,
-            flux: wc.flux,
-            snr: wc.flux / wc.sigma_flux,
-            fwhm_px: wc.fwhm_px,
-            peak,
-            npix: c.npix as u64,
+        Window {
+            pixels: window,
+            stamp,
             flags,
-        };
-        if opts.centroider != Centroider::Psf {
-            return (Some(star), None);
         }
+    }
+
+    /// The PSF fit of candidate `c` over `stamp`, started from its weighted centroid `star`,
+    /// which stands (flagged) when the fit fails.
+    fn fit(
+        &self,
+        c: &detect::Candidate,
+        mut star: Star,
+        stamp: &mut [StampPixel],
+    ) -> (Option<Star>, Option<PsfFit>) {
+        let opts = self.opts;
         let x0 = [
             c.s as f64,
             c.l as f64,
-            wc.flux.max(peak),
+            star.flux.max(star.peak),
             self.bg.level_at(c.s, c.l) as f64,
             opts.psf_sigma_px,
         ];
@@ -514,7 +532,7 @@ impl Measure<'_> {
                 .iter()
                 .all(|v| v.is_finite() && *v > 0.0)
         };
-        match fit_psf(&mut stamp, x0, opts.gain)
+        match fit_psf(stamp, x0, opts.gain)
             .ok()
             .filter(measured)
             .ok_or(())
@@ -535,6 +553,40 @@ impl Measure<'_> {
             }
         }
     }
+}
+
+/// The pixels of one candidate's window.
+struct Window {
+    /// For the weighted centroid: background-subtracted, cleaned.
+    pixels: Vec<WindowPixel>,
+    /// For the PSF fit: raw, without saturated or defect pixels.
+    stamp: Vec<StampPixel>,
+    flags: Flags,
+}
+
+/// The flags a candidate carries from the detection, and `edge` when its window is cut by
+/// the border.
+fn candidate_flags(c: &detect::Candidate, edge: bool) -> Flags {
+    let mut flags = Flags::NONE;
+    if edge {
+        flags = flags | Flags::EDGE;
+    }
+    if c.blended {
+        flags = flags | Flags::BLENDED;
+    }
+    if c.suspect {
+        flags = flags | Flags::SUSPECT;
+    }
+    flags
+}
+
+/// The light the fitted `twins` put into the pixel `(s, l)`.
+fn twin_light(twins: &[(&detect::Candidate, Option<&PsfFit>)], s: f64, l: f64) -> f64 {
+    twins
+        .iter()
+        .filter_map(|(_, f)| *f)
+        .map(|f| f.flux * psf::pixel_fraction(s, l, f.s, f.l, f.width))
+        .sum()
 }
 
 #[cfg(test)]

@@ -127,7 +127,6 @@ pub fn identify_lost_in_space(
     lis: &LisOptions,
 ) -> Result<LostInSpace, IdentifyError> {
     let model = camera.internal.as_ref();
-    let m = camera.mounting.matrix();
     let (fmin, fmax) = lis
         .fov_range_deg
         .unwrap_or((db.header().fov_min_deg, db.header().fov_max_deg));
@@ -136,66 +135,27 @@ pub fn identify_lost_in_space(
             "the field-of-view range {fmin}..{fmax} deg is empty"
         )));
     }
-    let field = nominal_field(model);
     let mut params = SolveParams::for_range(fmin, fmax, opts.tolerance_px / model.focal_px());
     params.false_match_threshold = lis.false_match_threshold;
     params.pattern_stars = lis.pattern_stars.max(4);
-
+    let solver = NoPrior {
+        db,
+        model,
+        m: camera.mounting.matrix(),
+        field: nominal_field(model),
+        params,
+        min_snr: opts.min_snr,
+    };
     let solved: Vec<(LisSolve, Option<AttitudeAndScale>)> = images
         .par_iter()
-        .map(|img| {
-            let mut used: Vec<usize> = (0..img.detections.len())
-                .filter(|&i| img.detections[i].snr >= opts.min_snr)
-                .collect();
-            used.sort_by(|&a, &b| {
-                img.detections[b]
-                    .flux
-                    .total_cmp(&img.detections[a].flux)
-                    .then(a.cmp(&b))
-            });
-            let dirs: Vec<Vector3<f64>> = used
-                .iter()
-                .map(|&i| model.line_of_sight(img.detections[i].s, img.detections[i].l))
-                .collect();
-            let out = solve(db, &dirs, &field, &params);
-            let ms = out.elapsed.as_secs_f64() * 1e3;
-            match out.result {
-                Ok(sol) => {
-                    let a = m.transpose() * sol.rotation;
-                    (
-                        LisSolve {
-                            image: img.image,
-                            q: Some(Attitude::from_matrix(&a).q),
-                            fov_deg: Some(sol.fov_deg),
-                            false_match_probability: Some(sol.false_match_probability),
-                            matched: sol.matches.len(),
-                            solve_ms: ms,
-                            failure: None,
-                        },
-                        Some((a, sol.scale)),
-                    )
-                }
-                Err(why) => (
-                    LisSolve {
-                        image: img.image,
-                        q: None,
-                        fov_deg: None,
-                        false_match_probability: None,
-                        matched: 0,
-                        solve_ms: ms,
-                        failure: Some(why.to_string()),
-                    },
-                    None,
-                ),
-            }
-        })
+        .map(|img| solver.solve_image(img))
         .collect();
 
     let mut scales: Vec<f64> = solved.iter().filter_map(|s| s.1.map(|x| x.1)).collect();
     scales.sort_by(f64::total_cmp);
     let k = scales.get(scales.len() / 2).copied();
     let scaled = rescaled(camera, k.unwrap_or(1.0));
-    let fov_deg = k.map(|k| field.fov_x(k).to_degrees());
+    let fov_deg = k.map(|k| solver.field.fov_x(k).to_degrees());
 
     let mut inputs: Vec<ImageInput> = images.to_vec();
     let mut to_identify: Vec<ImageInput> = Vec::new();
@@ -211,12 +171,97 @@ pub fn identify_lost_in_space(
         ..*opts
     };
     let found = identify(&scaled, catalog, &to_identify, &per_image)?;
-    let mut by_image = found.images.clone().into_iter();
-    let mut results: Vec<ImageResult> = Vec::with_capacity(images.len());
-    for (img, (lis_solve, s)) in inputs.iter_mut().zip(&solved) {
+    let results = merge_results(&mut inputs, &solved, found.images.clone());
+    let identification = Identification {
+        images: results,
+        ..found
+    };
+    Ok(LostInSpace {
+        images: inputs,
+        identification,
+        solves: solved.into_iter().map(|s| s.0).collect(),
+        fov_deg,
+        focal_px: scaled.internal.focal_px(),
+    })
+}
+
+/// What solving an image with no prior needs.
+struct NoPrior<'a> {
+    db: &'a Database,
+    model: &'a dyn CameraModel,
+    /// Mounting matrix `M`.
+    m: nalgebra::Matrix3<f64>,
+    field: Field,
+    params: SolveParams,
+    min_snr: f64,
+}
+
+impl NoPrior<'_> {
+    /// The solve of `img` from its detections above the SNR cut, brightest first.
+    fn solve_image(&self, img: &ImageInput) -> (LisSolve, Option<AttitudeAndScale>) {
+        let mut used: Vec<usize> = (0..img.detections.len())
+            .filter(|&i| img.detections[i].snr >= self.min_snr)
+            .collect();
+        used.sort_by(|&a, &b| {
+            img.detections[b]
+                .flux
+                .total_cmp(&img.detections[a].flux)
+                .then(a.cmp(&b))
+        });
+        let dirs: Vec<Vector3<f64>> = used
+            .iter()
+            .map(|&i| {
+                self.model
+                    .line_of_sight(img.detections[i].s, img.detections[i].l)
+            })
+            .collect();
+        let out = solve(self.db, &dirs, &self.field, &self.params);
+        let ms = out.elapsed.as_secs_f64() * 1e3;
+        match out.result {
+            Ok(sol) => {
+                let a = self.m.transpose() * sol.rotation;
+                (
+                    LisSolve {
+                        image: img.image,
+                        q: Some(Attitude::from_matrix(&a).q),
+                        fov_deg: Some(sol.fov_deg),
+                        false_match_probability: Some(sol.false_match_probability),
+                        matched: sol.matches.len(),
+                        solve_ms: ms,
+                        failure: None,
+                    },
+                    Some((a, sol.scale)),
+                )
+            }
+            Err(why) => (
+                LisSolve {
+                    image: img.image,
+                    q: None,
+                    fov_deg: None,
+                    false_match_probability: None,
+                    matched: 0,
+                    solve_ms: ms,
+                    failure: Some(why.to_string()),
+                },
+                None,
+            ),
+        }
+    }
+}
+
+/// One result per image of `inputs`: the identification's, in order, of the solved ones
+/// (whose written attitude becomes the lost-in-space one with the refit's correction), the
+/// solve's failure for the others.
+fn merge_results(
+    inputs: &mut [ImageInput],
+    solved: &[(LisSolve, Option<AttitudeAndScale>)],
+    identified: Vec<ImageResult>,
+) -> Vec<ImageResult> {
+    let mut by_image = identified.into_iter();
+    let mut results: Vec<ImageResult> = Vec::with_capacity(inputs.len());
+    for (img, (lis_solve, s)) in inputs.iter_mut().zip(solved) {
         if s.is_some() {
             let r = by_image.next().expect("one result per identified input");
-            // The written attitude is the lost-in-space one with the refit's correction.
             if let (Some(e), ImageStatus::Identified(_)) = (r.correction, &r.status) {
                 let a = Rotation3::new(e).into_inner() * Attitude::new(img.q).matrix();
                 img.q = Attitude::from_matrix(&a).q;
@@ -234,15 +279,5 @@ pub fn identify_lost_in_space(
             });
         }
     }
-    let identification = Identification {
-        images: results,
-        ..found
-    };
-    Ok(LostInSpace {
-        images: inputs,
-        identification,
-        solves: solved.into_iter().map(|s| s.0).collect(),
-        fov_deg,
-        focal_px: scaled.internal.focal_px(),
-    })
+    results
 }

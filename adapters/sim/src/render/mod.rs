@@ -17,12 +17,14 @@ pub mod sensor;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use crate::render_section::RenderSection;
 use crate::scenario::Scenario;
-use crate::simulate::{rng_for, sequence_step, simulate, SimError, SimRow};
+use crate::simulate::{rng_for, sequence_step, simulate, SimError, SimRow, Simulation};
+use nalgebra::{Matrix3, Vector3};
 use navcal_catalogs::Catalog;
 use navcal_io::atomic::AtomicFile;
 use navcal_models::frames::exp_so3;
-use navcal_models::{CameraModel, ModelError};
+use navcal_models::{CameraModel, ModelError, StrictCamera};
 
 use navcal_images::formats::{
     write_image, Format, HeaderCard, HeaderValue, ImageFileError, SampleType, WriteOptions,
@@ -200,30 +202,8 @@ pub fn render_scenario(
         path: out.to_path_buf(),
         source,
     })?;
-    let r = sc.render;
-    let camera = sc.true_camera();
-    let d = camera.detector;
-    let (w, h) = (d.width as usize, d.height as usize);
-    let ifov_arcsec = (d.pixel_pitch_mm / camera.focal_mm).to_degrees() * 3600.0;
-    let sky_e = photometry::sky_electrons(&r, ifov_arcsec);
-    let sensor = Sensor::new(&r, w, h, sky_e, &mut rng_for(sc.seed, STREAM_HOT, 0));
-    let psf = Psf::from_section(&r);
-    let mounting = sc.true_mounting().matrix();
-    // Fraction of a sequence step per second of exposure time.
-    let step = sequence_step(&sc) / r.frame_interval_s;
-    let sample = if r.bit_depth <= 8 {
-        SampleType::U8
-    } else {
-        SampleType::U16
-    };
-
-    let mut attitude = Csv::create(out.join("attitude.csv"), "image,file,q0,q1,q2,q3,t")?;
-    let mut stars = Csv::create(
-        out.join("stars_truth.csv"),
-        "image,file,star_id,s,l,mag,electrons,snr,saturated",
-    )?;
-    let mut defects = Csv::create(out.join("defects.csv"), "image,kind,s,l,electrons")?;
-
+    let renderer = Renderer::new(&sc, &sim, out, format);
+    let mut files = TruthFiles::create(out)?;
     let rows = &sim.calibration;
     let mut next = 0;
     let (mut n_stars, mut n_sat) = (0, 0);
@@ -233,104 +213,13 @@ pub fn render_scenario(
             next += 1;
         }
         let image_rows: &[SimRow] = &rows[start..next];
-        let a_true = sim
-            .truth
-            .true_attitude(k as u64)
-            .expect("one truth attitude per image")
-            .matrix();
-        let spots = image_rows
-            .iter()
-            .map(|row| {
-                let electrons = photometry::star_electrons(&r, row.mag);
-                if !r.smear {
-                    return Ok(Spot {
-                        path: vec![(row.s, row.l)],
-                        electrons,
-                    });
-                }
-                let v = row.apparent_direction();
-                let at = |t: f64| {
-                    let u = mounting * exp_so3(&(-t * step)) * a_true * v;
-                    camera.project(&u).map(|p| (p.x, p.y)).map_err(|source| {
-                        RenderError::Projection {
-                            image: k as u64,
-                            star_id: row.star_id,
-                            source,
-                        }
-                    })
-                };
-                let half = r.exposure_s / 2.0;
-                let (a, b) = (at(-half)?, at(half)?);
-                let len = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
-                let n = (len / SMEAR_STEP_PX).ceil() as usize;
-                let path = if n == 0 {
-                    vec![(row.s, row.l)]
-                } else {
-                    (0..=n)
-                        .map(|i| at(-half + r.exposure_s * i as f64 / n as f64))
-                        .collect::<Result<_, _>>()?
-                };
-                Ok(Spot { path, electrons })
-            })
-            .collect::<Result<Vec<_>, RenderError>>()?;
-        let cosmic = sensor.cosmic_rays(&mut rng_for(sc.seed, STREAM_COSMIC, k as u64));
-        let (img, truths) = render_image(
-            w,
-            h,
-            &psf,
-            &sensor,
-            &spots,
-            &cosmic,
-            &mut rng_for(sc.seed, STREAM_PIXEL_NOISE, k as u64),
-        );
-
-        let file = image_file_name(k, format);
-        let q = sim
-            .truth
-            .reported_attitude(k as u64)
-            .expect("one reported attitude per image")
-            .q;
-        let t = k as f64 * r.frame_interval_s;
-        let mut opts = WriteOptions::new(sample);
-        opts.fits_header = fits_cards(k, t, &r, q);
-        write_image(out.join(&file), &img, format, &opts)?;
-        drop(img);
-
-        attitude.line(&format!(
-            "{k},{file},{},{},{},{},{t}",
-            q[0], q[1], q[2], q[3]
-        ))?;
-        for (row, truth) in image_rows.iter().zip(&truths) {
-            let snr = photometry::expected_snr(
-                &r,
-                photometry::star_electrons(&r, row.mag),
-                psf.variance(),
-                sensor.background_e(),
-            );
-            stars.line(&format!(
-                "{k},{file},{},{},{},{},{},{},{}",
-                row.star_id,
-                row.s,
-                row.l,
-                row.mag,
-                photometry::star_electrons(&r, row.mag),
-                snr,
-                u8::from(truth.saturated)
-            ))?;
-            n_sat += usize::from(truth.saturated);
-        }
+        n_sat += renderer.render_one(k, image_rows, &mut files)?;
         n_stars += image_rows.len();
-        for dft in sensor.hot_pixels() {
-            defects.line(&format!("{k},hot,{},{},{}", dft.s, dft.l, dft.electrons))?;
-        }
-        for dft in &cosmic {
-            defects.line(&format!("{k},cosmic,{},{},{}", dft.s, dft.l, dft.electrons))?;
-        }
         progress(k + 1, sc.images);
     }
-    attitude.commit()?;
-    stars.commit()?;
-    defects.commit()?;
+    files.attitude.commit()?;
+    files.stars.commit()?;
+    files.defects.commit()?;
     sim.truth
         .ground
         .camera_file()
@@ -349,6 +238,208 @@ pub fn render_scenario(
         saturated: n_sat,
         out: out.to_path_buf(),
     })
+}
+
+/// The tables written beside the images.
+struct TruthFiles {
+    attitude: Csv,
+    stars: Csv,
+    defects: Csv,
+}
+
+impl TruthFiles {
+    fn create(out: &Path) -> Result<Self, RenderError> {
+        Ok(Self {
+            attitude: Csv::create(out.join("attitude.csv"), "image,file,q0,q1,q2,q3,t")?,
+            stars: Csv::create(
+                out.join("stars_truth.csv"),
+                "image,file,star_id,s,l,mag,electrons,snr,saturated",
+            )?,
+            defects: Csv::create(out.join("defects.csv"), "image,kind,s,l,electrons")?,
+        })
+    }
+}
+
+/// What rendering each image of a scenario shares.
+struct Renderer<'a> {
+    sc: &'a Scenario,
+    sim: &'a Simulation,
+    r: RenderSection,
+    camera: StrictCamera,
+    w: usize,
+    h: usize,
+    sensor: Sensor,
+    psf: Psf,
+    mounting: Matrix3<f64>,
+    /// Fraction of a sequence step per second of exposure time.
+    step: Vector3<f64>,
+    sample: SampleType,
+    out: &'a Path,
+    format: Format,
+}
+
+impl<'a> Renderer<'a> {
+    fn new(sc: &'a Scenario, sim: &'a Simulation, out: &'a Path, format: Format) -> Self {
+        let r = sc.render;
+        let camera = sc.true_camera();
+        let d = camera.detector;
+        let (w, h) = (d.width as usize, d.height as usize);
+        let ifov_arcsec = (d.pixel_pitch_mm / camera.focal_mm).to_degrees() * 3600.0;
+        let sky_e = photometry::sky_electrons(&r, ifov_arcsec);
+        let sensor = Sensor::new(&r, w, h, sky_e, &mut rng_for(sc.seed, STREAM_HOT, 0));
+        Self {
+            sc,
+            sim,
+            r,
+            camera,
+            w,
+            h,
+            sensor,
+            psf: Psf::from_section(&r),
+            mounting: sc.true_mounting().matrix(),
+            step: sequence_step(sc) / r.frame_interval_s,
+            sample: if r.bit_depth <= 8 {
+                SampleType::U8
+            } else {
+                SampleType::U16
+            },
+            out,
+            format,
+        }
+    }
+
+    /// Renders and writes image `k` of the stars `image_rows`, with its lines of the truth
+    /// tables; returns how many of its stars saturate.
+    fn render_one(
+        &self,
+        k: usize,
+        image_rows: &[SimRow],
+        files: &mut TruthFiles,
+    ) -> Result<usize, RenderError> {
+        let (sc, r) = (self.sc, &self.r);
+        let a_true = self
+            .sim
+            .truth
+            .true_attitude(k as u64)
+            .expect("one truth attitude per image")
+            .matrix();
+        let spots = image_rows
+            .iter()
+            .map(|row| self.spot(k, &a_true, row))
+            .collect::<Result<Vec<_>, RenderError>>()?;
+        let cosmic = self
+            .sensor
+            .cosmic_rays(&mut rng_for(sc.seed, STREAM_COSMIC, k as u64));
+        let (img, truths) = render_image(
+            self.w,
+            self.h,
+            &self.psf,
+            &self.sensor,
+            &spots,
+            &cosmic,
+            &mut rng_for(sc.seed, STREAM_PIXEL_NOISE, k as u64),
+        );
+
+        let file = image_file_name(k, self.format);
+        let q = self
+            .sim
+            .truth
+            .reported_attitude(k as u64)
+            .expect("one reported attitude per image")
+            .q;
+        let t = k as f64 * r.frame_interval_s;
+        let mut opts = WriteOptions::new(self.sample);
+        opts.fits_header = fits_cards(k, t, r, q);
+        write_image(self.out.join(&file), &img, self.format, &opts)?;
+        drop(img);
+
+        files.attitude.line(&format!(
+            "{k},{file},{},{},{},{},{t}",
+            q[0], q[1], q[2], q[3]
+        ))?;
+        let n_sat = self.star_lines(k, &file, image_rows, &truths, &mut files.stars)?;
+        for dft in self.sensor.hot_pixels() {
+            files
+                .defects
+                .line(&format!("{k},hot,{},{},{}", dft.s, dft.l, dft.electrons))?;
+        }
+        for dft in &cosmic {
+            files
+                .defects
+                .line(&format!("{k},cosmic,{},{},{}", dft.s, dft.l, dft.electrons))?;
+        }
+        Ok(n_sat)
+    }
+
+    /// The star `row` of image `k` as a spot: at its position, or along its smear during
+    /// the exposure when smear is on.
+    fn spot(&self, k: usize, a_true: &Matrix3<f64>, row: &SimRow) -> Result<Spot, RenderError> {
+        let r = &self.r;
+        let electrons = photometry::star_electrons(r, row.mag);
+        if !r.smear {
+            return Ok(Spot {
+                path: vec![(row.s, row.l)],
+                electrons,
+            });
+        }
+        let v = row.apparent_direction();
+        let at = |t: f64| {
+            let u = self.mounting * exp_so3(&(-t * self.step)) * a_true * v;
+            self.camera
+                .project(&u)
+                .map(|p| (p.x, p.y))
+                .map_err(|source| RenderError::Projection {
+                    image: k as u64,
+                    star_id: row.star_id,
+                    source,
+                })
+        };
+        let half = r.exposure_s / 2.0;
+        let (a, b) = (at(-half)?, at(half)?);
+        let len = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
+        let n = (len / SMEAR_STEP_PX).ceil() as usize;
+        let path = if n == 0 {
+            vec![(row.s, row.l)]
+        } else {
+            (0..=n)
+                .map(|i| at(-half + r.exposure_s * i as f64 / n as f64))
+                .collect::<Result<_, _>>()?
+        };
+        Ok(Spot { path, electrons })
+    }
+
+    /// The lines of the star truth table of image `k`; returns how many stars saturate.
+    fn star_lines(
+        &self,
+        k: usize,
+        file: &str,
+        image_rows: &[SimRow],
+        truths: &[SpotTruth],
+        stars: &mut Csv,
+    ) -> Result<usize, RenderError> {
+        let r = &self.r;
+        let mut n_sat = 0;
+        for (row, truth) in image_rows.iter().zip(truths) {
+            let snr = photometry::expected_snr(
+                r,
+                photometry::star_electrons(r, row.mag),
+                self.psf.variance(),
+                self.sensor.background_e(),
+            );
+            stars.line(&format!(
+                "{k},{file},{},{},{},{},{},{},{}",
+                row.star_id,
+                row.s,
+                row.l,
+                row.mag,
+                photometry::star_electrons(r, row.mag),
+                snr,
+                u8::from(truth.saturated)
+            ))?;
+            n_sat += usize::from(truth.saturated);
+        }
+        Ok(n_sat)
+    }
 }
 
 /// The FITS header of a rendered image: exposure, time and reported attitude.
