@@ -151,14 +151,6 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
     if let Some(peer) = &a.peer {
         check_peer(&a.python, peer)?;
     }
-    let (fold_rows, e2e_rows, max_rows, reps) = if a.quick {
-        (20_000, 20_000, 100_000, 2)
-    } else {
-        (1_000_000, 1_000_000, 1_000_000, 5)
-    };
-    let fold_rows = a.fold_rows.unwrap_or(fold_rows).max(100);
-    let e2e_rows = a.e2e_rows.unwrap_or(e2e_rows).max(100);
-    let max_rows = a.max_rows.unwrap_or(max_rows).max(10_000);
     let tmp;
     let root: PathBuf = match &a.dir {
         Some(d) => d.clone(),
@@ -167,117 +159,188 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
             tmp.path().to_path_buf()
         }
     };
-    let exe = std::env::current_exe().context("locating the navcal executable")?;
+    let bench = Bench {
+        sizes: Sizes::of(&a),
+        exe: std::env::current_exe().context("locating the navcal executable")?,
+        a: &a,
+        synth,
+        root,
+    };
+    bench.run()
+}
 
-    println!(
-        "# navcal bench (seed {}, {} cores, {})",
-        a.seed,
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1),
-        load_note()
-    );
+/// How many observations each part of the scale bench uses.
+struct Sizes {
+    fold_rows: u64,
+    e2e_rows: u64,
+    max_rows: u64,
+    reps: usize,
+}
 
-    // In-memory folds.
-    let obs = synth.observations(fold_rows);
-    let rates = fold_rates(&synth, &obs, reps)?;
-    let t = Table::new(&format!(
-        "In-memory fold, one thread ({fold_rows} observations, CPU time of the thread)"
-    ));
-    let mobs = |r: &FoldRate| r.per_s() / 1e6;
-    t.row(
-        "internal step kernel (shared 10x10 block, prepared monomials)",
-        mobs(&rates.internal_kernel),
-        "M obs/s",
-        "",
-    );
-    t.row(
-        "internal step pass (star through mounting, monomials, block)",
-        mobs(&rates.internal),
-        "M obs/s",
-        "",
-    );
-    t.row(
-        "external step, one Gauss-Newton pass (3 free)",
-        mobs(&rates.external),
-        "M obs/s",
-        "",
-    );
-    t.row(
-        "joint, one pass (23 free)",
-        mobs(&rates.joint),
-        "M obs/s",
-        "",
-    );
+impl Sizes {
+    fn of(a: &BenchArgs) -> Self {
+        let (fold_rows, e2e_rows, max_rows, reps) = if a.quick {
+            (20_000, 20_000, 100_000, 2)
+        } else {
+            (1_000_000, 1_000_000, 1_000_000, 5)
+        };
+        Self {
+            fold_rows: a.fold_rows.unwrap_or(fold_rows).max(100),
+            e2e_rows: a.e2e_rows.unwrap_or(e2e_rows).max(100),
+            max_rows: a.max_rows.unwrap_or(max_rows).max(10_000),
+            reps,
+        }
+    }
+}
 
-    // Threads.
-    let scaling = thread_scaling(&synth, &obs, a.threads, reps)?;
-    drop(obs);
-    let t = Table::new(&format!(
-        "Threads: one pass, 1 vs {} threads ({fold_rows} observations, wall clock)",
-        a.threads
-    ));
-    for (name, one, many) in &scaling.folds {
-        t.row(
-            &format!("{name}: 1 thread"),
-            one.per_wall_s() / 1e6,
-            "M obs/s",
-            &load_note(),
+/// The scale bench (the tables of docs/benchmarks.md "`navcal bench`"): what every table
+/// needs.
+struct Bench<'a> {
+    a: &'a BenchArgs,
+    sizes: Sizes,
+    synth: Synthetic,
+    exe: PathBuf,
+    root: PathBuf,
+}
+
+/// The end-to-end runs' calibrations and the first run's wall time (the peer's reference).
+struct EndToEnd {
+    outputs: Vec<PathBuf>,
+    first_wall: f64,
+}
+
+impl Bench<'_> {
+    fn run(&self) -> Result<()> {
+        println!(
+            "# navcal bench (seed {}, {} cores, {})",
+            self.a.seed,
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1),
+            load_note()
         );
-        t.row(
-            &format!("{name}: {} threads", a.threads),
-            many.per_wall_s() / 1e6,
-            "M obs/s",
-            "",
-        );
-        t.row(
-            &format!("{name}: speed-up"),
-            one.wall_s / many.wall_s,
-            "x",
-            "",
-        );
+        self.fold_tables()?;
+        let set = DataSet::write(&self.synth, &self.root.join("e2e"), self.sizes.e2e_rows)?;
+        let arrow = set.dir.join("obs.arrow");
+        self.file_table(&set, &arrow)?;
+        let e2e = self.end_to_end_table(&set, &arrow)?;
+        std::fs::remove_file(&arrow).ok();
+        if let Some(peer) = &self.a.peer {
+            self.peer_table(peer, &set, &e2e)?;
+        }
+        self.memory_table(&set)
     }
 
-    // End to end.
-    let set = DataSet::write(&synth, &root.join("e2e"), e2e_rows)?;
-    let (bytes_s, rows_s) = csv_parse_rate(&set.csv, synth.detector)?;
-    let arrow = set.dir.join("obs.arrow");
-    let conv = run_child(
-        &exe,
-        &[
-            OsStr::new("convert"),
-            set.csv.as_os_str(),
-            arrow.as_os_str(),
-            OsStr::new("--camera"),
-            set.camera.as_os_str(),
-        ],
-    )
-    .map_err(|e| anyhow!(e))?;
-    let t = Table::new(&format!(
-        "Observation files ({e2e_rows} rows, CSV {:.1} MB, Arrow {:.1} MB)",
-        set.bytes as f64 / 1e6,
-        std::fs::metadata(&arrow).map(|m| m.len()).unwrap_or(0) as f64 / 1e6
-    ));
-    t.row(
-        "CSV parse + validate, one pass",
-        bytes_s / 1e6,
-        "MB/s",
-        "CPU time",
-    );
-    t.row(
-        "CSV parse + validate, one pass",
-        rows_s / 1e6,
-        "M rows/s",
-        "CPU time",
-    );
-    t.row(
-        "convert CSV -> Arrow (child process)",
-        conv.cpu_s,
-        "s CPU",
-        &format!("{:.3} s wall", conv.wall_s),
-    );
+    /// The in-memory fold kernels on one thread, then one pass on 1 against N threads.
+    fn fold_tables(&self) -> Result<()> {
+        let fold_rows = self.sizes.fold_rows;
+        let obs = self.synth.observations(fold_rows);
+        let rates = fold_rates(&self.synth, &obs, self.sizes.reps)?;
+        let t = Table::new(&format!(
+            "In-memory fold, one thread ({fold_rows} observations, CPU time of the thread)"
+        ));
+        let mobs = |r: &FoldRate| r.per_s() / 1e6;
+        t.row(
+            "internal step kernel (shared 10x10 block, prepared monomials)",
+            mobs(&rates.internal_kernel),
+            "M obs/s",
+            "",
+        );
+        t.row(
+            "internal step pass (star through mounting, monomials, block)",
+            mobs(&rates.internal),
+            "M obs/s",
+            "",
+        );
+        t.row(
+            "external step, one Gauss-Newton pass (3 free)",
+            mobs(&rates.external),
+            "M obs/s",
+            "",
+        );
+        t.row(
+            "joint, one pass (23 free)",
+            mobs(&rates.joint),
+            "M obs/s",
+            "",
+        );
+        let threads = self.a.threads;
+        let scaling = thread_scaling(&self.synth, &obs, threads, self.sizes.reps)?;
+        let t = Table::new(&format!(
+            "Threads: one pass, 1 vs {threads} threads ({fold_rows} observations, wall clock)"
+        ));
+        for (name, one, many) in &scaling.folds {
+            t.row(
+                &format!("{name}: 1 thread"),
+                one.per_wall_s() / 1e6,
+                "M obs/s",
+                &load_note(),
+            );
+            t.row(
+                &format!("{name}: {threads} threads"),
+                many.per_wall_s() / 1e6,
+                "M obs/s",
+                "",
+            );
+            t.row(
+                &format!("{name}: speed-up"),
+                one.wall_s / many.wall_s,
+                "x",
+                "",
+            );
+        }
+        Ok(())
+    }
 
-    let calib = |obs: &Path, out: &Path, extra: &[&str]| -> Result<ChildUsage> {
+    /// The CSV's parse rate and its conversion to `arrow` (written here).
+    fn file_table(&self, set: &DataSet, arrow: &Path) -> Result<()> {
+        let (bytes_s, rows_s) = csv_parse_rate(&set.csv, self.synth.detector)?;
+        let conv = run_child(
+            &self.exe,
+            &[
+                OsStr::new("convert"),
+                set.csv.as_os_str(),
+                arrow.as_os_str(),
+                OsStr::new("--camera"),
+                set.camera.as_os_str(),
+            ],
+        )
+        .map_err(|e| anyhow!(e))?;
+        let t = Table::new(&format!(
+            "Observation files ({} rows, CSV {:.1} MB, Arrow {:.1} MB)",
+            self.sizes.e2e_rows,
+            set.bytes as f64 / 1e6,
+            std::fs::metadata(arrow).map(|m| m.len()).unwrap_or(0) as f64 / 1e6
+        ));
+        t.row(
+            "CSV parse + validate, one pass",
+            bytes_s / 1e6,
+            "MB/s",
+            "CPU time",
+        );
+        t.row(
+            "CSV parse + validate, one pass",
+            rows_s / 1e6,
+            "M rows/s",
+            "CPU time",
+        );
+        t.row(
+            "convert CSV -> Arrow (child process)",
+            conv.cpu_s,
+            "s CPU",
+            &format!("{:.3} s wall", conv.wall_s),
+        );
+        Ok(())
+    }
+
+    /// `navcal calibrate` of `obs` into `out` in a measured child process.
+    fn calibrate(
+        &self,
+        set: &DataSet,
+        obs: &Path,
+        out: &Path,
+        extra: &[&str],
+    ) -> Result<ChildUsage> {
         let mut args: Vec<&OsStr> = vec![
             OsStr::new("bench"),
             OsStr::new("--measure-child"),
@@ -292,86 +355,97 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
             set.dir.as_os_str(),
         ];
         args.extend(extra.iter().map(OsStr::new));
-        let (_, stdout) = run_child_capturing(&exe, &args).map_err(|e| anyhow!(e))?;
+        let (_, stdout) = run_child_capturing(&self.exe, &args).map_err(|e| anyhow!(e))?;
         ChildUsage::from_text(&stdout)
             .ok_or_else(|| anyhow!("navcal bench --measure-child printed no usage: {stdout:?}"))
-    };
-    let threads = a.threads.to_string();
-    let runs: Vec<(&str, PathBuf, Vec<&str>)> = vec![
-        ("CSV, 1 thread", set.csv.clone(), vec!["--threads", "1"]),
-        (
-            "CSV, N threads",
-            set.csv.clone(),
-            vec!["--threads", threads.as_str()],
-        ),
-        (
-            "CSV, 1 thread, re-parse every pass (--no-spill)",
-            set.csv.clone(),
-            vec!["--threads", "1", "--no-spill"],
-        ),
-        ("Arrow, 1 thread", arrow.clone(), vec!["--threads", "1"]),
-        (
-            "Arrow, N threads",
-            arrow.clone(),
-            vec!["--threads", threads.as_str()],
-        ),
-    ];
-    let t = Table::new(&format!(
-        "End to end: `navcal calibrate` (stepwise, paper config) in a child process, {e2e_rows} rows"
-    ));
-    let mut outputs = Vec::new();
-    let mut first_wall = None;
-    for (name, input, extra) in &runs {
-        let name = name.replace("N threads", &format!("{} threads", a.threads));
-        let out = set.dir.join(format!("calib-{}.json", outputs.len()));
-        let u = calib(input, &out, extra)?;
-        first_wall.get_or_insert(u.wall_s);
-        t.row(&format!("{name}: wall"), u.wall_s, "s", &load_note());
-        t.row(&format!("{name}: CPU"), u.cpu_s, "s", "user + sys");
+    }
+
+    /// The end-to-end calibrations (CSV and Arrow, 1 and N threads) and how far their
+    /// answers are apart.
+    fn end_to_end_table(&self, set: &DataSet, arrow: &Path) -> Result<EndToEnd> {
+        let threads = self.a.threads.to_string();
+        let runs: Vec<(&str, &Path, Vec<&str>)> = vec![
+            ("CSV, 1 thread", &set.csv, vec!["--threads", "1"]),
+            (
+                "CSV, N threads",
+                &set.csv,
+                vec!["--threads", threads.as_str()],
+            ),
+            (
+                "CSV, 1 thread, re-parse every pass (--no-spill)",
+                &set.csv,
+                vec!["--threads", "1", "--no-spill"],
+            ),
+            ("Arrow, 1 thread", arrow, vec!["--threads", "1"]),
+            (
+                "Arrow, N threads",
+                arrow,
+                vec!["--threads", threads.as_str()],
+            ),
+        ];
+        let rows = self.sizes.e2e_rows;
+        let t = Table::new(&format!(
+            "End to end: `navcal calibrate` (stepwise, paper config) in a child process, {rows} rows"
+        ));
+        let mut outputs = Vec::new();
+        let mut first_wall = None;
+        for (name, input, extra) in &runs {
+            let name = name.replace("N threads", &format!("{} threads", self.a.threads));
+            let out = set.dir.join(format!("calib-{}.json", outputs.len()));
+            let u = self.calibrate(set, input, &out, extra)?;
+            first_wall.get_or_insert(u.wall_s);
+            t.row(&format!("{name}: wall"), u.wall_s, "s", &load_note());
+            t.row(&format!("{name}: CPU"), u.cpu_s, "s", "user + sys");
+            t.row(
+                &format!("{name}: throughput"),
+                rows as f64 / u.wall_s / 1e6,
+                "M rows/s",
+                "wall",
+            );
+            t.row(
+                &format!("{name}: peak RSS"),
+                u.max_rss_bytes as f64 / 1e6,
+                "MB",
+                "",
+            );
+            outputs.push(out);
+        }
+        let reference = Calibration::read(&outputs[0])?;
+        let worst = outputs[1..]
+            .iter()
+            .map(|p| Calibration::read(p).map(|c| max_relative_difference(&reference, &c)))
+            .collect::<Result<Vec<f64>, _>>()?
+            .into_iter()
+            .fold(0.0f64, f64::max);
         t.row(
-            &format!("{name}: throughput"),
-            e2e_rows as f64 / u.wall_s / 1e6,
-            "M rows/s",
-            "wall",
-        );
-        t.row(
-            &format!("{name}: peak RSS"),
-            u.max_rss_bytes as f64 / 1e6,
-            "MB",
+            "largest relative difference of any run's angles and coefficients from the first",
+            worst,
+            "",
             "",
         );
-        outputs.push(out);
+        Ok(EndToEnd {
+            outputs,
+            first_wall: first_wall.unwrap_or(f64::NAN),
+        })
     }
-    let reference = Calibration::read(&outputs[0])?;
-    let worst = outputs[1..]
-        .iter()
-        .map(|p| Calibration::read(p).map(|c| max_relative_difference(&reference, &c)))
-        .collect::<Result<Vec<f64>, _>>()?
-        .into_iter()
-        .fold(0.0f64, f64::max);
-    t.row(
-        "largest relative difference of any run's angles and coefficients from the first",
-        worst,
-        "",
-        "",
-    );
-    std::fs::remove_file(&arrow).ok();
 
-    if let Some(peer) = &a.peer {
-        let e2e_wall = first_wall.unwrap_or(f64::NAN);
-        let in_memory = navcal_io::observations::csv::read_all(&set.csv, synth.detector)?;
-        let (solve_cpu, solve_wall) = solve_in_memory(&synth, &in_memory)?;
+    /// The numpy/scipy peer on the same file, against the end-to-end run and the solve
+    /// alone.
+    fn peer_table(&self, peer: &Path, set: &DataSet, e2e: &EndToEnd) -> Result<()> {
+        let in_memory = navcal_io::observations::csv::read_all(&set.csv, self.synth.detector)?;
+        let (solve_cpu, solve_wall) = solve_in_memory(&self.synth, &in_memory)?;
         drop(in_memory);
-        let out = std::process::Command::new(&a.python)
+        let python = &self.a.python;
+        let out = std::process::Command::new(python)
             .arg(peer)
             .arg("--obs")
             .arg(&set.csv)
             .arg("--camera")
             .arg(&set.camera)
             .arg("--navcal")
-            .arg(&outputs[0])
+            .arg(&e2e.outputs[0])
             .output()
-            .with_context(|| format!("running {} {}", a.python, peer.display()))?;
+            .with_context(|| format!("running {python} {}", peer.display()))?;
         if !out.status.success() {
             bail!(
                 "{} failed: {}",
@@ -383,7 +457,8 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
             .with_context(|| format!("reading {}'s JSON output", peer.display()))?;
         let num = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
         let t = Table::new(&format!(
-            "Peer: numpy/scipy stepwise calibration on the same file ({e2e_rows} rows, wall clock, {})",
+            "Peer: numpy/scipy stepwise calibration on the same file ({} rows, wall clock, {})",
+            self.sizes.e2e_rows,
             load_note()
         ));
         t.row("peer: load (numpy.loadtxt)", num("load_s"), "s", "");
@@ -396,7 +471,7 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
         t.row("peer: total", num("total_s"), "s", "");
         t.row(
             "navcal: end to end (CSV, 1 thread)",
-            e2e_wall,
+            e2e.first_wall,
             "s",
             "child process",
         );
@@ -408,7 +483,7 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
         );
         t.row(
             "ratio end to end (peer total / navcal)",
-            num("total_s") / e2e_wall,
+            num("total_s") / e2e.first_wall,
             "x",
             "",
         );
@@ -430,49 +505,54 @@ pub fn bench_cmd(a: BenchArgs) -> Result<()> {
             "",
             "",
         );
+        Ok(())
     }
 
-    // Memory against N.
-    let t = Table::new(
-        "Peak memory of `navcal calibrate` against the number of observations (CSV, spilled, 1 thread)",
-    );
-    let mut sizes = Vec::new();
-    let mut n = 10_000u64;
-    while n <= max_rows {
-        sizes.push(n);
-        n = n.saturating_mul(10);
-    }
-    let mut first_rss = None;
-    for &n in &sizes {
-        let set_n = if n == e2e_rows {
-            None
-        } else {
-            Some(DataSet::write(&synth, &root.join(format!("n{n}")), n)?)
-        };
-        let (csv, dir) = match &set_n {
-            Some(s) => (s.csv.clone(), s.dir.clone()),
-            None => (set.csv.clone(), set.dir.clone()),
-        };
-        let u = calib(&csv, &dir.join("calib.json"), &["--threads", "1"])?;
-        let rss = u.max_rss_bytes as f64 / 1e6;
-        let base = *first_rss.get_or_insert(rss);
-        t.row(
-            &format!("N = {n}: peak RSS"),
-            rss,
-            "MB",
-            &format!("{:.2}x of N = {}", rss / base, sizes[0]),
+    /// Peak memory and wall time of the calibration at N = 10⁴, 10⁵, … up to the largest
+    /// size (the end-to-end file reused at its size).
+    fn memory_table(&self, set: &DataSet) -> Result<()> {
+        let t = Table::new(
+            "Peak memory of `navcal calibrate` against the number of observations (CSV, spilled, 1 thread)",
         );
-        t.row(
-            &format!("N = {n}: wall"),
-            u.wall_s,
-            "s",
-            &format!("{:.3} s CPU", u.cpu_s),
-        );
-        if let Some(s) = set_n {
-            std::fs::remove_dir_all(&s.dir).ok();
+        let mut sizes = Vec::new();
+        let mut n = 10_000u64;
+        while n <= self.sizes.max_rows {
+            sizes.push(n);
+            n = n.saturating_mul(10);
         }
+        let mut first_rss = None;
+        for &n in &sizes {
+            let set_n = if n == self.sizes.e2e_rows {
+                None
+            } else {
+                let dir = self.root.join(format!("n{n}"));
+                Some(DataSet::write(&self.synth, &dir, n)?)
+            };
+            let (csv, dir) = match &set_n {
+                Some(s) => (s.csv.clone(), s.dir.clone()),
+                None => (set.csv.clone(), set.dir.clone()),
+            };
+            let u = self.calibrate(set, &csv, &dir.join("calib.json"), &["--threads", "1"])?;
+            let rss = u.max_rss_bytes as f64 / 1e6;
+            let base = *first_rss.get_or_insert(rss);
+            t.row(
+                &format!("N = {n}: peak RSS"),
+                rss,
+                "MB",
+                &format!("{:.2}x of N = {}", rss / base, sizes[0]),
+            );
+            t.row(
+                &format!("N = {n}: wall"),
+                u.wall_s,
+                "s",
+                &format!("{:.3} s CPU", u.cpu_s),
+            );
+            if let Some(s) = set_n {
+                std::fs::remove_dir_all(&s.dir).ok();
+            }
+        }
+        Ok(())
     }
-    Ok(())
 }
 
 /// Fail at once, before any measurement, when the peer cannot run: the script must exist and
