@@ -235,95 +235,192 @@ pub fn run_images_experiment(
     progress: crate::images::StepProgress<'_>,
 ) -> Result<ImagesReport, ExperimentError> {
     let t0 = Instant::now();
-    let model = ModelChoice::polynomial(cfg.degree);
     let mut settings = Vec::new();
     for set in &cfg.settings {
-        let mut scenario = cfg.scenario;
-        scenario.render = set.render;
-        let attitude_sigma = set
-            .attitude_sigma_arcsec
-            .unwrap_or(cfg.attitude_sigma_arcsec);
-        scenario.noise.attitude_sigma_arcsec = attitude_sigma;
-        let dir = out.join(&set.name);
-        let section = ImagesSection {
-            extract: cfg.extract.clone(),
-            identify: cfg.identify.clone(),
-            ..ImagesSection::default()
-        };
-        let front = run_front_half(&section, &scenario, catalog, &dir, progress)?;
-        progress(&format!("{}: calibrating", set.name), 0, 3);
+        settings.push(run_setting(cfg, set, catalog, out, progress)?);
+    }
+    let (accuracy_psf, accuracy_weighted) = centroid_accuracy(cfg, progress);
+    Ok(ImagesReport {
+        scenario: cfg.scenario,
+        settings,
+        accuracy_psf,
+        accuracy_weighted,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
 
-        // The truth of every rendered star, and the errors of the identified ones.
-        let truth_sim = simulate(&rendered_scenario(&scenario), catalog)?;
-        let truth: HashMap<(u64, u64), (f64, f64, f64)> = truth_sim
-            .calibration
-            .iter()
-            .map(|r| ((r.image, r.star_id), (r.s, r.l, r.mag)))
-            .collect();
-        let ident = read_identified(&front.summary.observations)?;
-        if ident.len() != front.observations.len() {
-            return Err(images_err("observation file rows and observations differ"));
-        }
-        let snr_of = |mag: f64| {
-            let r = &scenario.render;
-            let cam = scenario.true_camera();
-            let ifov = (cam.detector.pixel_pitch_mm / cam.focal_mm).to_degrees() * 3600.0;
-            let n = navcal_sim::render::photometry::star_electrons(r, mag);
-            let b = navcal_sim::render::photometry::sky_electrons(r, ifov)
-                + r.dark_e_per_s * r.exposure_s;
-            let var = navcal_sim::render::psf::Psf::from_section(r).variance();
-            navcal_sim::render::photometry::expected_snr(r, n, var, b)
-        };
-        let (mut se, mut ss, mut sw, mut n, mut wrong) = (0.0, 0.0, 0.0, 0usize, 0usize);
-        let mut snrs = Vec::new();
-        let mut good = Vec::with_capacity(ident.len());
-        for row in &ident {
-            match truth.get(&(row.image, row.star_id)) {
-                Some(&(s, l, mag)) => {
-                    let (es, el) = (row.s - s, row.l - l);
-                    se += es * es + el * el;
-                    ss += row.sigma[0].powi(2) + row.sigma[1].powi(2);
-                    sw += (es / row.sigma[0]).powi(2) + (el / row.sigma[1]).powi(2);
-                    n += 1;
-                    snrs.push(snr_of(mag));
-                    good.push(true);
-                }
-                _ => {
-                    wrong += 1;
-                    good.push(false);
-                }
-            }
-        }
-        let per_axis = |v: f64| (v / (2 * n.max(1)) as f64).sqrt();
-        let centroid = CentroidErrors {
-            rms_px: per_axis(se),
-            reported_sigma_px: per_axis(ss),
-            whitened_rms: per_axis(sw),
-            median_snr: median(snrs),
-            identified: n,
-            wrong,
-            rendered: truth.len(),
-        };
-        let sigma = centroid.rms_px;
+/// One setting: the front half on its rendered images, their centroid errors, and the three
+/// calibrations.
+fn run_setting(
+    cfg: &ImagesConfig,
+    set: &Setting,
+    catalog: &dyn Catalog,
+    out: &Path,
+    progress: crate::images::StepProgress<'_>,
+) -> Result<SettingResult, ExperimentError> {
+    let mut scenario = cfg.scenario;
+    scenario.render = set.render;
+    let attitude_sigma = set
+        .attitude_sigma_arcsec
+        .unwrap_or(cfg.attitude_sigma_arcsec);
+    scenario.noise.attitude_sigma_arcsec = attitude_sigma;
+    let dir = out.join(&set.name);
+    let section = ImagesSection {
+        extract: cfg.extract.clone(),
+        identify: cfg.identify.clone(),
+        ..ImagesSection::default()
+    };
+    let front = run_front_half(&section, &scenario, catalog, &dir, progress)?;
+    progress(&format!("{}: calibrating", set.name), 0, 3);
+    let measured = measure_centroids(&scenario, catalog, &front)?;
+    let sigma = measured.errors.rms_px;
 
-        // The star list: the same stars, truth + noise of the measured σ (the simulation's
-        // own centroid noise; attitudes and their noise are the rendered ones, same seeds).
-        let mut noisy = scenario;
-        noisy.noise.centroid_sigma_px = sigma;
-        let sim = simulate(&noisy, catalog)?;
-        let identified: std::collections::HashSet<(u64, u64)> = ident
+    // The star list: the same stars, truth + noise of the measured σ (the simulation's
+    // own centroid noise; attitudes and their noise are the rendered ones, same seeds).
+    let mut noisy = scenario;
+    noisy.noise.centroid_sigma_px = sigma;
+    let sim = simulate(&noisy, catalog)?;
+    let star_list = measured.star_list(&sim);
+    let calibrations = Calibrations {
+        cfg,
+        name: &set.name,
+        sim: &sim,
+        centroid_sigma_px: sigma,
+        attitude_sigma_arcsec: attitude_sigma,
+    };
+    let [from_images, from_images_per_star, from_star_list] =
+        calibrations.run(&front.observations, &star_list, progress)?;
+    let ratio = from_images.map.rms_arcsec / from_star_list.map.rms_arcsec;
+    let per_star_gain = from_images_per_star.map.rms_arcsec / from_images.map.rms_arcsec;
+    Ok(SettingResult {
+        name: set.name.clone(),
+        about: set.about.clone(),
+        render: set.render,
+        attitude_sigma_arcsec: attitude_sigma,
+        images: front.summary.images,
+        detections: front.summary.detections,
+        images_identified: front.summary.images_identified,
+        centroid: measured.errors,
+        from_images,
+        from_images_per_star,
+        from_star_list,
+        ratio,
+        per_star_gain,
+    })
+}
+
+/// The identified rows of a setting's observation file against the truth of every rendered
+/// star.
+struct MeasuredCentroids {
+    ident: Vec<IdRow>,
+    /// Per row of `ident`: whether it is a star rendered in that image.
+    good: Vec<bool>,
+    errors: CentroidErrors,
+}
+
+impl MeasuredCentroids {
+    /// The observations of `sim` (the star list) of the correctly identified stars.
+    fn star_list(&self, sim: &navcal_sim::simulate::Simulation) -> Vec<Observation> {
+        let identified: std::collections::HashSet<(u64, u64)> = self
+            .ident
             .iter()
-            .zip(&good)
+            .zip(&self.good)
             .filter(|(_, g)| **g)
             .map(|(r, _)| (r.image, r.star_id))
             .collect();
-        let star_list: Vec<Observation> = sim
-            .calibration
+        sim.calibration
             .iter()
             .zip(sim.calibration_observations())
             .filter(|(r, _)| identified.contains(&(r.image, r.star_id)))
             .map(|(_, o)| o)
-            .collect();
+            .collect()
+    }
+}
+
+/// The expected SNR of a star of magnitude `mag` in the scenario's rendering.
+fn expected_snr(scenario: &Scenario, mag: f64) -> f64 {
+    let r = &scenario.render;
+    let cam = scenario.true_camera();
+    let ifov = (cam.detector.pixel_pitch_mm / cam.focal_mm).to_degrees() * 3600.0;
+    let n = navcal_sim::render::photometry::star_electrons(r, mag);
+    let b = navcal_sim::render::photometry::sky_electrons(r, ifov) + r.dark_e_per_s * r.exposure_s;
+    let var = navcal_sim::render::psf::Psf::from_section(r).variance();
+    navcal_sim::render::photometry::expected_snr(r, n, var, b)
+}
+
+/// The truth of every rendered star, and the errors of the identified ones.
+fn measure_centroids(
+    scenario: &Scenario,
+    catalog: &dyn Catalog,
+    front: &crate::images::FrontHalf,
+) -> Result<MeasuredCentroids, ExperimentError> {
+    let truth_sim = simulate(&rendered_scenario(scenario), catalog)?;
+    let truth: HashMap<(u64, u64), (f64, f64, f64)> = truth_sim
+        .calibration
+        .iter()
+        .map(|r| ((r.image, r.star_id), (r.s, r.l, r.mag)))
+        .collect();
+    let ident = read_identified(&front.summary.observations)?;
+    if ident.len() != front.observations.len() {
+        return Err(images_err("observation file rows and observations differ"));
+    }
+    let (mut se, mut ss, mut sw, mut n, mut wrong) = (0.0, 0.0, 0.0, 0usize, 0usize);
+    let mut snrs = Vec::new();
+    let mut good = Vec::with_capacity(ident.len());
+    for row in &ident {
+        match truth.get(&(row.image, row.star_id)) {
+            Some(&(s, l, mag)) => {
+                let (es, el) = (row.s - s, row.l - l);
+                se += es * es + el * el;
+                ss += row.sigma[0].powi(2) + row.sigma[1].powi(2);
+                sw += (es / row.sigma[0]).powi(2) + (el / row.sigma[1]).powi(2);
+                n += 1;
+                snrs.push(expected_snr(scenario, mag));
+                good.push(true);
+            }
+            _ => {
+                wrong += 1;
+                good.push(false);
+            }
+        }
+    }
+    let per_axis = |v: f64| (v / (2 * n.max(1)) as f64).sqrt();
+    let errors = CentroidErrors {
+        rms_px: per_axis(se),
+        reported_sigma_px: per_axis(ss),
+        whitened_rms: per_axis(sw),
+        median_snr: median(snrs),
+        identified: n,
+        wrong,
+        rendered: truth.len(),
+    };
+    Ok(MeasuredCentroids {
+        ident,
+        good,
+        errors,
+    })
+}
+
+/// What a setting's three calibrations share: navcal's weighting (stepwise, per-image
+/// attitude term) at the measured centroid σ, judged against the star list's truth.
+struct Calibrations<'a> {
+    cfg: &'a ImagesConfig,
+    name: &'a str,
+    sim: &'a navcal_sim::simulate::Simulation,
+    centroid_sigma_px: f64,
+    attitude_sigma_arcsec: f64,
+}
+
+impl Calibrations<'_> {
+    /// From the images with one σ, from the images with each star's σ, from the star list.
+    fn run(
+        &self,
+        images: &[Observation],
+        star_list: &[Observation],
+        progress: crate::images::StepProgress<'_>,
+    ) -> Result<[Evaluated; 3], ExperimentError> {
+        let model = ModelChoice::polynomial(self.cfg.degree);
+        let sim = self.sim;
         let check = sim.check_observations();
         let ground = sim.truth.ground;
         let truth_cam = sim.truth.true_camera.clone();
@@ -335,17 +432,17 @@ pub fn run_images_experiment(
         };
         let camera0 = starting_camera(ground.model().as_ref(), model).map_err(|source| {
             ExperimentError::Calibration {
-                id: set.name.clone(),
+                id: self.name.to_string(),
                 source,
             }
         })?;
         let config = |per_star: bool| CalibrateConfig {
             scheme: navcal_models::schemes::stepwise(1),
             model,
-            solver: clone_serde(&cfg.solver),
-            centroid_sigma_px: Some(sigma),
+            solver: clone_serde(&self.cfg.solver),
+            centroid_sigma_px: Some(self.centroid_sigma_px),
             centroid_sigma_from_file: per_star,
-            attitude_sigma_arcsec: Some(attitude_sigma),
+            attitude_sigma_arcsec: Some(self.attitude_sigma_arcsec),
             robust: RobustLoss::None,
             screen: false,
             dependence: Default::default(),
@@ -364,35 +461,27 @@ pub fn run_images_experiment(
             )
             .map(|(e, _)| e)
         };
-        let from_images = run("images", "from images, one σ", &front.observations, false)?;
-        progress(&format!("{}: calibrating", set.name), 1, 3);
+        let step = format!("{}: calibrating", self.name);
+        let from_images = run("images", "from images, one σ", images, false)?;
+        progress(&step, 1, 3);
         let from_images_per_star = run(
             "images-per-star",
             "from images, each star's σ",
-            &front.observations,
+            images,
             true,
         )?;
-        progress(&format!("{}: calibrating", set.name), 2, 3);
-        let from_star_list = run("star-list", "from the star list", &star_list, false)?;
-        progress(&format!("{}: calibrating", set.name), 3, 3);
-        let ratio = from_images.map.rms_arcsec / from_star_list.map.rms_arcsec;
-        let per_star_gain = from_images_per_star.map.rms_arcsec / from_images.map.rms_arcsec;
-        settings.push(SettingResult {
-            name: set.name.clone(),
-            about: set.about.clone(),
-            render: set.render,
-            attitude_sigma_arcsec: attitude_sigma,
-            images: front.summary.images,
-            detections: front.summary.detections,
-            images_identified: front.summary.images_identified,
-            centroid,
-            from_images,
-            from_images_per_star,
-            from_star_list,
-            ratio,
-            per_star_gain,
-        });
+        progress(&step, 2, 3);
+        let from_star_list = run("star-list", "from the star list", star_list, false)?;
+        progress(&step, 3, 3);
+        Ok([from_images, from_images_per_star, from_star_list])
     }
+}
+
+/// Centroid error against SNR (the figure's data), PSF fit and weighted centroid.
+fn centroid_accuracy(
+    cfg: &ImagesConfig,
+    progress: crate::images::StepProgress<'_>,
+) -> (Vec<AccuracyRow>, Vec<AccuracyRow>) {
     let acc = AccuracySettings {
         frames: cfg.accuracy_frames,
         ..AccuracySettings::default()
@@ -405,13 +494,7 @@ pub fn run_images_experiment(
         accuracy_psf.push(measure(snr, Centroider::Psf, seed, &acc).into());
         accuracy_weighted.push(measure(snr, Centroider::Weighted, seed, &acc).into());
     }
-    Ok(ImagesReport {
-        scenario: cfg.scenario,
-        settings,
-        accuracy_psf,
-        accuracy_weighted,
-        seconds: t0.elapsed().as_secs_f64(),
-    })
+    (accuracy_psf, accuracy_weighted)
 }
 
 fn to_accuracy(r: &AccuracyRow) -> Accuracy {

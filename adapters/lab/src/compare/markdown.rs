@@ -1,5 +1,6 @@
 //! The comparison's tables (compare.md), its JSON and its figures.
 
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use navcal_estimator::Correlation;
@@ -94,8 +95,18 @@ fn outcome_note(r: &CombinationResult) -> String {
 /// The report as markdown: the main table, the correlation table, formal σ against Monte
 /// Carlo scatter, and the failures with their full diagnostic reasons.
 pub fn compare_markdown(report: &CompareReport) -> String {
-    use std::fmt::Write as _;
     let mut md = String::new();
+    intro_section(&mut md, report);
+    results_table(&mut md, report);
+    correlation_section(&mut md, report);
+    scatter_section(&mut md, report);
+    failures_section(&mut md, report);
+    let _ = writeln!(md, "\nTotal time {:.1} s.", report.seconds);
+    md
+}
+
+/// The title and the paragraph saying what was run and how to read the tables.
+fn intro_section(md: &mut String, report: &CompareReport) {
     let sc = &report.scenario;
     let rows = if report.rows_per_run.is_empty() {
         0.0
@@ -127,6 +138,10 @@ pub fn compare_markdown(report: &CompareReport) -> String {
         sc.noise.centroid_sigma_px,
         sc.noise.attitude_sigma_arcsec,
     );
+}
+
+/// The main table: one row per combination.
+fn results_table(md: &mut String, report: &CompareReport) {
     let _ = writeln!(
         md,
         "| combination | ok | conv. | iterations | κ at start | κ at end | Δpitch \" | Δroll \" | Δyaw \" | tilt \" | twist \" | map RMS \" | map max \" | check mean \" | solve s | note |"
@@ -136,97 +151,142 @@ pub fn compare_markdown(report: &CompareReport) -> String {
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in &report.results {
-        // Alternation rounds (`external#2`) are listed after their stage: `external 4/2/2`.
-        let per_stage = |f: &dyn Fn(&StageSummary) -> String| {
-            let mut groups: Vec<(&str, Vec<String>)> = Vec::new();
-            for s in &r.stages {
-                let base = s.name.split('#').next().unwrap_or(&s.name);
-                match groups.iter_mut().find(|(b, _)| *b == base) {
-                    Some((_, v)) => v.push(f(s)),
-                    None => groups.push((base, vec![f(s)])),
-                }
-            }
-            groups
-                .iter()
-                .map(|(b, v)| format!("{b} {}", v.join("/")))
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
-        let its = per_stage(&|s| format!("{:.0}", s.iterations));
-        let conds = per_stage(&|s| fmt_condition(s.scaled_condition));
-        let start_conds = per_stage(&|s| fmt_condition(s.start_scaled_condition));
-        // A row with no calibration shows, in parentheses, what its failed end point gives.
-        let (ext, tt, rms, max, check, paren) = match (&r.external_error_arcsec, &r.endpoint) {
-            (Some(e), _) => (
-                *e,
-                r.mounting_tilt_twist_arcsec.unwrap_or([f64::NAN; 2]),
-                r.map_rms_arcsec,
-                r.map_max_arcsec,
-                r.check_mean_arcsec,
-                false,
-            ),
-            (None, Some(p)) => (
-                p.external_error_arcsec,
-                p.mounting_tilt_twist_arcsec,
-                p.map_rms_arcsec,
-                p.map_max_arcsec,
-                p.check_mean_arcsec,
-                true,
-            ),
-            (None, None) => (
-                [f64::NAN; 3],
-                [f64::NAN; 2],
-                f64::NAN,
-                f64::NAN,
-                f64::NAN,
-                false,
-            ),
-        };
-        let cell = |v: f64, prec: usize| {
-            let t = fmt_num(v, prec);
-            if paren && v.is_finite() {
-                format!("({t})")
-            } else {
-                t
-            }
-        };
-        let mut note = outcome_note(r);
-        if let Some(p) = &r.endpoint {
-            if paren {
-                note.push_str(&format!("; (…) = where {} failed solve(s) stopped", p.runs));
-            } else {
-                note.push_str(&format!(
-                    "; the {} failed runs' end points: map RMS {}\"",
-                    p.runs,
-                    fmt_num(p.map_rms_arcsec, 3)
-                ));
-            }
+        md.push_str(&result_row(r));
+    }
+}
+
+/// `f` of each stage, alternation rounds (`external#2`) listed after their stage:
+/// `external 4/2/2`.
+fn per_stage(r: &CombinationResult, f: &dyn Fn(&StageSummary) -> String) -> String {
+    let mut groups: Vec<(&str, Vec<String>)> = Vec::new();
+    for s in &r.stages {
+        let base = s.name.split('#').next().unwrap_or(&s.name);
+        match groups.iter_mut().find(|(b, _)| *b == base) {
+            Some((_, v)) => v.push(f(s)),
+            None => groups.push((base, vec![f(s)])),
         }
-        let _ = writeln!(
-            md,
-            "| {} | {}/{} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            r.combination.label,
-            r.succeeded,
-            r.runs.len(),
-            r.converged,
-            r.runs.len(),
-            its,
-            start_conds,
-            conds,
-            cell(ext[0], 1),
-            cell(ext[1], 1),
-            cell(ext[2], 1),
-            cell(tt[0], 1),
-            cell(tt[1], 1),
-            cell(rms, 3),
-            cell(max, 3),
-            cell(check, 3),
-            fmt_num(r.seconds, 3),
-            note
-        );
+    }
+    groups
+        .iter()
+        .map(|(b, v)| format!("{b} {}", v.join("/")))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The errors a row of the main table shows, arcsec.
+struct RowErrors {
+    external: [f64; 3],
+    tilt_twist: [f64; 2],
+    map_rms: f64,
+    map_max: f64,
+    check_mean: f64,
+    /// The numbers are where the failed solves stopped, shown in parentheses.
+    endpoint: bool,
+}
+
+impl RowErrors {
+    /// A row with no calibration shows, in parentheses, what its failed end point gives.
+    fn of(r: &CombinationResult) -> Self {
+        match (&r.external_error_arcsec, &r.endpoint) {
+            (Some(e), _) => Self {
+                external: *e,
+                tilt_twist: r.mounting_tilt_twist_arcsec.unwrap_or([f64::NAN; 2]),
+                map_rms: r.map_rms_arcsec,
+                map_max: r.map_max_arcsec,
+                check_mean: r.check_mean_arcsec,
+                endpoint: false,
+            },
+            (None, Some(p)) => Self {
+                external: p.external_error_arcsec,
+                tilt_twist: p.mounting_tilt_twist_arcsec,
+                map_rms: p.map_rms_arcsec,
+                map_max: p.map_max_arcsec,
+                check_mean: p.check_mean_arcsec,
+                endpoint: true,
+            },
+            (None, None) => Self {
+                external: [f64::NAN; 3],
+                tilt_twist: [f64::NAN; 2],
+                map_rms: f64::NAN,
+                map_max: f64::NAN,
+                check_mean: f64::NAN,
+                endpoint: false,
+            },
+        }
     }
 
-    // Correlations: one column per configured pair that some combination freed together.
+    fn cell(&self, v: f64, prec: usize) -> String {
+        let t = fmt_num(v, prec);
+        if self.endpoint && v.is_finite() {
+            format!("({t})")
+        } else {
+            t
+        }
+    }
+}
+
+/// The note column: the failed runs by kind and what their end points give.
+fn row_note(r: &CombinationResult, endpoint_shown: bool) -> String {
+    let mut note = outcome_note(r);
+    if let Some(p) = &r.endpoint {
+        if endpoint_shown {
+            note.push_str(&format!("; (…) = where {} failed solve(s) stopped", p.runs));
+        } else {
+            note.push_str(&format!(
+                "; the {} failed runs' end points: map RMS {}\"",
+                p.runs,
+                fmt_num(p.map_rms_arcsec, 3)
+            ));
+        }
+    }
+    note
+}
+
+/// One combination's row of the main table.
+fn result_row(r: &CombinationResult) -> String {
+    let its = per_stage(r, &|s| format!("{:.0}", s.iterations));
+    let conds = per_stage(r, &|s| fmt_condition(s.scaled_condition));
+    let start_conds = per_stage(r, &|s| fmt_condition(s.start_scaled_condition));
+    let e = RowErrors::of(r);
+    format!(
+        "| {} | {}/{} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+        r.combination.label,
+        r.succeeded,
+        r.runs.len(),
+        r.converged,
+        r.runs.len(),
+        its,
+        start_conds,
+        conds,
+        e.cell(e.external[0], 1),
+        e.cell(e.external[1], 1),
+        e.cell(e.external[2], 1),
+        e.cell(e.tilt_twist[0], 1),
+        e.cell(e.tilt_twist[1], 1),
+        e.cell(e.map_rms, 3),
+        e.cell(e.map_max, 3),
+        e.cell(e.check_mean, 3),
+        fmt_num(r.seconds, 3),
+        row_note(r, e.endpoint)
+    )
+}
+
+/// The three largest correlations of a stage: `stage: a~b +0.99, …`.
+fn top3((stage, v): &(String, Vec<Correlation>)) -> String {
+    if v.is_empty() {
+        return "—".to_string();
+    }
+    let list = v
+        .iter()
+        .take(3)
+        .map(|c| format!("{}~{} {}", c.a, c.b, fmt_correlation(c.correlation)))
+        .collect::<Vec<_>>()
+        .join(", ");
+    format!("{stage}: {list}")
+}
+
+/// "Correlations": one column per configured pair that some combination freed together.
+fn correlation_section(md: &mut String, report: &CompareReport) {
     let mut pair_cols: Vec<(String, String)> = Vec::new();
     for r in &report.results {
         for p in &r.pairs {
@@ -251,18 +311,6 @@ pub fn compare_markdown(report: &CompareReport) -> String {
     head.push_str(" largest at end | largest at start |");
     rule.push_str("---|---|");
     let _ = writeln!(md, "{head}\n{rule}");
-    let top3 = |(stage, v): &(String, Vec<Correlation>)| {
-        if v.is_empty() {
-            return "—".to_string();
-        }
-        let list = v
-            .iter()
-            .take(3)
-            .map(|c| format!("{}~{} {}", c.a, c.b, fmt_correlation(c.correlation)))
-            .collect::<Vec<_>>()
-            .join(", ");
-        format!("{stage}: {list}")
-    };
     for r in &report.results {
         let mut line = format!("| {} |", r.combination.label);
         for (a, b) in &pair_cols {
@@ -288,7 +336,10 @@ pub fn compare_markdown(report: &CompareReport) -> String {
         );
         md.push_str(&line);
     }
+}
 
+/// "Formal σ against Monte Carlo scatter": one row per combination and parameter.
+fn scatter_section(md: &mut String, report: &CompareReport) {
     let _ = writeln!(
         md,
         "\n## Formal σ against Monte Carlo scatter\n\nFormal σ: mean over the runs of \
@@ -317,6 +368,10 @@ pub fn compare_markdown(report: &CompareReport) -> String {
             );
         }
     }
+}
+
+/// "Failures", when a combination had any: its full diagnostic reason.
+fn failures_section(md: &mut String, report: &CompareReport) {
     let failures: Vec<&CombinationResult> = report
         .results
         .iter()
@@ -335,8 +390,6 @@ pub fn compare_markdown(report: &CompareReport) -> String {
             );
         }
     }
-    let _ = writeln!(md, "\nTotal time {:.1} s.", report.seconds);
-    md
 }
 
 /// Write `compare.md`, `compare.json`, `condition.svg`, `map-error.svg` and, for the

@@ -15,6 +15,16 @@ fn plot_err(e: PlotError) -> ExperimentError {
 /// The report's Markdown tables (the text docs/time-varying.md pastes).
 pub fn thermal_markdown(r: &ThermalReport) -> String {
     let mut md = String::new();
+    comparison_section(&mut md, r);
+    monte_carlo_section(&mut md, &r.monte_carlo);
+    tracking_section(&mut md, r);
+    separation_section(&mut md, r);
+    md
+}
+
+/// "Constant against time-varying calibration": the first orbit's samples, the recovered
+/// coefficients and the variance factors.
+fn comparison_section(md: &mut String, r: &ThermalReport) {
     let d = r.scenario.drift.unwrap_or_default();
     let c = &r.comparison;
     let _ = writeln!(
@@ -71,7 +81,11 @@ pub fn thermal_markdown(r: &ThermalReport) -> String {
         "\nA posteriori variance factor σ0² per stage (the formal σ are scaled by √σ0²): {}.",
         vf.join(", ")
     );
-    let m = &r.monte_carlo;
+}
+
+/// "Monte Carlo against the Cramér–Rao bound": the focal-plane ratio and one row per
+/// coefficient.
+fn monte_carlo_section(md: &mut String, m: &MonteCarlo) {
     let _ = writeln!(
         md,
         "\n## Monte Carlo against the Cramér–Rao bound of the augmented model\n\n\
@@ -98,6 +112,11 @@ pub fn thermal_markdown(r: &ThermalReport) -> String {
             k.name, k.unit, k.truth, k.mean_error, k.mc_rms, k.crb_sigma, k.formal_sigma, k.ratio
         );
     }
+}
+
+/// "Tracking: exponential forgetting": one row per forgetting factor beside its theory.
+fn tracking_section(md: &mut String, r: &ThermalReport) {
+    let d = r.scenario.drift.unwrap_or_default();
     let t = &r.tracking;
     let _ = writeln!(
         md,
@@ -129,6 +148,11 @@ pub fn thermal_markdown(r: &ThermalReport) -> String {
             k.formal_sigma_arcsec
         );
     }
+}
+
+/// "How many orbits separate …": the per-coefficient table, the amplitude's σ per number of
+/// orbits and, per axis, where the amplitude is first detected.
+fn separation_section(md: &mut String, r: &ThermalReport) {
     let s = &r.separation;
     let _ = writeln!(
         md,
@@ -160,6 +184,12 @@ pub fn thermal_markdown(r: &ThermalReport) -> String {
             );
         }
     }
+    amplitude_table(md, s);
+    detection_list(md, r);
+}
+
+/// The amplitude's σ per number of orbits, formal and Cramér–Rao, with its SNR.
+fn amplitude_table(md: &mut String, s: &Separation) {
     let _ = writeln!(
         md,
         "\nσ of the amplitude, arcsec (true amplitude / σ), formal and Cramér–Rao:\n\n| orbits | pitch formal | pitch CRB | roll formal | roll CRB | yaw formal | yaw CRB |\n|---:|---:|---:|---:|---:|---:|---:|"
@@ -177,6 +207,12 @@ pub fn thermal_markdown(r: &ThermalReport) -> String {
         let _ = writeln!(md, "| {} | {} |", row.orbits, cells.join(" | "));
     }
     let _ = writeln!(md);
+}
+
+/// Per axis: from how many orbits its true amplitude exceeds the detection threshold.
+fn detection_list(md: &mut String, r: &ThermalReport) {
+    let d = r.scenario.drift.unwrap_or_default();
+    let s = &r.separation;
     for (a, name) in AXES.iter().enumerate() {
         let _ = writeln!(
             md,
@@ -190,7 +226,33 @@ pub fn thermal_markdown(r: &ThermalReport) -> String {
             s.detected_extrapolated_crb[a]
         );
     }
-    md
+}
+
+/// The files of the report directory, in the order they are written (the order the CLI
+/// lists them).
+struct ReportFiles<'a> {
+    out: &'a Path,
+    files: Vec<PathBuf>,
+}
+
+impl ReportFiles<'_> {
+    fn text(&mut self, name: &str, text: &str) -> Result<(), ExperimentError> {
+        let p = self.out.join(name);
+        write(&p, text)?;
+        self.files.push(p);
+        Ok(())
+    }
+
+    fn figure(
+        &mut self,
+        name: &str,
+        draw: impl FnOnce(&Path) -> Result<(), PlotError>,
+    ) -> Result<(), ExperimentError> {
+        let p = self.out.join(name);
+        draw(&p).map_err(plot_err)?;
+        self.files.push(p);
+        Ok(())
+    }
 }
 
 /// Writes `report.md`, `results.json`, the tables as CSV and the figures into `out`;
@@ -201,40 +263,62 @@ pub fn write_thermal_report(
 ) -> Result<Vec<PathBuf>, ExperimentError> {
     std::fs::create_dir_all(out)
         .map_err(|e| ExperimentError::Evaluation(format!("{}: {e}", out.display())))?;
-    let mut files = Vec::new();
-    let mut put = |name: &str, text: String| -> Result<(), ExperimentError> {
-        let p = out.join(name);
-        write(&p, &text)?;
-        files.push(p);
-        Ok(())
+    let mut w = ReportFiles {
+        out,
+        files: Vec::new(),
     };
-    put(
+    w.text(
         "results.json",
-        navcal_io::nonfinite::to_string_pretty(r)
+        &navcal_io::nonfinite::to_string_pretty(r)
             .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}")),
     )?;
+    w.text("error-vs-time.csv", &error_vs_time_csv(&r.comparison))?;
+    w.text("monte-carlo.csv", &monte_carlo_csv(&r.monte_carlo))?;
+    w.text("tracking.csv", &tracking_csv(&r.tracking))?;
+    w.text("orbits.csv", &orbits_csv(&r.separation))?;
+    w.figure("thermal-error.svg", |p| error_figure(&r.comparison, p))?;
+    w.figure("thermal-mc.svg", |p| monte_carlo_figure(&r.monte_carlo, p))?;
+    w.figure("thermal-track.svg", |p| track_figure(&r.tracking, p))?;
+    w.figure("thermal-orbits.svg", |p| orbits_figure(r, p))?;
+    let mut md = report_heading(r);
+    md.push_str(&thermal_markdown(r));
+    md.push_str("\n![error against time](thermal-error.svg)\n\n![Monte Carlo / bound](thermal-mc.svg)\n\n![tracker](thermal-track.svg)\n\n![orbits](thermal-orbits.svg)\n");
+    w.text("report.md", &md)?;
+    Ok(w.files)
+}
+
+/// `error-vs-time.csv`: every sample of both calibrations' focal-plane error.
+fn error_vs_time_csv(c: &Comparison) -> String {
     let mut csv = String::from("t_s,temp_c,constant_rms_arcsec,constant_max_arcsec,varying_rms_arcsec,varying_max_arcsec\n");
-    for s in &r.comparison.samples {
+    for s in &c.samples {
         let _ = writeln!(
             csv,
             "{},{:.4},{:.6},{:.6},{:.6},{:.6}",
             s.t_s, s.temp_c, s.constant_rms, s.constant_max, s.varying_rms, s.varying_max
         );
     }
-    put("error-vs-time.csv", csv)?;
+    csv
+}
+
+/// `monte-carlo.csv`: the Monte Carlo table's coefficient rows.
+fn monte_carlo_csv(m: &MonteCarlo) -> String {
     let mut csv = String::from(
         "coefficient,unit,truth,mean_error,mc_rms,crb_sigma,formal_sigma,mc_over_crb\n",
     );
-    for k in &r.monte_carlo.coefficients {
+    for k in &m.coefficients {
         let _ = writeln!(
             csv,
             "{},{},{},{},{},{},{},{}",
             k.name, k.unit, k.truth, k.mean_error, k.mc_rms, k.crb_sigma, k.formal_sigma, k.ratio
         );
     }
-    put("monte-carlo.csv", csv)?;
+    csv
+}
+
+/// `tracking.csv`: the tracking table, one row per forgetting factor.
+fn tracking_csv(t: &Tracking) -> String {
     let mut csv = String::from("lambda,memory_batches,gain,gain_theory,delay_min,delay_theory_min,delay_approx_min,noise_arcsec,noise_theory_arcsec,error_rms_arcsec,formal_sigma_arcsec\n");
-    for k in &r.tracking.rows {
+    for k in &t.rows {
         let _ = writeln!(
             csv,
             "{},{},{},{},{},{},{},{},{},{},{}",
@@ -251,9 +335,13 @@ pub fn write_thermal_report(
             k.formal_sigma_arcsec
         );
     }
-    put("tracking.csv", csv)?;
+    csv
+}
+
+/// `orbits.csv`: the separation table, one row per number of orbits and coefficient.
+fn orbits_csv(s: &Separation) -> String {
     let mut csv = String::from("orbits,images,coefficient,estimate_arcsec,formal_sigma_arcsec,crb_sigma_arcsec,crb_sigma_known_attitude_arcsec,attitude_correlation\n");
-    for row in &r.separation.rows {
+    for row in &s.rows {
         for k in &row.coefficients {
             let _ = writeln!(
                 csv,
@@ -269,157 +357,144 @@ pub fn write_thermal_report(
             );
         }
     }
-    put("orbits.csv", csv)?;
+    csv
+}
 
-    let mut figure = |name: &str, draw: &dyn Fn(&Path) -> Result<(), PlotError>| {
-        let p = out.join(name);
-        draw(&p).map_err(plot_err)?;
-        files.push(p);
-        Ok::<(), ExperimentError>(())
-    };
-    let minutes = |v: &[(f64, f64)]| v.iter().map(|&(t, y)| (t / 60.0, y)).collect::<Vec<_>>();
-    let c = &r.comparison;
+/// `thermal-error.svg`: both calibrations' RMS and max error against time.
+fn error_figure(c: &Comparison, p: &Path) -> Result<(), PlotError> {
     let series = |f: fn(&TimeSample) -> f64| -> Vec<(f64, f64)> {
         c.samples.iter().map(|s| (s.t_s / 60.0, f(s))).collect()
     };
-    figure("thermal-error.svg", &|p| {
-        plot_lines(
-            &[
-                Line {
-                    name: "constant: RMS".into(),
-                    points: series(|s| s.constant_rms),
-                    dashed: false,
-                    markers: false,
-                    colour: 3,
-                },
-                Line {
-                    name: "constant: max".into(),
-                    points: series(|s| s.constant_max),
-                    dashed: true,
-                    markers: false,
-                    colour: 3,
-                },
-                Line {
-                    name: "time-varying: RMS".into(),
-                    points: series(|s| s.varying_rms),
-                    dashed: false,
-                    markers: false,
-                    colour: 0,
-                },
-                Line {
-                    name: "time-varying: max".into(),
-                    points: series(|s| s.varying_max),
-                    dashed: true,
-                    markers: false,
-                    colour: 0,
-                },
-            ],
-            ("t (min)", false),
-            ("focal-plane error (arcsec)", true),
-            SeriesLabelPosition::MiddleRight,
-            "Constant against time-varying calibration of a drifting camera",
-            p,
-        )
-    })?;
-    let m = &r.monte_carlo;
-    figure("thermal-mc.svg", &|p| {
-        plot_bars(
-            &m.coefficients
-                .iter()
-                .map(|k| k.name.clone())
-                .chain(std::iter::once("focal plane".to_string()))
-                .collect::<Vec<_>>(),
-            &m.coefficients
-                .iter()
-                .map(|k| k.ratio)
-                .chain(std::iter::once(m.ratio))
-                .collect::<Vec<_>>(),
-            false,
-            "Monte Carlo RMS / Cramér–Rao σ",
-            &format!(
-                "Time-varying calibration, {} seeds, against the augmented bound",
-                m.runs
-            ),
-            p,
-        )
-    })?;
-    let t = &r.tracking;
-    figure("thermal-track.svg", &|p| {
-        let mut lines = vec![Line {
-            name: "truth".into(),
-            points: minutes(&t.truth),
-            dashed: true,
+    let line = |name: &str, points, dashed, colour| Line {
+        name: name.into(),
+        points,
+        dashed,
+        markers: false,
+        colour,
+    };
+    plot_lines(
+        &[
+            line("constant: RMS", series(|s| s.constant_rms), false, 3),
+            line("constant: max", series(|s| s.constant_max), true, 3),
+            line("time-varying: RMS", series(|s| s.varying_rms), false, 0),
+            line("time-varying: max", series(|s| s.varying_max), true, 0),
+        ],
+        ("t (min)", false),
+        ("focal-plane error (arcsec)", true),
+        SeriesLabelPosition::MiddleRight,
+        "Constant against time-varying calibration of a drifting camera",
+        p,
+    )
+}
+
+/// `thermal-mc.svg`: Monte Carlo / bound per coefficient and for the focal plane.
+fn monte_carlo_figure(m: &MonteCarlo, p: &Path) -> Result<(), PlotError> {
+    plot_bars(
+        &m.coefficients
+            .iter()
+            .map(|k| k.name.clone())
+            .chain(std::iter::once("focal plane".to_string()))
+            .collect::<Vec<_>>(),
+        &m.coefficients
+            .iter()
+            .map(|k| k.ratio)
+            .chain(std::iter::once(m.ratio))
+            .collect::<Vec<_>>(),
+        false,
+        "Monte Carlo RMS / Cramér–Rao σ",
+        &format!(
+            "Time-varying calibration, {} seeds, against the augmented bound",
+            m.runs
+        ),
+        p,
+    )
+}
+
+/// `thermal-track.svg`: the tracked pitch per figure λ against its truth.
+fn track_figure(t: &Tracking, p: &Path) -> Result<(), PlotError> {
+    let minutes = |v: &[(f64, f64)]| v.iter().map(|&(t, y)| (t / 60.0, y)).collect::<Vec<_>>();
+    let mut lines = vec![Line {
+        name: "truth".into(),
+        points: minutes(&t.truth),
+        dashed: true,
+        markers: false,
+        colour: 7,
+    }];
+    for (k, (lambda, s)) in t.series.iter().enumerate() {
+        lines.push(Line {
+            name: format!("tracked, λ = {lambda}"),
+            points: minutes(s),
+            dashed: false,
             markers: false,
-            colour: 7,
-        }];
-        for (k, (lambda, s)) in t.series.iter().enumerate() {
-            lines.push(Line {
-                name: format!("tracked, λ = {lambda}"),
-                points: minutes(s),
-                dashed: false,
-                markers: false,
-                colour: k,
-            });
-        }
-        plot_lines(
-            &lines,
-            ("t (min)", false),
-            ("pitch − reference (arcsec)", false),
-            SeriesLabelPosition::UpperRight,
-            "Tracked pitch against its truth (exponential forgetting)",
-            p,
-        )
-    })?;
+            colour: k,
+        });
+    }
+    plot_lines(
+        &lines,
+        ("t (min)", false),
+        ("pitch − reference (arcsec)", false),
+        SeriesLabelPosition::UpperRight,
+        "Tracked pitch against its truth (exponential forgetting)",
+        p,
+    )
+}
+
+/// `thermal-orbits.svg`: per axis the amplitude's formal and Cramér–Rao σ against the
+/// number of orbits, and the detection threshold.
+fn orbits_figure(r: &ThermalReport, p: &Path) -> Result<(), PlotError> {
     let s = &r.separation;
-    figure("thermal-orbits.svg", &|p| {
-        let mut lines = Vec::new();
-        for (a, name) in AXES.iter().enumerate() {
-            let pts: Vec<(f64, f64)> = s
+    let mut lines = Vec::new();
+    for (a, name) in AXES.iter().enumerate() {
+        let pts: Vec<(f64, f64)> = s
+            .rows
+            .iter()
+            .map(|row| (row.orbits as f64, row.amplitude_sigma_arcsec[a]))
+            .collect();
+        let amp = r
+            .scenario
+            .drift
+            .unwrap_or_default()
+            .mounting_amplitude_arcsec[a];
+        lines.push(Line {
+            name: format!("{name}: formal σ of the amplitude"),
+            points: pts.clone(),
+            dashed: false,
+            markers: true,
+            colour: a,
+        });
+        lines.push(Line {
+            name: format!("{name}: Cramér–Rao σ"),
+            points: s
                 .rows
                 .iter()
-                .map(|row| (row.orbits as f64, row.amplitude_sigma_arcsec[a]))
-                .collect();
-            let amp = r
-                .scenario
-                .drift
-                .unwrap_or_default()
-                .mounting_amplitude_arcsec[a];
-            lines.push(Line {
-                name: format!("{name}: formal σ of the amplitude"),
-                points: pts.clone(),
-                dashed: false,
-                markers: true,
-                colour: a,
-            });
-            lines.push(Line {
-                name: format!("{name}: Cramér–Rao σ"),
-                points: s
-                    .rows
-                    .iter()
-                    .map(|row| (row.orbits as f64, row.amplitude_crb_sigma_arcsec[a]))
-                    .collect(),
-                dashed: true,
-                markers: true,
-                colour: a,
-            });
-            lines.push(Line {
-                name: format!("{name}: {amp:.0}″ / {:.0}", s.detect_sigmas),
-                points: pts.iter().map(|q| (q.0, amp / s.detect_sigmas)).collect(),
-                dashed: true,
-                markers: false,
-                colour: a,
-            });
-        }
-        plot_lines(
-            &lines,
-            ("orbits", true),
-            ("σ of the once-per-orbit amplitude (arcsec)", true),
-            SeriesLabelPosition::LowerLeft,
-            "Orbit-periodic mounting against the per-image attitude error",
-            p,
-        )
-    })?;
-    let mut md = format!(
+                .map(|row| (row.orbits as f64, row.amplitude_crb_sigma_arcsec[a]))
+                .collect(),
+            dashed: true,
+            markers: true,
+            colour: a,
+        });
+        lines.push(Line {
+            name: format!("{name}: {amp:.0}″ / {:.0}", s.detect_sigmas),
+            points: pts.iter().map(|q| (q.0, amp / s.detect_sigmas)).collect(),
+            dashed: true,
+            markers: false,
+            colour: a,
+        });
+    }
+    plot_lines(
+        &lines,
+        ("orbits", true),
+        ("σ of the once-per-orbit amplitude (arcsec)", true),
+        SeriesLabelPosition::LowerLeft,
+        "Orbit-periodic mounting against the per-image attitude error",
+        p,
+    )
+}
+
+/// `report.md`'s title and the scenario paragraph above the tables.
+fn report_heading(r: &ThermalReport) -> String {
+    let d = r.scenario.drift.unwrap_or_default();
+    format!(
         "# A drifting camera (`navcal experiment thermal`{})\n\n\
          The scenario: the paper's camera and sky, {} images ({} rows) one every {:.0} s \
          ({:.1} orbits of {:.0} min), the optics' temperature {:.0} ± {:.0} °C once per orbit, the \
@@ -428,25 +503,16 @@ pub fn write_thermal_report(
         if r.quick { " --quick" } else { "" },
         r.images,
         r.rows,
-        r.scenario.drift.unwrap_or_default().image_interval_s,
+        d.image_interval_s,
         r.orbits,
-        r.scenario.drift.unwrap_or_default().orbit_period_s / 60.0,
-        r.scenario.drift.unwrap_or_default().temp_mean_c,
-        r.scenario.drift.unwrap_or_default().temp_amplitude_k,
-        r.scenario.drift.unwrap_or_default().focal_um_per_k,
-        r.scenario
-            .drift
-            .unwrap_or_default()
-            .mounting_amplitude_arcsec,
-        r.scenario.drift.unwrap_or_default().mounting_phase_deg,
+        d.orbit_period_s / 60.0,
+        d.temp_mean_c,
+        d.temp_amplitude_k,
+        d.focal_um_per_k,
+        d.mounting_amplitude_arcsec,
+        d.mounting_phase_deg,
         r.scenario.noise.centroid_sigma_px,
         r.scenario.noise.attitude_sigma_arcsec,
         r.seconds
-    );
-    md.push_str(&thermal_markdown(r));
-    md.push_str("\n![error against time](thermal-error.svg)\n\n![Monte Carlo / bound](thermal-mc.svg)\n\n![tracker](thermal-track.svg)\n\n![orbits](thermal-orbits.svg)\n");
-    let p = out.join("report.md");
-    write(&p, &md)?;
-    files.push(p);
-    Ok(files)
+    )
 }
