@@ -530,120 +530,58 @@ pub fn run_paper(
         check: &check,
         ifov_rad: ground.ifov_rad(),
     };
-    let paper_cfg = |scheme: Scheme| CalibrateConfig {
-        scheme,
+    let paper = PaperCalibrations {
+        cfg,
         model,
-        solver: clone_serde(&cfg.solver),
-        centroid_sigma_px: None,
-        centroid_sigma_from_file: false,
-        attitude_sigma_arcsec: None,
-        robust: RobustLoss::None,
-        screen: false,
-        dependence: Default::default(),
-    };
-    let navcal_cfg = |scheme: Scheme| CalibrateConfig {
-        scheme,
-        model,
-        solver: clone_serde(&cfg.solver),
-        centroid_sigma_px: Some(cfg.navcal_centroid_sigma_px),
-        centroid_sigma_from_file: false,
-        attitude_sigma_arcsec: Some(cfg.navcal_attitude_sigma_arcsec),
-        robust: RobustLoss::None,
-        screen: false,
-        dependence: Default::default(),
+        obs: &obs,
+        camera0: camera0.as_ref(),
+        judge: &judge,
     };
     let mut experiments = Vec::new();
 
     progress("E1: internal only (external angles known)");
-    let (e1, _) = calibrate_and_evaluate(
+    let (e1, _) = paper.calibrate(
         "E1",
         "internal only, unit weights (the paper's method)",
-        &obs,
         &true_m,
-        camera0.as_ref(),
-        &paper_cfg(navcal_models::schemes::internal_only()),
-        &judge,
-        true,
+        navcal_models::schemes::internal_only(),
+        Weights::Unit,
     )?;
     experiments.push(e1);
 
     progress("E2: stepwise from the initial values");
-    let (e2, e2_run) = calibrate_and_evaluate(
+    let (e2, e2_run) = paper.calibrate(
         "E2",
         "stepwise external then internal, unit weights (the paper's method)",
-        &obs,
         &ground.mounting(),
-        camera0.as_ref(),
-        &paper_cfg(navcal_models::schemes::stepwise(1)),
-        &judge,
-        true,
+        navcal_models::schemes::stepwise(1),
+        Weights::Unit,
     )?;
     experiments.push(e2);
 
     progress("E1/E2 with navcal's attitude-aware weighting");
-    let (e1n, _) = calibrate_and_evaluate(
+    let (e1n, _) = paper.calibrate(
         "E1-navcal",
         "internal only, per-image attitude error eliminated (navcal)",
-        &obs,
         &true_m,
-        camera0.as_ref(),
-        &navcal_cfg(navcal_models::schemes::internal_only()),
-        &judge,
-        true,
+        navcal_models::schemes::internal_only(),
+        Weights::AttitudeAware,
     )?;
     experiments.push(e1n);
-    let (e2n, _) = calibrate_and_evaluate(
+    let (e2n, _) = paper.calibrate(
         "E2-navcal",
         "stepwise, per-image attitude error eliminated (navcal)",
-        &obs,
         &ground.mounting(),
-        camera0.as_ref(),
-        &navcal_cfg(navcal_models::schemes::stepwise(1)),
-        &judge,
-        true,
+        navcal_models::schemes::stepwise(1),
+        Weights::AttitudeAware,
     )?;
     experiments.push(e2n);
 
     progress("E3: external recalibration with E2's internal model");
-    let mut s3 = cfg.scenario;
-    s3.seed = cfg.e3_seed;
-    s3.camera.mounting = cfg.e3_true_mounting;
-    let sim3 = simulate(&s3, catalog)?;
-    let obs3 = sim3.calibration_observations();
-    let check3 = sim3.check_observations();
-    let judge3 = Judge {
-        camera: &truth_cam,
-        mounting: sim3.truth.true_mounting(),
-        check: &check3,
-        ifov_rad: ground.ifov_rad(),
-    };
-    let (e3, _) = calibrate_and_evaluate(
-        "E3",
-        "external only, internal fixed at E2's result (the paper's experiment 2)",
-        &obs3,
-        &cfg.e3_start_mounting.mounting(),
-        e2_run.internal.as_ref(),
-        &paper_cfg(navcal_models::schemes::external_only()),
-        &judge3,
-        true,
-    )?;
-    experiments.push(e3);
+    experiments.push(paper.e3(catalog, e2_run.internal.as_ref())?);
 
     progress("Cramér-Rao bound and unit-weight prediction per number of images");
-    let noise = NoiseModel::from_scenario(&cfg.scenario);
-    let counts = accuracy_image_counts(cfg.scenario.images);
-    // Linearised at the truth with the simulated star positions; E1 and E2 share it (the
-    // stepwise estimator's bound is the internal one: see docs/accuracy.md §1).
-    let bound_curve = crate::prediction::prediction_curve(
-        &obs,
-        &truth_cam,
-        &true_m,
-        &noise,
-        cfg.degree,
-        &counts,
-        DEFAULT_DRAWS,
-        None,
-    );
+    let bound_curve = paper_bound_curve(cfg, &obs, &truth_cam, &true_m);
 
     let images = obs.last().map(|o| o.image as usize + 1).unwrap_or(0);
     Ok(PaperReport {
@@ -656,4 +594,123 @@ pub fn run_paper(
         bound_curve,
         seconds: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// The weighting of a paper experiment.
+#[derive(Clone, Copy)]
+enum Weights {
+    /// The paper's estimator: unit weights.
+    Unit,
+    /// navcal's: the configured centroid σ and the per-image attitude error eliminated.
+    AttitudeAware,
+}
+
+/// What the paper's experiments share: the config, the model fitted, E1/E2's images, the
+/// starting camera and the judge of E1/E2.
+struct PaperCalibrations<'a> {
+    cfg: &'a PaperConfig,
+    model: ModelChoice,
+    obs: &'a [Observation],
+    camera0: &'a dyn CameraModel,
+    judge: &'a Judge<'a>,
+}
+
+impl PaperCalibrations<'_> {
+    fn config(&self, scheme: Scheme, weights: Weights) -> CalibrateConfig {
+        let (centroid, attitude) = match weights {
+            Weights::Unit => (None, None),
+            Weights::AttitudeAware => (
+                Some(self.cfg.navcal_centroid_sigma_px),
+                Some(self.cfg.navcal_attitude_sigma_arcsec),
+            ),
+        };
+        CalibrateConfig {
+            scheme,
+            model: self.model,
+            solver: clone_serde(&self.cfg.solver),
+            centroid_sigma_px: centroid,
+            centroid_sigma_from_file: false,
+            attitude_sigma_arcsec: attitude,
+            robust: RobustLoss::None,
+            screen: false,
+            dependence: Default::default(),
+        }
+    }
+
+    /// One of E1/E2 (and navcal's), from `mounting0` and the starting camera.
+    fn calibrate(
+        &self,
+        id: &str,
+        title: &str,
+        mounting0: &Mounting,
+        scheme: Scheme,
+        weights: Weights,
+    ) -> Result<(Evaluated, CalibrationRun), ExperimentError> {
+        calibrate_and_evaluate(
+            id,
+            title,
+            self.obs,
+            mounting0,
+            self.camera0,
+            &self.config(scheme, weights),
+            self.judge,
+            true,
+        )
+    }
+
+    /// E3: new images of the new true mounting, the external angles recalibrated from
+    /// table 4's start with the internal model held at E2's result.
+    fn e3(
+        &self,
+        catalog: &dyn Catalog,
+        internal: &dyn CameraModel,
+    ) -> Result<Evaluated, ExperimentError> {
+        let cfg = self.cfg;
+        let mut s3 = cfg.scenario;
+        s3.seed = cfg.e3_seed;
+        s3.camera.mounting = cfg.e3_true_mounting;
+        let sim3 = simulate(&s3, catalog)?;
+        let obs3 = sim3.calibration_observations();
+        let check3 = sim3.check_observations();
+        let judge3 = Judge {
+            camera: self.judge.camera,
+            mounting: sim3.truth.true_mounting(),
+            check: &check3,
+            ifov_rad: self.judge.ifov_rad,
+        };
+        let (e3, _) = calibrate_and_evaluate(
+            "E3",
+            "external only, internal fixed at E2's result (the paper's experiment 2)",
+            &obs3,
+            &cfg.e3_start_mounting.mounting(),
+            internal,
+            &self.config(navcal_models::schemes::external_only(), Weights::Unit),
+            &judge3,
+            true,
+        )?;
+        Ok(e3)
+    }
+}
+
+/// The Cramér-Rao bound and the unit-weight prediction per number of images.
+fn paper_bound_curve(
+    cfg: &PaperConfig,
+    obs: &[Observation],
+    truth_cam: &dyn CameraModel,
+    true_m: &Mounting,
+) -> Vec<PredictionPoint> {
+    let noise = NoiseModel::from_scenario(&cfg.scenario);
+    let counts = accuracy_image_counts(cfg.scenario.images);
+    // Linearised at the truth with the simulated star positions; E1 and E2 share it (the
+    // stepwise estimator's bound is the internal one: see docs/accuracy.md §1).
+    crate::prediction::prediction_curve(
+        obs,
+        truth_cam,
+        true_m,
+        &noise,
+        cfg.degree,
+        &counts,
+        DEFAULT_DRAWS,
+        None,
+    )
 }

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use crate::experiment::{paper_claims, Evaluated, PaperReport};
 use crate::plots::{plot_accuracy_curves, plot_focal_plane_map, AccuracyMetric};
 use crate::prediction::point_from_bound;
+use navcal_sim::evaluate::{AccuracyPoint, FocalPlaneMap};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
@@ -294,46 +295,68 @@ pub fn write_paper_report(r: &PaperReport, dir: &Path) -> Result<Vec<PathBuf>, R
         path: dir.display().to_string(),
         source,
     })?;
-    let mut files = Vec::new();
+    let mut out = ReportFiles::default();
     let json = navcal_io::nonfinite::to_string_pretty(r)
         .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
     let p = dir.join("results.json");
     write(&p, &json)?;
-    files.push(p);
+    out.files.push(p);
+    focal_plane_maps(r, dir, &mut out)?;
+    accuracy_curves(r, dir, &mut out)?;
+    let p = dir.join("report.md");
+    write(&p, &report_markdown(r, &out.pictures))?;
+    out.files.push(p);
+    Ok(out.files)
+}
 
-    let mut pictures = Vec::new();
+/// The files written so far and the pictures `report.md` shows (title, file), in order.
+#[derive(Default)]
+struct ReportFiles {
+    files: Vec<PathBuf>,
+    pictures: Vec<(String, String)>,
+}
+
+/// Each experiment's focal-plane error map as SVG and as CSV.
+fn focal_plane_maps(r: &PaperReport, dir: &Path, out: &mut ReportFiles) -> Result<(), ReportError> {
     for e in &r.experiments {
         if let Some(map) = &e.focal_plane {
             let name = format!("map-{}.svg", e.id.to_lowercase());
             let p = dir.join(&name);
             plot_focal_plane_map(map, &format!("{}: {}", e.id, e.title), &p)?;
-            pictures.push((format!("Focal-plane error map, {}", e.id), name));
-            files.push(p);
+            out.pictures
+                .push((format!("Focal-plane error map, {}", e.id), name));
+            out.files.push(p);
             let csv = dir.join(format!("map-{}.csv", e.id.to_lowercase()));
-            let mut text = String::from("s,l,error_arcsec,dx_arcsec,dy_arcsec\n");
-            let ns = map.samples.len();
-            for (k, v) in map.error_arcsec.iter().enumerate() {
-                let _ = writeln!(
-                    text,
-                    "{},{},{:.6e},{:.6e},{:.6e}",
-                    map.samples[k % ns],
-                    map.lines[k / ns],
-                    v,
-                    map.dx_arcsec[k],
-                    map.dy_arcsec[k]
-                );
-            }
-            write(&csv, &text)?;
-            files.push(csv);
+            write(&csv, &map_csv(map))?;
+            out.files.push(csv);
         }
     }
-    let series: Vec<(String, Vec<navcal_sim::evaluate::AccuracyPoint>)> = r
-        .experiments
-        .iter()
-        .filter(|e| !e.curve.is_empty())
-        .map(|e| (e.id.clone(), e.curve.clone()))
-        .collect();
-    let predictions: Vec<(String, Vec<navcal_sim::evaluate::AccuracyPoint>)> = vec![
+    Ok(())
+}
+
+/// A focal-plane map as CSV, one row per grid node.
+fn map_csv(map: &FocalPlaneMap) -> String {
+    let mut text = String::from("s,l,error_arcsec,dx_arcsec,dy_arcsec\n");
+    let ns = map.samples.len();
+    for (k, v) in map.error_arcsec.iter().enumerate() {
+        let _ = writeln!(
+            text,
+            "{},{},{:.6e},{:.6e},{:.6e}",
+            map.samples[k % ns],
+            map.lines[k / ns],
+            v,
+            map.dx_arcsec[k],
+            map.dy_arcsec[k]
+        );
+    }
+    text
+}
+
+type Series = Vec<(String, Vec<AccuracyPoint>)>;
+
+/// The bound's and the unit-weight estimator's predicted accuracy per number of images.
+fn prediction_series(r: &PaperReport) -> Series {
+    vec![
         (
             "Cramér-Rao bound, E[·]".into(),
             r.bound_curve
@@ -348,7 +371,19 @@ pub fn write_paper_report(r: &PaperReport, dir: &Path) -> Result<Vec<PathBuf>, R
                 .filter_map(|p| p.unit_weight.map(|b| point_from_bound(p.images, &b)))
                 .collect(),
         ),
-    ];
+    ]
+}
+
+/// The accuracy-versus-images curves: map max (with the paper's claims), map RMS (both with
+/// the predictions) and check-star mean.
+fn accuracy_curves(r: &PaperReport, dir: &Path, out: &mut ReportFiles) -> Result<(), ReportError> {
+    let series: Series = r
+        .experiments
+        .iter()
+        .filter(|e| !e.curve.is_empty())
+        .map(|e| (e.id.clone(), e.curve.clone()))
+        .collect();
+    let predictions = prediction_series(r);
     for (metric, name, title) in [
         (
             AccuracyMetric::MapMax,
@@ -386,10 +421,14 @@ pub fn write_paper_report(r: &PaperReport, dir: &Path) -> Result<Vec<PathBuf>, R
             all.extend(predictions.iter().filter(|p| !p.1.is_empty()).cloned());
         }
         plot_accuracy_curves(&all, metric, &refs, true, title, &p)?;
-        pictures.push((title.to_string(), name.to_string()));
-        files.push(p);
+        out.pictures.push((title.to_string(), name.to_string()));
+        out.files.push(p);
     }
+    Ok(())
+}
 
+/// `report.md`: the tables, the explanation and the pictures.
+fn report_markdown(r: &PaperReport, pictures: &[(String, String)]) -> String {
     let mut md = String::new();
     let _ = writeln!(md, "# navcal — the paper's experiments (docs/spec.md §7)\n");
     let _ = writeln!(
@@ -413,11 +452,8 @@ pub fn write_paper_report(r: &PaperReport, dir: &Path) -> Result<Vec<PathBuf>, R
         md.push_str(&t3);
     }
     let _ = writeln!(md, "\n## Pictures\n");
-    for (title, file) in &pictures {
+    for (title, file) in pictures {
         let _ = writeln!(md, "### {title}\n\n![{title}]({file})\n");
     }
-    let p = dir.join("report.md");
-    write(&p, &md)?;
-    files.push(p);
-    Ok(files)
+    md
 }

@@ -12,6 +12,7 @@ use navcal_models::camera::CameraModel;
 use navcal_models::frames::Mounting;
 use navcal_models::problems::{CalibrationLinearization, CalibrationProblem};
 use navcal_models::Observation;
+use navcal_models::StrictCamera;
 use navcal_pipeline::{solver_by_name, starting_camera, CalibrationRun};
 use navcal_sim::evaluate::ARCSEC_PER_RAD;
 use navcal_sim::simulate::simulate;
@@ -304,126 +305,38 @@ pub fn run_compare(
     let mut heatmap: Option<Heatmap> = None;
     // The true parameters (the same in every run: only the noise seed changes).
     let mut last_truth: Vec<(String, f64)> = Vec::new();
-    let heat_label = cfg.heatmap.clone().or_else(|| {
-        combos
-            .iter()
-            .find(|c| c.scheme == "joint" && c.model.name() == "strict")
-            .map(|c| c.label.clone())
-    });
+    let heat_label = heatmap_label(cfg, &combos);
     for run in 0..cfg.runs {
-        let mut scenario = cfg.scenario;
-        scenario.seed = cfg.scenario.seed.wrapping_add(run as u64);
-        progress(&format!(
-            "run {}/{}: simulating {} images (seed {})",
-            run + 1,
-            cfg.runs,
-            scenario.images,
-            scenario.seed
-        ));
-        let sim = simulate(&scenario, catalog).map_err(|source| CompareError::Simulation {
-            run,
-            seed: scenario.seed,
-            source,
-        })?;
+        let (seed, sim) = simulate_run(cfg, run, catalog, progress)?;
         let obs = sim.calibration_observations();
         let check = sim.check_observations();
-        seeds.push(scenario.seed);
+        seeds.push(seed);
         rows.push(obs.len());
         let truth_cam = sim.truth.true_camera.clone();
         let true_m = sim.truth.true_mounting();
         let ground = sim.truth.ground;
         let ground_model = ground.model();
-        let judge = Judge {
-            camera: &truth_cam,
-            mounting: true_m,
-            check: &check,
-            ifov_rad: ground.ifov_rad(),
+        let data = RunData {
+            run,
+            seed,
+            obs: &obs,
+            judge: Judge {
+                camera: &truth_cam,
+                mounting: true_m,
+                check: &check,
+                ifov_rad: ground.ifov_rad(),
+            },
+            ground_mounting: ground.mounting(),
+            ground_model: ground_model.as_ref(),
         };
-        let true_params: Vec<(String, f64)> = CalibrationProblem::new(&truth_cam, 1.0)
-            .parameters_owned()
-            .into_iter()
-            .map(|p| p.name)
-            .zip(CalibrationProblem::start(&true_m, &truth_cam))
-            .collect();
+        let true_params = true_parameters(&truth_cam, &true_m);
         for (ci, comb) in combos.iter().enumerate() {
             progress(&format!("run {}/{}: {}", run + 1, cfg.runs, comb.label));
-            // A panic inside one combination (a bug) becomes that row's failure, so the
-            // rest of the comparison still runs; the panic hook has already reported it.
-            let solved = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                solve_combination(comb, &obs, &ground.mounting(), ground_model.as_ref())
-            }))
-            .unwrap_or_else(|payload| Solved::panicked(payload.as_ref()));
-            let stages: Vec<StageRecord> = solved
-                .summary
-                .as_ref()
-                .map(|s| {
-                    s.stages
-                        .iter()
-                        .enumerate()
-                        .map(|(k, (n, st))| {
-                            let start = solved.start_diagnostics.get(k).and_then(|d| d.as_ref());
-                            stage_record(n, st, start, &cfg.pairs)
-                        })
-                        .collect()
-                })
-                .unwrap_or_default();
+            let solved = solve_guarded(comb, &data);
             if run == 0 && heatmap.is_none() && heat_label.as_deref() == Some(&comb.label) {
-                // The stage with the most free parameters (the joint one).
-                heatmap = solved.summary.as_ref().and_then(|s| {
-                    s.stages
-                        .iter()
-                        .enumerate()
-                        .filter_map(|(k, (n, st))| st.diagnostics.as_ref().map(|d| (k, n, d)))
-                        .max_by_key(|(_, _, d)| d.parameters.len())
-                        .map(|(k, n, d)| Heatmap {
-                            label: comb.label.clone(),
-                            stage: n.clone(),
-                            names: d.parameters.clone(),
-                            start: solved
-                                .start_diagnostics
-                                .get(k)
-                                .and_then(|d| d.as_ref())
-                                .map(|d| d.correlation.clone()),
-                            end: d.correlation.clone(),
-                        })
-                });
+                heatmap = heatmap_of(comb, &solved);
             }
-            let tracked = solved
-                .summary
-                .as_ref()
-                .map(|s| tracked_values(s, &solved.params, &cfg.scatter))
-                .unwrap_or_default();
-            let mut rec = RunRecord {
-                run,
-                seed: scenario.seed,
-                failure: solved.error.clone(),
-                stages,
-                tracked,
-                external_error_arcsec: None,
-                mounting_tilt_twist_arcsec: None,
-                from_failed_endpoint: solved.run.is_none() && solved.endpoint.is_some(),
-                map: None,
-                check: None,
-                seconds: solved.seconds,
-            };
-            if let Some(r) = solved.run.as_ref().or(solved.endpoint.as_ref()) {
-                let est = r.mounting.as_array();
-                let tru = true_m.as_array();
-                rec.external_error_arcsec =
-                    Some([0, 1, 2].map(|k| (est[k] - tru[k]) * ARCSEC_PER_RAD));
-                rec.mounting_tilt_twist_arcsec = Some(tilt_twist_arcsec(&r.mounting, &true_m));
-                match judge.evaluate(r) {
-                    Ok((map, check)) => {
-                        rec.map = Some(map.stats);
-                        rec.check = Some(check);
-                    }
-                    Err(e) if rec.failure.is_none() => {
-                        rec.failure = Some(format!("evaluation failed: {e}"))
-                    }
-                    Err(_) => {}
-                }
-            }
-            records[ci].push(rec);
+            records[ci].push(data.record(&solved, cfg));
         }
         last_truth = true_params;
     }
@@ -444,28 +357,226 @@ pub fn run_compare(
     })
 }
 
+/// The combination whose correlation matrix is drawn: the configured one, else the first
+/// joint strict-model solve.
+fn heatmap_label(cfg: &CompareConfig, combos: &[Combination]) -> Option<String> {
+    cfg.heatmap.clone().or_else(|| {
+        combos
+            .iter()
+            .find(|c| c.scheme == "joint" && c.model.name() == "strict")
+            .map(|c| c.label.clone())
+    })
+}
+
+/// Monte Carlo run `run`'s simulation, seeded `scenario.seed + run`; returns the seed too.
+fn simulate_run(
+    cfg: &CompareConfig,
+    run: usize,
+    catalog: &dyn Catalog,
+    progress: &dyn Fn(&str),
+) -> Result<(u64, navcal_sim::simulate::Simulation), CompareError> {
+    let mut scenario = cfg.scenario;
+    scenario.seed = cfg.scenario.seed.wrapping_add(run as u64);
+    progress(&format!(
+        "run {}/{}: simulating {} images (seed {})",
+        run + 1,
+        cfg.runs,
+        scenario.images,
+        scenario.seed
+    ));
+    let sim = simulate(&scenario, catalog).map_err(|source| CompareError::Simulation {
+        run,
+        seed: scenario.seed,
+        source,
+    })?;
+    Ok((scenario.seed, sim))
+}
+
+/// The strict camera's and the mounting's true parameters, by name.
+fn true_parameters(truth_cam: &StrictCamera, true_m: &Mounting) -> Vec<(String, f64)> {
+    CalibrationProblem::new(truth_cam, 1.0)
+        .parameters_owned()
+        .into_iter()
+        .map(|p| p.name)
+        .zip(CalibrationProblem::start(true_m, truth_cam))
+        .collect()
+}
+
+/// One Monte Carlo run's data, which every combination solves.
+struct RunData<'a> {
+    run: usize,
+    seed: u64,
+    obs: &'a [Observation],
+    judge: Judge<'a>,
+    ground_mounting: Mounting,
+    ground_model: &'a dyn CameraModel,
+}
+
+/// [`solve_combination`] on the run's data, a panic inside it (a bug) becoming that row's
+/// failure so that the rest of the comparison still runs; the panic hook has already
+/// reported it.
+fn solve_guarded(comb: &Combination, data: &RunData) -> Solved {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        solve_combination(comb, data.obs, &data.ground_mounting, data.ground_model)
+    }))
+    .unwrap_or_else(|payload| Solved::panicked(payload.as_ref()))
+}
+
+/// The heatmap of a solve: its stage with the most free parameters (the joint one).
+fn heatmap_of(comb: &Combination, solved: &Solved) -> Option<Heatmap> {
+    solved.summary.as_ref().and_then(|s| {
+        s.stages
+            .iter()
+            .enumerate()
+            .filter_map(|(k, (n, st))| st.diagnostics.as_ref().map(|d| (k, n, d)))
+            .max_by_key(|(_, _, d)| d.parameters.len())
+            .map(|(k, n, d)| Heatmap {
+                label: comb.label.clone(),
+                stage: n.clone(),
+                names: d.parameters.clone(),
+                start: solved
+                    .start_diagnostics
+                    .get(k)
+                    .and_then(|d| d.as_ref())
+                    .map(|d| d.correlation.clone()),
+                end: d.correlation.clone(),
+            })
+    })
+}
+
+impl RunData<'_> {
+    /// What a solve gave in this run: its stages, the tracked values, and the errors of its
+    /// calibration (or of where it failed) against the truth.
+    fn record(&self, solved: &Solved, cfg: &CompareConfig) -> RunRecord {
+        let stages: Vec<StageRecord> = solved
+            .summary
+            .as_ref()
+            .map(|s| {
+                s.stages
+                    .iter()
+                    .enumerate()
+                    .map(|(k, (n, st))| {
+                        let start = solved.start_diagnostics.get(k).and_then(|d| d.as_ref());
+                        stage_record(n, st, start, &cfg.pairs)
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        let tracked = solved
+            .summary
+            .as_ref()
+            .map(|s| tracked_values(s, &solved.params, &cfg.scatter))
+            .unwrap_or_default();
+        let mut rec = RunRecord {
+            run: self.run,
+            seed: self.seed,
+            failure: solved.error.clone(),
+            stages,
+            tracked,
+            external_error_arcsec: None,
+            mounting_tilt_twist_arcsec: None,
+            from_failed_endpoint: solved.run.is_none() && solved.endpoint.is_some(),
+            map: None,
+            check: None,
+            seconds: solved.seconds,
+        };
+        if let Some(r) = solved.run.as_ref().or(solved.endpoint.as_ref()) {
+            self.judge_into(r, &mut rec);
+        }
+        rec
+    }
+
+    /// The mounting, focal-plane and check errors of `r` into `rec`; an evaluation that
+    /// fails is the record's failure unless it already has one.
+    fn judge_into(&self, r: &CalibrationRun, rec: &mut RunRecord) {
+        let true_m = self.judge.mounting;
+        let est = r.mounting.as_array();
+        let tru = true_m.as_array();
+        rec.external_error_arcsec = Some([0, 1, 2].map(|k| (est[k] - tru[k]) * ARCSEC_PER_RAD));
+        rec.mounting_tilt_twist_arcsec = Some(tilt_twist_arcsec(&r.mounting, &true_m));
+        match self.judge.evaluate(r) {
+            Ok((map, check)) => {
+                rec.map = Some(map.stats);
+                rec.check = Some(check);
+            }
+            Err(e) if rec.failure.is_none() => {
+                rec.failure = Some(format!("evaluation failed: {e}"))
+            }
+            Err(_) => {}
+        }
+    }
+}
+
+/// The stage records of the runs that got as far as stage `k`.
+fn stage_k(runs: &[RunRecord], k: usize) -> impl Iterator<Item = &StageRecord> {
+    runs.iter().filter_map(move |r| r.stages.get(k))
+}
+
 fn summarise(comb: &Combination, runs: &[RunRecord], truth: &[(String, f64)]) -> CombinationResult {
     let ok: Vec<&RunRecord> = runs.iter().filter(|r| r.failure.is_none()).collect();
     // Stage lists agree between runs unless a run stopped early; the first run that got
     // as far as a stage list is the reference.
     let reference = runs.iter().rev().max_by_key(|r| r.stages.len());
-    let stage_k = |k: usize| runs.iter().filter_map(move |r| r.stages.get(k));
-    let stages: Vec<StageSummary> = reference
+    let (top, start_top) = worst_stage_correlations(reference);
+    let ext = if ok.is_empty() {
+        None
+    } else {
+        let e: Vec<[f64; 3]> = ok.iter().filter_map(|r| r.external_error_arcsec).collect();
+        Some([0, 1, 2].map(|k| mean(e.iter().map(|v| v[k]))))
+    };
+    CombinationResult {
+        combination: comb.clone(),
+        succeeded: ok.len(),
+        converged: runs.iter().filter(|r| r.converged()).count(),
+        stages: stage_summaries(reference, runs),
+        max_scaled_condition: median(runs.iter().map(|r| r.max_scaled_condition()).collect()),
+        max_start_scaled_condition: median(
+            runs.iter()
+                .map(|r| max_nan(r.stages.iter().map(|s| s.start_scaled_condition)))
+                .collect(),
+        ),
+        pairs: pair_summaries(reference, runs),
+        top_correlations: top,
+        start_top_correlations: start_top,
+        scatter: scatter(&ok, truth),
+        external_error_arcsec: ext,
+        mounting_tilt_twist_arcsec: (!ok.is_empty()).then(|| mean_tilt_twist(&ok)),
+        map_rms_arcsec: mean(ok.iter().filter_map(|r| r.map).map(|m| m.rms_arcsec)),
+        map_max_arcsec: mean(ok.iter().filter_map(|r| r.map).map(|m| m.max_arcsec)),
+        check_mean_arcsec: mean(ok.iter().filter_map(|r| r.check).map(|c| c.mean_arcsec)),
+        seconds: mean(runs.iter().map(|r| r.seconds).filter(|s| s.is_finite())),
+        failure: runs.iter().find_map(|r| r.failure.clone()),
+        endpoint: endpoint_summary(runs),
+        runs: runs.to_vec(),
+    }
+}
+
+/// Per stage of the reference run: mean iterations and median condition numbers over the
+/// runs.
+fn stage_summaries(reference: Option<&RunRecord>, runs: &[RunRecord]) -> Vec<StageSummary> {
+    reference
         .map(|f| {
             f.stages
                 .iter()
                 .enumerate()
                 .map(|(k, s)| StageSummary {
                     name: s.name.clone(),
-                    iterations: mean(stage_k(k).map(|s| s.iterations as f64)),
-                    scaled_condition: median(stage_k(k).map(|s| s.scaled_condition).collect()),
+                    iterations: mean(stage_k(runs, k).map(|s| s.iterations as f64)),
+                    scaled_condition: median(
+                        stage_k(runs, k).map(|s| s.scaled_condition).collect(),
+                    ),
                     start_scaled_condition: median(
-                        stage_k(k).map(|s| s.start_scaled_condition).collect(),
+                        stage_k(runs, k).map(|s| s.start_scaled_condition).collect(),
                     ),
                 })
                 .collect()
         })
-        .unwrap_or_default();
+        .unwrap_or_default()
+}
+
+/// Each configured pair a stage of the reference run freed, its correlation at the end and
+/// at the start of that stage, mean over the runs.
+fn pair_summaries(reference: Option<&RunRecord>, runs: &[RunRecord]) -> Vec<PairSummary> {
     let mut pairs: Vec<PairSummary> = Vec::new();
     if let Some(f) = reference {
         for (k, st) in f.stages.iter().enumerate() {
@@ -483,12 +594,21 @@ fn summarise(comb: &Combination, runs: &[RunRecord], truth: &[(String, f64)]) ->
                     a: a.clone(),
                     b: b.clone(),
                     stage: st.name.clone(),
-                    correlation: mean(stage_k(k).filter_map(|s| find(&s.pairs))),
-                    start_correlation: mean(stage_k(k).filter_map(|s| find(&s.start_pairs))),
+                    correlation: mean(stage_k(runs, k).filter_map(|s| find(&s.pairs))),
+                    start_correlation: mean(stage_k(runs, k).filter_map(|s| find(&s.start_pairs))),
                 });
             }
         }
     }
+    pairs
+}
+
+/// The largest correlations of the reference run's worst-conditioned stage at its end, and
+/// of its worst-conditioned stage at the start.
+type StageCorrelations = (String, Vec<Correlation>);
+fn worst_stage_correlations(
+    reference: Option<&RunRecord>,
+) -> (StageCorrelations, StageCorrelations) {
     let worst = |key: fn(&StageRecord) -> f64| {
         reference.and_then(|f| {
             f.stages
@@ -503,6 +623,11 @@ fn summarise(comb: &Combination, runs: &[RunRecord], truth: &[(String, f64)]) ->
     let start_top = worst(|s| s.start_scaled_condition)
         .map(|s| (s.name.clone(), s.start_top_correlations.clone()))
         .unwrap_or_default();
+    (top, start_top)
+}
+
+/// Formal σ against Monte Carlo scatter of each value the first successful run tracked.
+fn scatter(ok: &[&RunRecord], truth: &[(String, f64)]) -> Vec<Scatter> {
     let mut scatter = Vec::new();
     if let Some(f) = ok.first() {
         for tv in &f.tracked {
@@ -536,24 +661,25 @@ fn summarise(comb: &Combination, runs: &[RunRecord], truth: &[(String, f64)]) ->
             });
         }
     }
-    let ext = if ok.is_empty() {
-        None
-    } else {
-        let e: Vec<[f64; 3]> = ok.iter().filter_map(|r| r.external_error_arcsec).collect();
-        Some([0, 1, 2].map(|k| mean(e.iter().map(|v| v[k]))))
-    };
-    let tilt_twist = |set: &[&RunRecord]| {
-        let e: Vec<[f64; 2]> = set
-            .iter()
-            .filter_map(|r| r.mounting_tilt_twist_arcsec)
-            .collect();
-        [0, 1].map(|k| mean(e.iter().map(|v| v[k])))
-    };
+    scatter
+}
+
+/// Mean tilt and twist of the mounting error over `set`.
+fn mean_tilt_twist(set: &[&RunRecord]) -> [f64; 2] {
+    let e: Vec<[f64; 2]> = set
+        .iter()
+        .filter_map(|r| r.mounting_tilt_twist_arcsec)
+        .collect();
+    [0, 1].map(|k| mean(e.iter().map(|v| v[k])))
+}
+
+/// Where the failed solves that moved at all stopped, mean over those runs.
+fn endpoint_summary(runs: &[RunRecord]) -> Option<Endpoint> {
     let ends: Vec<&RunRecord> = runs
         .iter()
         .filter(|r| r.from_failed_endpoint && r.map.is_some())
         .collect();
-    let endpoint = (!ends.is_empty()).then(|| {
+    (!ends.is_empty()).then(|| {
         let e: Vec<[f64; 3]> = ends
             .iter()
             .filter_map(|r| r.external_error_arcsec)
@@ -561,35 +687,10 @@ fn summarise(comb: &Combination, runs: &[RunRecord], truth: &[(String, f64)]) ->
         Endpoint {
             runs: ends.len(),
             external_error_arcsec: [0, 1, 2].map(|k| mean(e.iter().map(|v| v[k]))),
-            mounting_tilt_twist_arcsec: tilt_twist(&ends),
+            mounting_tilt_twist_arcsec: mean_tilt_twist(&ends),
             map_rms_arcsec: mean(ends.iter().filter_map(|r| r.map).map(|m| m.rms_arcsec)),
             map_max_arcsec: mean(ends.iter().filter_map(|r| r.map).map(|m| m.max_arcsec)),
             check_mean_arcsec: mean(ends.iter().filter_map(|r| r.check).map(|c| c.mean_arcsec)),
         }
-    });
-    CombinationResult {
-        combination: comb.clone(),
-        succeeded: ok.len(),
-        converged: runs.iter().filter(|r| r.converged()).count(),
-        stages,
-        max_scaled_condition: median(runs.iter().map(|r| r.max_scaled_condition()).collect()),
-        max_start_scaled_condition: median(
-            runs.iter()
-                .map(|r| max_nan(r.stages.iter().map(|s| s.start_scaled_condition)))
-                .collect(),
-        ),
-        pairs,
-        top_correlations: top,
-        start_top_correlations: start_top,
-        scatter,
-        external_error_arcsec: ext,
-        mounting_tilt_twist_arcsec: (!ok.is_empty()).then(|| tilt_twist(&ok)),
-        map_rms_arcsec: mean(ok.iter().filter_map(|r| r.map).map(|m| m.rms_arcsec)),
-        map_max_arcsec: mean(ok.iter().filter_map(|r| r.map).map(|m| m.max_arcsec)),
-        check_mean_arcsec: mean(ok.iter().filter_map(|r| r.check).map(|c| c.mean_arcsec)),
-        seconds: mean(runs.iter().map(|r| r.seconds).filter(|s| s.is_finite())),
-        failure: runs.iter().find_map(|r| r.failure.clone()),
-        endpoint,
-        runs: runs.to_vec(),
-    }
+    })
 }

@@ -10,7 +10,10 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::{input_error, render, tick_label, ticked, Axis, PlotError, FONT, SERIES_COLOURS};
+use super::{
+    input_error, render, tick_label, ticked, Area, Axis, DrawResult, PlotError, FONT,
+    SERIES_COLOURS,
+};
 
 /// Colour of the truth curve.
 const TRUTH_COLOUR: RGBColor = RGBColor(20, 20, 20);
@@ -87,6 +90,27 @@ pub fn plot_track(
     title: &str,
     path: &Path,
 ) -> Result<(), PlotError> {
+    check_lengths(t, series, path)?;
+    let x = Axis::fit(false, t.iter().copied(), 0.02, false);
+    let panel_height = 280;
+    let size = (1000, 60 + panel_height * series.len() as u32);
+    let panels = Panels {
+        t,
+        x: &x,
+        time_label,
+    };
+    render(path, size, |root| {
+        let body = root.titled(title, (FONT, 22))?;
+        let areas = body.split_evenly((series.len(), 1));
+        for (k, (s, area)) in series.iter().zip(&areas).enumerate() {
+            panels.draw(area, s, SERIES_COLOURS[k % SERIES_COLOURS.len()])?;
+        }
+        Ok(())
+    })
+}
+
+/// Something to plot, and every series one value, σ and truth per batch time.
+fn check_lengths(t: &[f64], series: &[TrackedSeries], path: &Path) -> Result<(), PlotError> {
     if series.is_empty() {
         return Err(input_error(path, "no tracked parameter to plot".into()));
     }
@@ -108,106 +132,126 @@ pub fn plot_track(
             ));
         }
     }
-    let x = Axis::fit(false, t.iter().copied(), 0.02, false);
-    let panel_height = 280;
-    let size = (1000, 60 + panel_height * series.len() as u32);
-    render(path, size, |root| {
-        let body = root.titled(title, (FONT, 22))?;
-        let panels = body.split_evenly((series.len(), 1));
-        for (k, (s, area)) in series.iter().zip(&panels).enumerate() {
-            let shown = Shown::of(s);
-            let colour = SERIES_COLOURS[k % SERIES_COLOURS.len()];
-            let at = |i: usize, v: f64| (t[i], shown.y(v));
-            let upper: Vec<(f64, f64)> = (0..t.len())
+    Ok(())
+}
+
+/// A panel's curves in shown units: the ±σ band's edges and the truth (empty when unknown).
+struct PanelCurves {
+    upper: Vec<(f64, f64)>,
+    lower: Vec<(f64, f64)>,
+    truth: Vec<(f64, f64)>,
+}
+
+/// What every panel shares: the batch times, their axis and its label.
+struct Panels<'a> {
+    t: &'a [f64],
+    x: &'a Axis,
+    time_label: &'a str,
+}
+
+impl Panels<'_> {
+    fn curves(&self, s: &TrackedSeries, shown: &Shown) -> PanelCurves {
+        let t = self.t;
+        let at = |i: usize, v: f64| (t[i], shown.y(v));
+        PanelCurves {
+            upper: (0..t.len())
                 .map(|i| at(i, s.values[i] + s.sigmas[i]))
-                .collect();
-            let lower: Vec<(f64, f64)> = (0..t.len())
+                .collect(),
+            lower: (0..t.len())
                 .map(|i| at(i, s.values[i] - s.sigmas[i]))
-                .collect();
-            let truth: Vec<(f64, f64)> = s
+                .collect(),
+            truth: s
                 .truth
                 .iter()
                 .flat_map(|v| v.iter().enumerate().map(|(i, &v)| at(i, v)))
-                .collect();
-            let y = Axis::fit(
-                false,
-                upper
-                    .iter()
-                    .chain(&lower)
-                    .chain(&truth)
-                    .map(|p| p.1)
-                    // Start-up σ (the prior) would flatten every later wiggle.
-                    .filter(|v| v.abs() < 1e6),
-                0.05,
-                false,
-            );
-            let mut chart = ChartBuilder::on(area)
-                .caption(&s.field, (FONT, 16))
-                .margin(10)
-                .x_label_area_size(35)
-                .y_label_area_size(75)
-                .build_cartesian_2d(ticked(x.lo, x.hi, x.ticks()), ticked(y.lo, y.hi, y.ticks()))?;
-            chart
-                .configure_mesh()
-                .bold_line_style(RGBColor(225, 225, 225))
-                .x_desc(time_label)
-                .y_desc(shown.label(s))
-                .x_label_formatter(&|v| tick_label(*v))
-                .y_label_formatter(&|v| tick_label(*v))
-                .label_style((FONT, 12))
-                .axis_desc_style((FONT, 13))
-                .draw()?;
-            let clip = |p: &(f64, f64)| (p.0, p.1.clamp(y.lo, y.hi));
-            let band: Vec<(f64, f64)> = upper
+                .collect(),
+        }
+    }
+
+    /// One series' panel: the ±σ band, the estimate, the truth when known, the legend.
+    fn draw(&self, area: &Area<'_>, s: &TrackedSeries, colour: RGBColor) -> DrawResult {
+        let (t, x) = (self.t, self.x);
+        let shown = Shown::of(s);
+        let at = |i: usize, v: f64| (t[i], shown.y(v));
+        let PanelCurves {
+            upper,
+            lower,
+            truth,
+        } = self.curves(s, &shown);
+        let y = Axis::fit(
+            false,
+            upper
                 .iter()
-                .chain(lower.iter().rev())
-                .map(clip)
-                .filter(|p| p.1.is_finite())
-                .collect();
-            chart
-                .draw_series(std::iter::once(Polygon::new(
-                    band,
-                    colour.mix(0.25).filled(),
-                )))?
-                .label("±σ")
-                .legend(move |(lx, ly)| {
-                    Rectangle::new([(lx, ly - 5), (lx + 20, ly + 5)], colour.mix(0.25).filled())
-                });
+                .chain(&lower)
+                .chain(&truth)
+                .map(|p| p.1)
+                // Start-up σ (the prior) would flatten every later wiggle.
+                .filter(|v| v.abs() < 1e6),
+            0.05,
+            false,
+        );
+        let mut chart = ChartBuilder::on(area)
+            .caption(&s.field, (FONT, 16))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(75)
+            .build_cartesian_2d(ticked(x.lo, x.hi, x.ticks()), ticked(y.lo, y.hi, y.ticks()))?;
+        chart
+            .configure_mesh()
+            .bold_line_style(RGBColor(225, 225, 225))
+            .x_desc(self.time_label)
+            .y_desc(shown.label(s))
+            .x_label_formatter(&|v| tick_label(*v))
+            .y_label_formatter(&|v| tick_label(*v))
+            .label_style((FONT, 12))
+            .axis_desc_style((FONT, 13))
+            .draw()?;
+        let clip = |p: &(f64, f64)| (p.0, p.1.clamp(y.lo, y.hi));
+        let band: Vec<(f64, f64)> = upper
+            .iter()
+            .chain(lower.iter().rev())
+            .map(clip)
+            .filter(|p| p.1.is_finite())
+            .collect();
+        chart
+            .draw_series(std::iter::once(Polygon::new(
+                band,
+                colour.mix(0.25).filled(),
+            )))?
+            .label("±σ")
+            .legend(move |(lx, ly)| {
+                Rectangle::new([(lx, ly - 5), (lx + 20, ly + 5)], colour.mix(0.25).filled())
+            });
+        chart
+            .draw_series(LineSeries::new(
+                (0..t.len())
+                    .map(|i| at(i, s.values[i]))
+                    .filter(|p| p.1.is_finite()),
+                colour.stroke_width(2),
+            ))?
+            .label("tracked")
+            .legend(move |(lx, ly)| {
+                PathElement::new(vec![(lx, ly), (lx + 20, ly)], colour.stroke_width(2))
+            });
+        if !truth.is_empty() {
             chart
                 .draw_series(LineSeries::new(
-                    (0..t.len())
-                        .map(|i| at(i, s.values[i]))
-                        .filter(|p| p.1.is_finite()),
-                    colour.stroke_width(2),
+                    truth.iter().copied().filter(|p| p.1.is_finite()),
+                    TRUTH_COLOUR.stroke_width(1),
                 ))?
-                .label("tracked")
-                .legend(move |(lx, ly)| {
-                    PathElement::new(vec![(lx, ly), (lx + 20, ly)], colour.stroke_width(2))
+                .label("truth")
+                .legend(|(lx, ly)| {
+                    PathElement::new(vec![(lx, ly), (lx + 20, ly)], TRUTH_COLOUR.stroke_width(1))
                 });
-            if !truth.is_empty() {
-                chart
-                    .draw_series(LineSeries::new(
-                        truth.iter().copied().filter(|p| p.1.is_finite()),
-                        TRUTH_COLOUR.stroke_width(1),
-                    ))?
-                    .label("truth")
-                    .legend(|(lx, ly)| {
-                        PathElement::new(
-                            vec![(lx, ly), (lx + 20, ly)],
-                            TRUTH_COLOUR.stroke_width(1),
-                        )
-                    });
-            }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font((FONT, 12))
-                .draw()?;
         }
-        Ok(())
-    })
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, 12))
+            .draw()
+    }
 }
 
 #[cfg(test)]

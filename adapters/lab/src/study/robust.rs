@@ -10,7 +10,7 @@ use navcal_estimator::RobustLoss;
 use navcal_models::Observation;
 use navcal_sim::evaluate::MapStats;
 use navcal_sim::scenario::Scenario;
-use navcal_sim::simulate::simulate;
+use navcal_sim::simulate::{simulate, Simulation};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -142,34 +142,38 @@ pub fn robust_study(
     progress: &dyn Fn(&str),
 ) -> Result<RobustReport, StudyError> {
     let t0 = Instant::now();
-    let mut clean_s = *scenario;
-    clean_s.seed = cfg.seed;
-    clean_s.images = cfg.images;
-    clean_s.wrong_star_fraction = 0.0;
-    let mut bad_s = clean_s;
-    bad_s.wrong_star_fraction = cfg.wrong_star_fraction;
-    bad_s.wrong_star_radius_deg = cfg.wrong_star_radius_deg;
     progress("simulating clean and misidentified data");
-    let sim = |s: &Scenario| {
-        simulate(s, catalog).map_err(|source| StudyError::Simulation {
-            seed: s.seed,
-            source,
-        })
+    let sets = RobustSets::simulate(scenario, catalog, cfg)?;
+    let jobs = robust_jobs(cfg);
+    progress(&format!("{} calibrations", jobs.len()));
+    let results: Vec<Outcome> = jobs
+        .par_iter()
+        .map(|&(loss, data)| sets.calibrate(cfg, loss, data))
+        .collect::<Result<_, StudyError>>()?;
+    let max_of = |d: RobustData| {
+        results
+            .iter()
+            .find(|r| r.loss == RobustLoss::None && r.data == d)
+            .map(|r| r.map.max_arcsec)
+            .expect("the plain runs are jobs")
     };
-    let clean = sim(&clean_s)?;
-    let bad = sim(&bad_s)?;
-    let clean_obs = clean.calibration_observations();
-    let bad_obs = bad.calibration_observations();
-    let check = clean.check_observations();
-    let wrong: std::collections::HashSet<u64> =
-        bad.truth.misidentified_lines().into_iter().collect();
-    let oracle_obs: Vec<Observation> = bad_obs
-        .iter()
-        .filter(|o| !wrong.contains(&o.line))
-        .copied()
+    let (clean_max, oracle_max) = (max_of(RobustData::Clean), max_of(RobustData::Oracle));
+    let cases = results
+        .into_iter()
+        .map(|o| sets.case(o, clean_max, oracle_max))
         .collect();
-    let rows = bad_obs.len();
+    Ok(RobustReport {
+        config: cfg.clone(),
+        rows: sets.bad_obs.len(),
+        wrong_rows: sets.wrong.len(),
+        cases,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
 
+/// The plain least-squares runs on the three data sets, then each loss on the bad and the
+/// clean data.
+fn robust_jobs(cfg: &RobustConfig) -> Vec<(RobustLoss, RobustData)> {
     let mut jobs: Vec<(RobustLoss, RobustData)> = vec![
         (RobustLoss::None, RobustData::Clean),
         (RobustLoss::None, RobustData::Bad),
@@ -179,101 +183,151 @@ pub fn robust_study(
         jobs.push((*l, RobustData::Bad));
         jobs.push((*l, RobustData::Clean));
     }
-    progress(&format!("{} calibrations", jobs.len()));
-    type Outcome = (
-        RobustLoss,
-        RobustData,
-        MapStats,
-        Vec<(u64, f64)>,
-        [f64; 3],
-        f64,
-    );
-    let results: Vec<Outcome> = jobs
-        .par_iter()
-        .map(|&(loss, data)| {
-            let t = Instant::now();
-            let (s, obs) = match data {
-                RobustData::Clean => (&clean, &clean_obs),
-                RobustData::Bad => (&bad, &bad_obs),
-                RobustData::Oracle => (&bad, &oracle_obs),
-            };
-            let c = cfg.weighting.config(cfg.degree, loss);
-            let (map, _, run) =
-                run_e2(s, obs, &check, &c).map_err(|source| StudyError::Calibration {
-                    what: format!("{} on {} data", loss_name(&loss).0, data.name()),
-                    seed: cfg.seed,
-                    source,
-                })?;
-            // What the result file lists: the last stage's flags (the pipeline's rule).
-            let flagged = run
-                .summary
-                .stages
-                .last()
-                .map(|(_, st)| st.flagged.clone())
-                .unwrap_or_default();
-            Ok((
-                loss,
-                data,
-                map,
-                flagged,
-                run.mounting.degrees(),
-                t.elapsed().as_secs_f64(),
-            ))
-        })
-        .collect::<Result<_, StudyError>>()?;
-    let max_of = |d: RobustData| {
-        results
+    jobs
+}
+
+/// One calibration's outcome, before it is compared with the plain runs.
+struct Outcome {
+    loss: RobustLoss,
+    data: RobustData,
+    map: MapStats,
+    /// The rows the result lists, with their final weights.
+    flagged: Vec<(u64, f64)>,
+    mounting_deg: [f64; 3],
+    seconds: f64,
+}
+
+/// The study's data: the clean and the bad simulation (same seed), and the bad data
+/// without its wrong rows.
+struct RobustSets {
+    clean: Simulation,
+    bad: Simulation,
+    clean_obs: Vec<Observation>,
+    bad_obs: Vec<Observation>,
+    oracle_obs: Vec<Observation>,
+    check: Vec<Observation>,
+    /// The lines of the bad data that name a wrong star.
+    wrong: std::collections::HashSet<u64>,
+}
+
+impl RobustSets {
+    fn simulate(
+        scenario: &Scenario,
+        catalog: &dyn Catalog,
+        cfg: &RobustConfig,
+    ) -> Result<Self, StudyError> {
+        let mut clean_s = *scenario;
+        clean_s.seed = cfg.seed;
+        clean_s.images = cfg.images;
+        clean_s.wrong_star_fraction = 0.0;
+        let mut bad_s = clean_s;
+        bad_s.wrong_star_fraction = cfg.wrong_star_fraction;
+        bad_s.wrong_star_radius_deg = cfg.wrong_star_radius_deg;
+        let sim = |s: &Scenario| {
+            simulate(s, catalog).map_err(|source| StudyError::Simulation {
+                seed: s.seed,
+                source,
+            })
+        };
+        let clean = sim(&clean_s)?;
+        let bad = sim(&bad_s)?;
+        let clean_obs = clean.calibration_observations();
+        let bad_obs = bad.calibration_observations();
+        let check = clean.check_observations();
+        let wrong: std::collections::HashSet<u64> =
+            bad.truth.misidentified_lines().into_iter().collect();
+        let oracle_obs: Vec<Observation> = bad_obs
             .iter()
-            .find(|r| r.0 == RobustLoss::None && r.1 == d)
-            .map(|r| r.2.max_arcsec)
-            .expect("the plain runs are jobs")
-    };
-    let (clean_max, oracle_max) = (max_of(RobustData::Clean), max_of(RobustData::Oracle));
-    let cases = results
-        .into_iter()
-        .map(|(loss, data, map, flagged, mounting_deg, seconds)| {
-            let (name, k) = loss_name(&loss);
-            let has_wrong = data == RobustData::Bad;
-            let n_wrong = if has_wrong { wrong.len() } else { 0 };
-            let n_good = match data {
-                RobustData::Clean => clean_obs.len(),
-                RobustData::Bad => rows - n_wrong,
-                RobustData::Oracle => oracle_obs.len(),
-            };
-            let count = |want_wrong: bool| {
-                flagged
-                    .iter()
-                    .filter(|(line, w)| {
-                        beyond_k(&loss, *w) && (has_wrong && wrong.contains(line)) == want_wrong
-                    })
-                    .count()
-            };
-            let frac = |c: usize, n: usize| if n == 0 { 0.0 } else { c as f64 / n as f64 };
-            let (wf, gf) = (count(true), count(false));
-            RobustCase {
-                loss: name.into(),
-                k,
-                data,
-                map,
-                max_over_clean: map.max_arcsec / clean_max,
-                max_over_oracle: map.max_arcsec / oracle_max,
-                listed: flagged.len(),
-                wrong_flagged: wf,
-                wrong_flagged_fraction: frac(wf, n_wrong),
-                good_flagged: gf,
-                good_flagged_fraction: frac(gf, n_good),
-                mounting_deg,
-                seconds,
-            }
+            .filter(|o| !wrong.contains(&o.line))
+            .copied()
+            .collect();
+        Ok(Self {
+            clean,
+            bad,
+            clean_obs,
+            bad_obs,
+            oracle_obs,
+            check,
+            wrong,
         })
-        .collect();
-    Ok(RobustReport {
-        config: cfg.clone(),
-        rows,
-        wrong_rows: wrong.len(),
-        cases,
-        seconds: t0.elapsed().as_secs_f64(),
-    })
+    }
+
+    /// One calibration of the study: `loss` on `data`.
+    fn calibrate(
+        &self,
+        cfg: &RobustConfig,
+        loss: RobustLoss,
+        data: RobustData,
+    ) -> Result<Outcome, StudyError> {
+        let t = Instant::now();
+        let (s, obs) = match data {
+            RobustData::Clean => (&self.clean, &self.clean_obs),
+            RobustData::Bad => (&self.bad, &self.bad_obs),
+            RobustData::Oracle => (&self.bad, &self.oracle_obs),
+        };
+        let c = cfg.weighting.config(cfg.degree, loss);
+        let (map, _, run) =
+            run_e2(s, obs, &self.check, &c).map_err(|source| StudyError::Calibration {
+                what: format!("{} on {} data", loss_name(&loss).0, data.name()),
+                seed: cfg.seed,
+                source,
+            })?;
+        // What the result file lists: the last stage's flags (the pipeline's rule).
+        let flagged = run
+            .summary
+            .stages
+            .last()
+            .map(|(_, st)| st.flagged.clone())
+            .unwrap_or_default();
+        Ok(Outcome {
+            loss,
+            data,
+            map,
+            flagged,
+            mounting_deg: run.mounting.degrees(),
+            seconds: t.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// The case of an outcome: its errors against the clean and the oracle plain runs', and
+    /// the wrong and good rows it flagged.
+    fn case(&self, o: Outcome, clean_max: f64, oracle_max: f64) -> RobustCase {
+        let wrong = &self.wrong;
+        let rows = self.bad_obs.len();
+        let (name, k) = loss_name(&o.loss);
+        let has_wrong = o.data == RobustData::Bad;
+        let n_wrong = if has_wrong { wrong.len() } else { 0 };
+        let n_good = match o.data {
+            RobustData::Clean => self.clean_obs.len(),
+            RobustData::Bad => rows - n_wrong,
+            RobustData::Oracle => self.oracle_obs.len(),
+        };
+        let count = |want_wrong: bool| {
+            o.flagged
+                .iter()
+                .filter(|(line, w)| {
+                    beyond_k(&o.loss, *w) && (has_wrong && wrong.contains(line)) == want_wrong
+                })
+                .count()
+        };
+        let frac = |c: usize, n: usize| if n == 0 { 0.0 } else { c as f64 / n as f64 };
+        let (wf, gf) = (count(true), count(false));
+        RobustCase {
+            loss: name.into(),
+            k,
+            data: o.data,
+            map: o.map,
+            max_over_clean: o.map.max_arcsec / clean_max,
+            max_over_oracle: o.map.max_arcsec / oracle_max,
+            listed: o.flagged.len(),
+            wrong_flagged: wf,
+            wrong_flagged_fraction: frac(wf, n_wrong),
+            good_flagged: gf,
+            good_flagged_fraction: frac(gf, n_good),
+            mounting_deg: o.mounting_deg,
+            seconds: o.seconds,
+        }
+    }
 }
 
 /// The robust report as markdown.
