@@ -537,45 +537,7 @@ pub fn run_paper(
         camera0: camera0.as_ref(),
         judge: &judge,
     };
-    let mut experiments = Vec::new();
-
-    progress("E1: internal only (external angles known)");
-    let (e1, _) = paper.calibrate(
-        "E1",
-        "internal only, unit weights (the paper's method)",
-        &true_m,
-        navcal_models::schemes::internal_only(),
-        Weights::Unit,
-    )?;
-    experiments.push(e1);
-
-    progress("E2: stepwise from the initial values");
-    let (e2, e2_run) = paper.calibrate(
-        "E2",
-        "stepwise external then internal, unit weights (the paper's method)",
-        &ground.mounting(),
-        navcal_models::schemes::stepwise(1),
-        Weights::Unit,
-    )?;
-    experiments.push(e2);
-
-    progress("E1/E2 with navcal's attitude-aware weighting");
-    let (e1n, _) = paper.calibrate(
-        "E1-navcal",
-        "internal only, per-image attitude error eliminated (navcal)",
-        &true_m,
-        navcal_models::schemes::internal_only(),
-        Weights::AttitudeAware,
-    )?;
-    experiments.push(e1n);
-    let (e2n, _) = paper.calibrate(
-        "E2-navcal",
-        "stepwise, per-image attitude error eliminated (navcal)",
-        &ground.mounting(),
-        navcal_models::schemes::stepwise(1),
-        Weights::AttitudeAware,
-    )?;
-    experiments.push(e2n);
+    let (mut experiments, e2_run) = paper.e1_e2(&ground.mounting(), progress)?;
 
     progress("E3: external recalibration with E2's internal model");
     experiments.push(paper.e3(catalog, e2_run.internal.as_ref())?);
@@ -656,6 +618,56 @@ impl PaperCalibrations<'_> {
             self.judge,
             true,
         )
+    }
+
+    /// E1 and E2 with the paper's unit weights, then with navcal's weighting; returns them
+    /// and E2's run (E3 holds its internal model).
+    fn e1_e2(
+        &self,
+        ground_mounting: &Mounting,
+        progress: &dyn Fn(&str),
+    ) -> Result<(Vec<Evaluated>, CalibrationRun), ExperimentError> {
+        let true_m = self.judge.mounting;
+        let mut experiments = Vec::new();
+
+        progress("E1: internal only (external angles known)");
+        let (e1, _) = self.calibrate(
+            "E1",
+            "internal only, unit weights (the paper's method)",
+            &true_m,
+            navcal_models::schemes::internal_only(),
+            Weights::Unit,
+        )?;
+        experiments.push(e1);
+
+        progress("E2: stepwise from the initial values");
+        let (e2, e2_run) = self.calibrate(
+            "E2",
+            "stepwise external then internal, unit weights (the paper's method)",
+            ground_mounting,
+            navcal_models::schemes::stepwise(1),
+            Weights::Unit,
+        )?;
+        experiments.push(e2);
+
+        progress("E1/E2 with navcal's attitude-aware weighting");
+        let (e1n, _) = self.calibrate(
+            "E1-navcal",
+            "internal only, per-image attitude error eliminated (navcal)",
+            &true_m,
+            navcal_models::schemes::internal_only(),
+            Weights::AttitudeAware,
+        )?;
+        experiments.push(e1n);
+        let (e2n, _) = self.calibrate(
+            "E2-navcal",
+            "stepwise, per-image attitude error eliminated (navcal)",
+            ground_mounting,
+            navcal_models::schemes::stepwise(1),
+            Weights::AttitudeAware,
+        )?;
+        experiments.push(e2n);
+        Ok((experiments, e2_run))
     }
 
     /// E3: new images of the new true mounting, the external angles recalibrated from
