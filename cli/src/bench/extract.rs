@@ -364,33 +364,58 @@ pub fn bench_extract(a: ExtractBenchArgs) -> Result<()> {
         }
     };
     let (images, truths) = render_frames(&a);
-    let px = (a.size * a.size * a.images) as f64;
     if !a.peer.is_empty() || a.dir.is_some() {
-        let opts = WriteOptions::new(SampleType::U16);
-        for (k, img) in images.iter().enumerate() {
-            let p = dir.join(format!("frame_{k:04}.fits"));
-            write_image(&p, img, Format::Fits, &opts)?;
-        }
-        let mut csv = String::from("image,s,l,electrons,snr\n");
-        for (k, t) in truths.iter().enumerate() {
-            for s in t {
-                csv += &format!("{k},{},{},{},{}\n", s.s, s.l, s.electrons, s.snr);
-            }
-        }
-        std::fs::write(dir.join("stars_truth.csv"), csv)?;
-        std::fs::write(dir.join("extract_peers.py"), PEER_SCRIPT)?;
+        write_frames(&dir, &images, &truths)?;
     }
-
     let psf_opts = ExtractOptions {
         psf_sigma_px: a.psf_sigma_px,
         threshold_sigma: a.threshold_sigma,
         ..ExtractOptions::default()
     };
+    psf_opts.validate()?;
+    let mut rows = navcal_rows(&a, &images, &truths, &psf_opts)?;
+    let scaling = thread_scaling(&a, &images, &psf_opts)?;
+    let mut peer_settings = Vec::new();
+    for tool in &a.peer {
+        let (row, s) = run_peer(&a, tool, &dir, &truths)?;
+        rows.push(row);
+        peer_settings.push(s);
+    }
+    print_tables(&a, &rows, &scaling);
+    print_settings(&a, &peer_settings);
+    Ok(())
+}
+
+/// The frames as FITS, their truth and the peers' script, for the peers (and `--dir`).
+fn write_frames(dir: &Path, images: &[Image], truths: &[Vec<TrueStar>]) -> Result<()> {
+    let opts = WriteOptions::new(SampleType::U16);
+    for (k, img) in images.iter().enumerate() {
+        let p = dir.join(format!("frame_{k:04}.fits"));
+        write_image(&p, img, Format::Fits, &opts)?;
+    }
+    let mut csv = String::from("image,s,l,electrons,snr\n");
+    for (k, t) in truths.iter().enumerate() {
+        for s in t {
+            csv += &format!("{k},{},{},{},{}\n", s.s, s.l, s.electrons, s.snr);
+        }
+    }
+    std::fs::write(dir.join("stars_truth.csv"), csv)?;
+    std::fs::write(dir.join("extract_peers.py"), PEER_SCRIPT)?;
+    Ok(())
+}
+
+/// navcal's rows: the detection path alone, then the full extraction with the PSF fit and
+/// with the weighted centroid, each scored against the truth.
+fn navcal_rows(
+    a: &ExtractBenchArgs,
+    images: &[Image],
+    truths: &[Vec<TrueStar>],
+    psf_opts: &ExtractOptions,
+) -> Result<Vec<Row>> {
     let weighted_opts = ExtractOptions {
         centroider: Centroider::Weighted,
         ..psf_opts.clone()
     };
-    psf_opts.validate()?;
     let settings = DetectSettings {
         threshold_sigma: psf_opts.threshold_sigma,
         min_area: psf_opts.min_area,
@@ -398,19 +423,19 @@ pub fn bench_extract(a: ExtractBenchArgs) -> Result<()> {
         deblend_sigma: psf_opts.deblend_sigma,
     };
     let (detect_cpu, _) = best_of(a.reps, || {
-        for img in &images {
+        for img in images {
             let bg = Background::estimate(img, psf_opts.tile);
             black_box(detect::run(img, &bg, &settings));
         }
     });
     let mut rows = Vec::new();
     for (name, opts) in [
-        ("navcal (PSF fit)", &psf_opts),
+        ("navcal (PSF fit)", psf_opts),
         ("navcal (weighted centroid)", &weighted_opts),
     ] {
         let mut err = None;
         let (cpu, wall) = best_of(a.reps, || {
-            for img in &images {
+            for img in images {
                 if let Err(e) = extract(img, opts).map(black_box) {
                     err = Some(e);
                 }
@@ -424,11 +449,18 @@ pub fn bench_extract(a: ExtractBenchArgs) -> Result<()> {
             detect_cpu_s: detect_cpu,
             full_cpu_s: cpu,
             full_wall_s: wall,
-            score: score(&truths, &positions(&images, opts)?),
+            score: score(truths, &positions(images, opts)?),
         });
     }
+    Ok(rows)
+}
 
-    // Threads scale over images: the same batch on 1 and N threads, wall clock.
+/// Threads scale over images: the same batch on 1 and N threads, `(threads, wall, CPU)`.
+fn thread_scaling(
+    a: &ExtractBenchArgs,
+    images: &[Image],
+    psf_opts: &ExtractOptions,
+) -> Result<Vec<(usize, f64, f64)>> {
     let mut scaling = Vec::new();
     for t in [1, a.threads] {
         let pool = navcal_estimator::thread_pool(t)?;
@@ -437,7 +469,7 @@ pub fn bench_extract(a: ExtractBenchArgs) -> Result<()> {
             let (c0, w0) = (process_cpu_s(), Instant::now());
             pool.install(|| {
                 images.par_iter().for_each(|img| {
-                    black_box(extract(img, &psf_opts).ok());
+                    black_box(extract(img, psf_opts).ok());
                 })
             });
             wall = wall.min(w0.elapsed().as_secs_f64());
@@ -445,14 +477,12 @@ pub fn bench_extract(a: ExtractBenchArgs) -> Result<()> {
         }
         scaling.push((t, wall, cpu));
     }
+    Ok(scaling)
+}
 
-    let mut peer_settings = Vec::new();
-    for tool in &a.peer {
-        let (row, s) = run_peer(&a, tool, &dir, &truths)?;
-        rows.push(row);
-        peer_settings.push(s);
-    }
-
+/// The one-thread table (every tool), the ratios to SEP and the threads table.
+fn print_tables(a: &ExtractBenchArgs, rows: &[Row], scaling: &[(usize, f64, f64)]) {
+    let px = (a.size * a.size * a.images) as f64;
     let n = a.images as f64;
     println!(
         "# navcal bench extract ({} frames of {} x {} px, {} stars a frame, seed {}, PSF σ {} px, \
@@ -479,7 +509,7 @@ pub fn bench_extract(a: ExtractBenchArgs) -> Result<()> {
          centroid RMS px/axis, SNR 10–30 | SNR 30–100 | SNR ≥ 100 |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
-    for r in &rows {
+    for r in rows {
         let sc = r.score;
         println!(
             "| {} | {:.1} | {:.2} | {:.1} | {:.2} | {:.1} | {:.2} % ({}/{}) | {} in {} frames | {:.4} | {:.4} | {:.4} |",
@@ -517,7 +547,7 @@ pub fn bench_extract(a: ExtractBenchArgs) -> Result<()> {
     println!("| threads | Mpx/s wall | ms wall/frame | ms CPU/frame (getrusage) | speed-up |");
     println!("|---|---|---|---|---|");
     let one = scaling[0].1;
-    for (t, wall, cpu) in &scaling {
+    for (t, wall, cpu) in scaling {
         println!(
             "| {t} | {:.1} | {:.2} | {:.2} | {:.2}x |",
             px / wall / 1e6,
@@ -526,6 +556,10 @@ pub fn bench_extract(a: ExtractBenchArgs) -> Result<()> {
             one / wall
         );
     }
+}
+
+/// What each tool was run with.
+fn print_settings(a: &ExtractBenchArgs, peer_settings: &[String]) {
     println!("\nSettings:\n");
     println!(
         "- navcal: extract defaults (background tile 64, threshold {}σ of the filtered noise, \
@@ -534,7 +568,7 @@ pub fn bench_extract(a: ExtractBenchArgs) -> Result<()> {
          deblending, up to the candidate list; full = with the centroids",
         a.threshold_sigma, a.psf_sigma_px
     );
-    for s in &peer_settings {
+    for s in peer_settings {
         println!("- {s}");
     }
     if !a.peer.is_empty() {
@@ -544,5 +578,4 @@ pub fn bench_extract(a: ExtractBenchArgs) -> Result<()> {
             a.reps
         );
     }
-    Ok(())
 }

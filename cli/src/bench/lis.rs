@@ -104,7 +104,6 @@ pub fn bench_lis(a: &BenchLisOptions, seed: u64) -> Result<()> {
         "<bench camera>",
     )?;
     let model = camera.internal.as_ref();
-
     let t = std::time::Instant::now();
     let db = build_database(
         catalog.as_ref(),
@@ -116,8 +115,32 @@ pub fn bench_lis(a: &BenchLisOptions, seed: u64) -> Result<()> {
         },
     )?;
     let build_s = t.elapsed().as_secs_f64();
+    let fields = make_fields(a, seed, catalog.as_ref(), model);
+    let navcal = solve_navcal(&db, &fields, model);
+    let cedar = solve_cedar(a, &fields)?;
+    print_table(&fields, &navcal, cedar, (&db, build_s));
+    Ok(())
+}
 
-    // The fields: centroids (s, l), brightest first, and the truth.
+/// How one solver did on the fields.
+struct Outcome {
+    ok: usize,
+    wrong: usize,
+    /// Solve times, ms.
+    solve_ms: Vec<f64>,
+    /// Wall time per call, ms (cedar-solve's, around its call).
+    wall_ms: Vec<f64>,
+    /// The worst field-of-view error of a correct solution, degrees.
+    fov_err: f64,
+}
+
+/// The fields: centroids (s, l), brightest first, and the truth.
+fn make_fields(
+    a: &BenchLisOptions,
+    seed: u64,
+    catalog: &dyn navcal_catalogs::Catalog,
+    model: &dyn navcal_models::camera::CameraModel,
+) -> Vec<Field> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let noise = Normal::new(0.0, 0.5).unwrap();
     let radius = (0.5 * WIDTH).hypot(0.5 * HEIGHT) / model.focal_px();
@@ -149,18 +172,26 @@ pub fn bench_lis(a: &BenchLisOptions, seed: u64) -> Result<()> {
         fields.push((c, det.iter().map(|d| (d.1, d.2)).collect()));
     }
 
-    // navcal.
+    fields
+}
+
+/// navcal's `solve` on each field's lines of sight.
+fn solve_navcal(
+    db: &navcal_lis::Database,
+    fields: &[Field],
+    model: &dyn navcal_models::camera::CameraModel,
+) -> Outcome {
     let footprint = nominal_field(model);
     let params = SolveParams::for_range(10.0, 30.0, 3.0 / model.focal_px());
     let (mut ok, mut wrong) = (0usize, 0usize);
     let mut times = Vec::new();
     let mut fov_err: f64 = 0.0;
-    for (c, cents) in &fields {
+    for (c, cents) in fields {
         let dirs: Vec<Vector3<f64>> = cents
             .iter()
             .map(|&(s, l)| model.line_of_sight(s, l))
             .collect();
-        let out = solve(&db, &dirs, &footprint, &params);
+        let out = solve(db, &dirs, &footprint, &params);
         times.push(out.elapsed.as_secs_f64() * 1e3);
         if let Ok(sol) = out.result {
             let e = Rotation3::from_matrix_unchecked(sol.rotation * c.transpose()).scaled_axis();
@@ -173,7 +204,17 @@ pub fn bench_lis(a: &BenchLisOptions, seed: u64) -> Result<()> {
         }
     }
 
-    // cedar-solve on the same centroids, (y, x) = (l, s).
+    Outcome {
+        ok,
+        wrong,
+        solve_ms: times,
+        wall_ms: Vec::new(),
+        fov_err,
+    }
+}
+
+/// cedar-solve on the same centroids, (y, x) = (l, s).
+fn solve_cedar(a: &BenchLisOptions, fields: &[Field]) -> Result<Outcome> {
     let dir = tempfile::tempdir()?;
     let json = dir.path().join("centroids.json");
     let images: Vec<serde_json::Value> = fields
@@ -201,7 +242,7 @@ pub fn bench_lis(a: &BenchLisOptions, seed: u64) -> Result<()> {
     }
     let (mut c_ok, mut c_wrong) = (0usize, 0usize);
     let (mut c_solve, mut c_wall) = (Vec::new(), Vec::new());
-    for (line, (c, _)) in String::from_utf8_lossy(&o.stdout).lines().zip(&fields) {
+    for (line, (c, _)) in String::from_utf8_lossy(&o.stdout).lines().zip(fields) {
         let v: serde_json::Value = serde_json::from_str(line).context("a peer line")?;
         c_wall.push(v["wall_ms"].as_f64().unwrap_or(f64::NAN));
         if let Some(t) = v["t_solve_ms"].as_f64() {
@@ -221,6 +262,27 @@ pub fn bench_lis(a: &BenchLisOptions, seed: u64) -> Result<()> {
             }
         }
     }
+    Ok(Outcome {
+        ok: c_ok,
+        wrong: c_wrong,
+        solve_ms: c_solve,
+        wall_ms: c_wall,
+        fov_err: f64::NAN,
+    })
+}
+
+/// The side-by-side table.
+fn print_table(
+    fields: &[Field],
+    navcal: &Outcome,
+    mut cedar: Outcome,
+    (db, build_s): (&navcal_lis::Database, f64),
+) {
+    let (ok, wrong, fov_err) = (navcal.ok, navcal.wrong, navcal.fov_err);
+    let mut times = navcal.solve_ms.clone();
+    let (c_ok, c_wrong) = (cedar.ok, cedar.wrong);
+    let c_solve = &mut cedar.solve_ms;
+    let c_wall = &mut cedar.wall_ms;
     let n = fields.len() as f64;
     println!("\n### Lost in space: navcal against cedar-solve (same centroids)\n");
     println!("| measure | navcal | cedar-solve | unit | note |");
@@ -235,7 +297,7 @@ pub fn bench_lis(a: &BenchLisOptions, seed: u64) -> Result<()> {
     println!(
         "| median solve time | {:.3} | {:.3} | ms | navcal: `solve` alone; cedar: its T_solve |",
         percentile(&mut times.clone(), 0.5),
-        percentile(&mut c_solve, 0.5)
+        percentile(c_solve, 0.5)
     );
     println!(
         "| 90th percentile solve time | {:.3} | {:.3} | ms | |",
@@ -244,7 +306,7 @@ pub fn bench_lis(a: &BenchLisOptions, seed: u64) -> Result<()> {
     );
     println!(
         "| median wall time per call | | {:.3} | ms | cedar: around solve_from_centroids |",
-        percentile(&mut c_wall, 0.5)
+        percentile(c_wall, 0.5)
     );
     println!("| worst FOV error | {fov_err:.4} | | deg | navcal, solved from 10–30° |");
     println!(
@@ -252,5 +314,4 @@ pub fn bench_lis(a: &BenchLisOptions, seed: u64) -> Result<()> {
         db.bytes().len() as f64 / 1e6,
         db.header().pattern_count
     );
-    Ok(())
 }
