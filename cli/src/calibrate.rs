@@ -123,7 +123,7 @@ impl std::fmt::Display for Unconverged {
 impl std::error::Error for Unconverged {}
 
 pub fn calibrate(a: CalibrateArgs) -> Result<()> {
-    crate::run_files::calibrate(&a)?;
+    run_files(&a)?;
     let request = &a.request;
     // The request checks the flags again in `prepare`; checking first keeps a bad flag
     // reported before any file is read.
@@ -131,7 +131,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     if a.attitude_out.is_some() && request.attitude_sigma_arcsec.is_none() {
         bail!("--attitude-out needs --attitude-sigma-arcsec: the per-image attitude corrections are estimated only when the attitude error is modelled (give its σ per axis in arcseconds)");
     }
-    let camera = read_camera(&a.camera)?;
+    let camera = crate::camera::read_camera(&a.camera)?;
     let obs = match &a.obs {
         Some(p) => p.clone(),
         None => front_half(&a, &camera)?,
@@ -438,15 +438,6 @@ pub struct LosArgs {
     pub temp_c: Option<f64>,
 }
 
-/// Reads a camera file and prints what in it is implausible (a unit slip) as warnings.
-pub(crate) fn read_camera(path: &std::path::Path) -> Result<CameraFile> {
-    let camera = CameraFile::read(path)?;
-    for w in camera.plausibility() {
-        eprintln!("navcal: warning: {}: {w}", path.display());
-    }
-    Ok(camera)
-}
-
 /// Whether a pixels file's header has the attitude columns (its first line, as the reader
 /// reads it; an unreadable file is left to the reader's error).
 fn pixels_have_attitudes(path: &std::path::Path) -> bool {
@@ -543,7 +534,7 @@ pub struct ConvertArgs {
 }
 
 pub fn convert(a: ConvertArgs) -> Result<()> {
-    crate::run_files::convert(&a)?;
+    convert_files(&a)?;
     use navcal_io::observations::arrow::BatchFormat;
     let extension = a
         .output
@@ -589,5 +580,40 @@ pub fn convert(a: ConvertArgs) -> Result<()> {
         a.input.display(),
         a.output.display()
     );
+    Ok(())
+}
+
+/// The files `calibrate` reads and writes (docs/spec.md §10: no output over an input).
+fn run_files(a: &CalibrateArgs) -> Result<()> {
+    let mut files = navcal_io::run_files::RunFiles::new()
+        .input("--camera", &a.camera)
+        .input_opt("--obs", a.obs.as_ref())
+        .input_opt("--from", a.from.as_ref())
+        .input_opt("--attitude", a.attitude.as_ref())
+        .input_opt(
+            "--catalog",
+            a.catalog
+                .as_deref()
+                .and_then(crate::run_files::catalog_file),
+        )
+        .inputs("--images", crate::run_files::images(&a.images))
+        .output("--out", &a.out)
+        .output_opt("--attitude-out", a.attitude_out.as_ref());
+    if !a.images.is_empty() {
+        for (what, path) in beside_out(&a.out) {
+            files = files.output(&format!("--images' {what} file"), path);
+        }
+    }
+    files.check()?;
+    Ok(())
+}
+
+/// The files `convert` reads and writes.
+fn convert_files(a: &ConvertArgs) -> Result<()> {
+    navcal_io::run_files::RunFiles::new()
+        .input("INPUT", &a.input)
+        .input_opt("--camera", a.camera.as_ref())
+        .output("OUTPUT", &a.output)
+        .check()?;
     Ok(())
 }

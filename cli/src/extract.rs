@@ -89,8 +89,8 @@ impl ExtractFlags {
 }
 
 pub fn extract_cmd(a: ExtractArgs) -> Result<()> {
-    crate::run_files::extract(&a)?;
-    let camera = navcal_io::camera_file::read_camera(&a.camera)?;
+    run_files(&a)?;
+    let camera = crate::camera::read_camera(&a.camera)?;
     let opts = a.flags.options();
     opts.validate().map_err(|e| anyhow::anyhow!("--{e}"))?;
     let images = list_images(&a.inputs)?;
@@ -122,4 +122,14 @@ pub fn extract_cmd(a: ExtractArgs) -> Result<()> {
 /// The stderr line of a skipped image (docs/spec.md §14.3).
 pub fn skip_line(s: &Skipped) -> String {
     format!("navcal: skipped image {}: {}", s.image, s.reason)
+}
+
+/// The files `extract` reads and writes.
+fn run_files(a: &ExtractArgs) -> Result<()> {
+    navcal_io::run_files::RunFiles::new()
+        .input("--camera", &a.camera)
+        .inputs("IMAGE_OR_DIR", crate::run_files::images(&a.inputs))
+        .output("--out", &a.out)
+        .check()?;
+    Ok(())
 }

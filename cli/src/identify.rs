@@ -148,13 +148,13 @@ impl IdentifyArgs {
 }
 
 pub fn identify_cmd(a: IdentifyArgs) -> Result<()> {
-    crate::run_files::identify(
+    run_files(
         &a,
         &a.report
             .clone()
             .unwrap_or_else(|| default_report_path(&a.out)),
     )?;
-    let camera = crate::calibrate::read_camera(&a.camera)?;
+    let camera = crate::camera::read_camera(&a.camera)?;
     let catalog = open_catalog(&a.catalog, a.catalog_format.as_deref())
         .with_context(|| format!("catalog {}", a.catalog))?;
     let Some(attitude) = a.attitude.clone() else {
@@ -311,5 +311,19 @@ fn lost_in_space(
             found.focal_px
         );
     }
+    Ok(())
+}
+
+/// `report`: the report path the command writes (its default included).
+fn run_files(a: &IdentifyArgs, report: &Path) -> Result<()> {
+    navcal_io::run_files::RunFiles::new()
+        .input("--camera", &a.camera)
+        .input("--stars", &a.stars)
+        .input_opt("--attitude", a.attitude.as_ref())
+        .input_opt("--lis-db", a.lis_db.as_ref())
+        .input_opt("--catalog", crate::run_files::catalog_file(&a.catalog))
+        .output("--out", &a.out)
+        .output("--report", report)
+        .check()?;
     Ok(())
 }

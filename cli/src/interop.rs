@@ -55,7 +55,7 @@ pub struct ExportArgs {
 }
 
 pub fn export_cmd(a: ExportArgs) -> Result<()> {
-    crate::run_files::export(&a)?;
+    export_files(&a)?;
     let target: Target = a.to.parse()?;
     let defaults = SpiceNames::default();
     let req = ExportRequest {
@@ -243,12 +243,33 @@ pub fn import_cmd(a: ImportArgs) -> Result<()> {
             Source::Spice
         }
     };
-    crate::run_files::import(&req)?;
+    import_files(&req)?;
     let report = import::import(source, &req)?;
     for n in &report.notes {
         eprintln!("navcal: note: {n}");
     }
     eprintln!("{}", import::summary(&report));
     println!("{}", serde_json::to_string_pretty(&report)?);
+    Ok(())
+}
+
+/// The files `export` reads and writes.
+fn export_files(a: &ExportArgs) -> Result<()> {
+    navcal_io::run_files::RunFiles::new()
+        .input("--calib", &a.calib)
+        .output("--out", &a.out)
+        .check()?;
+    Ok(())
+}
+
+/// `navcal import`: the files it reads (the solutions or kernels, each `.corr`'s `.wcs`, the
+/// camera file) against the one it writes.
+fn import_files(req: &navcal_interop::import::ImportRequest) -> Result<()> {
+    navcal_io::run_files::RunFiles::new()
+        .inputs("FILES", &req.inputs)
+        .inputs("--wcs", &req.wcs)
+        .input_opt("--camera", req.camera.as_ref())
+        .output("--out", &req.out)
+        .check()?;
     Ok(())
 }

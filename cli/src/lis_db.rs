@@ -99,7 +99,7 @@ fn parse_region(s: &str) -> Result<Region, String> {
 pub fn lis_db_cmd(a: LisDbArgs) -> Result<()> {
     match a.command {
         LisDbCommand::Build(b) => {
-            crate::run_files::lis_db_build(&b)?;
+            build_files(&b)?;
             let catalog = open_catalog(&b.catalog, b.catalog_format.as_deref())
                 .with_context(|| format!("catalog {}", b.catalog))?;
             let t = std::time::Instant::now();
@@ -156,4 +156,13 @@ pub fn lis_db_cmd(a: LisDbArgs) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// The files `lis-db build` reads and writes.
+fn build_files(a: &BuildArgs) -> Result<()> {
+    navcal_io::run_files::RunFiles::new()
+        .input_opt("--catalog", crate::run_files::catalog_file(&a.catalog))
+        .output("--out", &a.out)
+        .check()?;
+    Ok(())
 }

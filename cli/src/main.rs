@@ -5,6 +5,7 @@
 
 mod bench;
 mod calibrate;
+mod camera;
 mod compare;
 mod extract;
 mod identify;

@@ -97,7 +97,7 @@ pub struct EvaluateArgs {
 }
 
 pub fn evaluate_cmd(a: EvaluateArgs) -> Result<()> {
-    crate::run_files::evaluate(&a)?;
+    evaluate_files(&a)?;
     let calib = Calibration::read(&a.calib)?;
     let truth = Truth::read(&a.truth)?;
     let check = read_all(&a.check, truth.true_camera.detector)?;
@@ -392,5 +392,16 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
         out.join("report.md").display(),
         files.len()
     );
+    Ok(())
+}
+
+/// The files `evaluate` reads and writes.
+fn evaluate_files(a: &EvaluateArgs) -> Result<()> {
+    navcal_io::run_files::RunFiles::new()
+        .input("--calib", &a.calib)
+        .input("--truth", &a.truth)
+        .input("--check", &a.check)
+        .output_opt("--map-csv", a.map_csv.as_ref())
+        .check()?;
     Ok(())
 }

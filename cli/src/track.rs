@@ -59,8 +59,8 @@ pub struct TrackArgs {
 }
 
 pub fn track_cmd(a: TrackArgs) -> Result<()> {
-    crate::run_files::track(&a)?;
-    let camera = crate::calibrate::read_camera(&a.camera)?;
+    run_files(&a)?;
+    let camera = crate::camera::read_camera(&a.camera)?;
     let (mounting0, internal0) = match &a.start {
         Some(p) => {
             let c = Calibration::read(p)?;
@@ -183,5 +183,18 @@ pub fn track_cmd(a: TrackArgs) -> Result<()> {
         summary.held_rows_max,
         a.out.display()
     );
+    Ok(())
+}
+
+/// The files `track` reads and writes.
+fn run_files(a: &TrackArgs) -> Result<()> {
+    navcal_io::run_files::RunFiles::new()
+        .input("--camera", &a.camera)
+        .input_opt("--start", a.start.as_ref())
+        .input("--obs", &a.obs)
+        .input_opt("--truth", a.truth.as_ref())
+        .output("--out", &a.out)
+        .output_opt("--plot", a.plot.as_ref())
+        .check()?;
     Ok(())
 }
