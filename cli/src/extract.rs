@@ -9,7 +9,6 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 use navcal_images::batch::{extract_batch, list_images, Skipped};
-use navcal_images::extract::{Centroider, ExtractOptions};
 
 use crate::progress::Progress;
 
@@ -34,59 +33,9 @@ pub struct ExtractArgs {
     pub flags: ExtractFlags,
 }
 
-/// The extraction flags, shared by `navcal extract` and `navcal calibrate --images` (one
-/// definition, the same names and defaults).
-#[derive(Args, Debug, Clone)]
-#[command(next_help_heading = "Extraction")]
-pub struct ExtractFlags {
-    /// Detection threshold in σ of the matched-filtered noise.
-    #[arg(long, default_value_t = 5.0)]
-    pub threshold_sigma: f64,
-    /// Minimum footprint (filtered pixels above the threshold) of a star.
-    #[arg(long, default_value_t = 5)]
-    pub min_area: usize,
-    /// PSF σ in pixels: the matched filter, the sharpness test and the fit's start.
-    #[arg(long, default_value_t = 1.0)]
-    pub psf_sigma_px: f64,
-    /// `psf` (Gaussian PSF fit by Levenberg–Marquardt) or `weighted` (intensity-weighted).
-    #[arg(long, default_value = "psf", value_parser = parse_centroider)]
-    pub centroider: Centroider,
-    /// Raw pixel value at and above which a pixel is saturated (left out of the fit, star
-    /// flagged).
-    #[arg(long)]
-    pub saturation: Option<f64>,
-    /// Detector gain, e⁻/ADU: adds each star's photon noise to its pixels' σ.
-    #[arg(long)]
-    pub gain: Option<f64>,
-    /// Read noise, ADU RMS: with the quantisation floor (1/√12 of integer data's step), the
-    /// least per-pixel noise σ of the noise map.
-    #[arg(long)]
-    pub read_noise: Option<f64>,
-    /// Background tile size, px.
-    #[arg(long, default_value_t = 64)]
-    pub background_tile: usize,
-}
-
-fn parse_centroider(s: &str) -> Result<Centroider, String> {
-    s.parse()
-}
-
-impl ExtractFlags {
-    /// The extraction settings of the flags.
-    pub fn options(&self) -> ExtractOptions {
-        ExtractOptions {
-            threshold_sigma: self.threshold_sigma,
-            min_area: self.min_area,
-            psf_sigma_px: self.psf_sigma_px,
-            centroider: self.centroider,
-            saturation: self.saturation,
-            gain: self.gain,
-            read_noise: self.read_noise,
-            tile: self.background_tile,
-            ..ExtractOptions::default()
-        }
-    }
-}
+/// The extraction flags, shared by `navcal extract` and `navcal calibrate --images`: the
+/// images crate's one schema (`navcal_images::extract::request`), which Python reads too.
+pub use navcal_images::extract::ExtractRequest as ExtractFlags;
 
 pub fn extract_cmd(a: ExtractArgs) -> Result<()> {
     run_files(&a)?;

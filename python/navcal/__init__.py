@@ -22,7 +22,7 @@ import os
 
 import numpy as np
 
-from navcal import _navcal
+from navcal import _navcal, _options
 from navcal._errors import ConfigError, InputError, NavcalError, NotConverged, SolveError
 from navcal._errors import NotRepresentable
 
@@ -276,61 +276,26 @@ JSON the native core reads), its ``flag`` (``navcal calibrate``'s), its ``defaul
 _OPTION_NAMES = tuple(o["name"] for o in OPTIONS)
 
 
-def _json_value(v):
-    # numpy scalars and other numbers that json does not know.
-    if hasattr(v, "item"):
-        return v.item()
-    raise TypeError(f"{v!r} ({type(v).__name__}) is not an option value")
-
-
-def _request(where, options, exclude=()):
-    """The calibration options as the JSON object the native core reads: ``robust=None`` is
-    ``"none"``, ``fix``/``free`` are lists (a string is one selector); a name that is not an
-    option is a TypeError listing the ones ``where`` takes (the values are checked by the
-    core, as the CLI checks its flags)."""
-    valid = [n for n in _OPTION_NAMES if n not in exclude]
-    for key in options:
-        if key not in valid:
-            raise TypeError(
-                f"{where}() got an unexpected keyword argument {key!r}; its calibration "
-                f"options are {', '.join(valid)} (navcal.OPTIONS)"
-            )
-    o = dict(options)
+def _normalise_calibration(o):
+    # ``robust=None`` is ``"none"``; ``fix``/``free`` are lists (a string is one selector).
     if "robust" in o and o["robust"] is None:
         o["robust"] = "none"
     for key in ("fix", "free"):
         if key in o:
             o[key] = [o[key]] if isinstance(o[key], str) else list(o[key])
-    return json.dumps(o, default=_json_value)
+
+
+def _request(where, options, exclude=()):
+    """The calibration options as the JSON object the native core reads (see
+    :func:`navcal._options.request`; the valid names are :data:`OPTIONS`)."""
+    return _options.request(
+        where, options, OPTIONS, "calibration", exclude, _normalise_calibration
+    )
 
 
 def _takes_options(exclude=()):
-    """Gives a function taking ``**options`` the signature and docstring of the calibration
-    options it takes (from :data:`OPTIONS`, so ``help()``, ``inspect.signature`` and the docs
-    list what the core accepts; python/tests/test_navcal.py checks the ``.pyi`` stubs)."""
-
-    def wrap(fn):
-        target = fn.__init__ if isinstance(fn, type) else fn
-        sig = inspect.signature(target)
-        base = [p for p in sig.parameters.values() if p.kind != p.VAR_KEYWORD]
-        opts = [
-            inspect.Parameter(o["name"], inspect.Parameter.KEYWORD_ONLY, default=o["default"])
-            for o in OPTIONS
-            if o["name"] not in exclude
-        ]
-        # Private keywords (``_core``) are not shown.
-        base = [p for p in base if not p.name.startswith("_")]
-        target.__signature__ = sig.replace(parameters=base + opts)
-        lines = [
-            f"    ``{o['name']}`` (``{o['flag']}``, default ``{o['default']!r}``): "
-            + " ".join(o["help"].split())
-            for o in OPTIONS
-            if o["name"] not in exclude
-        ]
-        fn.__doc__ = (fn.__doc__ or "") + "\n\n    Calibration options:\n\n" + "\n".join(lines) + "\n"
-        return fn
-
-    return wrap
+    """The calibration options' signature and docstring (:data:`OPTIONS`)."""
+    return _options.takes_options(OPTIONS, "Calibration options", exclude)
 
 
 @_takes_options()

@@ -13,10 +13,12 @@ import warnings
 
 import numpy as np
 
-from navcal import _navcal
+import json
+
+from navcal import _navcal, _options
 from navcal._errors import InputError
 
-__all__ = ["Identification", "extract", "identify", "STARS_COLUMNS"]
+__all__ = ["EXTRACT_OPTIONS", "Identification", "extract", "identify", "STARS_COLUMNS"]
 
 # The stars file's columns (docs/spec.md §14.3), in its order.
 STARS_COLUMNS = (
@@ -42,19 +44,20 @@ def _camera_kw(camera):
     return {} if camera is None else _camera_args(camera)
 
 
+EXTRACT_OPTIONS = tuple(json.loads(_navcal.extract_options()))
+"""The extraction options, one schema (``navcal_images::extract::request``, docs/spec.md
+§14.3): one dict per option with its ``name`` (the keyword of :func:`extract`), its ``flag``
+(``navcal extract``'s), its ``default`` and its ``help``."""
+
+
+@_options.takes_options(EXTRACT_OPTIONS, "Extraction options")
 def extract(
     images,
     camera=None,
     *,
-    threshold_sigma=5.0,
-    min_area=5,
-    psf_sigma_px=1.0,
-    centroider="psf",
-    saturation=None,
-    gain=None,
-    background_tile=64,
     skip_bad_images=False,
     as_pandas=False,
+    **options,
 ):
     """The stars of star images, as ``navcal extract`` writes them (docs/spec.md §14.3).
 
@@ -87,13 +90,7 @@ def extract(
     cols, skipped = _navcal.extract_images(
         items,
         names=names,
-        threshold_sigma=float(threshold_sigma),
-        min_area=int(min_area),
-        psf_sigma_px=float(psf_sigma_px),
-        centroider=centroider,
-        saturation=saturation,
-        gain=gain,
-        background_tile=int(background_tile),
+        options=_options.request("extract", options, EXTRACT_OPTIONS, "extraction"),
         skip_bad_images=skip_bad_images,
         **_camera_kw(camera),
     )

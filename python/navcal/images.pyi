@@ -14,6 +14,7 @@ ImageLike = Union[PathLike, npt.NDArray[Any]]
 Table = Any
 
 STARS_COLUMNS: tuple[str, ...]
+EXTRACT_OPTIONS: tuple[dict[str, Any], ...]
 
 def extract(
     images: Union[ImageLike, Sequence[ImageLike]],
@@ -25,6 +26,7 @@ def extract(
     centroider: str = "psf",
     saturation: Optional[float] = None,
     gain: Optional[float] = None,
+    read_noise: Optional[float] = None,
     background_tile: int = 64,
     skip_bad_images: bool = False,
     as_pandas: bool = False,

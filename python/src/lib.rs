@@ -546,6 +546,14 @@ fn calibration_options() -> String {
     serde_json::to_string(&CalibrationRequest::options()).expect("options serialise")
 }
 
+/// The extraction options as JSON, `[{name, flag, default, help}, …]` in the order of
+/// `navcal extract --help`: what `navcal.extract`'s signature is built from.
+#[pyfunction]
+fn extract_options() -> String {
+    let docs = navcal_images::extract::ExtractRequest::docs();
+    serde_json::to_string(&docs).expect("options serialise")
+}
+
 /// Runs one calibration (the flags of `navcal calibrate`, docs/spec.md §9) and returns it,
 /// or raises `NotConverged` carrying it when a stage stopped at its iteration cap. `options`
 /// is the JSON object of the calibration options, keyed as `calibration_options()` lists
@@ -637,6 +645,7 @@ fn _navcal(m: &Bound<'_, PyModule>) -> PyResult<()> {
 
     m.add_function(wrap_pyfunction!(calibrate, m)?)?;
     m.add_function(wrap_pyfunction!(calibration_options, m)?)?;
+    m.add_function(wrap_pyfunction!(extract_options, m)?)?;
     // The images front end (docs/spec.md §14).
     m.add_function(wrap_pyfunction!(images::list_images, m)?)?;
     m.add_function(wrap_pyfunction!(images::extract_images, m)?)?;

@@ -125,13 +125,49 @@ def test_extract_equals_cli(rendered, tmp_path, fmt):
 def test_extract_options_equal_cli(rendered, tmp_path):
     d = rendered / "fits"
     flags = ["--centroider", "weighted", "--psf-sigma-px", "1.2", "--threshold-sigma", "4",
-             "--min-area", "3", "--saturation", "60000", "--gain", "2", "--background-tile", "32"]
+             "--min-area", "3", "--saturation", "60000", "--gain", "2", "--background-tile", "32",
+             "--read-noise", "40"]
     rows = cli_extract(d, tmp_path / "stars.csv", *flags)
     stars = navcal.extract(
         d, d / "camera.toml", centroider="weighted", psf_sigma_px=1.2, threshold_sigma=4,
-        min_area=3, saturation=60000, gain=2, background_tile=32,
+        min_area=3, saturation=60000, gain=2, background_tile=32, read_noise=40,
     )
     assert_columns_equal(stars, rows, navcal.images.STARS_COLUMNS)
+    # The read noise reaches the core: a floor far above the sky's noise loses the faint
+    # stars and widens the others' σ.
+    plain = navcal.extract(d, d / "camera.toml")
+    noisy = navcal.extract(d, d / "camera.toml", read_noise=2000)
+    assert len(noisy["s"]) < len(plain["s"]) or (
+        np.median(noisy["sigma_s"]) > 1.5 * np.median(plain["sigma_s"])
+    )
+
+
+def test_one_extraction_schema_for_the_cli_and_python():
+    """Issue 23: the extraction options are declared once (``ExtractRequest``: clap + serde);
+    ``navcal extract --help``, ``navcal.extract``'s signature, docstring and ``.pyi`` stub all
+    list exactly them, and an unknown keyword names the valid ones."""
+    import ast
+    import inspect
+    import pathlib
+
+    from test_navcal import _stub_keywords
+
+    names = [o["name"] for o in navcal.images.EXTRACT_OPTIONS]
+    assert "read_noise" in names and "background_tile" in names
+    help_text = run_cli("extract", "--help").stdout
+    for o in navcal.images.EXTRACT_OPTIONS:
+        assert o["flag"] in help_text, o["flag"]
+        assert o["name"] in navcal.extract.__doc__
+    kw = [p.name for p in inspect.signature(navcal.extract).parameters.values()
+          if p.kind == p.KEYWORD_ONLY]
+    own = {"skip_bad_images", "as_pandas"}
+    assert set(kw) == set(names) | own
+    stub = ast.parse(pathlib.Path(navcal.images.__file__).with_suffix(".pyi").read_text())
+    assert set(_stub_keywords(stub, "extract")) == set(names) | own
+    with pytest.raises(TypeError, match="background_tile"):
+        navcal.extract(np.zeros((64, 64), np.uint16), treshold_sigma=4)
+    with pytest.raises(navcal.ConfigError, match="read_noise"):
+        navcal.extract(np.zeros((64, 64), np.uint16), read_noise=-1)
 
 
 def fits_pixels(path):

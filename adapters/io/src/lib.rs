@@ -16,6 +16,7 @@ pub mod kind;
 pub mod limits;
 pub mod nonfinite;
 pub mod observations;
+pub mod options;
 pub mod pixels;
 pub mod run_files;
 

@@ -90,46 +90,17 @@ impl Default for CalibrationRequest {
     /// the clap declaration above, so a default is written once for the CLI, for serde's
     /// omitted keys (Python, Spark) and for Rust callers alike.
     fn default() -> Self {
-        use clap::FromArgMatches;
-        let matches = Self::command().get_matches_from(["defaults"]);
-        Self::from_arg_matches(&matches).expect("the declared defaults parse")
+        navcal_io::options::declared_defaults()
     }
 }
 
-/// One option of the request as every front end presents it: the key (Python's keyword, the
-/// JSON's key), the flag, its default as JSON (null: none) and its help text.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct OptionDoc {
-    pub name: String,
-    pub flag: String,
-    pub default: serde_json::Value,
-    pub help: String,
-}
+pub use navcal_io::options::OptionDoc;
 
 impl CalibrationRequest {
-    /// The request's options as a clap command of their own (the schema's one source).
-    fn command() -> clap::Command {
-        <Self as clap::Args>::augment_args(clap::Command::new("defaults"))
-    }
-
     /// The options, in declaration order: what Python's signatures, docstrings and `.pyi`
     /// stubs are checked against (python/tests), and what `--help` shows.
     pub fn options() -> Vec<OptionDoc> {
-        let defaults = serde_json::to_value(Self::default()).expect("a request serialises");
-        Self::command()
-            .get_arguments()
-            .filter_map(|arg| {
-                let flag = arg.get_long()?.to_string();
-                let name = arg.get_id().as_str().to_string();
-                let help = arg.get_help().map(|h| h.to_string()).unwrap_or_default();
-                Some(OptionDoc {
-                    default: defaults[&name].clone(),
-                    flag: format!("--{flag}"),
-                    name,
-                    help,
-                })
-            })
-            .collect()
+        navcal_io::options::option_docs(&Self::default())
     }
 }
 

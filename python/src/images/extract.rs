@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use navcal_images::batch::list_images as list_image_files;
-use navcal_images::extract::{extract, Centroider, ExtractOptions, Star};
+use navcal_images::extract::{extract, ExtractRequest, Star};
 use navcal_images::formats::{read_image_for, read_raw, readout, ImageErrorKind, ImageFileError};
 use navcal_images::Image;
 use navcal_io::camera_file::CameraFile;
@@ -103,38 +103,20 @@ fn read_one(item: &Bound<'_, PyAny>, k: usize, camera: Option<&CameraFile>) -> P
 /// unless `skip_bad_images`, when it is skipped as the CLI skips it; with every image bad
 /// the CLI's error is raised.
 #[pyfunction]
-#[pyo3(signature = (images, *, names, camera_path=None, camera_json=None, threshold_sigma,
-    min_area, psf_sigma_px, centroider, saturation=None, gain=None, background_tile,
+#[pyo3(signature = (images, *, names, camera_path=None, camera_json=None, options,
     skip_bad_images=false))]
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn extract_images<'py>(
     py: Python<'py>,
     images: Vec<Bound<'py, PyAny>>,
     names: Vec<String>,
     camera_path: Option<PathBuf>,
     camera_json: Option<String>,
-    threshold_sigma: f64,
-    min_area: usize,
-    psf_sigma_px: f64,
-    centroider: &str,
-    saturation: Option<f64>,
-    gain: Option<f64>,
-    background_tile: usize,
+    options: &str,
     skip_bad_images: bool,
 ) -> PyResult<(Bound<'py, PyDict>, Vec<SkippedImage>)> {
-    let centroider: Centroider = centroider
-        .parse()
-        .map_err(|e: String| raise("ConfigError", format!("centroider: {e}")))?;
-    let opts = ExtractOptions {
-        threshold_sigma,
-        min_area,
-        psf_sigma_px,
-        centroider,
-        saturation,
-        gain,
-        tile: background_tile,
-        ..ExtractOptions::default()
-    };
+    let opts = ExtractRequest::from_json(options)
+        .map_err(|e| raise("ConfigError", e))?
+        .options();
     // The CLI's flag names, underscored as the Python arguments are.
     opts.validate()
         .map_err(|e| raise("ConfigError", e.to_string().replace('-', "_")))?;

@@ -13,6 +13,7 @@ pub mod crb;
 pub mod detect;
 pub mod psf;
 pub mod psf_fit;
+pub mod request;
 pub mod stars_file;
 
 use std::fmt;
@@ -20,6 +21,7 @@ use std::ops::BitOr;
 use std::str::FromStr;
 
 pub use background::Background;
+pub use request::ExtractRequest;
 pub use stars_file::{read_stars, read_stars_with_lines, StarRow, StarsWriter, STARS_COLUMNS};
 
 use crate::raster::Image;
@@ -163,18 +165,9 @@ pub struct ExtractOptions {
 }
 
 impl Default for ExtractOptions {
+    /// The flags' defaults ([`request::ExtractRequest`], the one declaration).
     fn default() -> Self {
-        Self {
-            threshold_sigma: 5.0,
-            min_area: 5,
-            psf_sigma_px: 1.0,
-            centroider: Centroider::Psf,
-            saturation: None,
-            gain: None,
-            read_noise: None,
-            tile: 64,
-            deblend_sigma: 3.0,
-        }
+        request::ExtractRequest::default().options()
     }
 }
 
