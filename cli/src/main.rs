@@ -146,11 +146,17 @@ fn negatives_are_values(cmd: clap::Command) -> clap::Command {
     .mut_subcommands(negatives_are_values)
 }
 
+/// A whole-number flag's parser that refuses values below `lo` with the bound in the message
+/// (`--seeds 0: must be a whole number, 1 or more`); negative numbers reach it too.
+pub(crate) fn at_least(lo: i64) -> clap::builder::RangedI64ValueParser<usize> {
+    clap::builder::RangedI64ValueParser::new().range(lo..)
+}
+
 /// A parse error. A flag value that is not allowed is invalid input, status 1 (docs/spec.md
 /// §10), whichever check found it (`--model fisheye` is refused by the parser, `--scheme
-/// fisheye` by the request: both exit 1); a negative whole number given to a flag that counts
-/// (`--min-area -1`, `--degree -2`) is said in words. Usage errors (an unknown or missing
-/// flag) are the parser's own, status 2.
+/// fisheye` by the request: both exit 1); a whole number outside its flag's range
+/// (`--min-area -1`, `--degree 9`) is said in words naming that range. Usage errors (an
+/// unknown or missing flag) are the parser's own, status 2.
 fn parse_error(e: clap::Error) -> ! {
     use clap::error::{ContextKind, ContextValue, ErrorKind};
     if e.kind() == ErrorKind::ValueValidation {
@@ -158,11 +164,9 @@ fn parse_error(e: clap::Error) -> ! {
             e.get(ContextKind::InvalidArg),
             e.get(ContextKind::InvalidValue),
         ) {
-            let text = e.to_string();
-            let unsigned = text.contains("invalid digit") || text.contains("is not in 0..=");
-            if unsigned && value.parse::<i64>().is_ok_and(|v| v < 0) {
+            if let Some(range) = whole_number_range(&e.to_string(), value) {
                 let flag = arg.split_whitespace().next().unwrap_or(arg);
-                eprintln!("navcal: error: {flag} {value}: must be a whole number, 0 or more");
+                eprintln!("navcal: error: {flag} {value}: must be a whole number{range}");
                 std::process::exit(1);
             }
         }
@@ -175,6 +179,28 @@ fn parse_error(e: clap::Error) -> ! {
         std::process::exit(1);
     }
     e.exit()
+}
+
+/// The range a whole number `value` fell outside, in words, from clap's message: a ranged
+/// parser says `9 is not in 1..=5` (or `1..9223372036854775807` when open above), an
+/// unsigned one without a range refuses a negative number as an "invalid digit" (0 or more).
+fn whole_number_range(text: &str, value: &str) -> Option<String> {
+    value.parse::<i64>().ok()?;
+    if let Some(rest) = text.split("is not in ").nth(1) {
+        let bounds = rest.split_whitespace().next()?;
+        let (lo, hi) = match bounds.split_once("..=") {
+            Some((lo, hi)) => (lo, hi),
+            None => bounds.split_once("..")?,
+        };
+        let (lo, hi): (i64, i64) = (lo.parse().ok()?, hi.parse().ok()?);
+        // An upper bound of a type's size (u32::MAX, i64::MAX) is no bound for a person.
+        return Some(if hi >= i64::from(u32::MAX) {
+            format!(", {lo} or more")
+        } else {
+            format!(" from {lo} to {hi}")
+        });
+    }
+    (text.contains("invalid digit") && value.starts_with('-')).then(|| ", 0 or more".to_string())
 }
 
 /// The error and its causes as one paragraph, `a: b: c`. A message that already ends with

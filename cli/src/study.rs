@@ -39,16 +39,16 @@ pub struct McArgs {
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Noise seeds (scenario.seed = first-seed, first-seed + 1, ...).
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 50, value_parser = crate::at_least(1))]
     pub seeds: usize,
     /// First noise seed.
     #[arg(long, default_value_t = 1)]
     pub first_seed: u64,
     /// Calibration images per run.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, value_parser = crate::at_least(1))]
     pub images: usize,
-    /// Polynomial degree.
-    #[arg(long, default_value_t = 3)]
+    /// Polynomial degree (1-5).
+    #[arg(long, default_value_t = 3, value_parser = navcal_pipeline::request::degree_parser())]
     pub degree: u32,
     /// Skip the accuracy-versus-images curves.
     #[arg(long)]
@@ -72,10 +72,10 @@ pub struct RobustArgs {
     #[arg(long, default_value_t = 2016)]
     pub seed: u64,
     /// Repeat over this many consecutive seeds and summarise.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = crate::at_least(1))]
     pub seeds: usize,
     /// Calibration images per run.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, value_parser = crate::at_least(1))]
     pub images: usize,
     /// Fraction of rows given a wrong catalog star.
     #[arg(long, default_value_t = 0.03)]

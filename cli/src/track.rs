@@ -36,7 +36,7 @@ pub struct TrackArgs {
     #[arg(long, default_value_t = 0.98)]
     pub lambda: f64,
     /// Images per batch (one Gauss-Newton update each).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = crate::at_least(1))]
     pub batch_images: usize,
     /// Tracked parameters: groups or names, comma-separated (as --free of calibrate).
     #[arg(long, value_delimiter = ',', default_value = "external")]

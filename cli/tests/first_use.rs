@@ -188,26 +188,28 @@ fn negative_numbers_reach_the_range_check_on_every_flag() {
     let tmp = tempfile::tempdir().unwrap();
     let sim = simulate(tmp.path(), 20);
     let cam = sim.join("camera.toml");
-    // A count given a negative number: out of range, in words, status 1.
-    for (flag, args) in [
-        (
-            "--degree",
-            vec!["calibrate", "--camera", "c", "--obs", "o", "--out", "x"],
-        ),
-        (
-            "--min-area",
-            vec!["extract", "--camera", "c", "--out", "s.csv", "d/"],
-        ),
-        (
-            "--batch-images",
-            vec!["track", "--camera", "c", "--obs", "o", "--out", "t.csv"],
-        ),
+    // A whole number out of its flag's range: the message names that range (the degrees a
+    // model takes, a count of at least one), in words, status 1, before any file is read.
+    let calibrate = vec!["calibrate", "--camera", "c", "--obs", "o", "--out", "x"];
+    let extract = vec!["extract", "--camera", "c", "--out", "s.csv", "d/"];
+    let track = vec!["track", "--camera", "c", "--obs", "o", "--out", "t.csv"];
+    for (args, flag, value, range) in [
+        (&calibrate, "--degree", "-2", " from 1 to 5"),
+        (&calibrate, "--degree", "0", " from 1 to 5"),
+        (&calibrate, "--degree", "9", " from 1 to 5"),
+        (&calibrate, "--max-iterations", "0", ", 1 or more"),
+        (&calibrate, "--max-iterations", "-1", ", 1 or more"),
+        (&vec!["study", "mc"], "--degree", "-1", " from 1 to 5"),
+        (&vec!["study", "mc"], "--seeds", "0", ", 1 or more"),
+        (&vec!["study", "robust"], "--images", "0", ", 1 or more"),
+        (&track, "--batch-images", "-2", ", 1 or more"),
+        (&extract, "--min-area", "-2", ", 0 or more"),
     ] {
         let mut a = args.clone();
-        a.extend([flag, "-2"]);
+        a.extend([flag, value]);
         fails_with(
             &a,
-            &[&format!("{flag} -2: must be a whole number, 0 or more")],
+            &[&format!("{flag} {value}: must be a whole number{range}\n")],
         );
     }
     let obs = sim.join("obs.csv");

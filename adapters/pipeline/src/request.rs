@@ -43,7 +43,7 @@ pub struct CalibrationRequest {
     pub scheme: String,
     #[arg(long, default_value = "polynomial", help = model_help(), value_parser = model_name)]
     pub model: String,
-    #[arg(long, help = degree_help(), allow_negative_numbers = true)]
+    #[arg(long, help = degree_help(), allow_negative_numbers = true, value_parser = degree_parser())]
     pub degree: Option<u32>,
     /// gauss-newton | lm (also argmin-gauss-newton | argmin-lm)
     #[arg(long, default_value = "gauss-newton")]
@@ -81,7 +81,7 @@ pub struct CalibrationRequest {
     pub threads: usize,
     /// The solver's iteration cap per stage (at least 1; default: the solver's own, 50 for
     /// gauss-newton, 100 for lm).
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", value_parser = clap::builder::RangedI64ValueParser::<usize>::new().range(1..))]
     pub max_iterations: Option<usize>,
 }
 
@@ -155,6 +155,19 @@ fn degree_help() -> String {
         "Total degree, for models that take one ({}; default {DEFAULT_DEGREE}); an error with the others",
         ranges.join(", ")
     )
+}
+
+/// `--degree`'s parser: a whole number within the degrees of some registered kind (1..=5),
+/// so `--degree -1` or `--degree 9` is refused naming that range before any file is read;
+/// which degrees the chosen model takes is checked with the model.
+pub fn degree_parser() -> clap::builder::RangedI64ValueParser<u32> {
+    let ranges: Vec<_> = registry::kinds()
+        .iter()
+        .filter_map(|k| k.degrees.clone())
+        .collect();
+    let lo = ranges.iter().map(|r| *r.start()).min().unwrap_or(0);
+    let hi = ranges.iter().map(|r| *r.end()).max().unwrap_or(u32::MAX);
+    clap::builder::RangedI64ValueParser::new().range(i64::from(lo)..=i64::from(hi))
 }
 
 /// `--model`'s parser: a registered kind name.
