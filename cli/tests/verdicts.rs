@@ -277,7 +277,56 @@ fn max_iterations_caps_each_stage() {
     };
     exits_with(&with("1"), 3, &["iteration cap"]);
     assert!(!out.exists());
-    exits_with(&with("0"), 1, &["--max-iterations 0", "at least 1"]);
+    exits_with(
+        &with("0"),
+        1,
+        &["--max-iterations 0: must be a whole number, 1 or more"],
+    );
     exits_with(&with("50"), 0, &[]);
     assert!(out.exists());
+}
+
+/// The `--fix` advice of an ill-conditioned joint solve names a parameter for every weak
+/// combination at once, and holding exactly those is enough: one rerun, not one failed run
+/// per parameter (issue 27).
+#[test]
+fn the_fix_advice_names_every_parameter_to_hold_at_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (sim, _) = common::noisy_simulation(tmp.path(), 200, 5, "");
+    let (camera, obs) = (sim.join("camera.toml"), sim.join("obs.csv"));
+    let out = tmp.path().join("calib.json");
+    let base = [
+        "calibrate",
+        "--camera",
+        s(&camera),
+        "--obs",
+        s(&obs),
+        "--out",
+        s(&out),
+        "--scheme",
+        "joint",
+    ];
+    let advised = |err: &str| -> Vec<String> {
+        let at = err
+            .find("together: `--fix ")
+            .unwrap_or_else(|| panic!("{err}"))
+            + 17;
+        let names = &err[at..at + err[at..].find('`').unwrap()];
+        names.split(',').map(str::to_string).collect()
+    };
+    // Pinhole, joint: the principal point moves the stars as pitch and roll do (measured:
+    // scaled condition number 1.4e9, the iteration cap). Both coordinates are named.
+    let mut pinhole = base.to_vec();
+    pinhole.extend(["--model", "pinhole"]);
+    let err = stderr(&exits_with(&pinhole, 3, &["2 combinations"]));
+    let fix = advised(&err);
+    assert_eq!(fix, ["y0", "x0"], "{err}");
+    let joined = fix.join(",");
+    pinhole.extend(["--fix", &joined]);
+    exits_with(&pinhole, 0, &["stage joint: converged"]);
+    // Strict, joint: singular with four unseen combinations, all four named.
+    let mut strict = base.to_vec();
+    strict.extend(["--model", "strict"]);
+    let err = stderr(&exits_with(&strict, 4, &["4 combinations"]));
+    assert_eq!(advised(&err).len(), 4, "{err}");
 }

@@ -45,6 +45,51 @@ pub struct Diagnostics {
     pub top_correlations: Vec<Correlation>,
     /// For a near-singular matrix: the dominant components of the weakest eigenvector.
     pub null_space: Option<String>,
+    /// For a near-singular matrix: parameters that, held at their start values together,
+    /// leave none of the weak combinations free (one per scaled eigenvalue below 1e-8 of the
+    /// largest; the `--fix` advice names them all at once).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub null_fix: Vec<String>,
+}
+
+/// The parameters to hold so that no weak combination stays free: the eigenvectors of the
+/// scaled eigenvalues below `floor` span the weak subspace W (k vectors), and holding a set of
+/// k parameters removes it when W's rows for them are independent. They are chosen greedily by
+/// column-pivoted Gram-Schmidt on Wᵀ: the parameter with the largest remaining share of W,
+/// then that direction projected out of the others, k times (the largest share first, so the
+/// weakest combination's dominant parameter leads as in `null_space`).
+fn fix_set(u: &Mat<f64>, evals: &[f64], floor: f64) -> Vec<usize> {
+    let n = evals.len();
+    let weak: Vec<usize> = (0..n).filter(|&k| evals[k] < floor).collect();
+    // rows[a] = parameter a's components in the weak subspace.
+    let mut rows: Vec<Vec<f64>> = (0..n)
+        .map(|a| weak.iter().map(|&k| u[(a, k)]).collect())
+        .collect();
+    let mut chosen = Vec::new();
+    for _ in 0..weak.len() {
+        let norm2 = |r: &Vec<f64>| r.iter().map(|x| x * x).sum::<f64>();
+        let free = || (0..n).filter(|a| !chosen.contains(a));
+        let Some(top) = free().map(|a| norm2(&rows[a])).max_by(f64::total_cmp) else {
+            break;
+        };
+        // Of shares within 20 % of the largest, the last parameter: a problem lists the
+        // mounting angles first, and holding an internal parameter at its ground value
+        // (the principal point rather than pitch) keeps free what a calibration is for.
+        let Some(best) = free().filter(|&a| norm2(&rows[a]) >= 0.8 * top).last() else {
+            break;
+        };
+        let len = norm2(&rows[best]).sqrt();
+        if len < 1e-6 {
+            break;
+        }
+        let q: Vec<f64> = rows[best].iter().map(|x| x / len).collect();
+        for r in rows.iter_mut() {
+            let dot: f64 = r.iter().zip(&q).map(|(x, y)| x * y).sum();
+            r.iter_mut().zip(&q).for_each(|(x, y)| *x -= dot * y);
+        }
+        chosen.push(best);
+    }
+    chosen
 }
 
 impl Diagnostics {
@@ -113,6 +158,7 @@ impl Diagnostics {
 
         let mut cov = vec![f64::NAN; n * n];
         let mut null_space = None;
+        let mut null_fix = Vec::new();
         if let Some(u) = &evecs {
             let lmax = evals.iter().cloned().fold(0.0, f64::max);
             let floor = lmax * 1e-12;
@@ -137,6 +183,12 @@ impl Diagnostics {
                     .map(|c| format!("{:+.3}·{}", c.1, names[c.0]))
                     .collect();
                 null_space = Some(desc.join(" "));
+            }
+            if scaled_cond > 1e8 {
+                null_fix = fix_set(u, &evals, lmax * 1e-8)
+                    .into_iter()
+                    .map(|a| names[a].clone())
+                    .collect();
             }
         }
         let std_dev: Vec<f64> = (0..n).map(|i| cov[i * n + i].max(0.0).sqrt()).collect();
@@ -178,6 +230,7 @@ impl Diagnostics {
             correlation: corr,
             top_correlations: pairs,
             null_space,
+            null_fix,
         }
     }
 
@@ -193,6 +246,7 @@ impl Diagnostics {
             correlation: vec![],
             top_correlations: vec![],
             null_space: None,
+            null_fix: vec![],
         }
     }
 

@@ -844,6 +844,7 @@ fn summary(nonfinite: bool) -> SolveSummary {
             correlation: vec![1.0, 0.5, 0.5, 1.0],
             top_correlations: vec![],
             null_space: None,
+            null_fix: vec![],
         }),
         flagged: vec![(17, 0.0)],
         excluded: vec![],

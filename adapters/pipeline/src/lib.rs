@@ -479,6 +479,20 @@ pub fn check_conditions<S: ObservationSource<Observation>>(
 /// separate, and the `--fix` that would help.
 pub fn conditioning_advice(s: &SolveSummary) -> Option<String> {
     let d = s.diagnostics.as_ref()?;
+    // Several weak combinations: name a parameter for each at once, so one rerun suffices
+    // instead of one failed run per parameter.
+    if d.null_fix.len() > 1 {
+        return Some(format!(
+            "the data cannot see {} combinations of the free parameters ({}scaled condition number {:.3e}); hold these {} at their start values together: `--fix {}`",
+            d.null_fix.len(),
+            d.null_space
+                .as_ref()
+                .map_or(String::new(), |n| format!("the weakest: {n}; ")),
+            d.scaled_condition_number,
+            d.null_fix.len(),
+            d.null_fix.join(",")
+        ));
+    }
     if let Some(null) = &d.null_space {
         // Its dominant component comes first ("+0.743·y0 +0.461·f …").
         let first = null.split('·').nth(1)?.split_whitespace().next()?;
