@@ -111,6 +111,7 @@ pub fn evaluate_cmd(a: EvaluateArgs) -> Result<()> {
         8,
     )?;
     let cs = check_stars(calib.internal.as_ref(), &m, &check)?;
+    warn_far_check_rows(&a.check, calib.internal.as_ref(), &m, &check);
     if let Some(p) = &a.map_csv {
         let mut f = navcal_io::atomic::AtomicFile::create(p)
             .with_context(|| format!("creating {}", p.display()))?;
@@ -139,6 +140,35 @@ pub fn evaluate_cmd(a: EvaluateArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// A line for each check row beyond [`navcal_estimator::FAR_Z`] robust σ of the check-star
+/// errors, as calibrate warns of far observation rows: a misidentified or mistyped check star
+/// inflates the rms and max printed, and nothing else would say which row it is.
+fn warn_far_check_rows(
+    path: &std::path::Path,
+    model: &dyn navcal_models::camera::CameraModel,
+    m: &navcal_models::Mounting,
+    check: &[navcal_models::Observation],
+) {
+    let errors = navcal_sim::evaluate::check_star_errors(model, m, check);
+    let k = navcal_estimator::FAR_Z;
+    let (sigma, far) = navcal_sim::evaluate::far_check_rows(&errors, check, k);
+    if far.is_empty() {
+        return;
+    }
+    eprintln!(
+        "navcal: warning: {} of {} check rows of {} sit beyond {k} robust σ of the check-star errors (robust σ {sigma:.3}″ per axis); they dominate the rms and max (misidentified check stars?):",
+        far.len(),
+        check.len(),
+        path.display()
+    );
+    for (line, e, z) in far {
+        eprintln!(
+            "navcal:   {}:{line}: error {e:.2}″ ({z:.0} σ)",
+            path.display()
+        );
+    }
 }
 
 #[derive(Args, Debug)]

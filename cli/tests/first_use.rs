@@ -588,6 +588,67 @@ fn a_few_far_outliers_get_a_warning() {
     assert!(!err.contains("beyond 10 robust σ"), "{err}");
 }
 
+/// `evaluate` names each check row beyond 10 robust σ of the check-star errors (a
+/// misidentified check star), as calibrate names far observation rows; a clean check file
+/// gets no warning.
+#[test]
+fn far_check_rows_get_a_line_each() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let (sim, _) = noisy_simulation(d, 200, 5, "");
+    let calib = d.join("c.json");
+    let (cam, obs) = (sim.join("camera.toml"), sim.join("obs.csv"));
+    ok(&[
+        "calibrate",
+        "--camera",
+        s(&cam),
+        "--obs",
+        s(&obs),
+        "--out",
+        s(&calib),
+    ]);
+    let truth = sim.join("truth.json");
+    let evaluate = |check: &Path| {
+        ok(&[
+            "evaluate",
+            "--calib",
+            s(&calib),
+            "--truth",
+            s(&truth),
+            "--check",
+            s(check),
+        ])
+    };
+    let clean = stderr(&evaluate(&sim.join("check.csv")));
+    assert!(!clean.contains("robust σ"), "{clean}");
+    // Two check rows 30 px off (≈ 62″ where the others are about 0.8″ rms).
+    let text = std::fs::read_to_string(sim.join("check.csv")).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let col = lines[0].split(',').position(|c| c == "s").unwrap();
+    for k in [3, 7] {
+        let mut f: Vec<String> = lines[k].split(',').map(str::to_string).collect();
+        let v: f64 = f[col].parse().unwrap();
+        f[col] = format!("{}", if v > 256.0 { v - 30.0 } else { v + 30.0 });
+        lines[k] = f.join(",");
+    }
+    let bad = d.join("check-bad.csv");
+    std::fs::write(&bad, lines.join("\n") + "\n").unwrap();
+    let err = stderr(&evaluate(&bad));
+    assert!(
+        err.contains(&format!("2 of {} check rows", lines.len() - 1))
+            && err.contains("beyond 10 robust σ"),
+        "{err}"
+    );
+    for line in [4, 8] {
+        let row = err
+            .lines()
+            .find(|l| l.contains(&format!("check-bad.csv:{line}: error")))
+            .unwrap_or_else(|| panic!("line {line}: {err}"));
+        let e = number_after(row, "error");
+        assert!((50.0..80.0).contains(&e), "{row}");
+    }
+}
+
 #[test]
 fn dependence_coefficients_are_printed_and_every_sigma_says_its_unit() {
     let tmp = tempfile::tempdir().unwrap();

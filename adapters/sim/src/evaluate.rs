@@ -63,6 +63,31 @@ pub fn check_star_errors(
         .collect()
 }
 
+/// Check rows far from the others: the robust σ per axis of the check-star errors (their
+/// median over 1.1774, the median of a 2-D Gaussian error's length in σ) and each row whose
+/// error exceeds `k` of it, as (file line, error arcsec, error in σ), worst first. Errors
+/// under a milliarcsecond are never far (a fit to rounding would make a tiny σ of them).
+pub fn far_check_rows(
+    errors: &[f64],
+    check: &[Observation],
+    k: f64,
+) -> (f64, Vec<(u64, f64, f64)>) {
+    let mut sorted: Vec<f64> = errors.iter().copied().filter(|e| e.is_finite()).collect();
+    if sorted.is_empty() {
+        return (f64::NAN, Vec::new());
+    }
+    sorted.sort_by(f64::total_cmp);
+    let sigma = sorted[sorted.len() / 2] / (2.0 * std::f64::consts::LN_2).sqrt();
+    let mut far: Vec<(u64, f64, f64)> = errors
+        .iter()
+        .zip(check)
+        .filter(|(e, _)| **e > k * sigma && **e > 1e-3)
+        .map(|(e, o)| (o.line, *e, e / sigma))
+        .collect();
+    far.sort_by(|a, b| b.1.total_cmp(&a.1));
+    (sigma, far)
+}
+
 /// Check-star metric of docs/spec.md §6 over noise-free check observations.
 pub fn check_stars(
     model: &dyn CameraModel,
