@@ -15,7 +15,7 @@ use navcal_io::checkpoint::{CheckpointDir, Fingerprint};
 use navcal_io::observations::arrow::ObservationInput;
 use navcal_io::observations::csv::near_miss;
 use navcal_io::observations::skipped::{BadRows, SkippedRows};
-use navcal_io::pixels::{run_los_at, Frame};
+use navcal_io::pixels::{run_los_with, Frame};
 use navcal_models::problems::AttitudeCorrection;
 use navcal_pipeline::request::CalibrationRequest;
 use navcal_pipeline::{self as pipeline};
@@ -417,7 +417,8 @@ fn report_skipped(path: &std::path::Path, skipped: &SkippedRows) {
 #[derive(Args, Debug)]
 #[command(after_help = "Examples:
   navcal los --calib calib.json --pixels pixels.csv               # s,l -> ADCS frame
-  navcal los --calib calib.json --pixels pixq.csv --frame inertial  # s,l,q0,q1,q2,q3 -> inertial")]
+  navcal los --calib calib.json --pixels pixq.csv --frame inertial  # s,l,q0,q1,q2,q3 -> inertial
+  navcal los --calib calib.json --pixels pixels.csv --frame-column # s,l,x,y,z,frame (names it)")]
 pub struct LosArgs {
     /// Calibration result (JSON).
     #[arg(long)]
@@ -436,6 +437,10 @@ pub struct LosArgs {
     /// rows without a `temp_c` column (docs/spec.md §15).
     #[arg(long = "temp-c", value_name = "CELSIUS", allow_negative_numbers = true)]
     pub temp_c: Option<f64>,
+    /// Add a trailing `frame` column (`adcs` or `inertial` on every row): the output names
+    /// its frame. Without it the header stays `s,l,x,y,z` (docs/spec.md §8.5).
+    #[arg(long)]
+    pub frame_column: bool,
 }
 
 /// Reads a camera file and prints what in it is implausible (a unit slip) as warnings.
@@ -511,7 +516,7 @@ pub fn los(a: LosArgs) -> Result<()> {
     }
     let stdout = std::io::stdout();
     let mut lock = stdout.lock();
-    run_los_at(&calib, &a.pixels, frame, at, &mut lock)?;
+    run_los_with(&calib, &a.pixels, frame, at, a.frame_column, &mut lock)?;
     Ok(())
 }
 

@@ -362,3 +362,69 @@ fn an_implausible_camera_file_is_a_warning_naming_the_unit() {
     ]);
     assert!(!String::from_utf8_lossy(&o.stderr).contains("warning: "));
 }
+
+/// `los --frame-column` names the output's frame in a trailing `frame` column, and
+/// navcal_io's reader reads both shapes back: the same numbers as the plain `s,l,x,y,z`
+/// output (whose contract is unchanged), the frame `None` there and the queried one here.
+#[test]
+fn the_los_frame_column_names_the_frame_and_reads_back() {
+    use navcal_io::los_file::read_los;
+    use navcal_io::pixels::Frame;
+    let dir = tempfile::tempdir().unwrap();
+    let (sim, _) = simulate(dir.path(), 30);
+    let calib = dir.path().join("calib.json");
+    ok(&[
+        "calibrate",
+        "--camera",
+        s(&sim.join("camera.toml")),
+        "--obs",
+        s(&sim.join("obs.csv")),
+        "--out",
+        s(&calib),
+    ]);
+    let px = dir.path().join("px.csv");
+    std::fs::write(
+        &px,
+        "s,l,q0,q1,q2,q3\n100,200,0.5,0.5,0.5,0.5\n0.25,511,1,0,0,0\n",
+    )
+    .unwrap();
+    let los = |name: &str, extra: &[&str]| {
+        let mut a = vec!["los", "--calib", s(&calib), "--pixels", s(&px)];
+        a.extend(extra);
+        let path = dir.path().join(name);
+        std::fs::write(&path, ok(&a).stdout).unwrap();
+        (
+            std::fs::read_to_string(&path).unwrap(),
+            read_los(&path).unwrap(),
+        )
+    };
+    let (plain_text, plain) = los("plain.csv", &["--frame", "inertial"]);
+    assert!(plain_text.starts_with("s,l,x,y,z\n"), "{plain_text}");
+    assert!(plain.iter().all(|r| r.frame.is_none()));
+    for (frame, want) in [("inertial", Frame::Inertial), ("adcs", Frame::Adcs)] {
+        let (text, rows) = los(
+            &format!("{frame}.csv"),
+            &["--frame", frame, "--frame-column"],
+        );
+        assert!(text.starts_with("s,l,x,y,z,frame\n"), "{text}");
+        assert!(text.lines().nth(1).unwrap().ends_with(&format!(",{frame}")));
+        assert_eq!(rows.len(), 2);
+        assert_eq!((rows[1].s.as_str(), rows[1].l.as_str()), ("0.25", "511"));
+        assert!(rows.iter().all(|r| r.frame == Some(want)), "{rows:?}");
+        assert!(rows.iter().all(|r| (r.u.norm() - 1.0).abs() < 1e-12));
+        if want == Frame::Inertial {
+            // The added column changes no number of the contracted five.
+            for (a, b) in rows.iter().zip(&plain) {
+                assert_eq!(a.u, b.u);
+            }
+        } else {
+            // A different frame: the quaternion (0.5, 0.5, 0.5, 0.5) turns every direction.
+            assert!((rows[0].u - plain[0].u).norm() > 0.1);
+        }
+    }
+    // A frame the reader does not know is an error at its line and column.
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(&bad, "s,l,x,y,z,frame\n1,2,0,0,1,body\n").unwrap();
+    let e = read_los(&bad).unwrap_err().to_string();
+    assert!(e.contains(":2:6") && e.contains("body"), "{e}");
+}

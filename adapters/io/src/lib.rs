@@ -13,6 +13,7 @@ pub mod checkpoint;
 pub mod error;
 pub mod fields;
 pub mod kind;
+pub mod los_file;
 pub mod nonfinite;
 pub mod observations;
 pub mod pixels;

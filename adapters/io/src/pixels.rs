@@ -312,15 +312,35 @@ pub fn run_los_at(
     defaults: Conditions,
     out: &mut impl Write,
 ) -> Result<u64, LosError> {
+    run_los_with(calib, pixels_path, frame, defaults, false, out)
+}
+
+/// [`run_los_at`], with `frame_column` adding a trailing `frame` column (`adcs` or
+/// `inertial` on every row, `los --frame-column`, docs/spec.md §8.5): the output then names
+/// its frame. The first five columns are those of the plain output, so a reader of
+/// `s,l,x,y,z` by name or by position reads it unchanged.
+pub fn run_los_with(
+    calib: &Calibration,
+    pixels_path: impl AsRef<Path>,
+    frame: Frame,
+    defaults: Conditions,
+    frame_column: bool,
+    out: &mut impl Write,
+) -> Result<u64, LosError> {
     let path = pixels_path.as_ref();
     let mut w = BufWriter::with_capacity(1 << 16, tempfile::spooled_tempfile(LOS_SPOOL_BYTES));
-    w.write_all(b"s,l,x,y,z\n").map_err(LosError::Output)?;
+    let (header, tail) = match (frame_column, frame) {
+        (false, _) => ("s,l,x,y,z\n", ""),
+        (true, Frame::Adcs) => ("s,l,x,y,z,frame\n", ",adcs"),
+        (true, Frame::Inertial) => ("s,l,x,y,z,frame\n", ",inertial"),
+    };
+    w.write_all(header.as_bytes()).map_err(LosError::Output)?;
     let rows = for_each_pixel::<LosError>(calib, path, frame, &mut |row, s, l| {
         let u = checked_line_of_sight(calib, path, row, frame, defaults)?;
         w.write_all(s)
             .and_then(|_| w.write_all(b","))
             .and_then(|_| w.write_all(l))
-            .and_then(|_| writeln!(w, ",{:.16e},{:.16e},{:.16e}", u.x, u.y, u.z))
+            .and_then(|_| writeln!(w, ",{:.16e},{:.16e},{:.16e}{tail}", u.x, u.y, u.z))
             .map_err(LosError::Output)
     })?;
     let mut spool = w
