@@ -12,7 +12,7 @@ use crate::sim::Progress;
 
 #[derive(Args, Debug)]
 #[command(after_help = "Example:
-  navcal compare docs/experiments/compare-paper.toml --out out/compare --runs 1
+  navcal compare docs/experiments/compare-paper.toml --runs 1   # into out/compare/compare-paper/
 One Monte Carlo run per combination takes seconds; without --runs the config's 20 runs (the
 table of docs/joint-vs-stepwise.md) take minutes in a release build.
 Prints the markdown table and writes into the output directory: compare.md (the table),
@@ -22,9 +22,10 @@ ground values) and correlation-joint-strict-end.svg (at the solution).")]
 pub struct CompareArgs {
     /// Compare config (TOML): runs, [scenario], [[matrix]] entries of schemes × models × solvers.
     pub config: PathBuf,
-    /// Output directory.
-    #[arg(long, default_value = "out/compare")]
-    pub out: PathBuf,
+    /// Output directory (default out/compare/CONFIG, CONFIG the config file's name without
+    /// .toml, relative to the current directory: each config its own folder).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
     /// Monte Carlo runs per combination, instead of the config's `runs` (e.g. 1 for a quick look).
     #[arg(long)]
     pub runs: Option<usize>,
@@ -32,6 +33,7 @@ pub struct CompareArgs {
 
 pub fn compare_cmd(a: CompareArgs) -> Result<()> {
     let mut cfg = CompareConfig::read(&a.config)?;
+    let out = crate::default_out(&a.out, "compare", &a.config);
     if let Some(runs) = a.runs {
         if runs == 0 {
             anyhow::bail!("--runs must be at least 1");
@@ -47,7 +49,7 @@ pub fn compare_cmd(a: CompareArgs) -> Result<()> {
         .context("building the synthetic catalog")?;
     let report = run_compare(&cfg, &catalog, &|m| progress.say(m))?;
     progress.say("writing the report");
-    let files = write_compare_outputs(&report, &a.out)?;
+    let files = write_compare_outputs(&report, &out)?;
     drop(progress);
     println!("{}", compare_markdown(&report));
     eprintln!(
@@ -56,7 +58,7 @@ pub fn compare_cmd(a: CompareArgs) -> Result<()> {
         report.runs,
         report.seconds,
         files.len(),
-        a.out.display()
+        out.display()
     );
     Ok(())
 }

@@ -146,6 +146,24 @@ fn negatives_are_values(cmd: clap::Command) -> clap::Command {
     .mut_subcommands(negatives_are_values)
 }
 
+/// The output directory of a config-driven command (`run`, `compare`): `--out` when given,
+/// else `out/COMMAND/CONFIG` with the config file's stem, relative to the current directory,
+/// so two configs (or two commands) never write into, or overwrite, one folder.
+pub(crate) fn default_out(
+    out: &Option<std::path::PathBuf>,
+    command: &str,
+    config: &std::path::Path,
+) -> std::path::PathBuf {
+    out.clone().unwrap_or_else(|| {
+        let stem = config
+            .file_stem()
+            .map_or("config".into(), |s| s.to_string_lossy());
+        std::path::Path::new("out")
+            .join(command)
+            .join(stem.as_ref())
+    })
+}
+
 /// A whole-number flag's parser that refuses values below `lo` with the bound in the message
 /// (`--seeds 0: must be a whole number, 1 or more`); negative numbers reach it too.
 pub(crate) fn at_least(lo: i64) -> clap::builder::RangedI64ValueParser<usize> {

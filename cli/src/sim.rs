@@ -173,7 +173,7 @@ fn warn_far_check_rows(
 
 #[derive(Args, Debug)]
 #[command(after_help = "Examples:
-  navcal run docs/experiments/run-stepwise.toml --out out/run
+  navcal run docs/experiments/run-stepwise.toml     # into out/run/run-stepwise/
   navcal run docs/experiments/run-images.toml --out out/run-images
 With an [images] section (docs/spec.md §14.6) the run calibrates from star images: rendered from
 the scenario's [render] table into OUT/images/ (or the files and attitude file it names), extracted
@@ -183,20 +183,23 @@ pub struct RunArgs {
     /// Experiment config (TOML): [scenario] and [calibration] (scheme, model, solver by kind),
     /// optionally [images].
     pub config: PathBuf,
-    /// Output directory for results.json and the map.
-    #[arg(long, default_value = "out/run")]
-    pub out: PathBuf,
+    /// Output directory for results.json and the map (default out/run/CONFIG, CONFIG the
+    /// config file's name without .toml, relative to the current directory: each config its
+    /// own folder, so an images run never mixes its files into a star-list run's).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }
 
 pub fn run_cmd(a: RunArgs) -> Result<()> {
     let text = std::fs::read_to_string(&a.config)
         .with_context(|| format!("reading {}", a.config.display()))?;
     let cfg = RunConfig::parse(&text, &a.config.display().to_string())?;
+    let out_dir = crate::default_out(&a.out, "run", &a.config);
     let progress = Progress::new();
     progress.say("building the synthetic catalog");
     let catalog = cfg.scenario.catalog.build()?;
     let (r, front) = if cfg.images.is_some() {
-        let out = run_images(&cfg, &catalog, &a.out, &|step, done, total| {
+        let out = run_images(&cfg, &catalog, &out_dir, &|step, done, total| {
             progress.step(step, done as u64, total as u64)
         })?;
         (out.result, Some(out.front_half))
@@ -205,13 +208,13 @@ pub fn run_cmd(a: RunArgs) -> Result<()> {
         (run_config(&cfg, &catalog)?.result, None)
     };
     drop(progress);
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     if let Some(f) = &front {
         for s in &f.skipped {
             eprintln!("{}", crate::extract::skip_line(s));
         }
         let s = &f.summary;
-        let path = a.out.join("front_half.json");
+        let path = out_dir.join("front_half.json");
         navcal_io::atomic::write_atomic(&path, serde_json::to_string_pretty(s)?)
             .with_context(|| format!("writing {}", path.display()))?;
         if let Some(d) = &s.images_dir {
@@ -239,10 +242,13 @@ pub fn run_cmd(a: RunArgs) -> Result<()> {
         );
     }
     let r = &r;
-    navcal_io::atomic::write_atomic(a.out.join("results.json"), serde_json::to_string_pretty(r)?)
-        .with_context(|| format!("writing {}", a.out.join("results.json").display()))?;
+    navcal_io::atomic::write_atomic(
+        out_dir.join("results.json"),
+        serde_json::to_string_pretty(r)?,
+    )
+    .with_context(|| format!("writing {}", out_dir.join("results.json").display()))?;
     if let Some(map) = &r.focal_plane {
-        navcal_lab::plots::plot_focal_plane_map(map, &cfg.name, &a.out.join("map.svg"))?;
+        navcal_lab::plots::plot_focal_plane_map(map, &cfg.name, &out_dir.join("map.svg"))?;
     }
     println!("| run | pitch ° | roll ° | yaw ° | map max \" | map RMS \" | check mean \" |");
     println!("|---|---|---|---|---|---|---|");
@@ -280,6 +286,15 @@ pub fn run_cmd(a: RunArgs) -> Result<()> {
             p.images, p.map_max_arcsec, p.map_rms_arcsec
         );
     }
+    eprintln!(
+        "navcal: results.json{} written to {}",
+        if r.focal_plane.is_some() {
+            " and map.svg"
+        } else {
+            ""
+        },
+        out_dir.display()
+    );
     Ok(())
 }
 

@@ -56,7 +56,7 @@ pub struct McArgs {
     /// Parameter draws behind the expected-maximum predictions.
     #[arg(long, default_value_t = 2000)]
     pub draws: usize,
-    /// Output directory for mc.md, mc.json and the plots.
+    /// Output directory for mc.md, mc.json and the plots (relative to the current directory).
     #[arg(long, default_value = "out/study-mc")]
     pub out: PathBuf,
 }
@@ -89,7 +89,8 @@ pub struct RobustArgs {
     /// Use navcal's attitude-aware weighting (the scenario's noise) instead of unit weights.
     #[arg(long)]
     pub weighted: bool,
-    /// Output directory for robust.md and robust.json (with --seeds > 1 also robust-seeds.md, robust-seeds.json).
+    /// Output directory for robust.md and robust.json (with --seeds > 1 also robust-seeds.md,
+    /// robust-seeds.json), relative to the current directory.
     #[arg(long, default_value = "out/study-robust")]
     pub out: PathBuf,
 }

@@ -428,3 +428,54 @@ fn the_los_frame_column_names_the_frame_and_reads_back() {
     let e = read_los(&bad).unwrap_err().to_string();
     assert!(e.contains(":2:6") && e.contains("body"), "{e}");
 }
+
+/// Without `--out`, `run` and `compare` write into `out/COMMAND/CONFIG` under the current
+/// directory (each config its own folder, say so, and name it in `--help`); the studies'
+/// defaults are distinct from them and from each other (issue 27).
+#[test]
+fn default_output_folders_are_distinct_per_command_and_config() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let cfg = |name: &str, seed: u32| {
+        let text = format!(
+            "name = \"{name}\"\n[scenario]\nseed = {seed}\nimages = 40\n[scenario.catalog]\ncount = 400000\n\
+             [calibration]\nmodel = {{ kind = \"pinhole\" }}\nstart = \"ground\"\n\
+             [calibration.scheme]\nname = \"external\"\n[[calibration.scheme.stages]]\nname = \"external\"\nfree = [\"external\"]\n\
+             [calibration.solver]\nkind = \"gauss_newton\"\n"
+        );
+        let p = d.join(format!("{name}.toml"));
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    let (a, b) = (cfg("first", 3), cfg("second", 4));
+    for c in [&a, &b] {
+        let o = navcal()
+            .current_dir(d)
+            .args(["run", s(c)])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{err}");
+        let stem = c.file_stem().unwrap().to_str().unwrap();
+        let want = std::path::Path::new("out").join("run").join(stem);
+        assert!(
+            err.contains(&format!("written to {}", want.display())),
+            "{err}"
+        );
+        assert!(d.join(&want).join("results.json").is_file());
+    }
+    let first = std::fs::read_to_string(d.join("out/run/first/results.json")).unwrap();
+    let second = std::fs::read_to_string(d.join("out/run/second/results.json")).unwrap();
+    assert_ne!(first, second, "the second run overwrote the first");
+    let help_of = |args: &[&str]| {
+        let mut a = args.to_vec();
+        a.push("--help");
+        String::from_utf8(ok(&a).stdout).unwrap()
+    };
+    assert!(help_of(&["run"]).contains("default out/run/CONFIG"));
+    assert!(help_of(&["compare"]).contains("default out/compare/CONFIG"));
+    let mc = help_of(&["study", "mc"]);
+    let robust = help_of(&["study", "robust"]);
+    assert!(mc.contains("[default: out/study-mc]"), "{mc}");
+    assert!(robust.contains("[default: out/study-robust]"), "{robust}");
+}
