@@ -116,6 +116,15 @@ pub fn extract_cmd(a: ExtractArgs) -> Result<()> {
         },
         a.out.display()
     );
+    if a.flags.gain.is_none() && summary.stars > 0 {
+        // Without the gain the pixels' σ is the noise map's (sky and read noise): the star's
+        // own photon noise, which dominates its core pixels, is missing, and the PSF fit's σ
+        // is low by a factor that grows with the SNR (`reported_sigma_without_a_gain_against_
+        // the_scatter` in adapters/images/tests/centroid_accuracy.rs measures it).
+        eprintln!(
+            "navcal: note: no --gain: sigma_s, sigma_l exclude the stars' photon noise and are low for bright stars (0.86x the actual scatter at SNR 20, 0.59x at SNR 100, 0.50x at SNR 300); give --gain (e-/ADU) for σ that match the scatter"
+        );
+    }
     Ok(())
 }
 

@@ -53,6 +53,28 @@ fn a_png_with_known_stars_gives_their_rows() {
         img.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    // No --gain: the σ columns lack the stars' photon noise, and the summary says so.
+    assert!(
+        stderr(&o).contains("no --gain: sigma_s, sigma_l exclude the stars' photon noise"),
+        "{}",
+        stderr(&o)
+    );
+    let with_gain = run(&[
+        "extract",
+        "--camera",
+        &cam,
+        "--out",
+        dir.path().join("g.csv").to_str().unwrap(),
+        "--gain",
+        "1",
+        img.to_str().unwrap(),
+    ]);
+    assert!(with_gain.status.success(), "{}", stderr(&with_gain));
+    assert!(
+        !stderr(&with_gain).contains("no --gain"),
+        "{}",
+        stderr(&with_gain)
+    );
     let rows = read_stars(&out).unwrap();
     assert_eq!(rows.len(), 3, "{rows:?}");
     // Brightest first, each within 0.05 px (the fit's σ here is ~0.005-0.02 px).

@@ -115,3 +115,28 @@ fn weighted_centroid_pixel_phase_bias() {
         assert!(b < 0.0 && b > -0.01, "phase {phase}: bias {b}");
     }
 }
+
+/// Without a gain the PSF fit's σ has no photon noise of the star in it: measured against the
+/// actual scatter on the same frames as with the gain (issue 27; measured 1.001 / 0.857 at
+/// SNR 20, 1.009 / 0.594 at 100, 0.974 / 0.504 at 300, the figures `navcal extract`'s note
+/// quotes).
+#[test]
+fn reported_sigma_without_a_gain_against_the_scatter() {
+    for (snr, seed, without) in [(20.0, 11, 0.857), (100.0, 12, 0.594), (300.0, 13, 0.504)] {
+        let mut ratios = Vec::new();
+        for gain in [Some(1.0), None] {
+            let set = AccuracySettings {
+                gain,
+                ..AccuracySettings::default()
+            };
+            let a = measure(snr, Centroider::Psf, seed, &set);
+            ratios.push(a.mean_sigma / a.rms);
+        }
+        eprintln!(
+            "SNR {snr}: reported σ / RMS scatter {:.3} with the gain, {:.3} without",
+            ratios[0], ratios[1]
+        );
+        assert!((ratios[0] - 1.0).abs() < 0.1, "SNR {snr}: {ratios:?}");
+        assert!((ratios[1] - without).abs() < 0.01, "SNR {snr}: {ratios:?}");
+    }
+}

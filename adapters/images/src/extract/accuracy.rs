@@ -131,6 +131,9 @@ pub struct AccuracySettings {
     pub size: usize,
     pub spacing: usize,
     pub frames: usize,
+    /// The gain told to the extraction (`extract --gain`), e⁻/ADU; `None` measures what an
+    /// extraction without one reports.
+    pub gain: Option<f64>,
 }
 
 impl Default for AccuracySettings {
@@ -144,6 +147,7 @@ impl Default for AccuracySettings {
             size: 256,
             spacing: 32,
             frames: 5,
+            gain: Some(1.0),
         }
     }
 }
@@ -162,7 +166,7 @@ pub struct Accuracy {
 }
 
 /// Measures `centroider` at `snr` (stars at random sub-pixel phases, seeded by `seed`),
-/// with the detector gain given to the extraction.
+/// with the detector gain of `set` given to the extraction.
 pub fn measure(snr: f64, centroider: Centroider, seed: u64, set: &AccuracySettings) -> Accuracy {
     let f = Frame {
         width: set.size,
@@ -175,7 +179,7 @@ pub fn measure(snr: f64, centroider: Centroider, seed: u64, set: &AccuracySettin
     let flux = BoundStar::flux_for_snr(snr, set.sigma_px, set.sky, set.read_noise);
     let opts = ExtractOptions {
         centroider,
-        gain: Some(1.0),
+        gain: set.gain,
         psf_sigma_px: set.sigma_px,
         ..ExtractOptions::default()
     };
