@@ -75,7 +75,7 @@ fn fix_set(u: &Mat<f64>, evals: &[f64], floor: f64) -> Vec<usize> {
         // Of shares within 20 % of the largest, the last parameter: a problem lists the
         // mounting angles first, and holding an internal parameter at its ground value
         // (the principal point rather than pitch) keeps free what a calibration is for.
-        let Some(best) = free().filter(|&a| norm2(&rows[a]) >= 0.8 * top).last() else {
+        let Some(best) = free().rev().find(|&a| norm2(&rows[a]) >= 0.8 * top) else {
             break;
         };
         let len = norm2(&rows[best]).sqrt();
