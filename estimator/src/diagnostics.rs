@@ -44,6 +44,11 @@ pub struct Diagnostics {
     pub top_correlations: Vec<Correlation>,
     /// For a near-singular matrix: the dominant components of the weakest eigenvector.
     pub null_space: Option<String>,
+    /// For a near-singular matrix: parameters that, held at their start values together,
+    /// leave none of the weak combinations free (one per scaled eigenvalue below 1e-8 of the
+    /// largest; the `--fix` advice names them all at once).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub null_fix: Vec<String>,
 }
 
 impl Diagnostics {
@@ -60,6 +65,7 @@ impl Diagnostics {
             correlation: vec![],
             top_correlations: vec![],
             null_space: None,
+            null_fix: vec![],
         }
     }
 

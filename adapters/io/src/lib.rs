@@ -14,6 +14,7 @@ pub mod error;
 pub mod fields;
 pub mod kind;
 pub mod limits;
+pub mod los_file;
 pub mod nonfinite;
 pub mod observations;
 pub mod options;

@@ -13,6 +13,10 @@ use crate::params::Parameter;
 /// A scaled condition number beyond which the weakest eigenvector is reported as the
 /// combination the data cannot see.
 const NULL_SPACE_CONDITION: f64 = 1e10;
+/// A scaled condition number beyond which the parameters to hold are named (`null_fix`).
+const FIX_CONDITION: f64 = 1e8;
+/// A scaled eigenvalue below this fraction of the largest is a weak combination to hold.
+const FIX_EIGENVALUE: f64 = 1e-8;
 /// How many of the most correlated pairs a diagnosis lists.
 const TOP_CORRELATIONS: usize = 10;
 
@@ -54,13 +58,20 @@ impl Diagnostics {
             f64::INFINITY
         };
         let s02 = variance_factor.unwrap_or_else(|| a_posteriori_variance(normals));
-        let (cov, null_space) = match &evecs {
+        let (cov, null_space, null_fix) = match &evecs {
             Some(u) => {
                 let cov = covariance(u, &evals, &s, s02);
                 let weak = (scaled_cond > NULL_SPACE_CONDITION).then(|| unseen(u, &names));
-                (cov, weak)
+                let fix = if scaled_cond > FIX_CONDITION {
+                    let lmax = evals.iter().cloned().fold(0.0, f64::max);
+                    let chosen = fix_set(u, &evals, lmax * FIX_EIGENVALUE);
+                    chosen.into_iter().map(|a| names[a].clone()).collect()
+                } else {
+                    Vec::new()
+                };
+                (cov, weak, fix)
             }
-            None => (vec![f64::NAN; n * n], None),
+            None => (vec![f64::NAN; n * n], None, Vec::new()),
         };
         let std_dev: Vec<f64> = (0..n).map(|i| cov[i * n + i].max(0.0).sqrt()).collect();
         let corr = correlation(&cov, &std_dev);
@@ -76,6 +87,7 @@ impl Diagnostics {
             correlation: corr,
             top_correlations,
             null_space,
+            null_fix,
         }
     }
 }
@@ -185,4 +197,44 @@ fn top_pairs(corr: &[f64], names: &[String]) -> Vec<Correlation> {
     pairs.sort_by(|x, y| y.correlation.abs().total_cmp(&x.correlation.abs()));
     pairs.truncate(TOP_CORRELATIONS);
     pairs
+}
+
+/// The parameters to hold so that no weak combination stays free: the eigenvectors of the
+/// scaled eigenvalues below `floor` span the weak subspace W (k vectors), and holding a set of
+/// k parameters removes it when W's rows for them are independent. They are chosen greedily by
+/// column-pivoted Gram-Schmidt on Wᵀ: the parameter with the largest remaining share of W,
+/// then that direction projected out of the others, k times (the largest share first, so the
+/// weakest combination's dominant parameter leads as in `null_space`).
+fn fix_set(u: &Mat<f64>, evals: &[f64], floor: f64) -> Vec<usize> {
+    let n = evals.len();
+    let weak: Vec<usize> = (0..n).filter(|&k| evals[k] < floor).collect();
+    // rows[a] = parameter a's components in the weak subspace.
+    let mut rows: Vec<Vec<f64>> = (0..n)
+        .map(|a| weak.iter().map(|&k| u[(a, k)]).collect())
+        .collect();
+    let mut chosen = Vec::new();
+    for _ in 0..weak.len() {
+        let norm2 = |r: &Vec<f64>| r.iter().map(|x| x * x).sum::<f64>();
+        let free = || (0..n).filter(|a| !chosen.contains(a));
+        let Some(top) = free().map(|a| norm2(&rows[a])).max_by(f64::total_cmp) else {
+            break;
+        };
+        // Of shares within 20 % of the largest, the last parameter: a problem lists the
+        // mounting angles first, and holding an internal parameter at its ground value
+        // (the principal point rather than pitch) keeps free what a calibration is for.
+        let Some(best) = free().rev().find(|&a| norm2(&rows[a]) >= 0.8 * top) else {
+            break;
+        };
+        let len = norm2(&rows[best]).sqrt();
+        if len < 1e-6 {
+            break;
+        }
+        let q: Vec<f64> = rows[best].iter().map(|x| x / len).collect();
+        for r in rows.iter_mut() {
+            let dot: f64 = r.iter().zip(&q).map(|(x, y)| x * y).sum();
+            r.iter_mut().zip(&q).for_each(|(x, y)| *x -= dot * y);
+        }
+        chosen.push(best);
+    }
+    chosen
 }
