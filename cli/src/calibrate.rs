@@ -13,7 +13,7 @@ use navcal_io::calib_file::{Calibration, InputInfo, SKIPPED_ROWS_IN_JSON};
 use navcal_io::camera_file::CameraFile;
 use navcal_io::checkpoint::{CheckpointDir, Fingerprint};
 use navcal_io::observations::arrow::ObservationInput;
-use navcal_io::observations::csv::near_miss;
+use navcal_io::observations::csv::{near_miss, ScanStats};
 use navcal_io::observations::skipped::{BadRows, SkippedRows};
 use navcal_io::pixels::{run_los_with, Frame};
 use navcal_models::problems::AttitudeCorrection;
@@ -141,36 +141,12 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
         None => None,
     };
     let prepared = request.prepare(&camera, from.as_ref().map(|(p, c)| (*p, c)))?;
-    let (degree, robust_k) = (prepared.degree, prepared.robust_k);
     let cfg = &prepared.cfg;
     if a.engine == "onboard" {
         onboard_flags(&a)?;
         navcal_onboard::host::plan(prepared.start.as_ref(), cfg)?;
     }
-    let mut file = ObservationInput::open(&obs, camera.detector)?
-        .with_bad_rows(bad_rows_policy(a.skip_bad_rows));
-    let stats = file.scan(!a.no_spill, a.scratch_dir.as_deref())?;
-    report_skipped(&obs, &stats.skipped);
-    if cfg.attitude_sigma_arcsec.is_some() {
-        file.group_by_image()?;
-        if let Some(r) = stats.first_reappearance {
-            eprintln!(
-                "navcal: {}:{}: image {} reappears after rows of other images; its rows are \
-grouped by image through the scratch file for the per-image attitude term",
-                obs.display(),
-                r.line,
-                r.image
-            );
-        }
-    }
-    for c in &stats.ignored_columns {
-        if let Some(known) = near_miss(c) {
-            eprintln!(
-                "navcal: warning: {}: column `{c}` is not used; did you mean `{known}`? (docs/spec.md §8.1)",
-                obs.display()
-            );
-        }
-    }
+    let (file, stats) = open_observations(&a, &obs, &camera, cfg)?;
     prepared.check_rows(&obs.display().to_string(), stats.rows)?;
     for w in prepared.warnings(&obs.display().to_string(), stats.rows) {
         eprintln!("navcal: warning: {w}");
@@ -201,42 +177,7 @@ grouped by image through the scratch file for the per-image attitude term",
         }
         None => prepared.run(file, None, &mut |_| Ok(()), attitudes),
         Some(dir) => {
-            let mut fp = Fingerprint::new();
-            fp.file(&obs)?;
-            fp.file(&a.camera)?;
-            if let Some(f) = &a.from {
-                fp.file(f)?;
-            }
-            fp.text(&format!(
-                "{}|{}|{}|{}|{:?}{}|{:?}|{}|{}{}",
-                request.scheme,
-                request.model,
-                degree,
-                request.solver,
-                request.centroid_sigma_px,
-                if request.centroid_sigma_from_file {
-                    "|per-row"
-                } else {
-                    ""
-                },
-                request.attitude_sigma_arcsec,
-                request.robust,
-                robust_k,
-                if request.fix.is_empty() && request.free.is_empty() {
-                    String::new()
-                } else {
-                    format!("|fix={:?}|free={:?}", request.fix, request.free)
-                }
-            ));
-            // The thread count changes the rounding of the merged sums; a resumed run must
-            // use the one it started with to give the identical result.
-            let resolved = match request.threads {
-                0 => rayon::current_num_threads(),
-                n => n,
-            };
-            if resolved != 1 {
-                fp.text(&format!("threads={resolved}"));
-            }
+            let fp = fingerprint(&a, &obs, &prepared)?;
             let (mut store, resume) = CheckpointDir::open(dir, fp.finish())?;
             if resume.is_some() {
                 eprintln!("navcal: resuming from {}", dir.join("state.json").display());
@@ -245,22 +186,7 @@ grouped by image through the scratch file for the per-image attitude term",
         }
     }
     .with_context(|| format!("calibrating from {}", obs.display()))?;
-    let calib = prepared.finish(
-        &run,
-        InputInfo {
-            obs_file: obs.display().to_string(),
-            rows: stats.rows,
-            images: stats.images,
-            skipped_rows: stats.skipped.count,
-            skipped: stats
-                .skipped
-                .listed
-                .iter()
-                .take(SKIPPED_ROWS_IN_JSON)
-                .cloned()
-                .collect(),
-        },
-    );
+    let calib = prepared.finish(&run, input_info(&obs, &stats));
     let verdict = calib
         .verdict
         .clone()
@@ -281,6 +207,126 @@ grouped by image through the scratch file for the per-image attitude term",
             p.display()
         );
     }
+    report_written(&a, &calib, &verdict);
+    crate::report::print_outcome(&run, cfg, prepared.start.focal_px());
+    if !calib.flagged.is_empty() {
+        eprintln!(
+            "navcal: robust loss flagged {} of {} rows (listed in {})",
+            calib.flagged.len(),
+            stats.rows,
+            a.out.display()
+        );
+    }
+    Ok(())
+}
+
+/// The observation file opened, scanned (and spilled) once, grouped by image under the
+/// attitude term; its skipped rows and near-miss column names reported.
+fn open_observations(
+    a: &CalibrateArgs,
+    obs: &std::path::Path,
+    camera: &CameraFile,
+    cfg: &pipeline::CalibrateConfig,
+) -> Result<(ObservationInput, ScanStats)> {
+    let mut file = ObservationInput::open(obs, camera.detector)?
+        .with_bad_rows(bad_rows_policy(a.skip_bad_rows));
+    let stats = file.scan(!a.no_spill, a.scratch_dir.as_deref())?;
+    report_skipped(obs, &stats.skipped);
+    if cfg.attitude_sigma_arcsec.is_some() {
+        file.group_by_image()?;
+        if let Some(r) = stats.first_reappearance {
+            eprintln!(
+                "navcal: {}:{}: image {} reappears after rows of other images; its rows are \
+grouped by image through the scratch file for the per-image attitude term",
+                obs.display(),
+                r.line,
+                r.image
+            );
+        }
+    }
+    for c in &stats.ignored_columns {
+        if let Some(known) = near_miss(c) {
+            eprintln!(
+                "navcal: warning: {}: column `{c}` is not used; did you mean `{known}`? (docs/spec.md §8.1)",
+                obs.display()
+            );
+        }
+    }
+    Ok((file, stats))
+}
+
+/// What a checkpoint must have been started with to be resumed: the input files and every
+/// option that changes the answer (the thread count included: it changes the rounding).
+fn fingerprint(
+    a: &CalibrateArgs,
+    obs: &std::path::Path,
+    prepared: &pipeline::request::Prepared,
+) -> Result<Fingerprint> {
+    let request = &a.request;
+    let (degree, robust_k) = (prepared.degree, prepared.robust_k);
+    let mut fp = Fingerprint::new();
+    fp.file(obs)?;
+    fp.file(&a.camera)?;
+    if let Some(f) = &a.from {
+        fp.file(f)?;
+    }
+    fp.text(&format!(
+        "{}|{}|{}|{}|{:?}{}|{:?}|{}|{}{}",
+        request.scheme,
+        request.model,
+        degree,
+        request.solver,
+        request.centroid_sigma_px,
+        if request.centroid_sigma_from_file {
+            "|per-row"
+        } else {
+            ""
+        },
+        request.attitude_sigma_arcsec,
+        request.robust,
+        robust_k,
+        if request.fix.is_empty() && request.free.is_empty() {
+            String::new()
+        } else {
+            format!("|fix={:?}|free={:?}", request.fix, request.free)
+        }
+    ));
+    // The thread count changes the rounding of the merged sums; a resumed run must
+    // use the one it started with to give the identical result.
+    let resolved = match request.threads {
+        0 => rayon::current_num_threads(),
+        n => n,
+    };
+    if resolved != 1 {
+        fp.text(&format!("threads={resolved}"));
+    }
+    Ok(fp)
+}
+
+/// The observations as the calibration file describes them (docs/spec.md §8.4).
+fn input_info(obs: &std::path::Path, stats: &ScanStats) -> InputInfo {
+    InputInfo {
+        obs_file: obs.display().to_string(),
+        rows: stats.rows,
+        images: stats.images,
+        skipped_rows: stats.skipped.count,
+        skipped: stats
+            .skipped
+            .listed
+            .iter()
+            .take(SKIPPED_ROWS_IN_JSON)
+            .cloned()
+            .collect(),
+    }
+}
+
+/// The warnings a written calibration comes with: an unconverged one written anyway, the
+/// screening's, and the rows excluded as unevaluable.
+fn report_written(
+    a: &CalibrateArgs,
+    calib: &Calibration,
+    verdict: &navcal_io::calib_file::Verdict,
+) {
     if let Some(m) = &verdict.message {
         eprintln!(
             "navcal: warning: {m}; written to {} anyway (--allow-unconverged)",
@@ -300,16 +346,6 @@ grouped by image through the scratch file for the per-image attitude term",
             a.out.display()
         );
     }
-    crate::report::print_outcome(&run, cfg, prepared.start.focal_px());
-    if !calib.flagged.is_empty() {
-        eprintln!(
-            "navcal: robust loss flagged {} of {} rows (listed in {})",
-            calib.flagged.len(),
-            stats.rows,
-            a.out.display()
-        );
-    }
-    Ok(())
 }
 
 /// The flags `--engine onboard` cannot honour (the core keeps no checkpoint, does not

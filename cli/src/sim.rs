@@ -405,7 +405,7 @@ pub fn experiment_cmd(a: ExperimentArgs) -> Result<()> {
     match a.name.as_str() {
         "paper" => {}
         "images" => return experiment_images(a),
-        "thermal" => return crate::study::experiment_thermal(a),
+        "thermal" => return experiment_thermal(a),
         other => bail!("unknown experiment `{other}` (available: paper, images, thermal)"),
     }
     if a.runs.is_some() || a.quick {
@@ -448,5 +448,47 @@ fn evaluate_files(a: &EvaluateArgs) -> Result<()> {
         .input("--check", &a.check)
         .output_opt("--map-csv", a.map_csv.as_ref())
         .check()?;
+    Ok(())
+}
+
+/// `navcal experiment thermal` (docs/time-varying.md): the drifting scenario's four results
+/// from `navcal_lab::thermal_experiment`; report, CSV and figures in OUT.
+fn experiment_thermal(a: ExperimentArgs) -> Result<()> {
+    use navcal_lab::thermal_experiment::{
+        run_thermal, thermal_markdown, write_thermal_report, ThermalConfig,
+    };
+    let mut cfg = match read_config(&a.config)? {
+        Some((text, origin)) => ThermalConfig::parse(&text, &origin)?,
+        None => ThermalConfig::parse(ThermalConfig::DEFAULT_TOML, "docs/experiments/thermal.toml")?,
+    };
+    if a.quick {
+        cfg = cfg.quick();
+    }
+    if let Some(n) = a.runs {
+        if n == 0 {
+            bail!("--runs must be at least 1");
+        }
+        cfg.runs = n;
+    }
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out/thermal"));
+    let progress = Progress::new();
+    progress.say("building the synthetic catalog");
+    let catalog = cfg.scenario.catalog.build()?;
+    let report = run_thermal(&cfg, a.quick, &catalog, &|m| progress.say(m))?;
+    progress.say("writing the report");
+    let files = write_thermal_report(&report, &out)?;
+    drop(progress);
+    if let Some(dir) = &a.figures {
+        copy_figures(&files, dir)?;
+    }
+    println!("{}", thermal_markdown(&report));
+    eprintln!(
+        "navcal: report written to {} ({} files)",
+        out.join("report.md").display(),
+        files.len()
+    );
     Ok(())
 }

@@ -14,7 +14,7 @@ use navcal_lab::study::{
 use navcal_pipeline::robust_by_name;
 use navcal_sim::scenario::Scenario;
 
-use crate::sim::{copy_figures, Progress};
+use crate::progress::Progress;
 
 #[derive(Args, Debug)]
 pub struct StudyArgs {
@@ -180,45 +180,3 @@ fn robust_cmd(a: RobustArgs) -> Result<()> {
 }
 
 // ---- `navcal experiment thermal` (registered in sim.rs's `experiment_cmd`) ----
-
-/// `navcal experiment thermal` (docs/time-varying.md): the drifting scenario's four results
-/// from `navcal_lab::thermal_experiment`; report, CSV and figures in OUT.
-pub fn experiment_thermal(a: crate::sim::ExperimentArgs) -> Result<()> {
-    use navcal_lab::thermal_experiment::{
-        run_thermal, thermal_markdown, write_thermal_report, ThermalConfig,
-    };
-    let mut cfg = match crate::sim::read_config(&a.config)? {
-        Some((text, origin)) => ThermalConfig::parse(&text, &origin)?,
-        None => ThermalConfig::parse(ThermalConfig::DEFAULT_TOML, "docs/experiments/thermal.toml")?,
-    };
-    if a.quick {
-        cfg = cfg.quick();
-    }
-    if let Some(n) = a.runs {
-        if n == 0 {
-            bail!("--runs must be at least 1");
-        }
-        cfg.runs = n;
-    }
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("out/thermal"));
-    let progress = Progress::new();
-    progress.say("building the synthetic catalog");
-    let catalog = cfg.scenario.catalog.build()?;
-    let report = run_thermal(&cfg, a.quick, &catalog, &|m| progress.say(m))?;
-    progress.say("writing the report");
-    let files = write_thermal_report(&report, &out)?;
-    drop(progress);
-    if let Some(dir) = &a.figures {
-        copy_figures(&files, dir)?;
-    }
-    println!("{}", thermal_markdown(&report));
-    eprintln!(
-        "navcal: report written to {} ({} files)",
-        out.join("report.md").display(),
-        files.len()
-    );
-    Ok(())
-}

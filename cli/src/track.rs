@@ -82,24 +82,8 @@ pub fn track_cmd(a: TrackArgs) -> Result<()> {
     // truth's kind (strict), else only the mounting.
     let problem = CalibrationProblem::new(internal0.as_ref(), 1.0);
     let units = problem.display_units();
-    let truth_at = |t: f64| -> Option<Vec<f64>> {
-        let truth = truth.as_ref()?;
-        let mut cam = truth.true_camera.clone();
-        let mut m = truth.true_mounting();
-        if let Some(d) = &truth.scenario.drift {
-            let at = Conditions {
-                t: Some(t),
-                temp_c: Some(d.temperature(t)),
-            };
-            cam = d.camera(&cam, at);
-            m = d.mounting(&m, at);
-        }
-        let mut x = m.as_array().to_vec();
-        if internal0.kind() == "strict" {
-            x.extend(navcal_models::CameraModel::values(&cam));
-        }
-        Some(x)
-    };
+    let strict = internal0.kind() == "strict";
+    let truth_at = |t: f64| truth.as_ref().map(|tr| truth_vector(tr, strict, t));
     let names: Vec<usize>;
     {
         let params = problem.parameters_owned();
@@ -110,31 +94,14 @@ pub fn track_cmd(a: TrackArgs) -> Result<()> {
     let out =
         AtomicFile::create(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let mut out = BufWriter::new(out);
-    let mut header = vec!["t".to_string(), "images".to_string()];
-    for &i in &names {
-        let f = &units[i].field;
-        header.push(f.clone());
-        header.push(format!("{f}_sigma"));
-        if truth.is_some() {
-            header.push(format!("{f}_truth"));
-        }
-    }
+    let header = csv_header(&names, &units, truth.is_some());
     let write_err = |e: std::io::Error| {
         navcal_pipeline::PipelineError::Config(format!("writing {}: {e}", a.out.display()))
     };
     writeln!(out, "{}", header.join(",")).map_err(write_err)?;
     // The plot's series (a few numbers per batch), kept only when a plot is asked for.
     let mut times = Vec::new();
-    let mut series: Vec<TrackedSeries> = names
-        .iter()
-        .map(|&i| TrackedSeries {
-            field: units[i].field.clone(),
-            unit: units[i].unit.clone(),
-            values: Vec::new(),
-            sigmas: Vec::new(),
-            truth: truth.as_ref().map(|_| Vec::new()),
-        })
-        .collect();
+    let mut series = empty_series(&names, &units, truth.is_some());
     let summary = track_source(&mounting0, internal0.as_ref(), &mut obs, &cfg, &mut |p| {
         let tx = truth_at(p.t);
         let mut row = vec![format!("{}", p.t), p.images.to_string()];
@@ -184,6 +151,63 @@ pub fn track_cmd(a: TrackArgs) -> Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+/// The truth's full vector at time `t`: the mounting, and the camera's values when the
+/// tracked model is the truth's kind (`strict`); a `[drift]` scenario moved to `t`.
+fn truth_vector(truth: &Truth, strict: bool, t: f64) -> Vec<f64> {
+    let mut cam = truth.true_camera.clone();
+    let mut m = truth.true_mounting();
+    if let Some(d) = &truth.scenario.drift {
+        let at = Conditions {
+            t: Some(t),
+            temp_c: Some(d.temperature(t)),
+        };
+        cam = d.camera(&cam, at);
+        m = d.mounting(&m, at);
+    }
+    let mut x = m.as_array().to_vec();
+    if strict {
+        x.extend(navcal_models::CameraModel::values(&cam));
+    }
+    x
+}
+
+/// The track CSV's header: `t, images`, then each tracked parameter's value and σ (and
+/// truth).
+fn csv_header(
+    names: &[usize],
+    units: &[navcal_models::camera::DisplayUnit],
+    with_truth: bool,
+) -> Vec<String> {
+    let mut header = vec!["t".to_string(), "images".to_string()];
+    for &i in names {
+        let f = &units[i].field;
+        header.push(f.clone());
+        header.push(format!("{f}_sigma"));
+        if with_truth {
+            header.push(format!("{f}_truth"));
+        }
+    }
+    header
+}
+
+/// The plot's series of the tracked parameters, empty.
+fn empty_series(
+    names: &[usize],
+    units: &[navcal_models::camera::DisplayUnit],
+    with_truth: bool,
+) -> Vec<TrackedSeries> {
+    names
+        .iter()
+        .map(|&i| TrackedSeries {
+            field: units[i].field.clone(),
+            unit: units[i].unit.clone(),
+            values: Vec::new(),
+            sigmas: Vec::new(),
+            truth: with_truth.then(Vec::new),
+        })
+        .collect()
 }
 
 /// The files `track` reads and writes.
