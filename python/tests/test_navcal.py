@@ -124,7 +124,7 @@ def test_config_errors_are_the_clis(sim, tmp_path):
                 "--out", tmp_path / "x.json", "--degree", "9", check=False)
     with pytest.raises(navcal.ConfigError) as e:
         navcal.calibrate(sim / "obs.csv", sim / "camera.toml", degree=9)
-    assert str(e.value) == "--model polynomial --degree 9: model `polynomial`: degree 9 is outside 1..=5"
+    assert str(e.value) == "--degree 9: must be a whole number from 1 to 5"
     assert str(e.value) in r.stderr
     with pytest.raises(navcal.ConfigError, match="--fix and --free both name `x0`"):
         navcal.calibrate(sim / "obs.csv", sim / "camera.toml", fix=["x0"], free=["x0"])

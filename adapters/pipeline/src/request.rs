@@ -132,13 +132,19 @@ fn degree_help() -> String {
 /// so `--degree -1` or `--degree 9` is refused naming that range before any file is read;
 /// which degrees the chosen model takes is checked with the model.
 pub fn degree_parser() -> clap::builder::RangedI64ValueParser<u32> {
+    let (lo, hi) = degree_range();
+    clap::builder::RangedI64ValueParser::new().range(i64::from(lo)..=i64::from(hi))
+}
+
+/// The degrees some registered kind takes, `(lowest, highest)`.
+fn degree_range() -> (u32, u32) {
     let ranges: Vec<_> = registry::kinds()
         .iter()
         .filter_map(|k| k.degrees.clone())
         .collect();
     let lo = ranges.iter().map(|r| *r.start()).min().unwrap_or(0);
     let hi = ranges.iter().map(|r| *r.end()).max().unwrap_or(u32::MAX);
-    clap::builder::RangedI64ValueParser::new().range(i64::from(lo)..=i64::from(hi))
+    (lo, hi)
 }
 
 /// `--model`'s parser: a registered kind name.
@@ -186,6 +192,14 @@ impl CalibrationRequest {
         }
         if self.robust_k.is_some() && self.robust == "none" {
             return Err(config("--robust-k has no effect without a robust loss: add --robust huber|cauchy|clip, or drop --robust-k".into()));
+        }
+        // The parser's range check, for requests that did not come through it (Python,
+        // Spark), in the CLI's words.
+        let (lo, hi) = degree_range();
+        if let Some(d) = self.degree.filter(|d| !(lo..=hi).contains(d)) {
+            return Err(config(format!(
+                "--degree {d}: must be a whole number from {lo} to {hi}"
+            )));
         }
         let kind = registry::kind(&self.model)?;
         if let (Some(d), None) = (self.degree, &kind.degrees) {
