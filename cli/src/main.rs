@@ -190,10 +190,18 @@ fn parse_error(e: clap::Error) -> ! {
             }
         }
     }
-    if matches!(
-        e.kind(),
-        ErrorKind::ValueValidation | ErrorKind::InvalidValue
-    ) {
+    // A flag given without its value (`--camera` at the end) is a usage error, status 2:
+    // clap reports it as an invalid empty value.
+    let no_value = matches!(
+        e.get(ContextKind::InvalidValue),
+        Some(ContextValue::String(v)) if v.is_empty()
+    );
+    if !no_value
+        && matches!(
+            e.kind(),
+            ErrorKind::ValueValidation | ErrorKind::InvalidValue
+        )
+    {
         eprint!("{}", e.render());
         std::process::exit(1);
     }

@@ -59,6 +59,21 @@ pub struct TrackArgs {
 }
 
 pub fn track_cmd(a: TrackArgs) -> Result<()> {
+    // As calibrate's σ flags (docs/spec.md §9): a σ out of range is refused, not read as
+    // "none".
+    if !(a.centroid_sigma_px.is_finite() && a.centroid_sigma_px > 0.0) {
+        anyhow::bail!(
+            "--centroid-sigma-px {}: must be a positive number of pixels",
+            a.centroid_sigma_px
+        );
+    }
+    if !(a.attitude_sigma_arcsec.is_finite() && a.attitude_sigma_arcsec >= 0.0) {
+        anyhow::bail!(
+            "--attitude-sigma-arcsec {}: must be a positive number of arcseconds, or 0 for no \
+             attitude term",
+            a.attitude_sigma_arcsec
+        );
+    }
     run_files(&a)?;
     let camera = crate::camera::read_camera(&a.camera)?;
     let (mounting0, internal0) = match &a.start {

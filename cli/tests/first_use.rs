@@ -161,6 +161,35 @@ fn usage_errors_name_the_real_choice_between_obs_and_images() {
 }
 
 #[test]
+fn a_flag_without_its_value_is_a_usage_error_and_sigmas_are_checked_everywhere() {
+    // Spec §10: a flag without its value is status 2, as an unknown flag.
+    for args in [
+        &["calibrate", "--camera"][..],
+        &[
+            "calibrate",
+            "--camera",
+            "c.toml",
+            "--obs",
+            "o.csv",
+            "--degree",
+        ][..],
+        &["los", "--calib"][..],
+        &["extract", "--out"][..],
+    ] {
+        exits_with(args, 2, &["a value is required"]);
+    }
+    // track's σ flags are refused out of range, before any file is read, as calibrate's.
+    let track = |flag: &str, v: &str| {
+        let args = [
+            "track", "--camera", "c.toml", "--obs", "o.csv", "--out", "t.csv", flag, v,
+        ];
+        exits_with(&args, 1, &[flag, "must be a positive number"]);
+    };
+    track("--attitude-sigma-arcsec", "-3");
+    track("--centroid-sigma-px", "0");
+}
+
+#[test]
 fn negative_numbers_reach_the_range_check_on_every_flag() {
     for path in command_paths() {
         let args: Vec<&str> = path.iter().map(String::as_str).collect();

@@ -172,6 +172,30 @@ fn identifies_projected_fields_with_no_attitude_and_a_wrong_focal_length() {
     // A 12° field, ~30 stars at 0.5 px (≈ 4"): the roll dominates, tens of arcseconds.
     assert!(worst_arcsec < 60.0, "{worst_arcsec}");
 
+    // A false-match threshold that is no probability would accept chance matches.
+    let o = run(&[
+        "identify",
+        "--camera",
+        s(&stated_cam),
+        "--stars",
+        s(&stars_csv),
+        "--catalog",
+        CATALOG,
+        "--lis-db",
+        s(&db),
+        "--false-match-threshold",
+        "2",
+        "--out",
+        s(&dir.join("never.csv")),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--false-match-threshold 2: must be a probability in (0, 1)"),
+        "{err}"
+    );
+    assert!(!dir.join("never.csv").exists());
+
     // A corrupt database: a clear error naming the file, non-zero exit.
     let mut bytes = std::fs::read(&db).unwrap();
     let mid = bytes.len() / 3;

@@ -135,8 +135,15 @@ pub fn identify_lost_in_space(
             "the field-of-view range {fmin}..{fmax} deg is empty"
         )));
     }
+    let p = lis.false_match_threshold;
+    if !(p > 0.0 && p < 1.0) {
+        // A probability of 1 or more accepts any chance match as a solution.
+        return Err(IdentifyError::Option(format!(
+            "--false-match-threshold {p}: must be a probability in (0, 1)"
+        )));
+    }
     let mut params = SolveParams::for_range(fmin, fmax, opts.tolerance_px / model.focal_px());
-    params.false_match_threshold = lis.false_match_threshold;
+    params.false_match_threshold = p;
     params.pattern_stars = lis.pattern_stars.max(4);
     let solver = NoPrior {
         db,
