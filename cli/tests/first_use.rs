@@ -298,6 +298,40 @@ fn negative_numbers_reach_the_range_check_on_every_flag() {
 }
 
 #[test]
+fn a_dependence_on_a_parameter_the_model_lacks_says_which_model_to_choose() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sim = simulate(tmp.path(), 20);
+    let cam = sim.join("camera.toml");
+    let text = std::fs::read_to_string(&cam).unwrap();
+    let with = tmp.path().join("thermal.toml");
+    std::fs::write(
+        &with,
+        format!("{text}\n[dependence]\nf = {{ temperature = {{ t0_c = 20.0, degree = 1 }} }}\n"),
+    )
+    .unwrap();
+    let out = tmp.path().join("x.json");
+    let obs = sim.join("obs.csv");
+    let args = [
+        "calibrate",
+        "--camera",
+        s(&with),
+        "--obs",
+        s(&obs),
+        "--out",
+        s(&out),
+    ];
+    fails_with(
+        &args,
+        &[
+            "[dependence]",
+            "`f`",
+            "--model polynomial",
+            "--model strict",
+        ],
+    );
+}
+
+#[test]
 fn messages_say_the_cause_once_and_what_to_do() {
     let tmp = tempfile::tempdir().unwrap();
     let d = tmp.path();

@@ -252,7 +252,16 @@ impl CalibrationRequest {
         // The coefficients of the camera's dependences are parameters too (`--fix f.temp1`).
         let params = CalibrationProblem::new(start.as_ref(), 1.0)
             .with_dependence(&camera.dependence)
-            .map_err(|e| config(format!("{}: {e}", "[dependence]")))?
+            .map_err(|e| {
+                // A dependence names a parameter of the model being calibrated, which is the
+                // one of --model, not necessarily the camera file's.
+                config(format!(
+                    "the camera file's [dependence]: {e}; its names are parameters of the \
+                     model calibrated (--model {}): choose the model whose parameter it names \
+                     (e.g. --model strict for `f`)",
+                    model.kind().name
+                ))
+            })?
             .parameters_owned();
         if let Some(both) = self.fix.iter().find(|n| self.free.contains(n)) {
             return Err(config(format!("--fix and --free both name `{both}`")));
