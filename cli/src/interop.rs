@@ -138,6 +138,7 @@ pub enum ImportCommand {
   navcal import corr adapters/interop/tests/data/astrometry_net/test01.corr --out corr-obs.csv")]
     Corr {
         /// The `.corr` files (one image each, numbered in order from 0).
+        #[arg(required = true)]
         files: Vec<PathBuf>,
         /// Observations to write (CSV, docs/spec.md §8.1).
         #[arg(long)]
@@ -151,6 +152,7 @@ pub enum ImportCommand {
     /// tetra3 / cedar-solve solutions (JSON of `solve_from_image(..., return_matches=True)`) as observations.
     Tetra3 {
         /// Solution files (an object, or a list of them: one image each).
+        #[arg(required = true)]
         files: Vec<PathBuf>,
         /// Observations to write (CSV).
         #[arg(long)]
@@ -166,6 +168,7 @@ pub enum ImportCommand {
     )]
     Spice {
         /// The kernels (text FK and IK).
+        #[arg(required = true)]
         files: Vec<PathBuf>,
         /// `.toml` (camera file) or `.json` (calibration).
         #[arg(long)]

@@ -178,6 +178,14 @@ fn a_flag_without_its_value_is_a_usage_error_and_sigmas_are_checked_everywhere()
     ] {
         exits_with(args, 2, &["a value is required"]);
     }
+    // An import of no files is a usage error naming what is missing, not an empty path.
+    for kind in ["spice", "corr", "tetra3"] {
+        exits_with(
+            &["import", kind, "--out", "s.json"],
+            2,
+            &["required", "<FILES>"],
+        );
+    }
     // track's σ flags are refused out of range, before any file is read, as calibrate's.
     let track = |flag: &str, v: &str| {
         let args = [
