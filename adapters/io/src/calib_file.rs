@@ -351,11 +351,15 @@ impl Calibration {
             )));
         }
         let e = calib.external;
-        if ![e.pitch_deg, e.roll_deg, e.yaw_deg]
-            .iter()
-            .all(|v| v.is_finite())
-        {
-            return Err(invalid(format!("external angles are not finite: {e:?}")));
+        let angles = [
+            ("pitch_deg", e.pitch_deg),
+            ("roll_deg", e.roll_deg),
+            ("yaw_deg", e.yaw_deg),
+        ];
+        if let Some((name, v)) = angles.iter().find(|(_, v)| !v.is_finite()) {
+            return Err(invalid(format!(
+                "external.{name} is {v}: the mounting angles must be finite numbers"
+            )));
         }
         if let Some(bad) = calib.internal.values().iter().find(|v| !v.is_finite()) {
             return Err(invalid(format!(

@@ -1024,6 +1024,14 @@ fn bad_calibration_json_is_located() {
     let bad = text.replacen("\"model\": \"pinhole\"", "\"model\": \"fisheye\"", 1);
     let e = Calibration::parse(&bad, "calib.json").unwrap_err();
     assert!(e.to_string().contains("fisheye"), "{e}");
+    // A non-finite mounting angle is named by its field, in words.
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["external"]["roll_deg"] = serde_json::Value::String("NaN".into());
+    let e =
+        Calibration::parse(&serde_json::to_string_pretty(&v).unwrap(), "calib.json").unwrap_err();
+    let msg = e.to_string();
+    assert!(msg.contains("external.roll_deg is NaN"), "{msg}");
+    assert!(!msg.contains("ExternalAngles {"), "{msg}");
     // Not a navcal calibration.
     let bad = text.replacen("\"navcal-calibration\"", "\"something-else\"", 1);
     let e = Calibration::parse(&bad, "calib.json").unwrap_err();
