@@ -39,8 +39,8 @@ pub struct CalibrateArgs {
     /// Camera description (TOML, docs/spec.md §8.3): detector, initial external and internal parameters.
     #[arg(long)]
     pub camera: PathBuf,
-    /// Observations (CSV, docs/spec.md §8; or an Arrow IPC file with the same columns, recognised
-    /// by a .arrow extension or its magic bytes — see `navcal convert`).
+    /// Observations (CSV, docs/spec.md §8; or an Arrow IPC or Parquet file with the same
+    /// columns, recognised by its magic bytes — see `navcal convert`).
     #[arg(long)]
     pub obs: Option<PathBuf>,
     /// Calibration result to write (JSON).
@@ -558,7 +558,7 @@ Float64; optional vx_kms, vy_kms, vz_kms Float64; carried star_id UInt64 and mag
 pub struct ConvertArgs {
     /// Observation CSV (docs/spec.md §8).
     pub input: PathBuf,
-    /// Arrow IPC file to write.
+    /// Arrow IPC or Parquet file to write (by its extension, or --to).
     pub output: PathBuf,
     /// Camera description whose detector the centroids are checked against (default: no
     /// detector bound; `calibrate` checks them when it reads the Arrow file).

@@ -56,7 +56,8 @@ enum Command {
     Evaluate(sim::EvaluateArgs),
     /// Simulate → calibrate → evaluate from one config file.
     Run(sim::RunArgs),
-    /// Reproduce the paper's experiments E1, E2, E3 and write a report.
+    /// Run an experiment and write its report: the paper's E1, E2, E3 (`paper`), the images
+    /// front half (`images`) or the time-varying camera (`thermal`).
     Experiment(sim::ExperimentArgs),
     /// Joint versus stepwise: schemes × models × solvers over Monte Carlo runs, with diagnostics.
     Compare(compare::CompareArgs),
@@ -68,7 +69,8 @@ enum Command {
     Extract(extract::ExtractArgs),
     /// Render a scenario's sky as star images (docs/spec.md §14.2): images, attitude.csv, stars_truth.csv.
     Render(render::RenderArgs),
-    /// Convert an observation CSV to the binary Arrow IPC format `calibrate` also reads.
+    /// Convert an observation CSV to Arrow IPC or Parquet, the binary formats `calibrate` also
+    /// reads.
     Convert(calibrate::ConvertArgs),
     /// Identify detected stars against a catalog from a prior attitude and mounting (docs/spec.md §14.4).
     Identify(identify::IdentifyArgs),
