@@ -7,10 +7,15 @@
 //! calibration JSON it produces); never on the simulation or the lab, so a flight ground
 //! segment can link the service without them.
 
+pub mod error;
 pub mod job;
 pub mod request;
 pub mod residuals;
 pub mod track;
+
+pub use error::PipelineError;
+/// The internal model to estimate (`--model`, `--degree`): data over the models' registry.
+pub use navcal_models::camera::ModelChoice;
 
 use navcal_estimator::thread_pool;
 use navcal_estimator::{
@@ -38,48 +43,6 @@ pub const SCREEN_K: f64 = 5.0;
 pub const SCREEN_WARN_FRACTION: f64 = 0.005;
 /// How many of the worst rows a screening names.
 pub const SCREEN_WORST: usize = 5;
-
-/// Errors of a calibration run.
-#[derive(Debug, thiserror::Error)]
-pub enum PipelineError {
-    #[error("{0}")]
-    Config(String),
-    #[error(transparent)]
-    Estimation(#[from] EstimationError),
-    #[error("{stage} solve failed: {reason}{advice}")]
-    SolveFailed {
-        stage: String,
-        reason: String,
-        /// What to try, from the stage's diagnostics (starts with "; " when not empty).
-        advice: String,
-    },
-    #[error("line {line}: {reason}: the row cannot be evaluated at the current angles (a misidentified star far from its true position?); rerun with `--robust cauchy` to exclude such rows, or remove the line")]
-    Unevaluable { line: u64, reason: String },
-    #[error(transparent)]
-    Model(#[from] navcal_models::ModelError),
-    /// Data given as values is not what it must be (an image's rows folded into two parts
-    /// under the attitude term, a saved accumulator whose normals do not fit its free set).
-    #[error("{0}")]
-    Input(String),
-    /// A file the job was given as text (its camera file, an earlier calibration) is bad.
-    /// (Boxed: a file error is large, and every pipeline result carries the variant.)
-    #[error(transparent)]
-    File(Box<navcal_io::error::FileError>),
-    #[error("line {line}: {reason}")]
-    RowSigma { line: u64, reason: String },
-    /// A row lacks the `t` or `temp_c` a parameter's dependence needs (docs/spec.md §15).
-    #[error("line {line}: {reason}")]
-    RowConditions { line: u64, reason: String },
-}
-
-/// The internal model to estimate (`--model`, `--degree`): data over the models' registry.
-pub use navcal_models::camera::ModelChoice;
-
-impl From<navcal_io::error::FileError> for PipelineError {
-    fn from(e: navcal_io::error::FileError) -> Self {
-        Self::File(Box::new(e))
-    }
-}
 
 /// Options of one calibration (docs/spec.md §9 flags).
 #[derive(Debug)]
