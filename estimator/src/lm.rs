@@ -51,21 +51,6 @@ impl Default for LevenbergMarquardt {
     }
 }
 
-/// Reduction of the cost `Σ w r²` that the linear model `r + JΔ` predicts for `Δ`:
-/// `−(2 bᵀΔ + ΔᵀNΔ)`.
-fn predicted_reduction(n: &NormalEquations, step: &[f64]) -> f64 {
-    let dim = n.dim();
-    let b = n.rhs();
-    let mut quad = 0.0;
-    let mut lin = 0.0;
-    for a in 0..dim {
-        lin += b[a] * step[a];
-        let row: f64 = step.iter().enumerate().map(|(c, s)| n.get(a, c) * s).sum();
-        quad += step[a] * row;
-    }
-    -(2.0 * lin + quad)
-}
-
 /// Gain ratio of a trial step; a non-positive prediction (rounding at the optimum) counts
 /// as a success only if the cost actually fell.
 fn gain_ratio(actual: f64, predicted: f64) -> f64 {
@@ -203,7 +188,7 @@ impl StepMachine for LevenbergMarquardtSteps {
         let trial_cost = lin.cost(&trial)?;
         p.passes += 1;
         let rho = if trial_cost.is_finite() {
-            gain_ratio(cost - trial_cost, predicted_reduction(n, &step))
+            gain_ratio(cost - trial_cost, n.predicted_reduction(&step))
         } else {
             -1.0
         };

@@ -437,6 +437,11 @@ pub struct GaussNewtonSteps {
     prev_cost: Option<f64>,
 }
 
+/// The relative change of the cost between two passes below which a negligible predicted
+/// decrease ends a Gauss-Newton solve (see [`GaussNewtonSteps`]' stopping rules): far above
+/// the rounding of a pass (~1e-11 on a nearly free direction), far below a reweighting's.
+const SETTLED_COST: f64 = 1e-9;
+
 impl StepMachine for GaussNewtonSteps {
     fn name(&self) -> String {
         self.name.clone()
@@ -476,6 +481,7 @@ impl StepMachine for GaussNewtonSteps {
             }));
         }
         let tol = &self.config;
+        let moved_cost = self.prev_cost.map(|c| (c - cost).abs());
         let stalled = self
             .prev_cost
             .map(|c| (c - cost).abs() <= tol.cost_tolerance * c.abs())
@@ -492,6 +498,7 @@ impl StepMachine for GaussNewtonSteps {
             Err(e) => return Err(e),
         };
         let size = p.scaled_step(&step);
+        let predicted = n.predicted_reduction(&step);
         p.record(it, cost, size, 0.0);
         p.x = p.moved(&step);
         p.iteration = it + 1;
@@ -500,6 +507,26 @@ impl StepMachine for GaussNewtonSteps {
         if size <= tol.step_tolerance {
             return Ok(Step::Stop(Termination::Converged {
                 reason: format!("scaled step {size:.3e} <= {:.1e}", tol.step_tolerance),
+            }));
+        }
+        // The step's own prediction: when what it could still gain is below the cost
+        // tolerance, the solve is done even if the evaluated cost wobbles above it (a
+        // nearly free direction, such as a mounting under a loose attitude prior, makes
+        // the pass's rounding noise ~1e-11 of the cost, which the stall rule never beats).
+        // Only once the cost has (nearly) stopped moving between passes: a reweighting
+        // linearization (a robust loss) folds each pass with the weights of the one before,
+        // so a small prediction alone means optimal for the old weights; a pass that barely
+        // changed the cost means the weights have settled too. (Both read from the history,
+        // so a resumed run stops where the uninterrupted one does.)
+        let negligible = predicted.abs() <= tol.cost_tolerance * cost.abs();
+        let settled = negligible && moved_cost.is_some_and(|d| d <= SETTLED_COST * cost.abs());
+        if settled {
+            return Ok(Step::Stop(Termination::Converged {
+                reason: format!(
+                    "the step predicts a decrease of {:.1e} of the cost, below {:.1e} (scaled step {size:.3e})",
+                    predicted.abs() / cost.abs().max(f64::MIN_POSITIVE),
+                    tol.cost_tolerance
+                ),
             }));
         }
         if stalled {
@@ -511,6 +538,24 @@ impl StepMachine for GaussNewtonSteps {
             }));
         }
         Ok(Step::Continue)
+    }
+
+    /// Stopped at the cap, the last step was not negligible: the normals (and so the
+    /// summary's cost, RMS and σ) are rebuilt at the returned iterate with one more pass,
+    /// as Levenberg–Marquardt does, so an unconverged result is described as it is, not as
+    /// the point before its last step.
+    fn finish(
+        &mut self,
+        lin: &mut dyn Linearization,
+        p: &mut Progress,
+        termination: Termination,
+    ) -> Result<Termination, EstimationError> {
+        if matches!(termination, Termination::IterationCap { .. }) {
+            let n = lin.normals(&p.x, &p.free)?;
+            p.passes += 1;
+            self.last = Some(n);
+        }
+        Ok(termination)
     }
 
     fn normals(&self) -> Option<&NormalEquations> {

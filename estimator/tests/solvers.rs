@@ -496,6 +496,36 @@ fn argmin_observers_and_iteration_cap_work() {
         Termination::IterationCap { iterations: 2 }
     );
 
+    // A capped solve's cost, RMS and σ describe the vector it returns, not the point
+    // before its last step (a user of `--allow-unconverged` read the start's RMS).
+    for capped_solver in [
+        Box::new(GaussNewton {
+            max_iterations: 1,
+            step_tolerance: 1e-15,
+            ..Default::default()
+        }) as Box<dyn Solver>,
+        Box::new(LevenbergMarquardt {
+            max_iterations: 1,
+            ..Default::default()
+        }),
+    ] {
+        let mut lin = StreamingLinearization::new(&p, SliceSource::new(&data));
+        let capped = capped_solver
+            .solve(&mut lin, &[1.0, 1.5, 0.0], &Mask::all(3))
+            .unwrap();
+        assert_eq!(
+            capped.termination,
+            Termination::IterationCap { iterations: 1 }
+        );
+        let at_x = lin.cost(&capped.x).unwrap();
+        assert!(
+            (capped.final_cost - at_x).abs() <= 1e-12 * at_x,
+            "{}: summary cost {} vs cost at x {at_x}",
+            capped_solver.name(),
+            capped.final_cost
+        );
+    }
+
     // Bad input is an error from every route.
     for s in solvers() {
         let mut lin = StreamingLinearization::new(&p, SliceSource::new(&data));

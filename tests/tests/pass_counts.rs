@@ -106,10 +106,10 @@ fn a_robust_loss_adds_a_scale_pass_at_every_accepted_point() {
         ..CalibrationRequest::default()
     };
     let (n, iterations) = passes(&robust, false);
-    assert_eq!(iterations, vec![11, 16]);
+    assert_eq!(iterations, vec![8, 12]);
     let folds: usize = iterations.iter().sum();
     // A scale pass before each stage's first fold and after each of its steps.
     let scales = folds + iterations.len();
     assert_eq!(n, folds + scales + SCREENING);
-    assert_eq!(n, 58);
+    assert_eq!(n, 44);
 }

@@ -126,6 +126,25 @@ impl NormalEquations {
         &self.atb
     }
 
+    /// Reduction of the cost `Σ w r²` that the linear model `r + JΔ` predicts for `step`:
+    /// `−(2 bᵀΔ + ΔᵀNΔ)` (Levenberg–Marquardt's gain ratio, Gauss-Newton's stopping rule).
+    pub fn predicted_reduction(&self, step: &[f64]) -> f64 {
+        let dim = self.dim();
+        let b = self.rhs();
+        let mut quad = 0.0;
+        let mut lin = 0.0;
+        for a in 0..dim {
+            lin += b[a] * step[a];
+            let row: f64 = step
+                .iter()
+                .enumerate()
+                .map(|(c, s)| self.get(a, c) * s)
+                .sum();
+            quad += step[a] * row;
+        }
+        -(2.0 * lin + quad)
+    }
+
     /// Fold one residual row: `j` has `n` entries.
     #[inline]
     pub fn add_row(&mut self, j: &[f64], r: f64, w: f64) {

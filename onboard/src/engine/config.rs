@@ -80,7 +80,8 @@ pub const STAGE_NOT_RUN: u32 = 0;
 pub const STAGE_RUNNING: u32 = 1;
 /// The scaled step was ≤ ε.
 pub const STAGE_CONVERGED_STEP: u32 = 2;
-/// The cost changed by less than the cost tolerance.
+/// The cost changed by less than the cost tolerance, or the step predicted a decrease
+/// below it once the cost had settled (the host's rules, docs/spec.md §4).
 pub const STAGE_CONVERGED_STALL: u32 = 3;
 /// The iteration cap was reached (not a failure: the next stage still runs).
 pub const STAGE_ITERATION_CAP: u32 = 4;

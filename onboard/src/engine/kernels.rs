@@ -6,7 +6,7 @@ use super::config::{
     Config, StageHealth, MAX_HARMONICS, MAX_ITERATIONS, STAGE_CONVERGED_STALL,
     STAGE_CONVERGED_STEP, STAGE_ITERATION_CAP,
 };
-use crate::linalg::{scaled_solve, Conditioning, Normals, Square};
+use crate::linalg::{scaled_solve, sym, Conditioning, Normals, Square};
 use crate::polynomial::Scaling;
 use crate::rotation::{mul, skew, Mat3, Vec3};
 use crate::status::Status;
@@ -58,9 +58,15 @@ pub(super) fn gauss_newton<const N: usize>(
         *s = size;
     }
     h.iterations = h.iterations.saturating_add(1);
+    // The host's third rule (`GaussNewtonSteps`): the step predicts a negligible decrease
+    // −(2bᵀΔ + ΔᵀNΔ) while the cost has settled (moved by ≤ 1e-9 of itself), reported as
+    // a stall: the cost has stopped moving.
+    let predicted = predicted_reduction(n, &dx);
+    let settled = prev.is_finite() && (prev - cost).abs() <= SETTLED_COST * cost.abs();
+    let negligible = predicted.abs() <= cfg.cost_tolerance * cost.abs() && settled;
     let verdict = if size <= cfg.step_tolerance {
         Verdict::Stop(STAGE_CONVERGED_STEP)
-    } else if stalled {
+    } else if negligible || stalled {
         Verdict::Stop(STAGE_CONVERGED_STALL)
     } else if h.iterations >= cfg.max_iterations {
         Verdict::Stop(STAGE_ITERATION_CAP)
@@ -68,6 +74,26 @@ pub(super) fn gauss_newton<const N: usize>(
         Verdict::Continue
     };
     Ok((dx, verdict))
+}
+
+/// The host's `SETTLED_COST` (navcal-estimator's Gauss-Newton).
+const SETTLED_COST: f64 = 1e-9;
+
+/// `−(2 bᵀΔ + ΔᵀNΔ)`: the cost decrease the linear model predicts for the step `dx` (`N`
+/// is stored as its upper triangle: [`sym`] reads it whole).
+fn predicted_reduction<const N: usize>(n: &Normals<N>, dx: &[f64; N]) -> f64 {
+    let mut lin = 0.0;
+    let mut quad = 0.0;
+    for (a, (b, da)) in n.atb.iter().zip(dx).enumerate() {
+        lin += b * da;
+        let row: f64 = dx
+            .iter()
+            .enumerate()
+            .map(|(c, dc)| sym(&n.ata, a, c) * dc)
+            .sum();
+        quad += da * row;
+    }
+    -(2.0 * lin + quad)
 }
 
 #[inline(always)]
