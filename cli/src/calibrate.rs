@@ -123,11 +123,12 @@ impl std::fmt::Display for Unconverged {
 impl std::error::Error for Unconverged {}
 
 pub fn calibrate(a: CalibrateArgs) -> Result<()> {
-    run_files(&a)?;
     let request = &a.request;
     // The request checks the flags again in `prepare`; checking first keeps a bad flag
-    // reported before any file is read.
+    // reported before any file is looked at.
     request.checked()?;
+    images_flags(&a)?;
+    run_files(&a)?;
     if a.attitude_out.is_some() && request.attitude_sigma_arcsec.is_none() {
         bail!("--attitude-out needs --attitude-sigma-arcsec: the per-image attitude corrections are estimated only when the attitude error is modelled (give its σ per axis in arcseconds)");
     }
@@ -140,6 +141,12 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
         Some(p) => Some((p.as_path(), Calibration::read(p)?)),
         None => None,
     };
+    if let Some(w) = from
+        .as_ref()
+        .and_then(|(p, c)| pipeline::determination::from_warning(&camera, p, c))
+    {
+        eprintln!("navcal: warning: {w}");
+    }
     let prepared = request.prepare(&camera, from.as_ref().map(|(p, c)| (*p, c)))?;
     let cfg = &prepared.cfg;
     if a.engine == "onboard" {
@@ -185,6 +192,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
             prepared.run(file, resume, &mut |st| store.save(st), attitudes)
         }
     }
+    .map_err(|e| implausible_camera(e, &a.camera, &camera))
     .with_context(|| format!("calibrating from {}", obs.display()))?;
     let calib = prepared.finish(&run, input_info(&obs, &stats));
     let verdict = calib
@@ -209,6 +217,18 @@ pub fn calibrate(a: CalibrateArgs) -> Result<()> {
     }
     report_written(&a, &calib, &verdict);
     crate::report::print_outcome(&run, cfg, prepared.start.focal_px());
+    if let Some(w) = pipeline::determination::whitened_warning(&run, cfg, prepared.start.focal_px())
+    {
+        eprintln!("navcal: warning: {w}");
+    }
+    if let Some(w) = pipeline::determination::mounting_prior_warning(
+        &run,
+        cfg,
+        prepared.start.focal_px(),
+        stats.images,
+    ) {
+        eprintln!("navcal: warning: {w}");
+    }
     if !calib.flagged.is_empty() {
         eprintln!(
             "navcal: robust loss flagged {} of {} rows (listed in {})",
@@ -363,13 +383,74 @@ fn onboard_flags(a: &CalibrateArgs) -> Result<()> {
     Ok(())
 }
 
+/// A row the models cannot evaluate, when the camera file already looked wrong: the camera
+/// file, not a misidentified star, is the likely cause, and `--robust` would only hide rows.
+fn implausible_camera(
+    e: pipeline::PipelineError,
+    path: &std::path::Path,
+    camera: &CameraFile,
+) -> anyhow::Error {
+    let warnings = camera.plausibility();
+    match (&e, warnings.first()) {
+        (pipeline::PipelineError::Unevaluable { line, reason }, Some(w)) => anyhow::anyhow!(
+            "line {line}: {reason}: the row cannot be evaluated, and {} looks wrong ({w}): fix the camera file first (a robust loss would only hide the rows it cannot fit)",
+            path.display()
+        ),
+        _ => e.into(),
+    }
+}
+
+/// The extraction and identification flags: checked before any file is read with
+/// `--images`, and refused with `--obs`, where there is nothing to extract (a `--psf-sigma-px`
+/// that silently does nothing makes a user believe it was used).
+fn images_flags(a: &CalibrateArgs) -> Result<()> {
+    if a.obs.is_none() {
+        a.extract
+            .options()
+            .validate()
+            .map_err(|e| anyhow::anyhow!("--{e}"))?;
+        a.identify.checked()?;
+        return Ok(());
+    }
+    let mut given = changed_keys(&a.extract, &crate::extract::ExtractFlags::default());
+    given.extend(changed_keys(
+        &a.identify,
+        &crate::identify::IdentifyFlags::default(),
+    ));
+    if !given.is_empty() {
+        let flags: Vec<String> = given
+            .iter()
+            .map(|k| format!("--{}", k.replace('_', "-")))
+            .collect();
+        bail!(
+            "{} only go{} with --images (they set how stars are extracted and identified); with --obs the stars are already measured: drop {}",
+            flags.join(", "),
+            if flags.len() == 1 { "es" } else { "" },
+            if flags.len() == 1 { "it" } else { "them" }
+        );
+    }
+    Ok(())
+}
+
+/// The keys of `value`'s JSON object that differ from `default`'s (the flags a user set).
+fn changed_keys<T: serde::Serialize>(value: &T, default: &T) -> Vec<String> {
+    let (Ok(serde_json::Value::Object(v)), Ok(serde_json::Value::Object(d))) =
+        (serde_json::to_value(value), serde_json::to_value(default))
+    else {
+        return Vec::new();
+    };
+    v.into_iter()
+        .filter(|(k, x)| d.get(k) != Some(x))
+        .map(|(k, _)| k)
+        .collect()
+}
+
 /// `--images`: extract and identify with the extraction and identification flags (those of
 /// `navcal extract` and `navcal identify`, the same defaults), writing the stars, observation and report files beside `--out`; returns the
 /// observation file to calibrate from.
 fn front_half(a: &CalibrateArgs, camera: &CameraFile) -> Result<PathBuf> {
     let [(_, stars), (_, obs), (_, report)] = beside_out(&a.out);
     let extract = a.extract.options();
-    extract.validate().map_err(|e| anyhow::anyhow!("--{e}"))?;
     let images = list_images(&a.images)?;
     let progress = Progress::bar(images.len() as u64, "extracting");
     let ex = extract_batch(
@@ -503,6 +584,11 @@ pub fn los(a: LosArgs) -> Result<()> {
             anyhow::bail!("{flag} must be a finite number");
         }
     }
+    // A camera's temperature, in °C: nothing is below absolute zero, and a figure in the
+    // thousands is a unit slip (K, mK), not a temperature to extrapolate a fit to.
+    if let Some(c) = a.temp_c.filter(|c| !(-273.15..=1000.0).contains(c)) {
+        anyhow::bail!("--temp-c {c}: must be a temperature from -273.15 to 1000 °C");
+    }
     // A flag with no effect is refused (as --robust-k without --robust): a user who gives a
     // time expects the answer to depend on it.
     let uses = calib
@@ -576,7 +662,19 @@ pub struct ConvertArgs {
 
 pub fn convert(a: ConvertArgs) -> Result<()> {
     convert_files(&a)?;
-    use navcal_io::observations::arrow::BatchFormat;
+    use navcal_io::observations::arrow::{is_arrow_file, is_parquet_file, BatchFormat};
+    // By content: a binary input read as CSV would be refused for "missing columns".
+    for (is, kind) in [
+        (is_parquet_file as fn(&std::path::Path) -> bool, "a Parquet"),
+        (is_arrow_file, "an Arrow IPC"),
+    ] {
+        if is(&a.input) {
+            bail!(
+                "{} is {kind} file: convert reads a CSV observation file (docs/spec.md §8.1) and writes Arrow IPC or Parquet; `calibrate --obs` reads all three as they are",
+                a.input.display()
+            );
+        }
+    }
     let extension = a
         .output
         .extension()

@@ -27,7 +27,7 @@ pub struct CompareArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Monte Carlo runs per combination, instead of the config's `runs` (e.g. 1 for a quick look).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::at_least(1))]
     pub runs: Option<usize>,
 }
 
@@ -35,9 +35,6 @@ pub fn compare_cmd(a: CompareArgs) -> Result<()> {
     let mut cfg = CompareConfig::read(&a.config)?;
     let out = crate::default_out(&a.out, "compare", &a.config);
     if let Some(runs) = a.runs {
-        if runs == 0 {
-            anyhow::bail!("--runs must be at least 1");
-        }
         cfg.runs = runs;
     }
     let progress = Progress::new();

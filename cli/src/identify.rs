@@ -14,7 +14,7 @@ use navcal_images::identify::inputs_from_stars;
 use navcal_images::identify::lost_in_space::{identify_lost_in_space, LisOptions};
 use navcal_images::identify::output::{write_lis_report, write_observation_file};
 use navcal_images::identify::stars_input::{read_stars, StarsFile};
-use navcal_images::identify::{IdentifyOptions, PriorMode};
+use navcal_images::identify::IdentifyOptions;
 use navcal_io::camera_file::CameraFile;
 use navcal_lis::{build_database, BuildParams, Database};
 
@@ -92,53 +92,9 @@ pub struct IdentifyArgs {
     pub flags: IdentifyFlags,
 }
 
-/// The identification flags, shared by `navcal identify` and `navcal calibrate --images`
-/// (one definition, the same names and defaults).
-#[derive(Args, Debug, Clone)]
-#[command(next_help_heading = "Identification")]
-pub struct IdentifyFlags {
-    /// common | per-image | auto
-    #[arg(long, default_value = "auto", value_parser = |s: &str| s.parse::<PriorMode>())]
-    pub prior: PriorMode,
-    /// Faintest catalog magnitude predicted.
-    #[arg(long, default_value_t = 12.0, allow_negative_numbers = true)]
-    pub mag_limit: f64,
-    /// Observation epoch, Julian years (catalog proper motion).
-    #[arg(long, default_value_t = 2016.0)]
-    pub epoch: f64,
-    /// Largest prior error searched, degrees.
-    #[arg(long, default_value_t = 0.6, allow_negative_numbers = true)]
-    pub max_prior_error_deg: f64,
-    /// Match tolerance, px.
-    #[arg(long, default_value_t = 3.0, allow_negative_numbers = true)]
-    pub tolerance_px: f64,
-    /// Matched stars an image needs to be identified on its own.
-    #[arg(long, default_value_t = 4)]
-    pub min_stars: usize,
-    /// Largest |catalog − measured| magnitude after the batch zero point.
-    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
-    pub max_mag_diff: f64,
-    /// Detections below this SNR are not used.
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-    pub min_snr: f64,
-}
-
-impl IdentifyFlags {
-    /// The identification settings of the flags.
-    pub fn options(&self) -> IdentifyOptions {
-        IdentifyOptions {
-            mode: self.prior,
-            mag_limit: self.mag_limit,
-            epoch_jyear: self.epoch,
-            max_prior_error_deg: self.max_prior_error_deg,
-            tolerance_px: self.tolerance_px,
-            min_stars: self.min_stars,
-            max_mag_diff: self.max_mag_diff,
-            min_snr: self.min_snr,
-            ..IdentifyOptions::default()
-        }
-    }
-}
+/// The identification flags, shared by `navcal identify` and `navcal calibrate --images`:
+/// the one schema of `navcal_images::identify::request` (the CLI's name for it).
+pub type IdentifyFlags = navcal_images::identify::IdentifyRequest;
 
 impl IdentifyArgs {
     /// The identification settings of the flags.
@@ -148,6 +104,8 @@ impl IdentifyArgs {
 }
 
 pub fn identify_cmd(a: IdentifyArgs) -> Result<()> {
+    // The flags are checked before any file is looked at.
+    a.flags.checked()?;
     run_files(
         &a,
         &a.report
@@ -159,6 +117,7 @@ pub fn identify_cmd(a: IdentifyArgs) -> Result<()> {
         .with_context(|| format!("catalog {}", a.catalog))?;
     let Some(attitude) = a.attitude.clone() else {
         let stars = read_stars(&a.stars)?;
+        stars.check_detector(&a.stars, &camera.detector)?;
         return lost_in_space(a, &camera, &stars, catalog.as_ref());
     };
     let opts = a.options();
@@ -280,6 +239,10 @@ fn lost_in_space(
             db
         }
     };
+    let field = field_check(camera, &db, &a);
+    if let Some(w) = &field {
+        eprintln!("navcal: warning: {w}");
+    }
     let images = inputs_from_stars(stars);
     let lis = LisOptions {
         fov_range_deg: a.fov_deg,
@@ -292,9 +255,19 @@ fn lost_in_space(
         .clone()
         .unwrap_or_else(|| default_report_path(&a.out));
     let id = &found.identification;
-    let rows = write_observation_file(&a.out, &found.images, id)?;
+    // The report first: when nothing is identified it is what says why, image by image.
     write_lis_report(&report, &found)?;
     let solved = found.solves.iter().filter(|s| s.q.is_some()).count();
+    if solved == 0 {
+        anyhow::bail!(
+            "lost in space solved none of the {} images, so no star was identified and {} is not written (each image's reason is in {}){}",
+            images.len(),
+            a.out.display(),
+            report.display(),
+            field.map_or(String::new(), |w| format!("; {w}"))
+        );
+    }
+    let rows = write_observation_file(&a.out, &found.images, id)?;
     let mut ms: Vec<f64> = found.solves.iter().map(|s| s.solve_ms).collect();
     ms.sort_by(f64::total_cmp);
     eprintln!(
@@ -312,6 +285,31 @@ fn lost_in_space(
         );
     }
     Ok(())
+}
+
+/// The camera file's horizontal field against the database's range, when no --fov-deg
+/// says otherwise: a field outside it cannot be solved (the database has no patterns at that
+/// scale), which is worth saying before the solves fail one by one.
+fn field_check(camera: &CameraFile, db: &Database, a: &IdentifyArgs) -> Option<String> {
+    if a.fov_deg.is_some() {
+        return None;
+    }
+    let half = camera.detector.width as f64 / 2.0;
+    let fov = 2.0 * (half / camera.internal.focal_px()).atan().to_degrees();
+    let h = db.header();
+    // The solver searches the database's range; a camera file's focal length may be rough,
+    // but not by a factor of 1.5.
+    if fov >= h.fov_min_deg / 1.5 && fov <= h.fov_max_deg * 1.5 {
+        return None;
+    }
+    Some(format!(
+        "{}'s horizontal field is {fov:.3}°, outside the database's {}..{}°: build one for this camera (`navcal lis-db build --fov-deg {:.2}..{:.2}`) or give --fov-deg if the camera file's focal length is wrong",
+        a.camera.display(),
+        h.fov_min_deg,
+        h.fov_max_deg,
+        fov / 1.2,
+        fov * 1.2
+    ))
 }
 
 /// `report`: the report path the command writes (its default included).

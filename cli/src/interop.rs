@@ -96,15 +96,21 @@ pub struct DetectorArgs {
     /// Camera file (TOML): the detector and pixel pitch (and, for wcs, the mounting).
     #[arg(long)]
     pub camera: Option<PathBuf>,
-    /// Detector width, px (without --camera).
-    #[arg(long)]
+    /// Detector width, px (without --camera; 1 or more).
+    #[arg(long, value_parser = detector_size())]
     pub width: Option<u32>,
-    /// Detector height, px (without --camera).
-    #[arg(long)]
+    /// Detector height, px (without --camera; 1 or more).
+    #[arg(long, value_parser = detector_size())]
     pub height: Option<u32>,
     /// Pixel pitch, mm (without --camera).
     #[arg(long, allow_negative_numbers = true)]
     pub pixel_pitch_mm: Option<f64>,
+}
+
+/// A detector size's parser: `0` and `-1` both get "1 or more" (a signed parse, so a
+/// negative number reaches the range and is not an "invalid digit").
+fn detector_size() -> clap::builder::RangedI64ValueParser<u32> {
+    clap::builder::RangedI64ValueParser::new().range(1..=i64::from(u32::MAX))
 }
 
 #[derive(Subcommand, Debug)]
@@ -123,7 +129,8 @@ pub enum ImportCommand {
         out: PathBuf,
         #[command(flatten)]
         detector: DetectorArgs,
-        /// The image's attitude (default: the camera frame the WCS implies, as body frame).
+        /// The image's attitude (default: the body attitude the WCS implies through
+        /// --camera's mounting; without a mounting, the camera frame itself).
         #[arg(long, value_name = "Q0,Q1,Q2,Q3", allow_hyphen_values = true)]
         attitude: Option<String>,
         /// Polynomial degree 1..5 (default: the lowest within --max-error-px).

@@ -135,8 +135,10 @@ pub fn lis_db_cmd(a: LisDbArgs) -> Result<()> {
             let h = db.header();
             println!("file: {}", db.path().display());
             println!("format version: {}", h.version);
+            // Two counts that differ: the catalog as read, and the stars kept from it (brighter
+            // than mag_limit, in the region), which the patterns are made of.
             println!(
-                "catalog: {} ({} stars)",
+                "catalog: {} ({} stars read)",
                 h.catalog_name, h.catalog_star_count
             );
             println!("fov_deg: {}..{}", h.fov_min_deg, h.fov_max_deg);
@@ -151,7 +153,17 @@ pub fn lis_db_cmd(a: LisDbArgs) -> Result<()> {
             }
             println!("scales: {}", h.scales);
             println!("patterns: {} in {} slots", h.pattern_count, h.slot_count);
-            println!("stars: {}", h.star_count);
+            println!(
+                "stars kept: {} of the catalog's {} (mag ≤ {}{})",
+                h.star_count,
+                h.catalog_star_count,
+                h.mag_limit,
+                if h.region.is_some() {
+                    ", in the region"
+                } else {
+                    ""
+                }
+            );
             println!("bytes: {}", db.bytes().len());
             Ok(())
         }

@@ -323,7 +323,7 @@ pub struct ExperimentArgs {
     #[arg(long, value_name = "DIR")]
     pub figures: Option<PathBuf>,
     /// `thermal` only: Monte Carlo runs (default: the config's, 30).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::at_least(1))]
     pub runs: Option<usize>,
     /// `thermal` only: the config's `[quick]` size (720 images, 6 runs, three λ).
     #[arg(long)]
@@ -465,9 +465,6 @@ fn experiment_thermal(a: ExperimentArgs) -> Result<()> {
         cfg = cfg.quick();
     }
     if let Some(n) = a.runs {
-        if n == 0 {
-            bail!("--runs must be at least 1");
-        }
         cfg.runs = n;
     }
     let out = a

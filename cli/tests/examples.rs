@@ -550,7 +550,20 @@ fn every_command_in_the_prose_runs() {
         .iter()
         .flat_map(|(_, f)| f.iter().map(String::as_str))
         .collect();
-    let calibrate_flags = &commands.iter().find(|(c, _)| c == "calibrate").unwrap().1;
+    let flags_of_command = |name: &str| &commands.iter().find(|(c, _)| c == name).unwrap().1;
+    // Calibrate's flags that also run with --obs: the extraction and identification flags it
+    // shares with `extract` and `identify` go with --images only (and are refused with
+    // --obs), so a span of them is theirs, not calibrate's.
+    let front_half: Vec<&String> = ["extract", "identify"]
+        .iter()
+        .flat_map(|c| flags_of_command(c).iter())
+        .filter(|f| !["--camera", "--out", "--quiet", "--help"].contains(&f.as_str()))
+        .collect();
+    let calibrate_flags: Vec<String> = flags_of_command("calibrate")
+        .iter()
+        .filter(|f| !front_half.contains(f))
+        .cloned()
+        .collect();
     let mut files: Vec<PathBuf> = std::fs::read_dir(repo().join("docs"))
         .unwrap()
         .map(|e| e.unwrap().path())

@@ -240,7 +240,7 @@ fn negative_numbers_reach_the_range_check_on_every_flag() {
         (&vec!["study", "mc"], "--seeds", "0", ", 1 or more"),
         (&vec!["study", "robust"], "--images", "0", ", 1 or more"),
         (&track, "--batch-images", "-2", ", 1 or more"),
-        (&extract, "--min-area", "-2", ", 0 or more"),
+        (&extract, "--min-area", "-2", ", 1 or more"),
     ] {
         let mut a = args.clone();
         a.extend([flag, value]);
@@ -263,7 +263,7 @@ fn negative_numbers_reach_the_range_check_on_every_flag() {
             "--threads",
             "-1",
         ],
-        &["--threads -1: must be a whole number, 0 or more"],
+        &["--threads -1: must be a whole number from 0 to 1024"],
     );
     // A flag value that is not allowed is status 1 whichever check refuses it (the parser's
     // value check or the request's), a command line that cannot be parsed status 2

@@ -115,6 +115,13 @@ fn identifies_projected_fields_with_no_attitude_and_a_wrong_focal_length() {
         info.contains("format version: 1") && info.contains("fov_deg: 8..16"),
         "{info}"
     );
+    // The star count is said once for the catalog read and once for the stars kept, each
+    // with what it counts (a newcomer read two different "stars" numbers).
+    assert_eq!(info.matches("stars read)").count(), 1, "{info}");
+    assert!(
+        info.contains("stars kept: ") && info.contains("(mag ≤ 7)"),
+        "{info}"
+    );
 
     let obs = dir.join("obs.csv");
     let o = ok(&[

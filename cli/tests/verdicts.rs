@@ -330,3 +330,50 @@ fn the_fix_advice_names_every_parameter_to_hold_at_once() {
     let err = stderr(&exits_with(&strict, 4, &["4 combinations"]));
     assert_eq!(advised(&err).len(), 4, "{err}");
 }
+
+/// A loose attitude prior leaves the mounting to the prior alone (a common rotation of
+/// every image is a common attitude error): the run converges, and says the mounting was not
+/// measured, with its σ; with the ADCS's real σ it says nothing (a newcomer's trial found
+/// a 36000″ prior "converged" with a ±1486″ mounting and no word).
+#[test]
+fn a_mounting_only_the_attitude_prior_determines_is_reported() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sim = simulate(tmp.path(), 300);
+    let run = |sigma: &str| {
+        let out = tmp.path().join(format!("calib-{sigma}.json"));
+        let o = exits_with(
+            &[
+                "calibrate",
+                "--camera",
+                s(&sim.join("camera.toml")),
+                "--obs",
+                s(&sim.join("obs.csv")),
+                "--out",
+                s(&out),
+                "--centroid-sigma-px",
+                "0.3",
+                "--attitude-sigma-arcsec",
+                sigma,
+            ],
+            0,
+            &[],
+        );
+        stderr(&o)
+    };
+    let loose = run("36000");
+    let line = loose
+        .lines()
+        .find(|l| l.contains("the mounting is not determined by the stars"))
+        .unwrap_or_else(|| panic!("no mounting warning:\n{loose}"));
+    // σ ≈ 36000″/√300 ≈ 2078″ per angle (the prior's mean); within a factor 2.
+    let pitch: f64 = line
+        .split("pitch ± ")
+        .nth(1)
+        .and_then(|r| r.split('″').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("{line}"));
+    assert!((1000.0..4200.0).contains(&pitch), "{line}");
+    assert!(line.contains("--fix pitch,roll,yaw"), "{line}");
+    let tight = run("3");
+    assert!(!tight.contains("mounting is not determined"), "{tight}");
+}

@@ -18,7 +18,7 @@ import json
 from navcal import _navcal, _options
 from navcal._errors import InputError
 
-__all__ = ["EXTRACT_OPTIONS", "Identification", "extract", "identify", "STARS_COLUMNS"]
+__all__ = ["EXTRACT_OPTIONS", "IDENTIFY_OPTIONS", "Identification", "extract", "identify", "STARS_COLUMNS"]
 
 # The stars file's columns (docs/spec.md §14.3), in its order.
 STARS_COLUMNS = (
@@ -199,6 +199,13 @@ class Identification:
         )
 
 
+IDENTIFY_OPTIONS = tuple(json.loads(_navcal.identify_options()))
+"""The identification options, one schema (``navcal_images::identify::request``,
+docs/spec.md §14.4): one dict per option with its ``name`` (the keyword of :func:`identify`),
+its ``flag`` (``navcal identify``'s), its ``default`` and its ``help``."""
+
+
+@_options.takes_options(IDENTIFY_OPTIONS, "Identification options")
 def identify(
     stars,
     camera,
@@ -206,19 +213,12 @@ def identify(
     attitude=None,
     *,
     catalog_format=None,
-    prior="auto",
-    mag_limit=12.0,
-    epoch=2016.0,
-    max_prior_error_deg=0.6,
-    tolerance_px=3.0,
-    min_stars=4,
-    max_mag_diff=1.0,
-    min_snr=0.0,
     lis_db=None,
     fov_deg=None,
     lis_mag_limit=7.0,
     false_match_threshold=1e-9,
     as_pandas=False,
+    **options,
 ):
     """Identifies extracted stars, as ``navcal identify`` does (docs/spec.md §14.4–§14.5).
 
@@ -232,21 +232,15 @@ def identify(
     space against ``lis_db`` (a ``navcal lis-db build`` file) or a database built in memory
     for ``fov_deg`` (``(MIN, MAX)`` or one value, degrees) to ``lis_mag_limit``.
 
-    The other options are the CLI's flags. Returns an :class:`Identification`; raises
+    The options are the CLI's flags (``tolerance_px`` is ``--tolerance-px`` …), same defaults
+    and checks. Returns an :class:`Identification`; raises
     :class:`navcal.InputError` (bad stars, attitudes, catalog, or no star identified) or
     :class:`navcal.ConfigError` (a bad option) with the CLI's messages.
     """
     kw = dict(
         catalog=str(catalog),
         catalog_format=catalog_format,
-        prior=prior,
-        mag_limit=float(mag_limit),
-        epoch=float(epoch),
-        max_prior_error_deg=float(max_prior_error_deg),
-        tolerance_px=float(tolerance_px),
-        min_stars=int(min_stars),
-        max_mag_diff=float(max_mag_diff),
-        min_snr=float(min_snr),
+        options=_options.request("identify", options, IDENTIFY_OPTIONS, "identification"),
         lis_mag_limit=float(lis_mag_limit),
         false_match_threshold=float(false_match_threshold),
         **_camera_kw(camera),

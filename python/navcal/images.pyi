@@ -15,6 +15,7 @@ Table = Any
 
 STARS_COLUMNS: tuple[str, ...]
 EXTRACT_OPTIONS: tuple[dict[str, Any], ...]
+IDENTIFY_OPTIONS: tuple[dict[str, Any], ...]
 
 def extract(
     images: Union[ImageLike, Sequence[ImageLike]],

@@ -554,6 +554,14 @@ fn extract_options() -> String {
     serde_json::to_string(&docs).expect("options serialise")
 }
 
+/// The identification options as JSON, `[{name, flag, default, help}, …]` in the order of
+/// `navcal identify --help`: what `navcal.identify`'s signature is built from.
+#[pyfunction]
+fn identify_options() -> String {
+    let docs = navcal_images::identify::IdentifyRequest::docs();
+    serde_json::to_string(&docs).expect("options serialise")
+}
+
 /// Runs one calibration (the flags of `navcal calibrate`, docs/spec.md §9) and returns it,
 /// or raises `NotConverged` carrying it when a stage stopped at its iteration cap. `options`
 /// is the JSON object of the calibration options, keyed as `calibration_options()` lists
@@ -646,6 +654,7 @@ fn _navcal(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(calibrate, m)?)?;
     m.add_function(wrap_pyfunction!(calibration_options, m)?)?;
     m.add_function(wrap_pyfunction!(extract_options, m)?)?;
+    m.add_function(wrap_pyfunction!(identify_options, m)?)?;
     // The images front end (docs/spec.md §14).
     m.add_function(wrap_pyfunction!(images::list_images, m)?)?;
     m.add_function(wrap_pyfunction!(images::extract_images, m)?)?;

@@ -170,6 +170,38 @@ def test_one_extraction_schema_for_the_cli_and_python():
         navcal.extract(np.zeros((64, 64), np.uint16), read_noise=-1)
 
 
+def test_one_identification_schema_for_the_cli_and_python():
+    """Issue 23: the identification options are declared once (``IdentifyRequest``: clap +
+    serde); ``navcal identify --help``, ``navcal.identify``'s signature, docstring and ``.pyi``
+    stub list exactly them; an unknown keyword names the valid ones, and a value out of
+    range is refused with the CLI's words before any file is read."""
+    import ast
+    import inspect
+    import pathlib
+
+    from test_navcal import _stub_keywords
+
+    names = [o["name"] for o in navcal.images.IDENTIFY_OPTIONS]
+    assert names[:2] == ["prior", "mag_limit"] and "min_snr" in names
+    help_text = run_cli("identify", "--help").stdout
+    for o in navcal.images.IDENTIFY_OPTIONS:
+        assert o["flag"] in help_text, o["flag"]
+        assert o["name"] in navcal.identify.__doc__
+    kw = [p.name for p in inspect.signature(navcal.identify).parameters.values()
+          if p.kind == p.KEYWORD_ONLY]
+    own = {"catalog_format", "lis_db", "fov_deg", "lis_mag_limit", "false_match_threshold",
+           "as_pandas"}
+    assert set(kw) == set(names) | own
+    stub = ast.parse(pathlib.Path(navcal.images.__file__).with_suffix(".pyi").read_text())
+    assert set(_stub_keywords(stub, "identify")) == set(names) | own
+    stars = {"image": [0], "s": [1.0], "l": [1.0], "sigma_s": [0.1], "sigma_l": [0.1],
+             "flux": [1.0], "snr": [10.0]}
+    with pytest.raises(TypeError, match="tolerance_px"):
+        navcal.identify(stars, "no-camera.toml", "synthetic", tolerance=4)
+    with pytest.raises(navcal.ConfigError, match=r"\[1800, 2300\]"):
+        navcal.identify(stars, "no-camera.toml", "synthetic", epoch=-5000)
+
+
 def fits_pixels(path):
     """The pixels of a FITS file of ``navcal render`` (BITPIX 16, BZERO 32768) as uint16,
     read here by hand so the test does not use navcal's reader."""

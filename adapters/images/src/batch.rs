@@ -91,6 +91,9 @@ pub struct ExtractSummary {
     pub extracted: usize,
     pub skipped: Vec<Skipped>,
     pub stars: u64,
+    /// Without a gain: the gain (e⁻/ADU) each image's fits implied, for the images where
+    /// enough stars showed it (`Extraction::estimated_gain`).
+    pub estimated_gains: Vec<f64>,
 }
 
 /// Extracts every image of `images` (numbered from 0 in this order, skipped ones included)
@@ -110,6 +113,7 @@ pub fn extract_batch(
     let mut writer = StarsWriter::create(out)?;
     let mut skipped = Vec::new();
     let mut extracted = 0usize;
+    let mut estimated_gains = Vec::new();
     for (i, path) in images.iter().enumerate() {
         let result = read_image_for(path, camera.readout, d.width as usize, d.height as usize)
             .map_err(|e| e.to_string())
@@ -118,6 +122,7 @@ pub fn extract_batch(
             });
         match result {
             Ok(ex) => {
+                estimated_gains.extend(ex.estimated_gain);
                 for star in ex.stars {
                     writer.write(&StarRow {
                         image: i as u64,
@@ -152,6 +157,7 @@ pub fn extract_batch(
         extracted,
         skipped,
         stars,
+        estimated_gains,
     })
 }
 
@@ -191,6 +197,7 @@ pub fn identify_files(
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<IdentifySummary, BatchError> {
     let file = read_stars(stars)?;
+    file.check_detector(stars, &camera.detector)?;
     let attitudes = read_attitudes(attitude)?;
     let images = join_inputs_named(&file, stars, &attitudes, attitude)?;
     let id = identify_with_progress(camera, catalog, &images, opts, progress)?;

@@ -160,9 +160,16 @@ fn import_wcs(req: &ImportRequest) -> Result<ImportReport, InteropError> {
             path.display()
         )));
     }
+    // Without an attitude, the body attitude that the WCS implies through the camera file's
+    // mounting: camera = M·A(body), so A(body) = Mᵀ·A(camera). (Taking the camera frame as
+    // the body frame while a non-zero mounting is applied would rotate the field twice and
+    // fit the polynomial to a field 30° off the boresight.)
     let attitude = match req.attitude {
         Some(q) => Attitude::new(q),
-        None => camera_attitude(&wcs, det.width, det.height),
+        None => {
+            let cam = camera_attitude(&wcs, det.width, det.height);
+            Attitude::from_matrix(&(mounting.matrix().transpose() * cam.matrix()))
+        }
     };
     let tol = positive(req.max_error_px, 0.01)?;
     let (calib, report) = crate::wcs::import::calibration(

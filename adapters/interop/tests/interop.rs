@@ -358,10 +358,42 @@ fn a_real_astrometry_net_wcs_imports_as_a_polynomial() {
     // Without a pixel pitch it cannot be a navcal camera.
     let bad = ImportRequest {
         pixel_pitch_mm: None,
-        ..req
+        ..req.clone()
     };
     let e = import(Source::Wcs, &bad).unwrap_err().to_string();
     assert!(e.contains("pixel pitch"), "{e}");
+
+    // With a camera file's mounting and no attitude, the attitude is the body attitude the
+    // WCS implies through that mounting: the same internal model as without a mounting
+    // (a newcomer got a degree-5 polynomial of a field rotated twice), and every pixel's
+    // line of sight the same.
+    let cam = dir.path().join("camera.toml");
+    std::fs::write(
+        &cam,
+        "[detector]\nwidth = 1280\nheight = 960\npixel_pitch_mm = 0.00465\n\n[external]\npitch_deg = 30.0\nroll_deg = 20.0\nyaw_deg = 15.0\n\n[internal]\nmodel = \"pinhole\"\nfocal_mm = 12.4\nx0_px = 0.0\ny0_px = 0.0\n",
+    )
+    .unwrap();
+    let mounted_out = dir.path().join("mounted.json");
+    let mounted_req = ImportRequest {
+        camera: Some(cam),
+        out: mounted_out.clone(),
+        pixel_pitch_mm: None,
+        ..req
+    };
+    let mounted_rep = import(Source::Wcs, &mounted_req).unwrap();
+    let mounted = Calibration::read(&mounted_out).unwrap();
+    let plain_q = Attitude::new(rep.attitudes[0]);
+    let body_q = Attitude::new(mounted_rep.attitudes[0]);
+    for (s, l) in [(0.0, 0.0), (639.5, 479.5), (1279.0, 959.0), (100.0, 900.0)] {
+        let a = calib.line_of_sight_inertial(s, l, &plain_q);
+        let b = mounted.line_of_sight_inertial(s, l, &body_q);
+        let angle = a.cross(&b).norm().atan2(a.dot(&b)) * 206_264.8;
+        assert!(angle < 0.05, "({s}, {l}): {angle}″ apart");
+    }
+    assert_eq!(
+        mounted.internal.parameters().len(),
+        calib.internal.parameters().len()
+    );
 }
 
 #[test]

@@ -20,5 +20,6 @@ pub mod observations;
 pub mod options;
 pub mod pixels;
 pub mod run_files;
+pub mod toml_error;
 
 pub use error::{FileError, FileErrorKind};

@@ -276,7 +276,13 @@ pub fn line_of_sight_at(
         temp_c: row.temp_c.or(defaults.temp_c),
     };
     let (mounting, camera) = calib.at(at).map_err(|e| {
-        format!("{e}: give the pixels file a `t`/`temp_c` column, or `los --t`/`--temp-c`")
+        // Name only what is missing (a user who gave --temp-c was told to give it again).
+        let hint = match (at.t, at.temp_c) {
+            (None, Some(_)) => "give the pixels file a `t` column, or `los --t SECONDS`",
+            (Some(_), None) => "give the pixels file a `temp_c` column, or `los --temp-c CELSIUS`",
+            _ => "give the pixels file `t` and `temp_c` columns, or `los --t` and `--temp-c`",
+        };
+        format!("{e}: {hint}")
     })?;
     let adcs = projection::adcs_line_of_sight(camera.as_ref(), &mounting, row.s, row.l);
     Ok(match (frame, row.q) {

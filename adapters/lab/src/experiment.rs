@@ -128,7 +128,7 @@ impl RunConfig {
     pub fn parse(text: &str, origin: &str) -> Result<Self, ExperimentError> {
         toml::from_str(text).map_err(|e| ExperimentError::Config {
             path: origin.into(),
-            message: e.to_string(),
+            message: navcal_io::toml_error::one_line(&e, text),
         })
     }
 }
@@ -444,7 +444,7 @@ impl PaperConfig {
     pub fn parse(text: &str, origin: &str) -> Result<Self, ExperimentError> {
         toml::from_str(text).map_err(|e| ExperimentError::Config {
             path: origin.into(),
-            message: e.to_string(),
+            message: navcal_io::toml_error::one_line(&e, text),
         })
     }
 }

@@ -12,7 +12,7 @@ use navcal_images::batch::{extract_batch, identify_files, list_images, Skipped};
 use navcal_images::extract::{Centroider, ExtractOptions};
 use navcal_images::formats::Format;
 use navcal_images::identify::catalog_choice::open_catalog;
-use navcal_images::identify::{IdentifyOptions, PriorMode};
+use navcal_images::identify::IdentifyRequest;
 use navcal_io::camera_file::CameraFile;
 use navcal_models::Observation;
 use navcal_sim::render::render_scenario;
@@ -44,7 +44,9 @@ pub struct ImagesSection {
     #[serde(default)]
     pub extract: ExtractSection,
     #[serde(default)]
-    pub identify: IdentifySection,
+    /// `[images.identify]`: the `navcal identify` flags (docs/spec.md §14.4), their one
+    /// schema; absent keys take the flags' defaults.
+    pub identify: IdentifyRequest,
 }
 
 /// `[images.extract]`: the `navcal extract` flags (docs/spec.md §14.3); absent keys take
@@ -61,21 +63,6 @@ pub struct ExtractSection {
     pub saturation: Option<f64>,
     pub gain: Option<f64>,
     pub background_tile: Option<usize>,
-}
-
-/// `[images.identify]`: the `navcal identify` flags (docs/spec.md §14.4).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct IdentifySection {
-    /// `common`, `per-image` or `auto`.
-    pub prior: Option<String>,
-    pub mag_limit: Option<f64>,
-    pub epoch: Option<f64>,
-    pub max_prior_error_deg: Option<f64>,
-    pub tolerance_px: Option<f64>,
-    pub min_stars: Option<usize>,
-    pub max_mag_diff: Option<f64>,
-    pub min_snr: Option<f64>,
 }
 
 fn config(message: String) -> ExperimentError {
@@ -105,27 +92,6 @@ impl ExtractSection {
         };
         o.validate().map_err(|e| config(format!("extract: {e}")))?;
         Ok(o)
-    }
-}
-
-impl IdentifySection {
-    pub fn options(&self) -> Result<IdentifyOptions, ExperimentError> {
-        let d = IdentifyOptions::default();
-        let mode = match &self.prior {
-            Some(p) => p.parse::<PriorMode>().map_err(config)?,
-            None => d.mode,
-        };
-        Ok(IdentifyOptions {
-            mode,
-            mag_limit: self.mag_limit.unwrap_or(d.mag_limit),
-            epoch_jyear: self.epoch.unwrap_or(d.epoch_jyear),
-            max_prior_error_deg: self.max_prior_error_deg.unwrap_or(d.max_prior_error_deg),
-            tolerance_px: self.tolerance_px.unwrap_or(d.tolerance_px),
-            min_stars: self.min_stars.unwrap_or(d.min_stars),
-            max_mag_diff: self.max_mag_diff.unwrap_or(d.max_mag_diff),
-            min_snr: self.min_snr.unwrap_or(d.min_snr),
-            ..d
-        })
     }
 }
 
@@ -242,7 +208,10 @@ pub fn run_front_half(
     };
     let obs_path = out.join("obs.csv");
     let report = out.join("identify.csv");
-    let id_opts = section.identify.options()?;
+    let id_opts = section
+        .identify
+        .checked()
+        .map_err(|e| config(format!("identify: {e}")))?;
     let id = identify_files(
         &camera,
         &stars,

@@ -29,11 +29,12 @@ use navcal_sim::simulate::simulate;
 use serde::{Deserialize, Serialize};
 
 use crate::experiment::{calibrate_and_evaluate, clone_serde, Evaluated, ExperimentError};
-use crate::images::{run_front_half, ExtractSection, IdentifySection, ImagesSection};
+use crate::images::{run_front_half, ExtractSection, ImagesSection};
 use crate::judge::Judge;
 use crate::plots::{
     plot_centroid_accuracy, plot_detections, plot_focal_plane_map, Crop, Mark, PlotError,
 };
+use navcal_images::identify::IdentifyRequest;
 
 /// One rendering of the scenario: a name and its `[render]` table.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -61,7 +62,7 @@ pub struct ImagesConfig {
     #[serde(default)]
     pub extract: ExtractSection,
     #[serde(default)]
-    pub identify: IdentifySection,
+    pub identify: IdentifyRequest,
     /// Polynomial degree of the internal model.
     pub degree: u32,
     /// Per-image attitude noise of the scenario and σ of the weighting, arcsec.
@@ -86,7 +87,7 @@ impl ImagesConfig {
     pub fn parse(text: &str, origin: &str) -> Result<Self, ExperimentError> {
         toml::from_str(text).map_err(|e| ExperimentError::Config {
             path: origin.into(),
-            message: e.to_string(),
+            message: navcal_io::toml_error::one_line(&e, text),
         })
     }
 }

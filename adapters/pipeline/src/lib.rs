@@ -7,6 +7,7 @@
 //! calibration JSON it produces); never on the simulation or the lab, so a flight ground
 //! segment can link the service without them.
 
+pub mod determination;
 pub mod error;
 pub mod job;
 pub mod request;

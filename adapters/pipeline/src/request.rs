@@ -22,6 +22,14 @@ use crate::{
     AttitudeSink, CalibrateConfig, CalibrationRun, ModelChoice, PipelineError,
 };
 
+/// The most fold threads a request may ask for: each holds its own partial sums, and a
+/// count far past the machine's cores is a typo that would only cost memory and time.
+pub const MAX_THREADS: usize = 1024;
+
+/// The range of `--robust-k`, in robust standard deviations (Huber's usual 1.345, Cauchy's
+/// 2.385 and a 3–5σ clip inside it).
+pub const ROBUST_K_RANGE: (f64, f64) = (0.5, 50.0);
+
 /// `--degree` when a model that takes one is given none.
 pub const DEFAULT_DEGREE: u32 = 3;
 
@@ -76,8 +84,9 @@ pub struct CalibrationRequest {
     #[arg(long, value_name = "NAMES", value_delimiter = ',')]
     pub free: Vec<String>,
     /// Threads that fold each pass (0: one per core). 1 gives the sequential fold; more
-    /// agree with it to rounding (~1e-12 relative) and are reproducible for a given count.
-    #[arg(long, default_value_t = 0)]
+    /// agree with it to rounding (≤ 1e-9 relative: the sums' rounding amplified by the
+    /// condition number) and are reproducible for a given count.
+    #[arg(long, default_value_t = 0, value_parser = clap::builder::RangedI64ValueParser::<usize>::new().range(0..=MAX_THREADS as i64))]
     pub threads: usize,
     /// The solver's iteration cap per stage (at least 1; default: the solver's own, 50 for
     /// gauss-newton, 100 for lm).
@@ -184,6 +193,23 @@ impl CalibrationRequest {
             "arcseconds",
         )?;
         positive("--robust-k", self.robust_k, "robust standard deviations")?;
+        // A cut far below the robust scale down-weights almost every row (the solve then
+        // sees no data and would blame the parameters), far above it is no robust loss.
+        if let Some(k) = self
+            .robust_k
+            .filter(|k| !(ROBUST_K_RANGE.0..=ROBUST_K_RANGE.1).contains(k))
+        {
+            return Err(config(format!(
+                "--robust-k {k}: must be from {} to {} robust standard deviations (below {} almost every row is down-weighted as an outlier)",
+                ROBUST_K_RANGE.0, ROBUST_K_RANGE.1, ROBUST_K_RANGE.0
+            )));
+        }
+        if self.threads > MAX_THREADS {
+            return Err(config(format!(
+                "--threads {}: must be a whole number from 0 to {MAX_THREADS} (0: one per core)",
+                self.threads
+            )));
+        }
         if self.max_iterations == Some(0) {
             return Err(config(
                 "--max-iterations 0 (max_iterations=0): the iteration cap must be at least 1"

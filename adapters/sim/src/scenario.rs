@@ -630,7 +630,7 @@ impl Scenario {
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
         let s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
             path: origin.to_string(),
-            message: e.to_string(),
+            message: navcal_io::toml_error::one_line(&e, text),
         })?;
         // A value out of range is reported at the file it came from.
         s.validate().map_err(|e| match e {

@@ -17,7 +17,7 @@ use navcal_images::identify::output::observation_rows;
 use navcal_images::identify::stars_input::{read_stars, StarsFile};
 use navcal_images::identify::{
     identify, inputs_from_stars, join_inputs_named, Detection, Identification, IdentifyError,
-    IdentifyOptions, ImageInput, ImageStatus, PriorMode,
+    IdentifyOptions, IdentifyRequest, ImageInput, ImageStatus,
 };
 use navcal_io::camera_file::CameraFile;
 use navcal_io::observations::row::ObsRow;
@@ -448,9 +448,8 @@ fn report_columns<'py>(
 #[pyfunction]
 #[pyo3(signature = (*, stars_path=None, stars_columns=None, stars_origin, camera_path=None,
     camera_json=None, catalog, catalog_format=None, attitude_path=None, attitude_columns=None,
-    attitude_origin="<attitude>", prior="auto", mag_limit=12.0, epoch=2016.0,
-    max_prior_error_deg=0.6, tolerance_px=3.0, min_stars=4, max_mag_diff=1.0, min_snr=0.0,
-    lis_db=None, fov_deg=None, lis_mag_limit=7.0, false_match_threshold=1e-9))]
+    attitude_origin="<attitude>", options="{}", lis_db=None, fov_deg=None, lis_mag_limit=7.0,
+    false_match_threshold=1e-9))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn identify_stars<'py>(
     py: Python<'py>,
@@ -464,39 +463,27 @@ pub(crate) fn identify_stars<'py>(
     attitude_path: Option<PathBuf>,
     attitude_columns: Option<Bound<'py, PyDict>>,
     attitude_origin: &str,
-    prior: &str,
-    mag_limit: f64,
-    epoch: f64,
-    max_prior_error_deg: f64,
-    tolerance_px: f64,
-    min_stars: usize,
-    max_mag_diff: f64,
-    min_snr: f64,
+    options: &str,
     lis_db: Option<PathBuf>,
     fov_deg: Option<(f64, f64)>,
     lis_mag_limit: f64,
     false_match_threshold: f64,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>, Bound<'py, PyDict>)> {
-    let mode: PriorMode = prior
-        .parse()
-        .map_err(|e: String| raise("ConfigError", format!("prior: {e}")))?;
-    let opts = IdentifyOptions {
-        mode,
-        mag_limit,
-        epoch_jyear: epoch,
-        max_prior_error_deg,
-        tolerance_px,
-        min_stars,
-        max_mag_diff,
-        min_snr,
-        ..IdentifyOptions::default()
-    };
+    // The identification options' one schema (`IdentifyRequest`, as the CLI's flags),
+    // checked before any file is read.
+    let opts = IdentifyRequest::from_json(options)
+        .map_err(|e| raise("ConfigError", e))?
+        .checked()
+        .map_err(|e| raise("ConfigError", e.to_string()))?;
     let camera = read_camera(camera_path, camera_json.as_deref())?;
     let stars = match (&stars_path, &stars_columns) {
         (Some(p), _) => read_stars(p).map_err(|e| file_error(&e))?,
         (None, Some(c)) => stars_from_columns(c, &stars_origin)?,
         (None, None) => return Err(raise("InputError", "no stars given".into())),
     };
+    stars
+        .check_detector(std::path::Path::new(&stars_origin), &camera.detector)
+        .map_err(|e| file_error(&e))?;
     let attitudes = AttitudeInput {
         path: attitude_path,
         columns: attitude_columns,
@@ -520,7 +507,7 @@ pub(crate) fn identify_stars<'py>(
                 lis_db,
                 fov_deg,
                 mag_limit: lis_mag_limit,
-                epoch,
+                epoch: opts.epoch_jyear,
                 false_match_threshold,
             };
             let found = request.run(py, &camera, cat, &stars, &opts)?;

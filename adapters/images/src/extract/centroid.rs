@@ -29,7 +29,11 @@ pub struct Weighted {
     pub fwhm_px: f64,
 }
 
-/// The centroid of `pixels`; `None` when their sum is not positive (nothing to weigh).
+/// The centroid of `pixels`; `None` when their sum is not positive (nothing to weigh) or
+/// the centroid falls outside the window's pixels: background-subtracted values are negative
+/// as often as positive on a noise fluctuation, and a sum near zero then throws the weighted
+/// mean anywhere (seen: s = 534.6 on a 512-px image, σ_s 128 px, SNR 0.27), which is no
+/// position of a star.
 pub fn weighted_centroid(pixels: &[WindowPixel], gain: Option<f64>) -> Option<Weighted> {
     let flux: f64 = pixels.iter().map(|p| p.value).sum();
     if flux.is_nan() || flux <= 0.0 {
@@ -37,6 +41,14 @@ pub fn weighted_centroid(pixels: &[WindowPixel], gain: Option<f64>) -> Option<We
     }
     let s = pixels.iter().map(|p| p.s * p.value).sum::<f64>() / flux;
     let l = pixels.iter().map(|p| p.l * p.value).sum::<f64>() / flux;
+    let inside = |v: f64, of: fn(&WindowPixel) -> f64| {
+        let lo = pixels.iter().map(of).fold(f64::INFINITY, f64::min);
+        let hi = pixels.iter().map(of).fold(f64::NEG_INFINITY, f64::max);
+        v >= lo - 0.5 && v <= hi + 0.5
+    };
+    if !(inside(s, |p| p.s) && inside(l, |p| p.l)) {
+        return None;
+    }
     let var = |p: &WindowPixel| {
         p.noise * p.noise
             + gain
@@ -97,5 +109,37 @@ mod tests {
             c.s
         );
         assert!(weighted_centroid(&[], None).is_none());
+    }
+
+    #[test]
+    fn a_sum_near_zero_that_throws_the_centroid_off_the_window_is_no_star() {
+        // Noise of both signs summing to a small positive flux: the weighted mean lands far
+        // outside the 7 × 7 window (the real case: s = 534.6 on a 512-px image).
+        let mut v = Vec::new();
+        for l in -3..=3 {
+            for s in -3..=3 {
+                let value = if s == 3 {
+                    5.0
+                } else if s == -3 {
+                    -4.9
+                } else {
+                    0.0
+                };
+                v.push(WindowPixel {
+                    s: 100.0 + s as f64,
+                    l: 50.0 + l as f64,
+                    value,
+                    noise: 1.0,
+                });
+            }
+        }
+        assert!(weighted_centroid(&v, None).is_none());
+        // The same window with a star in it is measured.
+        v[24].value += 200.0;
+        let c = weighted_centroid(&v, None).unwrap();
+        assert!(
+            (c.s - 100.0).abs() < 1.5 && (c.l - 50.0).abs() < 0.5,
+            "{c:?}"
+        );
     }
 }

@@ -20,8 +20,10 @@ pub struct ExtractRequest {
     /// Detection threshold in σ of the matched-filtered noise.
     #[arg(long, default_value_t = 5.0)]
     pub threshold_sigma: f64,
-    /// Minimum footprint (filtered pixels above the threshold) of a star.
-    #[arg(long, default_value_t = 5)]
+    /// Minimum footprint (filtered pixels above the threshold) of a star (1 or more).
+    // Ranged here, not only in `validate`, so `--min-area 0` and `--min-area -1` get one
+    // message naming one range.
+    #[arg(long, default_value_t = 5, value_parser = clap::builder::RangedI64ValueParser::<usize>::new().range(1..))]
     pub min_area: usize,
     /// PSF σ in pixels: the matched filter, the sharpness test and the fit's start.
     #[arg(long, default_value_t = 1.0)]
@@ -41,8 +43,8 @@ pub struct ExtractRequest {
     /// least per-pixel noise σ of the noise map.
     #[arg(long)]
     pub read_noise: Option<f64>,
-    /// Background tile size, px.
-    #[arg(long, default_value_t = 64)]
+    /// Background tile size, px (8 or more).
+    #[arg(long, default_value_t = 64, value_parser = clap::builder::RangedI64ValueParser::<usize>::new().range(8..))]
     pub background_tile: usize,
 }
 

@@ -32,6 +32,7 @@ pub mod catalog_choice;
 mod join;
 pub mod lost_in_space;
 pub mod output;
+pub mod request;
 mod sky;
 mod solve;
 pub mod stars_input;
@@ -51,6 +52,7 @@ use rayon::prelude::*;
 use assign::Assignment;
 pub use assign::Pairing;
 pub use join::{join_inputs, join_inputs_named};
+pub use request::IdentifyRequest;
 use sky::Sky;
 use solve::{Hypothesis, SolveParams};
 use stars_input::StarsFile;
@@ -725,7 +727,7 @@ fn check_magnitudes(
     (zero_point, rejected)
 }
 
-fn check_options(o: &IdentifyOptions) -> Result<(), IdentifyError> {
+pub(crate) fn check_options(o: &IdentifyOptions) -> Result<(), IdentifyError> {
     let bad = |m: String| Err(IdentifyError::Option(m));
     if !(o.tolerance_px.is_finite() && o.tolerance_px > 0.0) {
         return bad(format!(
@@ -760,8 +762,27 @@ fn check_options(o: &IdentifyOptions) -> Result<(), IdentifyError> {
             o.max_mag_diff
         ));
     }
-    if !o.mag_limit.is_finite() || !o.epoch_jyear.is_finite() || !o.min_snr.is_finite() {
-        return bad("the magnitude limit, epoch and SNR cut must be finite numbers".into());
+    if !o.min_snr.is_finite() {
+        return bad(format!(
+            "the SNR cut must be a finite number, got {}",
+            o.min_snr
+        ));
+    }
+    // The faintest star of any catalog navcal reads is about G 21: a limit far outside the
+    // catalogs' range is a typo, not a choice.
+    if !(o.mag_limit >= -2.0 && o.mag_limit <= 25.0) {
+        return bad(format!(
+            "the magnitude limit must be in [-2, 25] (catalog magnitudes), got {}",
+            o.mag_limit
+        ));
+    }
+    // Proper motion is propagated linearly from the catalog epoch, which is a fair model
+    // for centuries, not millennia.
+    if !(o.epoch_jyear >= 1800.0 && o.epoch_jyear <= 2300.0) {
+        return bad(format!(
+            "the epoch must be in [1800, 2300] Julian years (linear proper motion from the catalog epoch), got {}",
+            o.epoch_jyear
+        ));
     }
     Ok(())
 }

@@ -6,7 +6,9 @@
 use std::collections::HashSet;
 use std::path::Path;
 
-use navcal_io::FileError;
+use navcal_io::error::extent_text;
+use navcal_io::{FileError, FileErrorKind};
+use navcal_models::frames::Detector;
 
 use super::Detection;
 
@@ -21,6 +23,37 @@ pub struct StarsFile {
 }
 
 /// Reads a stars file.
+impl StarsFile {
+    /// Every detection on `detector` (its physical extent, docs/spec.md §2): the first that is
+    /// not names its line of `path`. A centroid off the detector is a stars file of another
+    /// camera, or the wrong `--camera`; identifying it would predict stars for a field it
+    /// never saw.
+    pub fn check_detector(&self, path: &Path, detector: &Detector) -> Result<(), FileError> {
+        let ([s0, s1], [l0, l1]) = detector.extent();
+        let off = |v: f64, lo: f64, hi: f64| !(v >= lo && v <= hi);
+        for (d, &line) in self.detections.iter().zip(&self.lines) {
+            let bad = if off(d.s, s0, s1) {
+                Some(("s", d.s))
+            } else if off(d.l, l0, l1) {
+                Some(("l", d.l))
+            } else {
+                None
+            };
+            if let Some((col, v)) = bad {
+                return Err(FileError::new(
+                    path,
+                    FileErrorKind::Invalid(format!(
+                        "{col} = {v} is off the camera's {}: a stars file of another camera, or the wrong --camera",
+                        extent_text(detector)
+                    )),
+                )
+                .at_line(line));
+            }
+        }
+        Ok(())
+    }
+}
+
 pub fn read_stars(path: impl AsRef<Path>) -> Result<StarsFile, FileError> {
     let mut out = StarsFile::default();
     let mut seen = HashSet::new();

@@ -213,7 +213,8 @@ impl CompareConfig {
             path: origin.into(),
             message,
         };
-        let cfg: CompareConfig = toml::from_str(text).map_err(|e| err(e.to_string()))?;
+        let cfg: CompareConfig =
+            toml::from_str(text).map_err(|e| err(navcal_io::toml_error::one_line(&e, text)))?;
         cfg.scenario.validate().map_err(|e| err(e.to_string()))?;
         if cfg.runs == 0 {
             return Err(err("`runs` must be >= 1".into()));

@@ -100,7 +100,8 @@ impl ThermalConfig {
             path: origin.into(),
             message,
         };
-        let cfg: Self = toml::from_str(text).map_err(|e| bad(e.to_string()))?;
+        let cfg: Self =
+            toml::from_str(text).map_err(|e| bad(navcal_io::toml_error::one_line(&e, text)))?;
         if cfg.scenario.drift.is_none() {
             return Err(bad(
                 "the scenario has no [scenario.drift]: nothing drifts".into()

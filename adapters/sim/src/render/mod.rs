@@ -455,7 +455,9 @@ fn fits_cards(
         HeaderCard::new("IMAGE", HeaderValue::Int(k as i64), "image index"),
         HeaderCard::new("EXPTIME", f(r.exposure_s), "exposure time, s"),
         HeaderCard::new("OBSTIME", f(t), "mid-exposure time, s from image 0"),
-        HeaderCard::new("GAIN", f(r.gain_adu_per_e), "ADU per electron"),
+        // FITS and SExtractor/SEP convention: GAIN is electrons per ADU (the inverse of the
+        // render config's `gain_adu_per_e`), so other tools read the header right.
+        HeaderCard::new("GAIN", f(1.0 / r.gain_adu_per_e), "electrons per ADU"),
         HeaderCard::new("BIASADU", f(r.bias_adu), "bias level, ADU"),
     ];
     for (i, qi) in q.iter().enumerate() {
