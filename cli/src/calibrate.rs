@@ -679,6 +679,20 @@ pub fn convert(a: ConvertArgs) -> Result<()> {
         .output
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    let named = match extension.as_deref() {
+        Some("parquet") => Some("parquet"),
+        Some("arrow" | "feather" | "ipc") => Some("arrow"),
+        _ => None,
+    };
+    if let (Some(to), Some(by_name)) = (a.to.as_deref(), named) {
+        if to != by_name {
+            bail!(
+                "{}: --to {to} would write {} under a name that says {by_name}: name the file for the format, or drop --to",
+                a.output.display(),
+                if to == "parquet" { "Parquet" } else { "Arrow IPC" }
+            );
+        }
+    }
     let parquet = match (a.to.as_deref(), extension.as_deref()) {
         (Some(to), _) => to == "parquet",
         (None, Some("parquet")) => true,

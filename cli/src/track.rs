@@ -79,6 +79,18 @@ pub fn track_cmd(a: TrackArgs) -> Result<()> {
     let (mounting0, internal0) = match &a.start {
         Some(p) => {
             let c = Calibration::read(p)?;
+            // As `calibrate --from`: a start of another camera tracks garbage.
+            if c.internal.detector() != &camera.detector {
+                anyhow::bail!(
+                    "--start {}: its detector ({}) differs from the camera file's ({})",
+                    p.display(),
+                    c.internal.detector(),
+                    camera.detector
+                );
+            }
+            if let Some(w) = navcal_pipeline::determination::from_warning(&camera, p, &c) {
+                eprintln!("navcal: warning: {w}");
+            }
             (c.mounting(), c.internal.clone())
         }
         None => (camera.mounting, camera.internal.clone()),

@@ -204,7 +204,7 @@ fn contradictory_and_negative_flag_values_are_errors_about_the_value() {
     );
     fails_with(
         &with(&["--robust", "huber", "--robust-k", "-1"]),
-        &["--robust-k -1: must be a positive"],
+        &["--robust-k -1: must be from 0.5 to 50"],
     );
     assert!(!out.exists());
     ok(&with(&[

@@ -503,3 +503,119 @@ fn convert_says_what_it_reads_and_los_names_what_is_missing() {
     ]);
     assert_eq!(String::from_utf8_lossy(&o.stdout).lines().count(), 2);
 }
+
+/// The third trial (session 11): a tracker started from another camera, an unbounded
+/// tolerance and round count, a --to that contradicts the file name, σ's far too large.
+#[test]
+fn third_trial_findings() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sim = simulate(tmp.path());
+    let (camera, obs) = (sim.join("camera.toml"), sim.join("obs.csv"));
+    // A start calibration of another detector.
+    let other = tmp.path().join("other.toml");
+    let text = std::fs::read_to_string(&camera).unwrap();
+    std::fs::write(&other, text.replace("width = 512", "width = 1024")).unwrap();
+    let other_obs = tmp.path().join("other.json");
+    ok(&[
+        "calibrate",
+        "--camera",
+        s(&camera),
+        "--obs",
+        s(&obs),
+        "--out",
+        s(&other_obs),
+    ]);
+    fails_with(
+        &[
+            "track",
+            "--camera",
+            s(&other),
+            "--obs",
+            s(&obs),
+            "--start",
+            s(&other_obs),
+            "--out",
+            s(&tmp.path().join("t.csv")),
+        ],
+        &[
+            "--start",
+            "its detector (512 x 512",
+            "differs from the camera file's (1024 x 512",
+        ],
+    );
+    fails_with(
+        &[
+            "identify",
+            "--camera",
+            "c.toml",
+            "--stars",
+            "s.csv",
+            "--attitude",
+            "a.csv",
+            "--catalog",
+            "synthetic",
+            "--out",
+            "o.csv",
+            "--tolerance-px",
+            "1e9",
+        ],
+        &["from 0 to 100 pixels"],
+    );
+    fails_with(
+        &[
+            "calibrate",
+            "--camera",
+            s(&camera),
+            "--obs",
+            s(&obs),
+            "--out",
+            s(&tmp.path().join("x.json")),
+            "--scheme",
+            "stepwise-x1000",
+        ],
+        &["stepwise-xN (N from 1 to 100)"],
+    );
+    let err = fails_with(
+        &[
+            "convert",
+            s(&obs),
+            s(&tmp.path().join("x.parquet")),
+            "--to",
+            "arrow",
+        ],
+        &["--to arrow would write Arrow IPC under a name that says parquet"],
+    );
+    assert!(!tmp.path().join("x.parquet").exists(), "{err}");
+    let o = exits_with(
+        &[
+            "calibrate",
+            "--camera",
+            s(&camera),
+            "--obs",
+            s(&obs),
+            "--out",
+            s(&tmp.path().join("big.json")),
+            "--centroid-sigma-px",
+            "300",
+        ],
+        0,
+        &["the σ's are too large"],
+    );
+    drop(o);
+    fails_with(
+        &[
+            "calibrate",
+            "--camera",
+            s(&camera),
+            "--obs",
+            s(&obs),
+            "--out",
+            s(&tmp.path().join("k.json")),
+            "--robust",
+            "cauchy",
+            "--robust-k",
+            "0",
+        ],
+        &["--robust-k 0: must be from 0.5 to 50"],
+    );
+}

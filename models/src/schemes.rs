@@ -77,18 +77,23 @@ pub static SCHEMES: Registry<MakeScheme> = Registry::new(
     ],
 );
 
+/// The most alternations `stepwise-xN` takes.
+pub const MAX_ROUNDS: usize = 100;
+
 /// The scheme named `name` in [`SCHEMES`], or `stepwise-xN`: the stepwise stages
-/// alternated N ≥ 1 times ([`stepwise`]).
+/// alternated 1 ≤ N ≤ [`MAX_ROUNDS`] times ([`stepwise`]).
 pub fn by_name(name: &str) -> Result<Scheme, UnknownName> {
     let rounds = name
         .strip_prefix("stepwise-x")
         .and_then(|n| n.parse::<usize>().ok())
-        .filter(|&r| r >= 1);
+        // At most 100 alternations: each is two solves over the data, and the alternation
+        // converges in a few (a typo of 10¹² rounds ran silently).
+        .filter(|&r| (1..=MAX_ROUNDS).contains(&r));
     if let Some(r) = rounds {
         return Ok(stepwise(r));
     }
     SCHEMES.parse(name).map(|make| make()).map_err(|mut e| {
-        e.valid.push("stepwise-xN");
+        e.valid.push("stepwise-xN (N from 1 to 100)");
         e
     })
 }

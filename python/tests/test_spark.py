@@ -90,8 +90,12 @@ def assert_close(a, b, path="", skip=("obs_file",), step_abs=STEP_ABS):
             tol = CORR_ABS
         assert math.isclose(a, b, rel_tol=rel, abs_tol=tol), f"{path}: {a!r} != {b!r}"
     elif isinstance(a, str) and ".termination" in path:
-        # The termination's text quotes the last scaled step (noise, as in `history`).
-        mask = lambda t: re.sub(r"scaled step [0-9.e+-]+", "scaled step _", t)
+        # The termination's text quotes the last scaled step and the predicted decrease
+        # (noise, as in `history`).
+        mask = lambda t: re.sub(
+            r"decrease of [0-9.e+-]+", "decrease of _",
+            re.sub(r"scaled step [0-9.e+-]+", "scaled step _", t),
+        )
         assert mask(a) == mask(b), f"{path}: {a!r} != {b!r}"
     else:
         assert a == b, f"{path}: {a!r} != {b!r}"

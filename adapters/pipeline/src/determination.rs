@@ -87,7 +87,15 @@ pub fn whitened_warning(
 ) -> Option<String> {
     let (_, last) = run.summary.stages.last()?;
     let w = ResidualRms::of(last, cfg, focal_px).whitened?;
-    if w.is_nan() || w <= WHITENED_WARN {
+    if w.is_nan() {
+        return None;
+    }
+    if w < 1.0 / WHITENED_WARN {
+        return Some(format!(
+            "the residuals are only {w:.3}× the σ's they were weighted by (whitened RMS {w:.4}, 1 when the σ's are right): the σ's are too large (a centroid σ in the wrong unit?), so the formal σ's are scaled down by it and an attitude prior weighs too little against the stars"
+        ));
+    }
+    if w <= WHITENED_WARN {
         return None;
     }
     let sigmas = if cfg.centroid_sigma_from_file {
@@ -98,7 +106,7 @@ pub fn whitened_warning(
     let cause = if cfg.attitude_sigma_arcsec.is_none() {
         "without --attitude-sigma-arcsec each image's attitude error stays in the residuals: give the ADCS's attitude σ per axis, or the σ's are too small"
     } else {
-        "the σ's are too small, or the model misses something (a higher --degree, a dependence, outliers: see the screening)"
+        "the σ's are too small (the centroid σ, or an --attitude-sigma-arcsec below the ADCS's real error), or the model misses something (a higher --degree, a dependence, outliers: see the screening in the calibration file)"
     };
     Some(format!(
         "the residuals are {w:.1}× {sigmas} (whitened RMS {w:.2}, 1 when the σ's are right), so the formal σ's are scaled up by it: {cause}"

@@ -507,8 +507,9 @@ pub fn verdict(run: &CalibrationRun, robust: RobustLoss) -> Verdict {
         };
     };
     let mut message = format!(
-        "the {stage} solve stopped at its iteration cap ({} iterations) without meeting its stopping rule: the result is not a solution",
-        s.iterations
+        "the {stage} solve stopped at its iteration cap ({} iteration{}) without meeting its stopping rule: the result is not a solution",
+        s.iterations,
+        if s.iterations == 1 { "" } else { "s" }
     );
     if let Some(sc) = run.screening.as_ref().filter(|sc| sc.beyond > 0) {
         message.push_str(&format!(

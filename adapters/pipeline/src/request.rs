@@ -192,7 +192,6 @@ impl CalibrationRequest {
             self.attitude_sigma_arcsec,
             "arcseconds",
         )?;
-        positive("--robust-k", self.robust_k, "robust standard deviations")?;
         // A cut far below the robust scale down-weights almost every row (the solve then
         // sees no data and would blame the parameters), far above it is no robust loss.
         if let Some(k) = self

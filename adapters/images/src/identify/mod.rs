@@ -729,9 +729,11 @@ fn check_magnitudes(
 
 pub(crate) fn check_options(o: &IdentifyOptions) -> Result<(), IdentifyError> {
     let bad = |m: String| Err(IdentifyError::Option(m));
-    if !(o.tolerance_px.is_finite() && o.tolerance_px > 0.0) {
+    // A match farther than 100 px is no match, and the candidate pairs grow with its
+    // square (a tolerance of 1e9 px filled the memory).
+    if !(o.tolerance_px.is_finite() && o.tolerance_px > 0.0 && o.tolerance_px <= 100.0) {
         return bad(format!(
-            "the tolerance must be a positive number of pixels, got {}",
+            "the tolerance must be from 0 to 100 pixels (above 0), got {}",
             o.tolerance_px
         ));
     }

@@ -27,7 +27,7 @@ pub struct IdentifyRequest {
     /// Largest prior error searched, degrees.
     #[arg(long, default_value_t = 0.6, allow_negative_numbers = true)]
     pub max_prior_error_deg: f64,
-    /// Match tolerance, px.
+    /// Match tolerance, px (above 0, at most 100).
     #[arg(long, default_value_t = 3.0, allow_negative_numbers = true)]
     pub tolerance_px: f64,
     /// Matched stars an image needs to be identified on its own (3 or more).
