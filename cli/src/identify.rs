@@ -61,17 +61,18 @@ pub struct IdentifyArgs {
     pub lost_in_space: bool,
     /// Lost-in-space pattern database (`navcal lis-db build`); without it one is built in
     /// memory from --catalog for --fov-deg and --lis-mag-limit.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "attitude")]
     pub lis_db: Option<PathBuf>,
     /// Lost in space: range of the horizontal field of view, degrees, `MIN..MAX` (or one
     /// value); default the database's range.
-    #[arg(long, value_parser = crate::lis_db::parse_fov_range)]
+    #[arg(long, value_parser = crate::lis_db::parse_fov_range, conflicts_with = "attitude")]
     pub fov_deg: Option<(f64, f64)>,
-    /// Lost in space: faintest magnitude of the database built in memory.
-    #[arg(long, default_value_t = 7.0, allow_negative_numbers = true)]
+    /// Lost in space: faintest magnitude of the database built in memory (not with
+    /// --lis-db, whose magnitude limit is its own).
+    #[arg(long, default_value_t = 7.0, allow_negative_numbers = true, conflicts_with_all = ["attitude", "lis_db"])]
     pub lis_mag_limit: f64,
     /// Lost in space: largest probability that an accepted solution is a chance match.
-    #[arg(long, default_value_t = 1e-9)]
+    #[arg(long, default_value_t = 1e-9, conflicts_with = "attitude")]
     pub false_match_threshold: f64,
     /// `synthetic[:SEED[:COUNT[:MAG_LIMIT]]]` (the simulation's catalog; `synthetic` is the
     /// scenario default) or a catalog file: Tycho-2 `tyc2.dat`, Hipparcos `hip2.dat`, Gaia

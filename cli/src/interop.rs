@@ -79,7 +79,7 @@ pub fn export_cmd(a: ExportArgs) -> Result<()> {
         },
     };
     let report = export::export(&req)?;
-    eprintln!("{}", export::summary(&report));
+    eprintln!("navcal: {}", export::summary(&report));
     println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(())
 }
@@ -258,7 +258,7 @@ pub fn import_cmd(a: ImportArgs) -> Result<()> {
     for n in &report.notes {
         eprintln!("navcal: note: {n}");
     }
-    eprintln!("{}", import::summary(&report));
+    eprintln!("navcal: {}", import::summary(&report));
     println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(())
 }

@@ -59,6 +59,14 @@ pub struct TrackArgs {
 }
 
 pub fn track_cmd(a: TrackArgs) -> Result<()> {
+    // Named as the flag, before any file is read (the tracker's own check blamed the
+    // observation file).
+    if !(a.lambda > 0.0 && a.lambda <= 1.0) {
+        anyhow::bail!(
+            "--lambda {}: must be in (0, 1] (the forgetting factor per batch)",
+            a.lambda
+        );
+    }
     // As calibrate's σ flags (docs/spec.md §9): a σ out of range is refused, not read as
     // "none".
     if !(a.centroid_sigma_px.is_finite() && a.centroid_sigma_px > 0.0) {

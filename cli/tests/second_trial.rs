@@ -619,3 +619,160 @@ fn third_trial_findings() {
         &["--robust-k 0: must be from 0.5 to 50"],
     );
 }
+
+#[test]
+fn nothing_identified_still_writes_the_report_that_says_why() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (camera, attitude, stars) = rendered(tmp.path());
+    let out = tmp.path().join("i.csv");
+    let report = tmp.path().join("i.identify.csv");
+    // Another catalog (seed 7) than the one rendered: no image matches.
+    let err = fails_with(
+        &[
+            "identify",
+            "--camera",
+            s(&camera),
+            "--stars",
+            s(&stars),
+            "--attitude",
+            s(&attitude),
+            "--catalog",
+            "synthetic:7",
+            "--out",
+            s(&out),
+        ],
+        &[
+            "no star was identified in the 4 images",
+            "each image's reason is in",
+        ],
+    );
+    assert!(err.contains(&report.display().to_string()), "{err}");
+    assert_eq!(std::fs::read_to_string(&report).unwrap().lines().count(), 5);
+    assert!(!out.exists());
+}
+
+#[test]
+fn lost_in_space_flags_with_attitudes_and_directories_as_files_are_said_plainly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (camera, attitude, stars) = rendered(tmp.path());
+    for flag in [
+        ["--fov-deg", "8..16"],
+        ["--lis-mag-limit", "9"],
+        ["--false-match-threshold", "1e-6"],
+    ] {
+        let o = exits_with(
+            &[
+                "identify",
+                "--camera",
+                s(&camera),
+                "--stars",
+                s(&stars),
+                "--attitude",
+                s(&attitude),
+                "--catalog",
+                "synthetic",
+                "--out",
+                s(&tmp.path().join("o.csv")),
+                flag[0],
+                flag[1],
+            ],
+            2,
+            &["cannot be used with", "--attitude"],
+        );
+        drop(o);
+    }
+    // A directory as the camera file.
+    let err = fails_with(
+        &[
+            "calibrate",
+            "--camera",
+            s(tmp.path()),
+            "--obs",
+            s(&stars),
+            "--out",
+            s(&tmp.path().join("c.json")),
+        ],
+        &["it is a directory, not a file"],
+    );
+    assert!(!err.contains("os error 21"), "{err}");
+    // A directory as the output: the reason once.
+    let err = fails_with(
+        &[
+            "extract",
+            "--camera",
+            s(&camera),
+            "--out",
+            s(tmp.path()),
+            s(&tmp.path().join("render")),
+        ],
+        &["it is a directory, not a file"],
+    );
+    assert_eq!(err.matches("directory").count(), 1, "{err}");
+    fails_with(
+        &[
+            "track",
+            "--camera",
+            s(&camera),
+            "--obs",
+            s(&stars),
+            "--out",
+            s(&tmp.path().join("t.csv")),
+            "--lambda",
+            "0",
+        ],
+        &["--lambda 0: must be in (0, 1]"],
+    );
+}
+
+#[test]
+fn import_wcs_holds_the_solution_to_its_own_image_size_and_pitch_units() {
+    let tmp = tempfile::tempdir().unwrap();
+    let wcs = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../adapters/interop/tests/data/astrometry_net/test01.wcs"
+    );
+    let out = tmp.path().join("w.json");
+    fails_with(
+        &[
+            "import",
+            "wcs",
+            wcs,
+            "--pixel-pitch-mm",
+            "0.00465",
+            "--width",
+            "640",
+            "--height",
+            "480",
+            "--out",
+            s(&out),
+        ],
+        &["a 1280 x 960 px image (IMAGEW, IMAGEH), the detector given is 640 x 480 px"],
+    );
+    fails_with(
+        &[
+            "import",
+            "wcs",
+            wcs,
+            "--pixel-pitch-mm",
+            "4.65",
+            "--out",
+            s(&out),
+        ],
+        &[
+            "--pixel-pitch-mm 4.65 is 4650 µm",
+            "0.00465 for 4.65 µm pixels",
+        ],
+    );
+    assert!(!out.exists());
+    ok(&[
+        "import",
+        "wcs",
+        wcs,
+        "--pixel-pitch-mm",
+        "0.00465",
+        "--max-error-px",
+        "0.05",
+        "--out",
+        s(&out),
+    ]);
+}

@@ -14,7 +14,7 @@ use navcal_io::FileError;
 use crate::extract::{extract, ExtractError, ExtractOptions, StarRow, StarsWriter};
 use crate::formats::read_image_for;
 use crate::identify::attitude_input::read_attitudes;
-use crate::identify::output::{write_observation_file, write_report};
+use crate::identify::output::{observation_rows, write_observation_file, write_report};
 use crate::identify::stars_input::read_stars;
 use crate::identify::{
     identify_with_progress, join_inputs_named, Identification, IdentifyError, IdentifyOptions,
@@ -43,6 +43,12 @@ pub enum BatchError {
     NoImage { given: usize, out: PathBuf },
     #[error(transparent)]
     Identify(#[from] IdentifyError),
+    #[error("no star was identified in the {images} images, so {} is not written; each image's reason is in {}", out.display(), report.display())]
+    NoStar {
+        images: usize,
+        out: PathBuf,
+        report: PathBuf,
+    },
 }
 
 /// The image files of `inputs`: a file is taken as given, a directory gives its image files
@@ -201,8 +207,16 @@ pub fn identify_files(
     let attitudes = read_attitudes(attitude)?;
     let images = join_inputs_named(&file, stars, &attitudes, attitude)?;
     let id = identify_with_progress(camera, catalog, &images, opts, progress)?;
-    let rows = write_observation_file(out, &images, &id)?;
+    // The report first: when nothing is identified it is what says why, image by image.
     write_report(report, &id)?;
+    if observation_rows(&images, &id).is_empty() {
+        return Err(BatchError::NoStar {
+            images: images.len(),
+            out: out.to_path_buf(),
+            report: report.to_path_buf(),
+        });
+    }
+    let rows = write_observation_file(out, &images, &id)?;
     Ok(IdentifySummary {
         identification: id,
         rows,

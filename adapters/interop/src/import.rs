@@ -91,7 +91,30 @@ fn camera(
     req: &ImportRequest,
     size_from_file: Option<(u32, u32)>,
 ) -> Result<Option<(Detector, Mounting)>, InteropError> {
+    let found = camera_given(req, size_from_file)?;
+    // The file's own image size (IMAGEW, IMAGEH) is the detector's: a camera or flags of
+    // another size would fit the solution to pixels it never had.
+    if let (Some((d, _)), Some((w, h))) = (&found, size_from_file) {
+        if (d.width, d.height) != (w, h) {
+            return Err(InteropError::Usage(format!(
+                "the solution is of a {w} x {h} px image (IMAGEW, IMAGEH), the detector given is {} x {} px: give the camera of that image",
+                d.width, d.height
+            )));
+        }
+    }
+    Ok(found)
+}
+
+fn camera_given(
+    req: &ImportRequest,
+    size_from_file: Option<(u32, u32)>,
+) -> Result<Option<(Detector, Mounting)>, InteropError> {
     if let Some(p) = &req.camera {
+        if req.width.is_some() || req.height.is_some() || req.pixel_pitch_mm.is_some() {
+            return Err(InteropError::Usage(
+                "--width, --height and --pixel-pitch-mm go without --camera (the camera file gives the detector)".into(),
+            ));
+        }
         let c = CameraFile::read(p)?;
         return Ok(Some((c.detector, c.mounting)));
     }
@@ -101,6 +124,12 @@ fn camera(
         _ => return Err(InteropError::Usage("give both --width and --height".into())),
     };
     match (size, req.pixel_pitch_mm) {
+        // Real sensors' pixels are 0.5–100 µm: a value above 0.1 mm is µm typed as mm.
+        (Some(_), Some(p)) if p > 0.1 && p.is_finite() => Err(InteropError::Usage(format!(
+            "--pixel-pitch-mm {p} is {:.0} µm, outside the 0.5–100 µm of real sensors: the value is in millimetres ({:.5} for {p} µm pixels)",
+            p * 1000.0,
+            p / 1000.0
+        ))),
         (Some((w, h)), Some(p)) if w > 0 && h > 0 && p.is_finite() && p > 0.0 => Ok(Some((
             Detector {
                 width: w,

@@ -80,7 +80,8 @@ fn output_dir(path: &Path) -> io::Result<PathBuf> {
     if std::fs::metadata(path).is_ok_and(|m| m.is_dir()) {
         return Err(io::Error::new(
             io::ErrorKind::IsADirectory,
-            format!("cannot write {}: it is a directory", path.display()),
+            // The caller names the path; the reason is the directory.
+            "it is a directory, not a file".to_string(),
         ));
     }
     Ok(dir)

@@ -126,8 +126,14 @@ impl FileError {
         self
     }
 
-    /// A read failure of `path`.
+    /// A read failure of `path`. A directory where a file was expected is said in words
+    /// (the OS's "Is a directory (os error 21)" names no fix).
     pub fn io(path: &Path, e: io::Error) -> Self {
+        let e = if e.kind() == io::ErrorKind::IsADirectory {
+            io::Error::new(e.kind(), "it is a directory, not a file")
+        } else {
+            e
+        };
         Self::new(path, FileErrorKind::Io(e))
     }
 }
