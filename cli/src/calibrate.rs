@@ -392,8 +392,9 @@ fn implausible_camera(
 ) -> anyhow::Error {
     let warnings = camera.plausibility();
     match (&e, warnings.first()) {
-        (pipeline::PipelineError::Unevaluable { line, reason }, Some(w)) => anyhow::anyhow!(
-            "line {line}: {reason}: the row cannot be evaluated, and {} looks wrong ({w}): fix the camera file first (a robust loss would only hide the rows it cannot fit)",
+        // The warning itself was printed when the camera file was read: named, not repeated.
+        (pipeline::PipelineError::Unevaluable { line, reason }, Some(_)) => anyhow::anyhow!(
+            "line {line}: {reason}: the row cannot be evaluated, and {} looks wrong (the warning above): fix the camera file first (a robust loss would only hide the rows it cannot fit)",
             path.display()
         ),
         _ => e.into(),

@@ -265,7 +265,11 @@ fn lost_in_space(
             images.len(),
             a.out.display(),
             report.display(),
-            field.map_or(String::new(), |w| format!("; {w}"))
+            if field.is_some() {
+                "; the camera's field is outside the database's (the warning above)"
+            } else {
+                ""
+            }
         );
     }
     let rows = write_observation_file(&a.out, &found.images, id)?;

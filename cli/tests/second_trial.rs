@@ -202,6 +202,7 @@ fn advice_points_at_the_likely_cause() {
     );
     let last = err.lines().last().unwrap();
     assert!(!last.contains("rerun with `--robust cauchy`"), "{last}");
+    assert_eq!(err.matches("21000.0000 µm").count(), 1, "said once: {err}");
     // Rows' own σ's without the attitude term: the residuals are ~5x them, and the warning
     // names the unmodelled attitude error, not outliers.
     let text = std::fs::read_to_string(&obs).unwrap();
@@ -307,6 +308,8 @@ fn lost_in_space_against_a_database_of_another_field_says_so_and_writes_its_repo
             "solved none of the 4 images",
         ],
     );
+    // Said once: the warning, then an error that points at it.
+    assert_eq!(err.matches("horizontal field is").count(), 1, "{err}");
     assert!(err.contains(&report.display().to_string()), "{err}");
     // The report is written (it says why, image by image); the observations are not.
     let text = std::fs::read_to_string(&report).unwrap();
