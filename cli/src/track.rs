@@ -59,50 +59,10 @@ pub struct TrackArgs {
 }
 
 pub fn track_cmd(a: TrackArgs) -> Result<()> {
-    // Named as the flag, before any file is read (the tracker's own check blamed the
-    // observation file).
-    if !(a.lambda > 0.0 && a.lambda <= 1.0) {
-        anyhow::bail!(
-            "--lambda {}: must be in (0, 1] (the forgetting factor per batch)",
-            a.lambda
-        );
-    }
-    // As calibrate's σ flags (docs/spec.md §9): a σ out of range is refused, not read as
-    // "none".
-    if !(a.centroid_sigma_px.is_finite() && a.centroid_sigma_px > 0.0) {
-        anyhow::bail!(
-            "--centroid-sigma-px {}: must be a positive number of pixels",
-            a.centroid_sigma_px
-        );
-    }
-    if !(a.attitude_sigma_arcsec.is_finite() && a.attitude_sigma_arcsec >= 0.0) {
-        anyhow::bail!(
-            "--attitude-sigma-arcsec {}: must be a positive number of arcseconds, or 0 for no \
-             attitude term",
-            a.attitude_sigma_arcsec
-        );
-    }
+    check_flags(&a)?;
     run_files(&a)?;
     let camera = crate::camera::read_camera(&a.camera)?;
-    let (mounting0, internal0) = match &a.start {
-        Some(p) => {
-            let c = Calibration::read(p)?;
-            // As `calibrate --from`: a start of another camera tracks garbage.
-            if c.internal.detector() != &camera.detector {
-                anyhow::bail!(
-                    "--start {}: its detector ({}) differs from the camera file's ({})",
-                    p.display(),
-                    c.internal.detector(),
-                    camera.detector
-                );
-            }
-            if let Some(w) = navcal_pipeline::determination::from_warning(&camera, p, &c) {
-                eprintln!("navcal: warning: {w}");
-            }
-            (c.mounting(), c.internal.clone())
-        }
-        None => (camera.mounting, camera.internal.clone()),
-    };
+    let (mounting0, internal0) = start_of(&a, &camera)?;
     let mut obs = ObservationInput::open(&a.obs, camera.detector)?;
     let truth = a.truth.as_ref().map(|p| Truth::read(p)).transpose()?;
     let cfg = TrackConfig {
@@ -256,4 +216,62 @@ fn run_files(a: &TrackArgs) -> Result<()> {
         .output_opt("--plot", a.plot.as_ref())
         .check()?;
     Ok(())
+}
+
+/// The flags checked before any file is read.
+fn check_flags(a: &TrackArgs) -> Result<()> {
+    // Named as the flag, before any file is read (the tracker's own check blamed the
+    // observation file).
+    if !(a.lambda > 0.0 && a.lambda <= 1.0) {
+        anyhow::bail!(
+            "--lambda {}: must be in (0, 1] (the forgetting factor per batch)",
+            a.lambda
+        );
+    }
+    // As calibrate's σ flags (docs/spec.md §9): a σ out of range is refused, not read as
+    // "none".
+    if !(a.centroid_sigma_px.is_finite() && a.centroid_sigma_px > 0.0) {
+        anyhow::bail!(
+            "--centroid-sigma-px {}: must be a positive number of pixels",
+            a.centroid_sigma_px
+        );
+    }
+    if !(a.attitude_sigma_arcsec.is_finite() && a.attitude_sigma_arcsec >= 0.0) {
+        anyhow::bail!(
+            "--attitude-sigma-arcsec {}: must be a positive number of arcseconds, or 0 for no \
+             attitude term",
+            a.attitude_sigma_arcsec
+        );
+    }
+    Ok(())
+}
+
+/// The starting mounting and internal model: `--start`'s calibration (of this camera's
+/// detector) or the camera file's.
+fn start_of(
+    a: &TrackArgs,
+    camera: &navcal_io::camera_file::CameraFile,
+) -> Result<(
+    navcal_models::frames::Mounting,
+    Box<dyn navcal_models::CameraModel>,
+)> {
+    Ok(match &a.start {
+        Some(p) => {
+            let c = Calibration::read(p)?;
+            // As `calibrate --from`: a start of another camera tracks garbage.
+            if c.internal.detector() != &camera.detector {
+                anyhow::bail!(
+                    "--start {}: its detector ({}) differs from the camera file's ({})",
+                    p.display(),
+                    c.internal.detector(),
+                    camera.detector
+                );
+            }
+            if let Some(w) = navcal_pipeline::determination::from_warning(&camera, p, &c) {
+                eprintln!("navcal: warning: {w}");
+            }
+            (c.mounting(), c.internal.clone())
+        }
+        None => (camera.mounting, camera.internal.clone()),
+    })
 }
