@@ -267,7 +267,7 @@ fn start_of(
                     camera.detector
                 );
             }
-            if let Some(w) = navcal_pipeline::determination::from_warning(&camera, p, &c) {
+            if let Some(w) = navcal_pipeline::determination::from_warning(camera, p, &c) {
                 eprintln!("navcal: warning: {w}");
             }
             (c.mounting(), c.internal.clone())
