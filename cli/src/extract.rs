@@ -8,8 +8,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
-use navcal_images::batch::{extract_batch, list_images, ExtractSummary, Skipped};
-use navcal_images::extract::Centroider;
+use navcal_images::batch::{extract_batch, list_images, Skipped};
 
 use crate::progress::Progress;
 
@@ -66,38 +65,16 @@ pub fn extract_cmd(a: ExtractArgs) -> Result<()> {
         },
         a.out.display()
     );
-    if let Some(note) = gain_note(&a, &summary) {
-        eprintln!("navcal: note: {note}");
+    if a.flags.gain.is_none() && summary.stars > 0 {
+        // Without the gain the pixels' σ is the noise map's (sky and read noise): the star's
+        // own photon noise, which dominates its core pixels, is missing, and the PSF fit's σ
+        // is low by a factor that grows with the SNR (`reported_sigma_without_a_gain_against_
+        // the_scatter` in adapters/images/tests/centroid_accuracy.rs measures it).
+        eprintln!(
+            "navcal: note: no --gain: sigma_s, sigma_l exclude the stars' photon noise and are low for bright stars (0.86x the actual scatter at SNR 20, 0.59x at SNR 100, 0.50x at SNR 300); give --gain (e-/ADU) for σ that match the scatter"
+        );
     }
     Ok(())
-}
-
-/// Without --gain: the gain the fits' residuals implied (whose photon noise is in the σ's),
-/// or, on images where too few stars showed it, that their σ's leave the photon noise out
-/// (`reported_sigma_without_a_gain_against_the_scatter` in
-/// adapters/images/tests/centroid_accuracy.rs measures both).
-fn gain_note(a: &ExtractArgs, summary: &ExtractSummary) -> Option<String> {
-    if a.flags.gain.is_some() || summary.stars == 0 || a.flags.centroider != Centroider::Psf {
-        return None;
-    }
-    let mut g = summary.estimated_gains.clone();
-    g.sort_by(f64::total_cmp);
-    let missing = summary.extracted - g.len();
-    let estimated = g.get(g.len() / 2).map(|m| {
-        format!(
-            "no --gain: the photon noise in sigma_s, sigma_l is estimated from the PSF fits' residuals (gain ≈ {m:.3} e-/ADU, median of {} image(s)); give --gain if it is known",
-            g.len()
-        )
-    });
-    let short = (missing > 0).then(|| {
-        format!(
-            "{missing} image(s) had too few isolated stars to estimate it: their sigma_s, sigma_l exclude the stars' photon noise and are low for bright stars (0.86x the scatter at SNR 20, 0.59x at SNR 100); give --gain (e-/ADU)"
-        )
-    });
-    match (estimated, short) {
-        (Some(e), Some(s)) => Some(format!("{e}; {s}")),
-        (e, s) => e.or(s),
-    }
 }
 
 /// The stderr line of a skipped image (docs/spec.md §14.3).

@@ -53,10 +53,9 @@ fn a_png_with_known_stars_gives_their_rows() {
         img.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    // No --gain: the photon noise in the σ columns is estimated from the fits, and the
-    // summary says so, with the gain it implies.
+    // No --gain: the σ columns lack the stars' photon noise, and the summary says so.
     assert!(
-        stderr(&o).contains("no --gain: the photon noise in sigma_s, sigma_l is estimated from the PSF fits' residuals (gain ≈ "),
+        stderr(&o).contains("no --gain: sigma_s, sigma_l exclude the stars' photon noise"),
         "{}",
         stderr(&o)
     );

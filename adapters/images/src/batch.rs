@@ -97,9 +97,6 @@ pub struct ExtractSummary {
     pub extracted: usize,
     pub skipped: Vec<Skipped>,
     pub stars: u64,
-    /// Without a gain: the gain (e⁻/ADU) each image's fits implied, for the images where
-    /// enough stars showed it (`Extraction::estimated_gain`).
-    pub estimated_gains: Vec<f64>,
 }
 
 /// Extracts every image of `images` (numbered from 0 in this order, skipped ones included)
@@ -119,7 +116,6 @@ pub fn extract_batch(
     let mut writer = StarsWriter::create(out)?;
     let mut skipped = Vec::new();
     let mut extracted = 0usize;
-    let mut estimated_gains = Vec::new();
     for (i, path) in images.iter().enumerate() {
         let result = read_image_for(path, camera.readout, d.width as usize, d.height as usize)
             .map_err(|e| e.to_string())
@@ -128,7 +124,6 @@ pub fn extract_batch(
             });
         match result {
             Ok(ex) => {
-                estimated_gains.extend(ex.estimated_gain);
                 for star in ex.stars {
                     writer.write(&StarRow {
                         image: i as u64,
@@ -163,7 +158,6 @@ pub fn extract_batch(
         extracted,
         skipped,
         stars,
-        estimated_gains,
     })
 }
 

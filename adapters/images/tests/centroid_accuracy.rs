@@ -116,14 +116,13 @@ fn weighted_centroid_pixel_phase_bias() {
     }
 }
 
-/// Without a gain the photon noise is estimated from the fits' residuals
-/// (`psf_fit::PhotonEvidence`) and added to each star's σ (its sandwich term): measured
-/// against the actual scatter on the same frames as with the gain (issue 27: without the
-/// estimate the σ's were 0.857 / 0.594 / 0.504 of the scatter at SNR 20 / 100 / 300; with
-/// it 0.968 / 0.905 / 0.888).
+/// Without a gain the PSF fit's σ has no photon noise of the star in it: measured against the
+/// actual scatter on the same frames as with the gain (issue 27; measured 1.001 / 0.857 at
+/// SNR 20, 1.009 / 0.594 at 100, 0.974 / 0.504 at 300, the figures `navcal extract`'s note
+/// quotes).
 #[test]
 fn reported_sigma_without_a_gain_against_the_scatter() {
-    for (snr, seed) in [(20.0, 11), (100.0, 12), (300.0, 13)] {
+    for (snr, seed, without) in [(20.0, 11, 0.857), (100.0, 12, 0.594), (300.0, 13, 0.504)] {
         let mut ratios = Vec::new();
         for gain in [Some(1.0), None] {
             let set = AccuracySettings {
@@ -138,8 +137,6 @@ fn reported_sigma_without_a_gain_against_the_scatter() {
             ratios[0], ratios[1]
         );
         assert!((ratios[0] - 1.0).abs() < 0.1, "SNR {snr}: {ratios:?}");
-        // Measured 0.968 / 0.905 / 0.888: within 15 % (the estimate's own noise and the
-        // unweighted fit's leverage leave bright stars' σ a little low).
-        assert!((ratios[1] - 1.0).abs() < 0.15, "SNR {snr}: {ratios:?}");
+        assert!((ratios[1] - without).abs() < 0.01, "SNR {snr}: {ratios:?}");
     }
 }

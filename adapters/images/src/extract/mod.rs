@@ -27,7 +27,7 @@ pub use stars_file::{read_stars, read_stars_with_lines, StarRow, StarsWriter, ST
 use crate::raster::Image;
 use centroid::{weighted_centroid, WindowPixel};
 use detect::{DetectSettings, DetectStats};
-use psf_fit::{fit_psf, with_photon_noise, PhotonEvidence, PsfFit, StampPixel};
+use psf_fit::{fit_psf, PsfFit, StampPixel};
 
 /// FWHM / σ of a Gaussian.
 const FWHM_PER_SIGMA: f64 = 2.354_820_045_030_949;
@@ -300,9 +300,6 @@ pub struct Extraction {
     pub stats: DetectStats,
     /// Median sky noise σ of the image, ADU.
     pub noise: f64,
-    /// Without a gain: the gain (e⁻/ADU) the fits' residuals imply, whose photon noise is in
-    /// the fitted stars' σ's (`None`: a gain was given, or too few stars to tell).
-    pub estimated_gain: Option<f64>,
 }
 
 /// Extract the stars of `image`.
@@ -349,7 +346,6 @@ pub fn extract_with_background(
         defects: &defects,
         opts,
         half: (3.0 * opts.psf_sigma_px).ceil().max(2.0) as i64,
-        photons: std::cell::Cell::new(PhotonEvidence::default()),
     };
     let mut fits: Vec<Option<PsfFit>> = vec![None; cands.len()];
     let mut stars: Vec<Option<Star>> = Vec::with_capacity(cands.len());
@@ -373,7 +369,6 @@ pub fn extract_with_background(
             }
         }
     }
-    let estimated_gain = photon_noise(&ctx, &mut stars, &fits);
     let mut stars: Vec<Star> = stars.into_iter().flatten().collect();
     stars.iter().try_for_each(check_finite_star)?;
     stars.sort_by(|a, b| b.flux.total_cmp(&a.flux));
@@ -381,33 +376,7 @@ pub fn extract_with_background(
         stars,
         stats,
         noise: bg.global_noise() as f64,
-        estimated_gain,
     })
-}
-
-/// Without a gain, the photon noise of the image's PSF fits estimated from their residuals
-/// ([`PhotonEvidence`]) and added to each fitted star's σ's; the gain it implies (e⁻/ADU),
-/// or `None` when a gain was given, the centroider is not the fit, or too few stars show it.
-fn photon_noise(
-    ctx: &Measure<'_>,
-    stars: &mut [Option<Star>],
-    fits: &[Option<PsfFit>],
-) -> Option<f64> {
-    if ctx.opts.gain.is_some() || ctx.opts.centroider != Centroider::Psf {
-        return None;
-    }
-    let inverse_gain = ctx.photons.get().inverse_gain()?;
-    for (star, fit) in stars.iter_mut().zip(fits) {
-        let Some((star, f)) = star.as_mut().zip(fit.as_ref()) else {
-            continue;
-        };
-        if let Some((ss, sl, sf)) = with_photon_noise(f, inverse_gain) {
-            star.sigma_s = ss;
-            star.sigma_l = sl;
-            star.snr = f.flux / sf;
-        }
-    }
-    Some(1.0 / inverse_gain)
 }
 
 /// What measuring one candidate needs: the image, its cleaned background-subtracted copy,
@@ -419,8 +388,6 @@ struct Measure<'a> {
     defects: &'a [bool],
     opts: &'a ExtractOptions,
     half: i64,
-    /// The photon-noise evidence of the isolated, unflagged fits so far (without a gain).
-    photons: std::cell::Cell<PhotonEvidence>,
 }
 
 impl Measure<'_> {
@@ -563,13 +530,7 @@ impl Measure<'_> {
             .filter(measured)
             .ok_or(())
         {
-            Ok(mut f) => {
-                if opts.gain.is_none() {
-                    let pool = c.neighbours.is_empty() && star.flags == Flags::NONE;
-                    let mut e = self.photons.get();
-                    f.photon = e.add_fit(stamp, &f, pool);
-                    self.photons.set(e);
-                }
+            Ok(f) => {
                 star.s = f.s;
                 star.l = f.l;
                 star.sigma_s = f.sigma_s;

@@ -167,19 +167,6 @@ pub struct PsfFit {
     /// χ² per degree of freedom at the solution.
     pub reduced_chi2: f64,
     pub iterations: usize,
-    /// Without a gain: the variances the fit would have for photon noise of 1/g = 1 ADU per
-    /// e⁻ ([`PhotonTerms`]), filled by [`PhotonEvidence::add_fit`].
-    pub photon: Option<PhotonTerms>,
-}
-
-/// One fit's σ's split by the noise they come from, for a fit whitened by the noise map
-/// alone: `sky` = diag((JᵀWJ)⁻¹) (s, l, flux), and `per_inverse_gain` = diag of the
-/// sandwich `(JᵀWJ)⁻¹ (Σ w² j jᵀ source) (JᵀWJ)⁻¹`, the variance photon noise of 1/g = 1 adds
-/// to a fit that did not weigh it (so `var = sky + per_inverse_gain / g`).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PhotonTerms {
-    pub sky: [f64; 3],
-    pub per_inverse_gain: [f64; 3],
 }
 
 /// Why a fit gave no answer (the star keeps its weighted centroid and is flagged).
@@ -228,7 +215,6 @@ fn solve_once(pixels: &[StampPixel], x0: &[f64; 5], noise: f64) -> Result<PsfFit
         sigma_flux: d.std_dev[2],
         reduced_chi2: summary.final_cost / dof,
         iterations: summary.iterations,
-        photon: None,
     })
 }
 
@@ -276,101 +262,6 @@ pub fn fit_psf(
         return Err(FitFailure::Unphysical);
     }
     Ok(fit)
-}
-
-/// The photon-noise evidence of an image's fits, pooled: each pixel's variance is
-/// `noise² + source / g` (source: the fitted model's light above the background, ADU; g the
-/// gain, e⁻/ADU), so over the stamps of well-measured stars the regression of the excess
-/// squared residual on the source estimates `1/g` without the gain being given (docs/spec.md
-/// §14.3). Each residual is divided by `1 − h` (h its leverage in the fit): the core pixels,
-/// where the source is, fix the position and flux and keep less of their noise, which would
-/// bias the slope low. The regression has an intercept, so a noise map a little off does not
-/// pass for photon noise. A PSF that the Gaussian misfits adds residual that grows with the
-/// source too, and is counted in (it belongs in a star's σ as well).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct PhotonEvidence {
-    /// Σx, Σy, Σx², Σxy and the pixel count of the regression `y = a + x/g`, with x the
-    /// source and y the leverage-corrected squared residual less the noise map's variance.
-    sums: [f64; 5],
-    /// Stars pooled.
-    pub stars: usize,
-}
-
-/// The fewest stars an image's photon estimate pools before it is used.
-pub const PHOTON_MIN_STARS: usize = 3;
-
-impl PhotonEvidence {
-    /// The photon terms of one converged fit over its stamp (whitened by the noise map),
-    /// and, when `pool` (an isolated, unflagged star), its evidence added to the pool.
-    pub fn add_fit(
-        &mut self,
-        pixels: &[StampPixel],
-        fit: &PsfFit,
-        pool: bool,
-    ) -> Option<PhotonTerms> {
-        let x = [fit.s, fit.l, fit.flux, fit.background, fit.width];
-        let mut at = PsfProblem::new(pixels, &x, 1.0).prepare(&x).ok()?;
-        let mut rows = Vec::with_capacity(pixels.len());
-        let mut n = nalgebra::Matrix5::<f64>::zeros();
-        for p in pixels {
-            let (mut r, mut j) = ([0.0], [0.0; 5]);
-            at.jacobian(p, &mut r, &mut j).ok()?;
-            let j = nalgebra::Vector5::from(j);
-            n += j * j.transpose();
-            rows.push((p, j));
-        }
-        let inv = n.try_inverse()?;
-        let mut middle = nalgebra::Matrix5::<f64>::zeros();
-        for (p, j) in &rows {
-            let source = (at.model(p) - fit.background).max(0.0);
-            middle += j * j.transpose() * (source / (p.sigma * p.sigma));
-        }
-        let sandwich = inv * middle * inv;
-        let terms = PhotonTerms {
-            sky: [inv[(0, 0)], inv[(1, 1)], inv[(2, 2)]],
-            per_inverse_gain: [sandwich[(0, 0)], sandwich[(1, 1)], sandwich[(2, 2)]],
-        };
-        if !pool {
-            return Some(terms);
-        }
-        for (p, j) in rows {
-            let h = (j.transpose() * inv * j)[0];
-            if h.is_nan() || h >= 0.95 {
-                continue;
-            }
-            let m = at.model(p);
-            let source = (m - fit.background).max(0.0);
-            let r = p.value - m;
-            let y = r * r / (1.0 - h) - p.noise * p.noise;
-            let s = &mut self.sums;
-            s[0] += source;
-            s[1] += y;
-            s[2] += source * source;
-            s[3] += source * y;
-            s[4] += 1.0;
-        }
-        self.stars += 1;
-        Some(terms)
-    }
-
-    /// `1/g` (ADU per e⁻), when enough stars show a positive photon term.
-    pub fn inverse_gain(&self) -> Option<f64> {
-        let [sx, sy, sxx, sxy, n] = self.sums;
-        let v = (n * sxy - sx * sy) / (n * sxx - sx * sx);
-        (self.stars >= PHOTON_MIN_STARS && v.is_finite() && v > 0.0).then_some(v)
-    }
-}
-
-/// The σ's (s, l, flux) of a fit made without the photon noise, with the photon noise of
-/// `inverse_gain` (ADU per e⁻) added by its sandwich term; `None` without [`PhotonTerms`].
-pub fn with_photon_noise(fit: &PsfFit, inverse_gain: f64) -> Option<(f64, f64, f64)> {
-    let t = fit.photon?;
-    let v = |k: usize| {
-        (t.sky[k] + inverse_gain * t.per_inverse_gain[k])
-            .max(0.0)
-            .sqrt()
-    };
-    Some((v(0), v(1), v(2)))
 }
 
 #[cfg(test)]
