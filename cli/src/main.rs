@@ -7,6 +7,7 @@ mod bench;
 mod calibrate;
 mod camera;
 mod compare;
+mod convert;
 mod extract;
 mod identify;
 mod interop;
@@ -71,7 +72,7 @@ enum Command {
     Render(render::RenderArgs),
     /// Convert an observation CSV to Arrow IPC or Parquet, the binary formats `calibrate` also
     /// reads.
-    Convert(calibrate::ConvertArgs),
+    Convert(convert::ConvertArgs),
     /// Identify detected stars against a catalog from a prior attitude and mounting (docs/spec.md §14.4).
     Identify(identify::IdentifyArgs),
     /// Lost-in-space pattern databases: `build` from a catalog, `info` (docs/spec.md §14.5).
@@ -119,7 +120,7 @@ fn main() -> ExitCode {
         Command::Compare(a) => compare::compare_cmd(a),
         Command::Study(a) => study::study_cmd(a),
         Command::Bench(a) => bench::bench_cmd(a),
-        Command::Convert(a) => calibrate::convert(a),
+        Command::Convert(a) => convert::convert(a),
         Command::Extract(a) => extract::extract_cmd(a),
         Command::Render(a) => render::render_cmd(a),
         Command::Identify(a) => identify::identify_cmd(a),

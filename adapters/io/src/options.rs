@@ -46,3 +46,19 @@ pub fn option_docs<A: clap::Args + Serialize>(defaults: &A) -> Vec<OptionDoc> {
         })
         .collect()
 }
+
+/// Options of schema `A` from their JSON object (omitted keys take the flags' defaults, as
+/// `#[serde(default)]` declares); an unknown key is the error, prefixed by `what` and naming
+/// the valid options.
+pub fn from_json<A>(text: &str, what: &str) -> Result<A, String>
+where
+    A: clap::Args + clap::FromArgMatches + Serialize + serde::de::DeserializeOwned,
+{
+    serde_json::from_str(text).map_err(|e| {
+        let names: Vec<String> = option_docs(&declared_defaults::<A>())
+            .into_iter()
+            .map(|o| o.name)
+            .collect();
+        format!("{what}: {e} (the options are {})", names.join(", "))
+    })
+}

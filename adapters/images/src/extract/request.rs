@@ -90,13 +90,7 @@ impl ExtractRequest {
     /// The options from their JSON object (omitted keys take the flags' defaults); an
     /// unknown key is the error, naming the valid ones.
     pub fn from_json(text: &str) -> Result<Self, String> {
-        serde_json::from_str(text).map_err(|e| {
-            let names: Vec<String> = Self::docs().into_iter().map(|o| o.name).collect();
-            format!(
-                "extraction options: {e} (the options are {})",
-                names.join(", ")
-            )
-        })
+        navcal_io::options::from_json(text, "extraction options")
     }
 
     /// The options, in declaration order, with their flags, defaults and help.
